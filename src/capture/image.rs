@@ -1,0 +1,126 @@
+//! Photos decoded to linear colour. 8- and 16-bit files are sRGB-encoded and
+//! are linearised; EXR files are already linear. Alpha, where the file has it,
+//! is the foreground mask.
+
+use super::{CaptureError, Result};
+use ::image::{DynamicImage, ImageReader};
+use std::path::Path;
+
+/// A decoded photo: linear RGB plus alpha (1 where the file has no alpha).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Row-major pixels, top row first: linear R, G, B, then alpha.
+    pub pixels: Vec<[f32; 4]>,
+    /// Whether the file carried an alpha channel (a foreground mask).
+    pub has_alpha: bool,
+}
+
+impl LinearImage {
+    /// Decodes a PNG, JPEG or EXR file, chosen by its content.
+    pub fn read(path: &Path) -> Result<LinearImage> {
+        let img = ImageReader::open(path)
+            .map_err(|e| CaptureError::io(path, e))?
+            .with_guessed_format()
+            .map_err(|e| CaptureError::io(path, e))?
+            .decode()
+            .map_err(|source| CaptureError::Image {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Self::from_dynamic(&img))
+    }
+
+    /// Converts a decoded image; integer formats are treated as sRGB-encoded.
+    pub fn from_dynamic(img: &DynamicImage) -> LinearImage {
+        let has_alpha = img.color().has_alpha();
+        let is_float = matches!(img, DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_));
+        let (width, height) = (img.width(), img.height());
+        let pixels = match img {
+            // 8-bit: a table, exact and cheap.
+            DynamicImage::ImageLuma8(_)
+            | DynamicImage::ImageLumaA8(_)
+            | DynamicImage::ImageRgb8(_)
+            | DynamicImage::ImageRgba8(_) => {
+                let lut = srgb8_table();
+                img.to_rgba8()
+                    .pixels()
+                    .map(|p| {
+                        [
+                            lut[p[0] as usize],
+                            lut[p[1] as usize],
+                            lut[p[2] as usize],
+                            p[3] as f32 / 255.0,
+                        ]
+                    })
+                    .collect()
+            }
+            _ => img
+                .to_rgba32f()
+                .pixels()
+                .map(|p| {
+                    if is_float {
+                        [p[0], p[1], p[2], p[3]]
+                    } else {
+                        [
+                            srgb_to_linear(p[0]),
+                            srgb_to_linear(p[1]),
+                            srgb_to_linear(p[2]),
+                            p[3],
+                        ]
+                    }
+                })
+                .collect(),
+        };
+        LinearImage {
+            width,
+            height,
+            pixels,
+            has_alpha,
+        }
+    }
+
+    /// The pixel at integer coordinates.
+    pub fn get(&self, x: u32, y: u32) -> [f32; 4] {
+        self.pixels[(y as usize) * (self.width as usize) + x as usize]
+    }
+}
+
+fn srgb8_table() -> [f32; 256] {
+    std::array::from_fn(|i| srgb_to_linear(i as f32 / 255.0))
+}
+
+/// sRGB transfer function, encoded value in [0, 1] to linear.
+pub fn srgb_to_linear(v: f32) -> f32 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Inverse of [`srgb_to_linear`]; clamps to [0, 1] first.
+pub fn linear_to_srgb(v: f32) -> f32 {
+    let v = v.clamp(0.0, 1.0);
+    if v <= 0.003_130_8 {
+        v * 12.92
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Encodes 8-bit RGBA as PNG bytes (deterministic: same pixels, same bytes).
+pub fn write_png_rgba8(width: u32, height: u32, rgba: &[u8]) -> Result<Vec<u8>, ::image::ImageError> {
+    use ::image::ImageEncoder;
+    let mut out = Vec::new();
+    ::image::codecs::png::PngEncoder::new(&mut out).write_image(
+        rgba,
+        width,
+        height,
+        ::image::ExtendedColorType::Rgba8,
+    )?;
+    Ok(out)
+}

@@ -1,0 +1,15 @@
+//! lfm: edge-based non-uniform light field mapping.
+//!
+//! The crate is laid out one module per pipeline stage, and data only flows
+//! forward: [`capture`] reads meshes, cameras and photos; [`simulate`] renders
+//! a synthetic capture with exactly the effects a scene file names.
+//!
+//! ```no_run
+//! let capture = lfm::capture::Capture::open("demo".as_ref())?;
+//! println!("{} triangles, {} training views", capture.mesh.triangles.len(), capture.train.len());
+//! # Ok::<(), lfm::capture::CaptureError>(())
+//! ```
+
+pub mod capture;
+pub mod fsio;
+pub mod simulate;
