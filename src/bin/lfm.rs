@@ -8,7 +8,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
-#[command(name = "lfm", version, about = "Edge-based non-uniform light field mapping")]
+#[command(
+    name = "lfm",
+    version,
+    about = "Edge-based non-uniform light field mapping"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -84,9 +88,13 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { out, verbose } => {
-            eprintln!("lfm demo: simulating the built-in demo capture into {}", out.display());
+            eprintln!(
+                "lfm demo: simulating the built-in demo capture into {}",
+                out.display()
+            );
             run_simulate(None, &out, verbose, true)?;
-            let capture = Capture::open(&out).with_context(|| format!("reading back {}", out.display()))?;
+            let capture =
+                Capture::open(&out).with_context(|| format!("reading back {}", out.display()))?;
             println!("{}", CaptureInfo::new(&capture));
             Ok(())
         }
@@ -109,11 +117,16 @@ fn run(cli: Cli) -> Result<()> {
 fn run_simulate(scene_path: Option<&Path>, out: &Path, verbose: bool, force: bool) -> Result<()> {
     let (text, path, dir) = match scene_path {
         Some(p) => (
-            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read the scene file", p.display()))?,
+            std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read the scene file", p.display()))?,
             p.to_path_buf(),
             p.parent().map(Path::to_path_buf).unwrap_or_default(),
         ),
-        None => (DEMO_SCENE.to_string(), PathBuf::from("<built-in demo scene>"), PathBuf::from(".")),
+        None => (
+            DEMO_SCENE.to_string(),
+            PathBuf::from("<built-in demo scene>"),
+            PathBuf::from("."),
+        ),
     };
     let scene = Scene::parse(&path, &text)?;
     let opts = simulate::Options {

@@ -122,6 +122,7 @@ impl Camera {
     /// A camera at `eye` looking at `target`, `up` giving the image's upward
     /// direction (any vector not parallel to the view direction), with a
     /// horizontal field of view and a centred principal point.
+    #[allow(clippy::too_many_arguments)]
     pub fn look_at(
         name: String,
         image_path: PathBuf,

@@ -46,7 +46,11 @@ pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
     } else {
         dir.to_path_buf()
     };
-    let mut cams = read_model(&model.join("cameras.txt"), &model.join("images.txt"), &image_root)?;
+    let mut cams = read_model(
+        &model.join("cameras.txt"),
+        &model.join("images.txt"),
+        &image_root,
+    )?;
     cams.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(Some(super::holdout_split(cams)))
 }
@@ -82,7 +86,13 @@ pub fn read_model(cameras_txt: &Path, images_txt: &Path, image_root: &Path) -> R
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| err(format!("field {} is not a finite number: {:?}", k + 1, tok[k])))
+                .ok_or_else(|| {
+                    err(format!(
+                        "field {} is not a finite number: {:?}",
+                        k + 1,
+                        tok[k]
+                    ))
+                })
         };
         let q = DQuat::from_xyzw(num(2)?, num(3)?, num(4)?, num(1)?);
         if q.length() < 1e-9 {
@@ -92,9 +102,12 @@ pub fn read_model(cameras_txt: &Path, images_txt: &Path, image_root: &Path) -> R
         let cam_id: u64 = tok[8]
             .parse()
             .map_err(|_| err(format!("bad CAMERA_ID {:?}", tok[8])))?;
-        let k = intr
-            .get(&cam_id)
-            .ok_or_else(|| err(format!("CAMERA_ID {cam_id} is not in {}", cameras_txt.display())))?;
+        let k = intr.get(&cam_id).ok_or_else(|| {
+            err(format!(
+                "CAMERA_ID {cam_id} is not in {}",
+                cameras_txt.display()
+            ))
+        })?;
         let name = tok[9..].join(" ");
         // The next line lists 2-D points (possibly empty); a line with exactly
         // 10 fields is the next image instead, for files that omit it.
@@ -141,7 +154,9 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
         if tok.len() < 4 {
             return Err(err("expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]".into()));
         }
-        let id: u64 = tok[0].parse().map_err(|_| err(format!("bad CAMERA_ID {:?}", tok[0])))?;
+        let id: u64 = tok[0]
+            .parse()
+            .map_err(|_| err(format!("bad CAMERA_ID {:?}", tok[0])))?;
         let model = tok[1];
         let dim = |s: &str| -> Result<u32> {
             s.parse::<u32>()
@@ -159,7 +174,10 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
             if params.len() == n {
                 Ok(())
             } else {
-                Err(err(format!("{model} takes {n} parameters, found {}", params.len())))
+                Err(err(format!(
+                    "{model} takes {n} parameters, found {}",
+                    params.len()
+                )))
             }
         };
         let (fx, fy, cx, cy) = match model {
@@ -182,14 +200,28 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
             m => {
                 return Err(CaptureError::UnsupportedCamera {
                     path: path.to_path_buf(),
-                    msg: format!("line {ln}: unknown camera model {m:?} (supported: PINHOLE, SIMPLE_PINHOLE)"),
+                    msg: format!(
+                        "line {ln}: unknown camera model {m:?} (supported: PINHOLE, SIMPLE_PINHOLE)"
+                    ),
                 });
             }
         };
         if fx <= 0.0 || fy <= 0.0 {
-            return Err(err(format!("focal length must be positive, got {fx}, {fy}")));
+            return Err(err(format!(
+                "focal length must be positive, got {fx}, {fy}"
+            )));
         }
-        out.insert(id, Intr { width, height, fx, fy, cx, cy });
+        out.insert(
+            id,
+            Intr {
+                width,
+                height,
+                fx,
+                fy,
+                cx,
+                cy,
+            },
+        );
     }
     Ok(out)
 }
@@ -198,14 +230,26 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
 /// camera per image), image names relative to `image_root`.
 pub fn to_text(cameras: &[Camera], image_root: &Path) -> (String, String) {
     use std::fmt::Write as _;
-    let mut ct = String::from("# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n");
-    let mut it = String::from("# Image list with two lines of data per image:\n#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n#   POINTS2D[] as (X, Y, POINT3D_ID)\n");
+    let mut ct = String::from(
+        "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n",
+    );
+    let mut it = String::from(
+        "# Image list with two lines of data per image:\n#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n#   POINTS2D[] as (X, Y, POINT3D_ID)\n",
+    );
     for (i, c) in cameras.iter().enumerate() {
         let id = i + 1;
-        let _ = writeln!(ct, "{id} PINHOLE {} {} {} {} {} {}", c.width, c.height, c.fx, c.fy, c.cx, c.cy);
+        let _ = writeln!(
+            ct,
+            "{id} PINHOLE {} {} {} {} {} {}",
+            c.width, c.height, c.fx, c.fy, c.cx, c.cy
+        );
         let q = DQuat::from_mat3(&c.rotation);
         let t = c.translation;
-        let rel: PathBuf = c.image_path.strip_prefix(image_root).unwrap_or(&c.image_path).to_path_buf();
+        let rel: PathBuf = c
+            .image_path
+            .strip_prefix(image_root)
+            .unwrap_or(&c.image_path)
+            .to_path_buf();
         let _ = writeln!(
             it,
             "{id} {} {} {} {} {} {} {} {id} {}\n",

@@ -37,7 +37,10 @@ impl LinearImage {
     /// Converts a decoded image; integer formats are treated as sRGB-encoded.
     pub fn from_dynamic(img: &DynamicImage) -> LinearImage {
         let has_alpha = img.color().has_alpha();
-        let is_float = matches!(img, DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_));
+        let is_float = matches!(
+            img,
+            DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_)
+        );
         let (width, height) = (img.width(), img.height());
         let pixels = match img {
             // 8-bit: a table, exact and cheap.
@@ -113,7 +116,11 @@ pub fn linear_to_srgb(v: f32) -> f32 {
 }
 
 /// Encodes 8-bit RGBA as PNG bytes (deterministic: same pixels, same bytes).
-pub fn write_png_rgba8(width: u32, height: u32, rgba: &[u8]) -> Result<Vec<u8>, ::image::ImageError> {
+pub fn write_png_rgba8(
+    width: u32,
+    height: u32,
+    rgba: &[u8],
+) -> Result<Vec<u8>, ::image::ImageError> {
     use ::image::ImageEncoder;
     let mut out = Vec::new();
     ::image::codecs::png::PngEncoder::new(&mut out).write_image(

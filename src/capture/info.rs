@@ -52,7 +52,10 @@ impl CaptureInfo {
             .count();
         let mut sizes: Vec<((u32, u32), usize)> = Vec::new();
         for cam in c.cameras() {
-            match sizes.iter_mut().find(|(s, _)| *s == (cam.width, cam.height)) {
+            match sizes
+                .iter_mut()
+                .find(|(s, _)| *s == (cam.width, cam.height))
+            {
                 Some((_, n)) => *n += 1,
                 None => sizes.push(((cam.width, cam.height), 1)),
             }
@@ -73,7 +76,11 @@ impl CaptureInfo {
             image_sizes: sizes.iter().map(|((w, h), _)| format!("{w}x{h}")).collect(),
             bbox_min: bb.min.to_array(),
             bbox_max: bb.max.to_array(),
-            centre_in_view: if total == 0 { 0.0 } else { inside as f64 / total as f64 },
+            centre_in_view: if total == 0 {
+                0.0
+            } else {
+                inside as f64 / total as f64
+            },
         }
     }
 }
@@ -86,11 +93,28 @@ impl std::fmt::Display for CaptureInfo {
         writeln!(f, "cameras format   {:?}", self.format)?;
         writeln!(f, "triangles        {}", self.triangles)?;
         writeln!(f, "vertices         {}", self.vertices)?;
-        writeln!(f, "edges            {} ({} boundary, {} non-manifold)", self.edges, self.boundary_edges, self.non_manifold_edges)?;
+        writeln!(
+            f,
+            "edges            {} ({} boundary, {} non-manifold)",
+            self.edges, self.boundary_edges, self.non_manifold_edges
+        )?;
         writeln!(f, "degenerate tris  {}", self.degenerate_triangles)?;
-        writeln!(f, "cameras          {} train, {} test", self.train_cameras, self.test_cameras)?;
+        writeln!(
+            f,
+            "cameras          {} train, {} test",
+            self.train_cameras, self.test_cameras
+        )?;
         writeln!(f, "image size       {}", self.image_sizes.join(", "))?;
-        writeln!(f, "bounding box     {} .. {}", v3(self.bbox_min), v3(self.bbox_max))?;
-        write!(f, "centre in view   {:.1}% of cameras", 100.0 * self.centre_in_view)
+        writeln!(
+            f,
+            "bounding box     {} .. {}",
+            v3(self.bbox_min),
+            v3(self.bbox_max)
+        )?;
+        write!(
+            f,
+            "centre in view   {:.1}% of cameras",
+            100.0 * self.centre_in_view
+        )
     }
 }

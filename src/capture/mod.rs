@@ -65,7 +65,9 @@ pub enum CaptureError {
         msg: String,
     },
     /// An image's size differs from what its camera declares.
-    #[error("{path}: image is {found_w}x{found_h} pixels but its camera declares {want_w}x{want_h}")]
+    #[error(
+        "{path}: image is {found_w}x{found_h} pixels but its camera declares {want_w}x{want_h}"
+    )]
     ImageSize {
         /// The image file.
         path: PathBuf,

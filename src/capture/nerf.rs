@@ -66,7 +66,23 @@ impl Intrinsics {
         macro_rules! pick {
             ($($f:ident),*) => { Intrinsics { $($f: self.$f.clone().or(base.$f.clone())),* } };
         }
-        pick!(camera_angle_x, camera_angle_y, fl_x, fl_y, cx, cy, w, h, camera_model, k1, k2, k3, k4, p1, p2)
+        pick!(
+            camera_angle_x,
+            camera_angle_y,
+            fl_x,
+            fl_y,
+            cx,
+            cy,
+            w,
+            h,
+            camera_model,
+            k1,
+            k2,
+            k3,
+            k4,
+            p1,
+            p2
+        )
     }
 }
 
@@ -125,12 +141,17 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut cams = Vec::with_capacity(tf.frames.len());
     for (i, frame) in tf.frames.iter().enumerate() {
-        let ctx = |msg: String| CaptureError::parse(path, 0, format!("frame {i} ({}): {msg}", frame.file_path));
+        let ctx = |msg: String| {
+            CaptureError::parse(path, 0, format!("frame {i} ({}): {msg}", frame.file_path))
+        };
         let image_path = resolve_image(base, &frame.file_path).ok_or_else(|| CaptureError::Io {
             path: base.join(&frame.file_path),
             source: std::io::Error::new(
                 std::io::ErrorKind::NotFound,
-                format!("image of frame {i} in {} not found (tried extensions {EXTENSIONS:?})", path.display()),
+                format!(
+                    "image of frame {i} in {} not found (tried extensions {EXTENSIONS:?})",
+                    path.display()
+                ),
             ),
         })?;
         let k = frame.intrinsics.overlay(&tf.intrinsics);
@@ -138,9 +159,11 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
         let (w, h) = match (k.w, k.h) {
             (Some(w), Some(h)) => (w, h),
             _ => {
-                let (w, h) = ::image::image_dimensions(&image_path).map_err(|source| CaptureError::Image {
-                    path: image_path.clone(),
-                    source,
+                let (w, h) = ::image::image_dimensions(&image_path).map_err(|source| {
+                    CaptureError::Image {
+                        path: image_path.clone(),
+                        source,
+                    }
                 })?;
                 (w as f64, h as f64)
             }
@@ -151,7 +174,9 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
         let fx = match (k.fl_x, k.camera_angle_x) {
             (Some(f), _) => f,
             (None, Some(a)) => 0.5 * w / (0.5 * a).tan(),
-            (None, None) => return Err(ctx("no focal length: needs camera_angle_x or fl_x".into())),
+            (None, None) => {
+                return Err(ctx("no focal length: needs camera_angle_x or fl_x".into()));
+            }
         };
         let fy = match (k.fl_y, k.camera_angle_y) {
             (Some(f), _) => f,
@@ -159,7 +184,9 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
             (None, None) => fx,
         };
         if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
-            return Err(ctx(format!("focal length must be positive and finite, got {fx}, {fy}")));
+            return Err(ctx(format!(
+                "focal length must be positive and finite, got {fx}, {fy}"
+            )));
         }
         let m = frame.transform_matrix;
         if m.iter().flatten().any(|v| !v.is_finite()) {
@@ -173,7 +200,11 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
         );
         let r = glam::DMat3::from_mat4(c2w);
         // Blender exports may carry scale; a rotation is needed for a pinhole camera.
-        let ortho = (r.transpose() * r - glam::DMat3::IDENTITY).to_cols_array().iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let ortho = (r.transpose() * r - glam::DMat3::IDENTITY)
+            .to_cols_array()
+            .iter()
+            .map(|v| v.abs())
+            .fold(0.0, f64::max);
         if ortho > 1e-3 || r.determinant() < 0.0 {
             return Err(ctx("transform_matrix's 3x3 part is not a rotation".into()));
         }
@@ -198,14 +229,26 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
 
 fn check_pinhole(path: &Path, k: &Intrinsics) -> Result<()> {
     if let Some(model) = &k.camera_model {
-        if !matches!(model.as_str(), "PINHOLE" | "SIMPLE_PINHOLE" | "OPENCV" | "pinhole" | "perspective") {
+        if !matches!(
+            model.as_str(),
+            "PINHOLE" | "SIMPLE_PINHOLE" | "OPENCV" | "pinhole" | "perspective"
+        ) {
             return Err(CaptureError::UnsupportedCamera {
                 path: path.to_path_buf(),
-                msg: format!("camera_model {model:?}: only pinhole cameras are supported; undistort the images first"),
+                msg: format!(
+                    "camera_model {model:?}: only pinhole cameras are supported; undistort the images first"
+                ),
             });
         }
     }
-    let coeffs = [("k1", k.k1), ("k2", k.k2), ("k3", k.k3), ("k4", k.k4), ("p1", k.p1), ("p2", k.p2)];
+    let coeffs = [
+        ("k1", k.k1),
+        ("k2", k.k2),
+        ("k3", k.k3),
+        ("k4", k.k4),
+        ("p1", k.p1),
+        ("p2", k.p2),
+    ];
     if let Some((name, Some(v))) = coeffs.iter().find(|(_, v)| v.is_some_and(|v| v != 0.0)) {
         return Err(CaptureError::UnsupportedCamera {
             path: path.to_path_buf(),
@@ -235,7 +278,9 @@ fn resolve_image(base: &Path, file_path: &str) -> Option<PathBuf> {
 /// to `base` and carry no extension (the Blender convention).
 pub fn to_json(cameras: &[Camera], base: &Path) -> String {
     let first = cameras.first();
-    let same = |a: &Camera, b: &Camera| (a.width, a.height, a.fx, a.fy, a.cx, a.cy) == (b.width, b.height, b.fx, b.fy, b.cx, b.cy);
+    let same = |a: &Camera, b: &Camera| {
+        (a.width, a.height, a.fx, a.fy, a.cx, a.cy) == (b.width, b.height, b.fx, b.fy, b.cx, b.cy)
+    };
     let frames = cameras
         .iter()
         .map(|c| {

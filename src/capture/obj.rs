@@ -33,13 +33,18 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                     let mut parts = t.split('/');
                     let v = resolve(parts.next().unwrap_or(""), positions.len()).map_err(&err)?;
                     let n = match parts.nth(1) {
-                        Some(s) if !s.is_empty() => Some(resolve(s, file_normals.len()).map_err(&err)?),
+                        Some(s) if !s.is_empty() => {
+                            Some(resolve(s, file_normals.len()).map_err(&err)?)
+                        }
                         _ => None,
                     };
                     poly.push((v, n));
                 }
                 if poly.len() < 3 {
-                    return Err(err(format!("a face needs at least 3 vertices, found {}", poly.len())));
+                    return Err(err(format!(
+                        "a face needs at least 3 vertices, found {}",
+                        poly.len()
+                    )));
                 }
                 for &(v, n) in &poly {
                     match n {

@@ -74,7 +74,10 @@ impl Body<'_> {
         CaptureError::parse(
             self.path,
             0,
-            format!("truncated: the file ends inside the {what} data (at byte {})", self.pos),
+            format!(
+                "truncated: the file ends inside the {what} data (at byte {})",
+                self.pos
+            ),
         )
     }
 
@@ -133,7 +136,12 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let header_end = bytes
         .windows(end_marker.len())
         .position(|w| w == end_marker)
-        .ok_or_else(|| perr(0, "not a PLY file: no end_header line (truncated or garbage)".into()))?;
+        .ok_or_else(|| {
+            perr(
+                0,
+                "not a PLY file: no end_header line (truncated or garbage)".into(),
+            )
+        })?;
     let mut body_start = header_end + end_marker.len();
     // The header ends at the first newline after end_header (\n or \r\n).
     while body_start < bytes.len() && bytes[body_start] != b'\n' {
@@ -145,7 +153,12 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let mut lines = header.lines().enumerate();
     match lines.next() {
         Some((_, l)) if l.trim() == "ply" => {}
-        _ => return Err(perr(1, "not a PLY file: the first line must be \"ply\"".into())),
+        _ => {
+            return Err(perr(
+                1,
+                "not a PLY file: the first line must be \"ply\"".into(),
+            ));
+        }
     }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
@@ -161,7 +174,9 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                     other => {
                         return Err(perr(
                             ln,
-                            format!("PLY format {other:?} is not supported (use ascii or binary_little_endian)"),
+                            format!(
+                                "PLY format {other:?} is not supported (use ascii or binary_little_endian)"
+                            ),
                         ));
                     }
                 })
@@ -180,15 +195,18 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 let el = elements
                     .last_mut()
                     .ok_or_else(|| perr(ln, "property before any element".into()))?;
-                let c = Scalar::parse(cty).ok_or_else(|| perr(ln, format!("unknown type {cty:?}")))?;
-                let t = Scalar::parse(ity).ok_or_else(|| perr(ln, format!("unknown type {ity:?}")))?;
+                let c =
+                    Scalar::parse(cty).ok_or_else(|| perr(ln, format!("unknown type {cty:?}")))?;
+                let t =
+                    Scalar::parse(ity).ok_or_else(|| perr(ln, format!("unknown type {ity:?}")))?;
                 el.props.push(Property::List(name.to_string(), c, t));
             }
             ["property", ty, name] => {
                 let el = elements
                     .last_mut()
                     .ok_or_else(|| perr(ln, "property before any element".into()))?;
-                let t = Scalar::parse(ty).ok_or_else(|| perr(ln, format!("unknown type {ty:?}")))?;
+                let t =
+                    Scalar::parse(ty).ok_or_else(|| perr(ln, format!("unknown type {ty:?}")))?;
                 el.props.push(Property::Scalar(name.to_string(), t));
             }
             _ => return Err(perr(ln, format!("unrecognised header line {line:?}"))),
@@ -240,7 +258,11 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         let is_vertex = el.name == "vertex";
         let is_face = el.name == "face";
         if is_vertex {
-            let has = |n: &str| el.props.iter().any(|p| matches!(p, Property::Scalar(m, _) if m == n));
+            let has = |n: &str| {
+                el.props
+                    .iter()
+                    .any(|p| matches!(p, Property::Scalar(m, _) if m == n))
+            };
             for c in ["x", "y", "z"] {
                 if !has(c) {
                     return Err(perr(0, format!("the vertex element has no {c:?} property")));
@@ -255,7 +277,10 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             )
         });
         if is_face && face_list.flatten().is_none() {
-            return Err(perr(0, "the face element has no vertex_indices list".into()));
+            return Err(perr(
+                0,
+                "the face element has no vertex_indices list".into(),
+            ));
         }
         let mut poly = Vec::new();
         for _ in 0..el.count {
@@ -280,7 +305,10 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                     Property::List(_, cty, ity) => {
                         let len = rd.read(*cty, &el.name)?;
                         if !(0.0..=1e6).contains(&len) || len.fract() != 0.0 {
-                            return Err(perr(0, format!("{} data: bad list length {len}", el.name)));
+                            return Err(perr(
+                                0,
+                                format!("{} data: bad list length {len}", el.name),
+                            ));
                         }
                         let is_indices = face_list.flatten() == Some(pi);
                         if is_indices {
@@ -290,7 +318,10 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                             let v = rd.read(*ity, &el.name)?;
                             if is_indices {
                                 if v < 0.0 || v.fract() != 0.0 || v > u32::MAX as f64 {
-                                    return Err(perr(0, format!("face data: bad vertex index {v}")));
+                                    return Err(perr(
+                                        0,
+                                        format!("face data: bad vertex index {v}"),
+                                    ));
                                 }
                                 poly.push(v as u32);
                             }
@@ -299,7 +330,10 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                             if poly.len() < 3 {
                                 return Err(perr(
                                     0,
-                                    format!("a face needs at least 3 vertices, found {}", poly.len()),
+                                    format!(
+                                        "a face needs at least 3 vertices, found {}",
+                                        poly.len()
+                                    ),
                                 ));
                             }
                             for k in 1..poly.len() - 1 {

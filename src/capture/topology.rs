@@ -74,16 +74,22 @@ impl EdgeTable {
 
     /// Edges used by exactly one triangle.
     pub fn boundary_count(&self) -> usize {
-        (0..self.len()).filter(|&e| self.incident(e).len() == 1).count()
+        (0..self.len())
+            .filter(|&e| self.incident(e).len() == 1)
+            .count()
     }
 
     /// Edges used by exactly two triangles.
     pub fn interior_count(&self) -> usize {
-        (0..self.len()).filter(|&e| self.incident(e).len() == 2).count()
+        (0..self.len())
+            .filter(|&e| self.incident(e).len() == 2)
+            .count()
     }
 
     /// Edges used by three or more triangles.
     pub fn non_manifold_count(&self) -> usize {
-        (0..self.len()).filter(|&e| self.incident(e).len() >= 3).count()
+        (0..self.len())
+            .filter(|&e| self.incident(e).len() >= 3)
+            .count()
     }
 }

@@ -46,13 +46,20 @@ const LEAF_MAX: usize = 4;
 impl Bvh {
     /// Builds a BVH over the triangles of `positions`/`triangles`.
     pub fn new(positions: &[Vec3], triangles: &[[u32; 3]]) -> Bvh {
-        let tris: Vec<[Vec3; 3]> = triangles.iter().map(|t| t.map(|v| positions[v as usize])).collect();
+        let tris: Vec<[Vec3; 3]> = triangles
+            .iter()
+            .map(|t| t.map(|v| positions[v as usize]))
+            .collect();
         let mut ids: Vec<u32> = (0..tris.len() as u32).collect();
         let centroids: Vec<Vec3> = tris.iter().map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
         let mut nodes = Vec::with_capacity(2 * tris.len().max(1));
         build(&tris, &centroids, &mut ids, (0, tris.len()), 0, &mut nodes);
         let ordered = ids.iter().map(|&i| tris[i as usize]).collect();
-        Bvh { nodes, tris: ordered, ids }
+        Bvh {
+            nodes,
+            tris: ordered,
+            ids,
+        }
     }
 
     /// The closest hit with `t` in `(t_min, t_max)`.
@@ -73,7 +80,12 @@ impl Bvh {
                     if let Some((t, u, v)) = intersect(&self.tris[k as usize], origin, dir) {
                         if t > t_min && t < t_far {
                             t_far = t;
-                            best = Some(Hit { t, triangle: self.ids[k as usize], u, v });
+                            best = Some(Hit {
+                                t,
+                                triangle: self.ids[k as usize],
+                                u,
+                                v,
+                            });
                         }
                     }
                 }
@@ -166,7 +178,12 @@ fn build(
 ) -> u32 {
     let me = nodes.len() as u32;
     let (min, max) = bounds(tris, &ids[start..end]);
-    nodes.push(Node { min, max, start: start as u32, count: (end - start) as u32 });
+    nodes.push(Node {
+        min,
+        max,
+        start: start as u32,
+        count: (end - start) as u32,
+    });
     let n = end - start;
     if n <= LEAF_MAX || depth >= MAX_DEPTH {
         return me;
@@ -179,11 +196,18 @@ fn build(
         cmax = cmax.max(cent[i as usize]);
     }
     let ext = cmax - cmin;
-    let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
     if ext[axis] <= 0.0 {
         return me; // All centroids coincide: no split separates them.
     }
-    let bin_of = |c: Vec3| (((c[axis] - cmin[axis]) / ext[axis] * BINS as f32) as usize).min(BINS - 1);
+    let bin_of =
+        |c: Vec3| (((c[axis] - cmin[axis]) / ext[axis] * BINS as f32) as usize).min(BINS - 1);
     let mut bmin = [Vec3::splat(f32::INFINITY); BINS];
     let mut bmax = [Vec3::splat(f32::NEG_INFINITY); BINS];
     let mut bcount = [0usize; BINS];
@@ -197,13 +221,21 @@ fn build(
     }
     let mut best = (f32::INFINITY, 0);
     for split in 1..BINS {
-        let (mut lmin, mut lmax, mut lc) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0);
+        let (mut lmin, mut lmax, mut lc) = (
+            Vec3::splat(f32::INFINITY),
+            Vec3::splat(f32::NEG_INFINITY),
+            0,
+        );
         for b in 0..split {
             lmin = lmin.min(bmin[b]);
             lmax = lmax.max(bmax[b]);
             lc += bcount[b];
         }
-        let (mut rmin, mut rmax, mut rc) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0);
+        let (mut rmin, mut rmax, mut rc) = (
+            Vec3::splat(f32::INFINITY),
+            Vec3::splat(f32::NEG_INFINITY),
+            0,
+        );
         for b in split..BINS {
             rmin = rmin.min(bmin[b]);
             rmax = rmax.max(bmax[b]);
@@ -270,4 +302,43 @@ fn intersect(tri: &[Vec3; 3], o: Vec3, d: Vec3) -> Option<(f32, f32, f32)> {
         return None;
     }
     Some((e2.dot(q) * inv, u, v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force over all triangles, for reference.
+    fn brute(tris: &[[Vec3; 3]], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
+        let mut best: Option<(f32, u32)> = None;
+        for (i, t) in tris.iter().enumerate() {
+            if let Some((t, _, _)) = intersect(t, o, d) {
+                if t > 0.0 && best.is_none_or(|b| t < b.0) {
+                    best = Some((t, i as u32));
+                }
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn closest_hit_matches_brute_force() {
+        let (pos, tris) = crate::simulate::shapes::blob(1.0, 6, 0.35);
+        let bvh = Bvh::new(&pos, &tris);
+        let corners: Vec<[Vec3; 3]> = tris.iter().map(|t| t.map(|v| pos[v as usize])).collect();
+        let dirs = crate::simulate::rig::fibonacci_sphere(400);
+        let mut hits = 0;
+        for (i, d) in dirs.iter().enumerate() {
+            let o = d.as_vec3() * 3.0;
+            // Aim near the centre, off by a varying amount, so some rays miss.
+            let aim = Vec3::new((i % 7) as f32 * 0.5 - 1.5, (i % 5) as f32 * 0.6 - 1.2, 0.1);
+            let dir = (aim - o).normalize();
+            let got = bvh.closest(o, dir, 0.0, f32::INFINITY).map(|h| (h.t, h.triangle));
+            let want = brute(&corners, o, dir);
+            assert_eq!(got, want, "ray {i}");
+            assert_eq!(bvh.occluded(o, dir, 0.0, f32::INFINITY), want.is_some());
+            hits += want.is_some() as usize;
+        }
+        assert!(hits > 100 && hits < 400, "{hits} hits: the test should see both hits and misses");
+    }
 }

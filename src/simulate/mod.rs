@@ -3,7 +3,7 @@
 
 mod bvh;
 mod render;
-mod rig;
+pub(crate) mod rig;
 mod scene;
 pub mod shapes;
 
@@ -11,7 +11,8 @@ pub use bvh::{Bvh, Hit};
 pub use render::{RenderStats, Renderer};
 pub use rig::rig_cameras;
 pub use scene::{
-    DEMO_SCENE, Effect, Glossy, GlossyModel, Light, Material, MeshSpec, Pattern, PatternKind, Rig, Scene,
+    DEMO_SCENE, Effect, Glossy, GlossyModel, Light, Material, MeshSpec, Pattern, PatternKind, Rig,
+    Scene,
 };
 
 use crate::capture::{self, CaptureError, Mesh};
@@ -92,17 +93,36 @@ impl std::fmt::Display for Report {
             self.triangles,
             self.wall_time.as_secs_f64()
         )?;
-        writeln!(f, "{} camera rays, {} shadow rays", self.stats.primary_rays, self.stats.shadow_rays)?;
+        writeln!(
+            f,
+            "{} camera rays, {} shadow rays",
+            self.stats.primary_rays, self.stats.shadow_rays
+        )?;
         writeln!(f, "CPU time per stage (summed over threads):")?;
-        writeln!(f, "  {:<12} {:>9.2} s", "visibility", self.stats.visibility.as_secs_f64())?;
+        writeln!(
+            f,
+            "  {:<12} {:>9.2} s",
+            "visibility",
+            self.stats.visibility.as_secs_f64()
+        )?;
         for (i, e) in Effect::ALL.iter().enumerate() {
             if self.effects.contains(e) {
-                writeln!(f, "  {:<12} {:>9.2} s", e.name(), self.stats.effects[i].as_secs_f64())?;
+                writeln!(
+                    f,
+                    "  {:<12} {:>9.2} s",
+                    e.name(),
+                    self.stats.effects[i].as_secs_f64()
+                )?;
             } else {
                 writeln!(f, "  {:<12} {:>9} (not in the scene)", e.name(), "-")?;
             }
         }
-        write!(f, "  {:<12} {:>9.2} s", "png write", self.write_time.as_secs_f64())
+        write!(
+            f,
+            "  {:<12} {:>9.2} s",
+            "png write",
+            self.write_time.as_secs_f64()
+        )
     }
 }
 
@@ -114,16 +134,28 @@ pub fn build_mesh(scene: &Scene, scene_dir: &Path) -> Result<Mesh> {
             p.iter_mut().for_each(|v| *v *= *radius);
             (p, t)
         }
-        MeshSpec::Torus { major_radius, minor_radius, segments, rings } => {
-            shapes::torus(*major_radius, *minor_radius, *segments, *rings)
-        }
-        MeshSpec::Blob { radius, detail, dimple_depth } => shapes::blob(*radius, *detail, *dimple_depth),
+        MeshSpec::Torus {
+            major_radius,
+            minor_radius,
+            segments,
+            rings,
+        } => shapes::torus(*major_radius, *minor_radius, *segments, *rings),
+        MeshSpec::Blob {
+            radius,
+            detail,
+            dimple_depth,
+        } => shapes::blob(*radius, *detail, *dimple_depth),
         MeshSpec::File { path, normalize } => {
             let mut mesh = Mesh::read(&scene_dir.join(path))?;
             if *normalize {
                 let bb = mesh.bounds();
                 let c = bb.center();
-                let r = mesh.positions.iter().map(|p| (*p - c).length()).fold(0.0, f32::max).max(1e-12);
+                let r = mesh
+                    .positions
+                    .iter()
+                    .map(|p| (*p - c).length())
+                    .fold(0.0, f32::max)
+                    .max(1e-12);
                 mesh.positions.iter_mut().for_each(|p| *p = (*p - c) / r);
             }
             return Ok(mesh);
@@ -135,11 +167,22 @@ pub fn build_mesh(scene: &Scene, scene_dir: &Path) -> Result<Mesh> {
 /// Runs a scene and writes the capture to `out`: `mesh.obj`,
 /// `transforms_{train,test}.json`, `{train,test}/r_NNN.png` and `scene.toml`
 /// (the scene text as given). The folder appears only once complete.
-pub fn simulate(scene: &Scene, scene_text: &str, scene_dir: &Path, out: &Path, opts: &Options) -> Result<Report> {
+pub fn simulate(
+    scene: &Scene,
+    scene_text: &str,
+    scene_dir: &Path,
+    out: &Path,
+    opts: &Options,
+) -> Result<Report> {
     let start = Instant::now();
-    let out_err = |msg: String| SimulateError::Output { path: out.to_path_buf(), msg };
+    let out_err = |msg: String| SimulateError::Output {
+        path: out.to_path_buf(),
+        msg,
+    };
     if out.exists() && !opts.force {
-        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
+        let empty = std::fs::read_dir(out)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
         if !empty {
             return Err(out_err("already exists; pass --force to replace it".into()));
         }
@@ -149,14 +192,16 @@ pub fn simulate(scene: &Scene, scene_text: &str, scene_dir: &Path, out: &Path, o
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    std::fs::create_dir_all(&parent).map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
+    std::fs::create_dir_all(&parent)
+        .map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
     let tmp = tempfile::Builder::new()
         .prefix(".lfm-simulate-")
         .tempdir_in(&parent)
         .map_err(|e| out_err(format!("cannot create a temporary folder beside it: {e}")))?;
     let root = tmp.path();
     for sub in ["train", "test"] {
-        std::fs::create_dir(root.join(sub)).map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
+        std::fs::create_dir(root.join(sub))
+            .map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
     }
     let (train, test) = rig_cameras(scene, root);
     let mut renderer = Renderer::new(scene, &mesh);
@@ -200,8 +245,14 @@ pub fn simulate(scene: &Scene, scene_text: &str, scene_dir: &Path, out: &Path, o
         stats.add(&r?);
     }
     write_atomic(&root.join("mesh.obj"), capture::write_obj(&mesh).as_bytes())?;
-    write_atomic(&root.join("transforms_train.json"), capture::nerf::to_json(&train, root).as_bytes())?;
-    write_atomic(&root.join("transforms_test.json"), capture::nerf::to_json(&test, root).as_bytes())?;
+    write_atomic(
+        &root.join("transforms_train.json"),
+        capture::nerf::to_json(&train, root).as_bytes(),
+    )?;
+    write_atomic(
+        &root.join("transforms_test.json"),
+        capture::nerf::to_json(&test, root).as_bytes(),
+    )?;
     write_atomic(&root.join("scene.toml"), scene_text.as_bytes())?;
 
     let kept = tmp.keep();

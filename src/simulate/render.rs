@@ -82,11 +82,17 @@ impl<'a> Renderer<'a> {
             .lights
             .iter()
             .map(|l| match l {
-                Light::Point { position, intensity } => PreparedLight::Point {
+                Light::Point {
+                    position,
+                    intensity,
+                } => PreparedLight::Point {
                     position: Vec3::from(*position),
                     intensity: Vec3::from(*intensity),
                 },
-                Light::Directional { direction, irradiance } => PreparedLight::Directional {
+                Light::Directional {
+                    direction,
+                    irradiance,
+                } => PreparedLight::Directional {
                     to_light: Vec3::from(*direction).normalize(),
                     irradiance: Vec3::from(*irradiance),
                 },
@@ -138,7 +144,9 @@ impl<'a> Renderer<'a> {
                     let fy = y as f64 + (j as f64 + 0.5) / s as f64;
                     let dir = cam.ray_dir(fx, fy).as_vec3();
                     stats.primary_rays += 1;
-                    let hit = clock.time(&mut stats.visibility, || self.bvh.closest(origin, dir, 0.0, f32::INFINITY));
+                    let hit = clock.time(&mut stats.visibility, || {
+                        self.bvh.closest(origin, dir, 0.0, f32::INFINITY)
+                    });
                     if let Some(hit) = hit {
                         hits += 1;
                         sum += self.shade(&hit, dir, &clock, stats);
@@ -164,7 +172,9 @@ impl<'a> Renderer<'a> {
         let Some(pat) = &m.pattern else { return base };
         let q = p * pat.scale;
         let second = match pat.kind {
-            PatternKind::Checker => (q.x.floor() + q.y.floor() + q.z.floor()).rem_euclid(2.0) >= 1.0,
+            PatternKind::Checker => {
+                (q.x.floor() + q.y.floor() + q.z.floor()).rem_euclid(2.0) >= 1.0
+            }
             PatternKind::Stripes => q.z.floor().rem_euclid(2.0) >= 1.0,
         };
         if second { Vec3::from(pat.albedo) } else { base }
@@ -184,17 +194,40 @@ impl<'a> Renderer<'a> {
             ng = -ng;
             ns = -ns;
         }
+        let shadow_origin = if self.shadows {
+            // Shadow-terminator offset (Hanika 2021): lift the point onto the
+            // tangent planes the vertex normals imply, so a coarse mesh with
+            // smooth normals does not shadow itself in facet-shaped steps.
+            let flip = if ns.dot(na * w0 + nb * hit.u + nc * hit.v) < 0.0 {
+                -1.0
+            } else {
+                1.0
+            };
+            let lift = |x: Vec3, n: Vec3| {
+                let n = n * flip;
+                (p - x).dot(n).min(0.0) * n
+            };
+            p - (w0 * lift(a, na) + hit.u * lift(b, nb) + hit.v * lift(c, nc)) + ng * self.eps
+        } else {
+            p
+        };
         let albedo = self.albedo(p);
         let mut col = Vec3::ZERO;
         let [t_diffuse, t_glossy, t_shadows, t_ambient] = &mut stats.effects;
         for light in &self.lights {
             let (l, dist, e) = match light {
-                PreparedLight::Point { position, intensity } => {
+                PreparedLight::Point {
+                    position,
+                    intensity,
+                } => {
                     let d = *position - p;
                     let dist = d.length();
                     (d / dist, dist, *intensity / (dist * dist))
                 }
-                PreparedLight::Directional { to_light, irradiance } => (*to_light, f32::INFINITY, *irradiance),
+                PreparedLight::Directional {
+                    to_light,
+                    irradiance,
+                } => (*to_light, f32::INFINITY, *irradiance),
             };
             let ndl = ns.dot(l);
             if ndl <= 0.0 || ng.dot(l) <= 0.0 {
@@ -202,9 +235,10 @@ impl<'a> Renderer<'a> {
             }
             if self.shadows {
                 stats.shadow_rays += 1;
-                let origin = p + ng * self.eps;
-                let blocked =
-                    clock.time(t_shadows, || self.bvh.occluded(origin, l, 0.0, dist * (1.0 - 1e-5)));
+                let blocked = clock.time(t_shadows, || {
+                    self.bvh
+                        .occluded(shadow_origin, l, 0.0, dist * (1.0 - 1e-5))
+                });
                 if blocked {
                     continue;
                 }
@@ -217,14 +251,18 @@ impl<'a> Renderer<'a> {
             }
         }
         if self.ambient {
-            col += clock.time(t_ambient, || albedo * Vec3::from(self.scene.ambient.unwrap_or_default()));
+            col += clock.time(t_ambient, || {
+                albedo * Vec3::from(self.scene.ambient.unwrap_or_default())
+            });
         }
         col
     }
 
     /// The glossy BRDF value for normal `n`, view `v` and light `l`.
     fn specular(&self, n: Vec3, v: Vec3, l: Vec3) -> Vec3 {
-        let Some(g) = &self.scene.material.glossy else { return Vec3::ZERO };
+        let Some(g) = &self.scene.material.glossy else {
+            return Vec3::ZERO;
+        };
         let ks = Vec3::from(g.specular);
         let h = (v + l).normalize_or_zero();
         let ndh = n.dot(h).max(0.0);

@@ -45,7 +45,12 @@ pub enum Effect {
 
 impl Effect {
     /// All effects, in report order.
-    pub const ALL: [Effect; 4] = [Effect::Diffuse, Effect::Glossy, Effect::Shadows, Effect::Ambient];
+    pub const ALL: [Effect; 4] = [
+        Effect::Diffuse,
+        Effect::Glossy,
+        Effect::Shadows,
+        Effect::Ambient,
+    ];
 
     /// The effect's name as scene files spell it.
     pub fn name(self) -> &'static str {
@@ -266,29 +271,40 @@ impl Scene {
             })
         };
         if self.effects.is_empty() {
-            return bad("effects is empty: name at least one of diffuse, glossy, shadows, ambient".into());
+            return bad(
+                "effects is empty: name at least one of diffuse, glossy, shadows, ambient".into(),
+            );
         }
         if self.has(Effect::Glossy) && self.material.glossy.is_none() {
             return bad("effects lists \"glossy\" but [material.glossy] is missing".into());
         }
         if self.has(Effect::Ambient) && self.ambient.is_none() {
-            return bad("effects lists \"ambient\" but the scene sets no ambient = [r, g, b]".into());
+            return bad(
+                "effects lists \"ambient\" but the scene sets no ambient = [r, g, b]".into(),
+            );
         }
         if self.ambient.is_some() && !self.has(Effect::Ambient) {
             return bad("ambient is set but effects does not list \"ambient\"".into());
         }
-        if (self.has(Effect::Diffuse) || self.has(Effect::Glossy) || self.has(Effect::Shadows)) && self.lights.is_empty() {
+        if (self.has(Effect::Diffuse) || self.has(Effect::Glossy) || self.has(Effect::Shadows))
+            && self.lights.is_empty()
+        {
             return bad("diffuse, glossy and shadows need at least one [[lights]]".into());
         }
         if self.has(Effect::Shadows) && !(self.has(Effect::Diffuse) || self.has(Effect::Glossy)) {
-            return bad("\"shadows\" occludes lights, so it needs \"diffuse\" or \"glossy\" too".into());
+            return bad(
+                "\"shadows\" occludes lights, so it needs \"diffuse\" or \"glossy\" too".into(),
+            );
         }
         let r = &self.cameras;
         if r.train == 0 {
             return bad("cameras.train must be at least 1".into());
         }
         if !(r.width > 0 && r.height > 0 && r.width <= 16384 && r.height <= 16384) {
-            return bad(format!("image size {}x{} is out of range (1..=16384)", r.width, r.height));
+            return bad(format!(
+                "image size {}x{} is out of range (1..=16384)",
+                r.width, r.height
+            ));
         }
         if !(r.fov_deg > 0.0 && r.fov_deg < 179.0) {
             return bad(format!("fov_deg {} must be in (0, 179)", r.fov_deg));
@@ -301,7 +317,10 @@ impl Scene {
         }
         if let Some(g) = &self.material.glossy {
             if !(g.roughness > 0.0 && g.roughness <= 1.0) {
-                return bad(format!("glossy roughness {} must be in (0, 1]", g.roughness));
+                return bad(format!(
+                    "glossy roughness {} must be in (0, 1]",
+                    g.roughness
+                ));
             }
         }
         let finite = |v: &[f32; 3]| v.iter().all(|x| x.is_finite() && *x >= 0.0);
@@ -310,20 +329,34 @@ impl Scene {
         }
         for (i, l) in self.lights.iter().enumerate() {
             let ok = match l {
-                Light::Point { position, intensity } => position.iter().all(|x| x.is_finite()) && finite(intensity),
-                Light::Directional { direction, irradiance } => {
-                    finite(irradiance) && direction.iter().all(|x| x.is_finite()) && direction.iter().any(|&x| x != 0.0)
+                Light::Point {
+                    position,
+                    intensity,
+                } => position.iter().all(|x| x.is_finite()) && finite(intensity),
+                Light::Directional {
+                    direction,
+                    irradiance,
+                } => {
+                    finite(irradiance)
+                        && direction.iter().all(|x| x.is_finite())
+                        && direction.iter().any(|&x| x != 0.0)
                 }
             };
             if !ok {
-                return bad(format!("light {i} has a non-finite, negative or zero parameter"));
+                return bad(format!(
+                    "light {i} has a non-finite, negative or zero parameter"
+                ));
             }
         }
         match &self.mesh {
-            MeshSpec::Sphere { detail, .. } | MeshSpec::Blob { detail, .. } if !(1..=256).contains(detail) => {
+            MeshSpec::Sphere { detail, .. } | MeshSpec::Blob { detail, .. }
+                if !(1..=256).contains(detail) =>
+            {
                 bad(format!("mesh detail {detail} must be in 1..=256"))
             }
-            MeshSpec::Torus { segments, rings, .. } if !(3..=4096).contains(segments) || !(3..=4096).contains(rings) => {
+            MeshSpec::Torus {
+                segments, rings, ..
+            } if !(3..=4096).contains(segments) || !(3..=4096).contains(rings) => {
                 bad("torus segments and rings must be in 3..=4096".into())
             }
             _ => Ok(()),

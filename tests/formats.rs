@@ -1,0 +1,231 @@
+//! Mesh and image readers: OBJ and PLY (ASCII, binary little-endian) give the
+//! same mesh; polygons are fan-triangulated; normals from the file or
+//! area-weighted; 8/16-bit PNG, JPEG and EXR decode to linear colour.
+
+use crate::util::{self, write};
+use glam::Vec3;
+use lfm::capture::{LinearImage, Mesh, srgb_to_linear};
+
+/// A unit cube as quads, written by hand, CCW from outside.
+const CUBE_POS: [[f32; 3]; 8] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [1.0, 0.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [0.0, 1.0, 1.0],
+];
+const CUBE_QUADS: [[u32; 4]; 6] = [
+    [0, 3, 2, 1],
+    [4, 5, 6, 7],
+    [0, 1, 5, 4],
+    [2, 3, 7, 6],
+    [1, 2, 6, 5],
+    [0, 4, 7, 3],
+];
+
+fn cube_obj() -> String {
+    let mut s = String::from("# cube\no cube\n");
+    for p in CUBE_POS {
+        s += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    s += "vt 0 0\n";
+    for (i, q) in CUBE_QUADS.iter().enumerate() {
+        // Mix the index forms OBJ allows, and negative indices.
+        let f = |v: u32| match i % 3 {
+            0 => format!("{}", v + 1),
+            1 => format!("{}/1", v + 1),
+            _ => format!("{}", v as i64 - 8),
+        };
+        s += &format!("f {} {} {} {}\n", f(q[0]), f(q[1]), f(q[2]), f(q[3]));
+    }
+    s
+}
+
+fn cube_ply_ascii() -> String {
+    let mut s = String::from(
+        "ply\nformat ascii 1.0\ncomment a cube\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 6\nproperty list uchar int vertex_indices\nend_header\n",
+    );
+    for p in CUBE_POS {
+        s += &format!("{} {} {} 255\n", p[0], p[1], p[2]);
+    }
+    for q in CUBE_QUADS {
+        s += &format!("4 {} {} {} {}\n", q[0], q[1], q[2], q[3]);
+    }
+    s
+}
+
+fn cube_ply_binary() -> Vec<u8> {
+    let mut b = b"ply\r\nformat binary_little_endian 1.0\r\nelement vertex 8\r\nproperty double x\r\nproperty double y\r\nproperty double z\r\nelement face 6\r\nproperty list uchar uint vertex_index\r\nproperty float quality\r\nelement extra 1\r\nproperty short s\r\nend_header\r\n".to_vec();
+    for p in CUBE_POS {
+        for c in p {
+            b.extend((c as f64).to_le_bytes());
+        }
+    }
+    for q in CUBE_QUADS {
+        b.push(4);
+        for v in q {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(0.5f32.to_le_bytes());
+    }
+    b.extend(7i16.to_le_bytes());
+    b
+}
+
+pub(crate) fn cube_files(dir: &std::path::Path) -> [std::path::PathBuf; 3] {
+    let files = [
+        dir.join("cube.obj"),
+        dir.join("cube_ascii.ply"),
+        dir.join("cube_bin.ply"),
+    ];
+    write(&files[0], cube_obj());
+    write(&files[1], cube_ply_ascii());
+    write(&files[2], cube_ply_binary());
+    files
+}
+
+#[test]
+fn obj_and_ply_give_the_same_cube() {
+    let dir = util::tmp();
+    let meshes: Vec<Mesh> = cube_files(dir.path())
+        .iter()
+        .map(|p| Mesh::read(p).unwrap())
+        .collect();
+    for m in &meshes {
+        assert_eq!(m.positions.len(), 8);
+        assert_eq!(m.triangles.len(), 12, "quads are fan-triangulated");
+        assert_eq!(m.edge_table().boundary_count(), 0);
+        // Area-weighted over incident triangles: corner 6 is in both halves
+        // of the top and x=1 quads but in one half of the y=1 quad.
+        let n = m.normals[6];
+        assert!(
+            (n - Vec3::new(1.0, 0.5, 1.0).normalize()).length() < 1e-6,
+            "{n:?}"
+        );
+        let n0 = m.normals[0];
+        assert!((n0 + Vec3::ONE.normalize()).length() < 1e-6, "{n0:?}");
+    }
+    assert_eq!(meshes[0], meshes[1]);
+    assert_eq!(meshes[0], meshes[2]);
+    // Fan order: quad (a b c d) -> (a b c), (a c d).
+    assert_eq!(meshes[0].triangles[0], [0, 3, 2]);
+    assert_eq!(meshes[0].triangles[1], [0, 2, 1]);
+}
+
+#[test]
+fn area_weighting_favours_the_larger_face() {
+    // Vertex 0 is shared by a large triangle in z=0 and a small one in x=0.
+    let dir = util::tmp();
+    let p = dir.path().join("w.obj");
+    write(
+        &p,
+        "v 0 0 0\nv 4 0 0\nv 0 4 0\nv 0 0 1\nv 0 -1 0\nf 1 2 3\nf 1 4 5\n",
+    );
+    let m = Mesh::read(&p).unwrap();
+    // Cross products: (4,0,0)x(0,4,0) = (0,0,16) and (0,0,1)x(0,-1,0) = (1,0,0).
+    let want = (Vec3::new(0.0, 0.0, 16.0) + Vec3::new(1.0, 0.0, 0.0)).normalize();
+    assert!((m.normals[0] - want).length() < 1e-6, "{:?}", m.normals[0]);
+}
+
+#[test]
+fn normals_from_the_file_are_kept() {
+    let dir = util::tmp();
+    let p = dir.path().join("n.obj");
+    write(
+        &p,
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 2\nvn 0 1 1\nvn 1 0 0\nf 1//1 2//2 3//3\n",
+    );
+    let m = Mesh::read(&p).unwrap();
+    assert_eq!(m.normals[0], Vec3::Z);
+    assert!((m.normals[1] - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-7);
+    assert_eq!(m.normals[2], Vec3::X);
+    // A mesh written by lfm reads back identically.
+    let q = dir.path().join("back.obj");
+    write(&q, lfm::capture::write_obj(&m));
+    let back = Mesh::read(&q).unwrap();
+    assert_eq!(
+        (back.positions.clone(), back.triangles.clone()),
+        (m.positions.clone(), m.triangles.clone())
+    );
+    for (a, b) in back.normals.iter().zip(&m.normals) {
+        assert!((*a - *b).length() < 1e-6, "{a:?} vs {b:?}");
+    }
+}
+
+fn png_of(img: image::DynamicImage) -> Vec<u8> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+    out.into_inner()
+}
+
+#[test]
+fn images_decode_to_linear_colour() {
+    let dir = util::tmp();
+    let d = dir.path();
+    // 8-bit RGBA: sRGB 128 -> 0.2158605 linear, alpha kept.
+    let rgba8 = image::RgbaImage::from_pixel(3, 2, image::Rgba([128, 0, 255, 64]));
+    write(&d.join("a.png"), png_of(rgba8.into()));
+    let img = LinearImage::read(&d.join("a.png")).unwrap();
+    assert!(img.has_alpha);
+    let p = img.get(2, 1);
+    assert!((p[0] - 0.215_860_5).abs() < 1e-6 && p[1] == 0.0 && (p[2] - 1.0).abs() < 1e-7);
+    assert!((p[3] - 64.0 / 255.0).abs() < 1e-7);
+    // 16-bit RGB: 32768/65535 decoded through the sRGB curve; no alpha means opaque.
+    let rgb16 =
+        image::ImageBuffer::<image::Rgb<u16>, _>::from_pixel(2, 2, image::Rgb([32768, 65535, 0]));
+    write(
+        &d.join("b.png"),
+        png_of(image::DynamicImage::ImageRgb16(rgb16)),
+    );
+    let img = LinearImage::read(&d.join("b.png")).unwrap();
+    assert!(!img.has_alpha);
+    let p = img.get(0, 0);
+    assert!(
+        (p[0] - srgb_to_linear(32768.0 / 65535.0)).abs() < 1e-6,
+        "{p:?}"
+    );
+    assert_eq!(p[3], 1.0);
+    // 8-bit grey.
+    write(
+        &d.join("g.png"),
+        png_of(image::GrayImage::from_pixel(1, 1, image::Luma([188])).into()),
+    );
+    let p = LinearImage::read(&d.join("g.png")).unwrap().get(0, 0);
+    assert!((p[0] - srgb_to_linear(188.0 / 255.0)).abs() < 1e-6 && p[0] == p[2]);
+    // JPEG (lossy): a flat grey stays within a couple of code values.
+    let mut jpg = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageRgb8(image::RgbImage::from_pixel(
+        16,
+        16,
+        image::Rgb([100, 100, 100]),
+    ))
+    .write_to(&mut jpg, image::ImageFormat::Jpeg)
+    .unwrap();
+    write(&d.join("c.jpg"), jpg.into_inner());
+    let p = LinearImage::read(&d.join("c.jpg")).unwrap().get(8, 8);
+    assert!(
+        (p[1] - srgb_to_linear(100.0 / 255.0)).abs() < 0.005,
+        "{p:?}"
+    );
+    // EXR is linear already: values above 1 survive.
+    let exr = image::Rgba32FImage::from_pixel(2, 2, image::Rgba([2.5, 0.25, 0.0, 0.5]));
+    let mut e = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageRgba32F(exr)
+        .write_to(&mut e, image::ImageFormat::OpenExr)
+        .unwrap();
+    write(&d.join("h.exr"), e.into_inner());
+    let img = LinearImage::read(&d.join("h.exr")).unwrap();
+    assert!(img.has_alpha);
+    assert_eq!(img.get(1, 1), [2.5, 0.25, 0.0, 0.5]);
+}
+
+#[test]
+fn srgb_round_trips() {
+    for i in 0..=255u32 {
+        let v = i as f32 / 255.0;
+        assert!((lfm::capture::linear_to_srgb(srgb_to_linear(v)) - v).abs() < 1e-5);
+    }
+}

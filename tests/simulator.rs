@@ -1,0 +1,225 @@
+//! The simulator: deterministic for a seed, and each effect changes the
+//! images only where it acts.
+
+use crate::util;
+use lfm::capture::Capture;
+use lfm::simulate::{Effect, Renderer, Scene, build_mesh, rig_cameras};
+use std::path::Path;
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn same_seed_gives_the_same_bytes() {
+    let text = util::torus_scene(r#""diffuse", "glossy", "shadows""#, 40, 30, 5, 2);
+    let (a, b) = (util::tmp(), util::tmp());
+    let fa = files(&util::simulate_into(a.path(), &text));
+    let fb = files(&util::simulate_into(b.path(), &text));
+    let names: Vec<&str> = fa.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(
+        names.contains(&"train/r_004.png") && names.contains(&"test/r_001.png"),
+        "{names:?}"
+    );
+    assert!(names.contains(&"scene.toml") && names.contains(&"mesh.obj"));
+    assert_eq!(fa, fb);
+    // A different seed moves the cameras.
+    let other = text.replace("seed = 11", "seed = 12");
+    let c = util::tmp();
+    let fc = files(&util::simulate_into(c.path(), &other));
+    assert_ne!(fa, fc);
+    // The output reads back as a capture.
+    let cap = Capture::open(&a.path().join("out")).unwrap();
+    assert_eq!(
+        (
+            cap.train.len(),
+            cap.test.len(),
+            cap.train[0].width,
+            cap.train[0].height
+        ),
+        (5, 2, 40, 30)
+    );
+    assert_eq!(cap.mesh.triangles.len(), 2 * 24 * 12);
+}
+
+/// Renders every train view of `effects` in memory.
+fn render(effects: &str) -> (Vec<Vec<u8>>, lfm::simulate::RenderStats) {
+    let text = util::torus_scene(effects, 48, 48, 6, 0);
+    let scene = Scene::parse(Path::new("t.toml"), &text).unwrap();
+    let mesh = build_mesh(&scene, Path::new(".")).unwrap();
+    let mut r = Renderer::new(&scene, &mesh);
+    r.timed = true;
+    let (cams, _) = rig_cameras(&scene, Path::new("."));
+    let mut stats = lfm::simulate::RenderStats::default();
+    let imgs = cams
+        .iter()
+        .map(|c| {
+            let (img, s) = r.render(c);
+            stats.add(&s);
+            img
+        })
+        .collect();
+    (imgs, stats)
+}
+
+#[test]
+fn shadows_off_no_pixel_gets_darker() {
+    let (with, s_with) = render(r#""diffuse", "glossy", "shadows""#);
+    let (without, s_without) = render(r#""diffuse", "glossy""#);
+    assert!(s_with.shadow_rays > 0);
+    assert_eq!(s_without.shadow_rays, 0, "no shadow ray without the effect");
+    assert_eq!(s_without.effects[2], std::time::Duration::ZERO);
+    let mut brighter = 0;
+    for (a, b) in with.iter().zip(&without) {
+        for (pa, pb) in a.chunks(4).zip(b.chunks(4)) {
+            assert_eq!(pa[3], pb[3], "coverage does not depend on lighting");
+            for k in 0..3 {
+                assert!(
+                    pb[k] >= pa[k],
+                    "a pixel got darker without shadows: {pa:?} -> {pb:?}"
+                );
+            }
+            brighter += (pb[..3] != pa[..3]) as usize;
+        }
+    }
+    // The torus shadows itself, so the effect must act somewhere.
+    assert!(brighter > 50, "shadows changed only {brighter} pixels");
+}
+
+#[test]
+fn glossy_off_equals_the_diffuse_only_render() {
+    let (diffuse, _) = render(r#""diffuse""#);
+    // Same scene without the glossy lobe at all: must be the same bytes.
+    let text = util::torus_scene(r#""diffuse""#, 48, 48, 6, 0).replace(
+        r#"glossy = { model = "ggx", roughness = 0.3, specular = [0.5, 0.5, 0.5] }"#,
+        "",
+    );
+    let scene = Scene::parse(Path::new("t.toml"), &text).unwrap();
+    assert!(scene.material.glossy.is_none());
+    let mesh = build_mesh(&scene, Path::new(".")).unwrap();
+    let r = Renderer::new(&scene, &mesh);
+    let (cams, _) = rig_cameras(&scene, Path::new("."));
+    for (cam, d) in cams.iter().zip(&diffuse) {
+        assert_eq!(&r.render(cam).0, d);
+    }
+    // With glossy on, pixels only get brighter, and some do.
+    let (glossy, stats) = render(r#""diffuse", "glossy""#);
+    assert!(stats.effects[1] > std::time::Duration::ZERO);
+    let mut changed = 0;
+    for (a, b) in diffuse.iter().zip(&glossy) {
+        for (pa, pb) in a.chunks(4).zip(b.chunks(4)) {
+            assert!((0..3).all(|k| pb[k] >= pa[k]));
+            changed += (pa != pb) as usize;
+        }
+    }
+    assert!(changed > 20, "glossy changed only {changed} pixels");
+}
+
+#[test]
+fn scene_errors_name_the_problem() {
+    let p = Path::new("s.toml");
+    let base = util::torus_scene(r#""diffuse", "glossy""#, 8, 8, 1, 0);
+    let no_lobe = base.replace(
+        r#"glossy = { model = "ggx", roughness = 0.3, specular = [0.5, 0.5, 0.5] }"#,
+        "",
+    );
+    let err = Scene::parse(p, &no_lobe).unwrap_err().to_string();
+    assert!(err.contains("s.toml") && err.contains("glossy"), "{err}");
+    let err = Scene::parse(p, &base.replace("effects = [", "effects = [\"sparkle\", "))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("sparkle"), "{err}");
+    let err = Scene::parse(p, &base.replace("width = 8", "width = 0"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("image size"), "{err}");
+    let err = Scene::parse(p, &format!("{base}\nextra = 1\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("extra"), "{err}");
+}
+
+#[test]
+fn demo_scene_matches_its_brief() {
+    let scene = Scene::parse(Path::new("demo"), lfm::simulate::DEMO_SCENE).unwrap();
+    for e in [Effect::Diffuse, Effect::Glossy, Effect::Shadows] {
+        assert!(scene.has(e));
+    }
+    let mesh = build_mesh(&scene, Path::new(".")).unwrap();
+    assert!(
+        (2000..=5000).contains(&mesh.triangles.len()),
+        "{}",
+        mesh.triangles.len()
+    );
+    let edges = mesh.edge_table();
+    assert_eq!((edges.boundary_count(), edges.non_manifold_count()), (0, 0));
+    assert_eq!((scene.cameras.train, scene.cameras.test), (200, 20));
+    assert_eq!((scene.cameras.width, scene.cameras.height), (512, 512));
+    // Concave: some vertices lie well inside the sphere through the outermost one.
+    let r_max = mesh
+        .positions
+        .iter()
+        .map(|p| p.length())
+        .fold(0.0, f32::max);
+    let inner = mesh
+        .positions
+        .iter()
+        .filter(|p| p.length() < 0.8 * r_max)
+        .count();
+    assert!(inner > 50, "{inner} vertices in the dimples");
+}
+
+#[test]
+fn output_folder_is_not_clobbered_without_force() {
+    let dir = util::tmp();
+    let text = util::torus_scene(r#""diffuse""#, 8, 8, 1, 0);
+    let out = util::simulate_into(dir.path(), &text);
+    let scene = Scene::parse(Path::new("t.toml"), &text).unwrap();
+    let err =
+        lfm::simulate::simulate(&scene, &text, dir.path(), &out, &Default::default()).unwrap_err();
+    assert!(err.to_string().contains("--force"), "{err}");
+    let opts = lfm::simulate::Options {
+        force: true,
+        ..Default::default()
+    };
+    lfm::simulate::simulate(&scene, &text, dir.path(), &out, &opts).unwrap();
+    // No temporary folders are left beside the output.
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".lfm"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn example_scenes_parse() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let text = std::fs::read_to_string(&p).unwrap();
+            let scene = Scene::parse(&p, &text).unwrap_or_else(|e| panic!("{e}"));
+            build_mesh(&scene, &dir).unwrap();
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "no example scenes found in {}", dir.display());
+}

@@ -1,0 +1,10 @@
+//! The integration suite: one binary, a module per topic (ripgrep's layout).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod util;
+
+mod bad_input;
+mod conventions;
+mod formats;
+mod simulator;
+mod topology;
