@@ -333,12 +333,17 @@ mod tests {
             // Aim near the centre, off by a varying amount, so some rays miss.
             let aim = Vec3::new((i % 7) as f32 * 0.5 - 1.5, (i % 5) as f32 * 0.6 - 1.2, 0.1);
             let dir = (aim - o).normalize();
-            let got = bvh.closest(o, dir, 0.0, f32::INFINITY).map(|h| (h.t, h.triangle));
+            let got = bvh
+                .closest(o, dir, 0.0, f32::INFINITY)
+                .map(|h| (h.t, h.triangle));
             let want = brute(&corners, o, dir);
             assert_eq!(got, want, "ray {i}");
             assert_eq!(bvh.occluded(o, dir, 0.0, f32::INFINITY), want.is_some());
             hits += want.is_some() as usize;
         }
-        assert!(hits > 100 && hits < 400, "{hits} hits: the test should see both hits and misses");
+        assert!(
+            hits > 100 && hits < 400,
+            "{hits} hits: the test should see both hits and misses"
+        );
     }
 }
