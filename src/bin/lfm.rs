@@ -34,6 +34,87 @@ enum Command {
     /// Read captures.
     #[command(subcommand)]
     Capture(CaptureCommand),
+    /// Encode a capture into surface and view maps, and report the error per term.
+    Encode(EncodeArgs),
+}
+
+#[derive(Args)]
+struct EncodeArgs {
+    /// The capture folder.
+    capture: PathBuf,
+    /// Write the model here (interim format until the archive lands; see README).
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    enc: EncodeOptions,
+    /// Print the report table (image PSNR of the test views per K, and more).
+    #[arg(long)]
+    report: bool,
+    /// Print the report as JSON instead of a table (implies --report).
+    #[arg(long)]
+    json: bool,
+    /// Write the test views rendered from the unfactored field and at each K into this folder.
+    #[arg(long)]
+    renders: Option<PathBuf>,
+}
+
+#[derive(Args, Clone)]
+struct EncodeOptions {
+    /// K: terms for luma (chroma gets ceil(K/2)); the mean K under --terms-rule brightness.
+    #[arg(long, default_value_t = 4)]
+    terms: usize,
+    /// uniform, brightness (the paper's rule) or psnr=DB (stop when the luma residual meets DB).
+    #[arg(long, default_value = "uniform")]
+    terms_rule: String,
+    /// edge (the paper) or vertex (Chen et al.'s rings).
+    #[arg(long, default_value = "edge")]
+    partition: String,
+    /// View maps are N x N.
+    #[arg(long, default_value_t = 16)]
+    view_res: u32,
+    /// Full-visible threshold on K (visible / projected area).
+    #[arg(long, default_value_t = 0.9)]
+    k_full: f32,
+    /// Part-visible threshold on K.
+    #[arg(long, default_value_t = 0.3)]
+    k_part: f32,
+    /// Eq. 5 threshold (mean absolute linear error) for adding a part-visible view.
+    #[arg(long, default_value_t = 0.02)]
+    part_threshold: f32,
+    /// Texels per pixel along a triangle's longest side in its sharpest view.
+    #[arg(long, default_value_t = 0.5)]
+    texel_density: f32,
+}
+
+impl EncodeOptions {
+    fn to_options(&self) -> Result<lfm::encode::Options> {
+        use lfm::encode::TermsRule;
+        let rule = match self.terms_rule.as_str() {
+            "uniform" => TermsRule::Uniform,
+            "brightness" => TermsRule::Brightness,
+            s => match s.strip_prefix("psnr=").map(str::parse::<f64>) {
+                Some(Ok(db)) => TermsRule::Psnr(db),
+                _ => anyhow::bail!("--terms-rule {s:?}: expected uniform, brightness or psnr=DB"),
+            },
+        };
+        let partition = match self.partition.as_str() {
+            "edge" => lfm::model::Partition::Edge,
+            "vertex" => lfm::model::Partition::Vertex,
+            p => anyhow::bail!("--partition {p:?}: expected edge or vertex"),
+        };
+        Ok(lfm::encode::Options {
+            partition,
+            k_full: self.k_full,
+            k_part: self.k_part,
+            view_res: self.view_res,
+            terms: self.terms,
+            rule,
+            part_threshold: self.part_threshold,
+            texel_density: self.texel_density,
+            progress: true,
+            ..Default::default()
+        })
+    }
 }
 
 #[derive(Args)]
@@ -95,7 +176,45 @@ fn run(cli: Cli) -> Result<()> {
             run_simulate(None, &out, verbose, true)?;
             let capture =
                 Capture::open(&out).with_context(|| format!("reading back {}", out.display()))?;
-            println!("{}", CaptureInfo::new(&capture));
+            println!("{}\n", CaptureInfo::new(&capture));
+            let opts = lfm::encode::Options {
+                progress: true,
+                ..Default::default()
+            };
+            eprintln!(
+                "lfm demo: encoding (edge partition, uniform K = 1..{})",
+                opts.terms
+            );
+            let enc = lfm::encode::encode(&capture, &opts)?;
+            let report = lfm::eval::report(&capture, &enc, &opts)?;
+            println!("{report}");
+            Ok(())
+        }
+        Command::Encode(a) => {
+            let opts = a.enc.to_options()?;
+            let capture = Capture::open(&a.capture)?;
+            let enc = lfm::encode::encode(&capture, &opts)?;
+            if let Some(out) = &a.out {
+                lfm::fsio::write_atomic_with(out, |w| lfm::model::interim::write(&enc.model, w))?;
+                eprintln!("wrote {}", out.display());
+            }
+            if let Some(dir) = &a.renders {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("{}: cannot create", dir.display()))?;
+                for (name, png) in lfm::eval::render_test_views(&capture, &enc)? {
+                    lfm::fsio::write_atomic(&dir.join(name), &png)?;
+                }
+            }
+            if a.report || a.json {
+                let report = lfm::eval::report(&capture, &enc, &opts)?;
+                let mut stdout = std::io::stdout().lock();
+                if a.json {
+                    serde_json::to_writer_pretty(&mut stdout, &report)?;
+                    writeln!(stdout)?;
+                } else {
+                    writeln!(stdout, "{report}")?;
+                }
+            }
             Ok(())
         }
         Command::Simulate(a) => run_simulate(a.scene.as_deref(), &a.out, a.verbose, a.force),

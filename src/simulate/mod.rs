@@ -1,15 +1,13 @@
 //! The capture simulator: ray-traces a scene from a rig of cameras and writes
 //! a capture in the NeRF layout, computing exactly the effects the scene lists.
 
-mod bvh;
 mod render;
-pub(crate) mod rig;
+mod rig;
 mod scene;
 pub mod shapes;
 
-pub use bvh::{Bvh, Hit};
 pub use render::{RenderStats, Renderer};
-pub use rig::rig_cameras;
+pub use rig::{fibonacci_sphere, rig_cameras};
 pub use scene::{
     DEMO_SCENE, Effect, Glossy, GlossyModel, Light, Material, MeshSpec, Pattern, PatternKind, Rig,
     Scene,

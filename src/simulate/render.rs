@@ -1,9 +1,9 @@
 //! Ray-traced rendering of a scene: primary visibility, then exactly the
 //! effects the scene lists.
 
-use super::bvh::{Bvh, Hit};
 use super::scene::{Effect, GlossyModel, Light, PatternKind, Scene};
 use crate::capture::{Camera, Mesh, linear_to_srgb};
+use crate::raycast::{Bvh, Hit};
 use glam::Vec3;
 use std::f32::consts::PI;
 use std::time::{Duration, Instant};

@@ -1,4 +1,5 @@
-//! A compact bounding volume hierarchy over triangles: binned SAH build,
+//! Ray casting against a mesh, shared by the simulator and the encoder's
+//! visibility pass. A compact bounding volume hierarchy over triangles: binned SAH build,
 //! flattened nodes, closest-hit and any-hit queries.
 //!
 //! Ours rather than a crate's: it is about 250 lines, exact about which
@@ -326,7 +327,7 @@ mod tests {
         let (pos, tris) = crate::simulate::shapes::blob(1.0, 6, 0.35);
         let bvh = Bvh::new(&pos, &tris);
         let corners: Vec<[Vec3; 3]> = tris.iter().map(|t| t.map(|v| pos[v as usize])).collect();
-        let dirs = crate::simulate::rig::fibonacci_sphere(400);
+        let dirs = crate::simulate::fibonacci_sphere(400);
         let mut hits = 0;
         for (i, d) in dirs.iter().enumerate() {
             let o = d.as_vec3() * 3.0;

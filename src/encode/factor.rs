@@ -1,0 +1,174 @@
+//! Factoring an element's matrix into terms u_k v_kᵀ (paper §3.2) by power
+//! iteration with deflation (Camahort), no mean subtraction, so term 1 is the
+//! positive "average" term.
+
+/// Power-iteration settings.
+#[derive(Debug, Clone, Copy)]
+pub struct PowerOptions {
+    /// Stop iterating a term when σ changes by less than this, relatively.
+    pub tolerance: f64,
+    /// Iteration cap per term.
+    pub max_iterations: u32,
+    /// Seed of the starting vectors.
+    pub seed: u64,
+}
+
+impl Default for PowerOptions {
+    fn default() -> Self {
+        // 1e-6 relative: σ to about six digits, far below 8-bit quantisation
+        // (1/255 ≈ 4e-3); 200 iterations bound the rare nearly-repeated σ pair.
+        PowerOptions {
+            tolerance: 1e-6,
+            max_iterations: 200,
+            seed: 0x5eed_1f00,
+        }
+    }
+}
+
+/// The terms found, and the residual energy (sum of squares) after each.
+#[derive(Debug, Clone, Default)]
+pub struct Factors {
+    /// Surface maps u_k·σ_k (length rows).
+    pub surface: Vec<Vec<f32>>,
+    /// View maps v_k, unit length (length cols).
+    pub view: Vec<Vec<f32>>,
+    /// σ_k.
+    pub sigma: Vec<f64>,
+    /// ‖A‖² before any term.
+    pub energy: f64,
+    /// ‖A − Σ_{i≤k} u_i v_iᵀ‖² after term k.
+    pub residual: Vec<f64>,
+    /// Iterations spent per term.
+    pub iterations: Vec<u32>,
+}
+
+fn energy(a: &[f32]) -> f64 {
+    a.iter().map(|&x| (x as f64) * (x as f64)).sum()
+}
+
+/// Factors the row-major `rows × cols` matrix `a` (deflated in place) into at
+/// most `max_terms` terms; `stop(k, residual)` ends early after term k. A term
+/// with σ = 0 (the rest of the matrix is zero) ends the factorisation.
+pub fn power_iteration(
+    a: &mut [f32],
+    rows: usize,
+    cols: usize,
+    max_terms: usize,
+    opts: &PowerOptions,
+    mut stop: impl FnMut(usize, f64) -> bool,
+) -> Factors {
+    debug_assert_eq!(a.len(), rows * cols);
+    let mut out = Factors {
+        energy: energy(a),
+        ..Default::default()
+    };
+    if rows == 0 || cols == 0 {
+        return out;
+    }
+    let mut rng = opts.seed;
+    let mut u = vec![0f64; rows];
+    let mut v = vec![0f64; cols];
+    for k in 0..max_terms {
+        // A fixed pseudo-random start: the same matrix always gives the same terms.
+        for x in v.iter_mut() {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *x = 0.5 + ((rng >> 11) as f64 / (1u64 << 53) as f64);
+        }
+        normalise(&mut v);
+        let mut sigma = 0.0;
+        let mut iters = 0;
+        for it in 0..opts.max_iterations {
+            iters = it + 1;
+            mat_vec(a, rows, cols, &v, &mut u);
+            if normalise(&mut u) == 0.0 {
+                sigma = 0.0;
+                break;
+            }
+            mat_t_vec(a, rows, cols, &u, &mut v);
+            let s = normalise(&mut v);
+            let done = (s - sigma).abs() <= opts.tolerance * s;
+            sigma = s;
+            if s == 0.0 || done {
+                break;
+            }
+        }
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            break;
+        }
+        // Make the view map mostly positive, so term 1 is the positive average.
+        if v.iter().sum::<f64>() < 0.0 {
+            u.iter_mut().for_each(|x| *x = -*x);
+            v.iter_mut().for_each(|x| *x = -*x);
+        }
+        let su: Vec<f32> = u.iter().map(|&x| (x * sigma) as f32).collect();
+        let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        for (r, row) in a.chunks_mut(cols).enumerate() {
+            let ur = su[r];
+            for (x, &vc) in row.iter_mut().zip(&vf) {
+                *x -= ur * vc;
+            }
+        }
+        let res = energy(a);
+        out.surface.push(su);
+        out.view.push(vf);
+        out.sigma.push(sigma);
+        out.residual.push(res);
+        out.iterations.push(iters);
+        if stop(k + 1, res) {
+            break;
+        }
+    }
+    out
+}
+
+fn normalise(x: &mut [f64]) -> f64 {
+    let n = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if n > 0.0 && n.is_finite() {
+        x.iter_mut().for_each(|v| *v /= n);
+        n
+    } else {
+        x.iter_mut().for_each(|v| *v = 0.0);
+        0.0
+    }
+}
+
+fn mat_vec(a: &[f32], rows: usize, cols: usize, v: &[f64], out: &mut [f64]) {
+    let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+    for r in 0..rows {
+        let row = &a[r * cols..(r + 1) * cols];
+        // Eight partial sums vectorise and keep f32 rounding small.
+        let mut acc = [0f32; 8];
+        let chunks = row.chunks_exact(8).zip(vf.chunks_exact(8));
+        for (x, y) in chunks {
+            for i in 0..8 {
+                acc[i] += x[i] * y[i];
+            }
+        }
+        let tail = rows_tail(row, &vf);
+        out[r] = acc.iter().map(|&x| x as f64).sum::<f64>() + tail;
+    }
+}
+
+fn rows_tail(row: &[f32], v: &[f32]) -> f64 {
+    let n = row.len() / 8 * 8;
+    row[n..]
+        .iter()
+        .zip(&v[n..])
+        .map(|(&x, &y)| x as f64 * y as f64)
+        .sum()
+}
+
+fn mat_t_vec(a: &[f32], rows: usize, cols: usize, u: &[f64], out: &mut [f64]) {
+    let mut acc = vec![0f32; cols];
+    for r in 0..rows {
+        let ur = u[r] as f32;
+        for (o, &x) in acc.iter_mut().zip(&a[r * cols..(r + 1) * cols]) {
+            *o += ur * x;
+        }
+    }
+    for (o, a) in out.iter_mut().zip(acc) {
+        *o = a as f64;
+    }
+}

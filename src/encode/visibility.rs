@@ -1,0 +1,163 @@
+//! Visibility (paper §3.1, Eq. 3) and surface resampling.
+//!
+//! Per camera, an ID/depth buffer is ray-cast at pixel centres. Every texel
+//! of every front-facing triangle is projected into the photo; it is *valid*
+//! when the four pixels its bilinear sample reads all see the texel's own
+//! surface (their buffered depth matches the texel's within a tolerance that
+//! grows with the pixel footprint and the slant) and are fully covered
+//! (alpha = 1 where the photo has alpha). K, the visible share of the
+//! triangle's projected area, is the share of its (area-uniform) texels that
+//! are valid. Valid texels are sampled bilinearly in linear colour.
+
+use crate::capture::{Camera, LinearImage};
+use crate::raycast::Bvh;
+use glam::Vec3;
+use half::f16;
+
+/// Per-pixel nearest hit distance and triangle (u32::MAX where the ray misses).
+pub struct DepthBuffer {
+    width: u32,
+    depth: Vec<f32>,
+    id: Vec<u32>,
+}
+
+impl DepthBuffer {
+    /// Casts one ray through every pixel centre.
+    pub fn render(cam: &Camera, bvh: &Bvh) -> DepthBuffer {
+        let (w, h) = (cam.width, cam.height);
+        let origin = cam.center().as_vec3();
+        let mut depth = vec![f32::INFINITY; (w * h) as usize];
+        let mut id = vec![u32::MAX; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let dir = cam.ray_dir(x as f64 + 0.5, y as f64 + 0.5).as_vec3();
+                if let Some(hit) = bvh.closest(origin, dir, 0.0, f32::INFINITY) {
+                    let k = (y * w + x) as usize;
+                    depth[k] = hit.t;
+                    id[k] = hit.triangle;
+                }
+            }
+        }
+        DepthBuffer {
+            width: w,
+            depth,
+            id,
+        }
+    }
+
+    /// Buffered distance at a pixel.
+    pub fn depth(&self, x: u32, y: u32) -> f32 {
+        self.depth[(y * self.width + x) as usize]
+    }
+
+    /// Buffered triangle at a pixel (u32::MAX: background).
+    pub fn id(&self, x: u32, y: u32) -> u32 {
+        self.id[(y * self.width + x) as usize]
+    }
+}
+
+/// One camera's samples of one triangle.
+#[derive(Debug, Clone)]
+pub struct ViewSample {
+    /// Index of the camera in the capture's train list.
+    pub camera: u32,
+    /// Visible share of the projected area.
+    pub k: f32,
+    /// Linear RGB per texel (meaningful where `valid`).
+    pub colour: Vec<[f16; 3]>,
+    /// Validity bit per texel.
+    pub valid: Vec<bool>,
+}
+
+/// Samples one triangle's texels (`points`, world space) in one photo.
+/// Returns `None` when the triangle faces away or is entirely outside the image.
+pub fn sample_triangle(
+    cam: &Camera,
+    cam_index: u32,
+    img: &LinearImage,
+    buf: &DepthBuffer,
+    face_normal: Vec3,
+    points: &[Vec3],
+) -> Option<ViewSample> {
+    let c = cam.center();
+    let f = cam.fx.min(cam.fy);
+    let mut colour = Vec::with_capacity(points.len());
+    let mut valid = Vec::with_capacity(points.len());
+    let mut n_valid = 0usize;
+    let mut any_in_front = false;
+    for p in points {
+        let pd = p.as_dvec3();
+        let to_cam = c - pd;
+        let dist = to_cam.length();
+        let cos = (face_normal.as_dvec3().dot(to_cam) / dist.max(1e-30)).max(0.0);
+        let sample = if cos <= 0.0 {
+            None
+        } else {
+            any_in_front = true;
+            cam.project(pd).and_then(|px| {
+                let tan = ((1.0 - cos * cos).max(0.0).sqrt() / cos).min(8.0);
+                let tol = (dist / f) * (1.5 * tan + 1.0) + 1e-4 * dist;
+                sample_bilinear(img, buf, px.x, px.y, dist, tol)
+            })
+        };
+        match sample {
+            Some(rgb) => {
+                n_valid += 1;
+                colour.push(rgb.map(f16::from_f32));
+                valid.push(true);
+            }
+            None => {
+                colour.push([f16::ZERO; 3]);
+                valid.push(false);
+            }
+        }
+    }
+    if !any_in_front || n_valid == 0 {
+        return None;
+    }
+    Some(ViewSample {
+        camera: cam_index,
+        k: n_valid as f32 / points.len().max(1) as f32,
+        colour,
+        valid,
+    })
+}
+
+/// Bilinear colour at continuous pixel coordinates, if all four taps see
+/// the same surface (depth within `tol` of `dist`) and are fully covered.
+fn sample_bilinear(
+    img: &LinearImage,
+    buf: &DepthBuffer,
+    px: f64,
+    py: f64,
+    dist: f64,
+    tol: f64,
+) -> Option<[f32; 3]> {
+    let x = px - 0.5;
+    let y = py - 0.5;
+    if x < 0.0 || y < 0.0 || x > (img.width - 1) as f64 || y > (img.height - 1) as f64 {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let mut out = [0f32; 3];
+    for (xx, yy, w) in [
+        (x0, y0, (1.0 - fx) * (1.0 - fy)),
+        (x1, y0, fx * (1.0 - fy)),
+        (x0, y1, (1.0 - fx) * fy),
+        (x1, y1, fx * fy),
+    ] {
+        if buf.id(xx, yy) == u32::MAX || (buf.depth(xx, yy) as f64 - dist).abs() > tol {
+            return None;
+        }
+        let p = img.get(xx, yy);
+        if img.has_alpha && p[3] < 0.999 {
+            return None;
+        }
+        for k in 0..3 {
+            out[k] += w * p[k];
+        }
+    }
+    Some(out)
+}
