@@ -5,6 +5,9 @@ mod util;
 
 mod bad_input;
 mod conventions;
+mod encoder;
+mod factoring;
 mod formats;
+mod partition;
 mod simulator;
 mod topology;

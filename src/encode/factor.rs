@@ -5,7 +5,10 @@
 /// Power-iteration settings.
 #[derive(Debug, Clone, Copy)]
 pub struct PowerOptions {
-    /// Stop iterating a term when σ changes by less than this, relatively.
+    /// Stop iterating a term when the view vector moves by less than
+    /// √tolerance: σ, a Rayleigh quotient, is then right to about `tolerance`
+    /// relatively (its error is quadratic in the vector's). A test on σ's own
+    /// change would stop early when neighbouring σ are close and σ creeps.
     pub tolerance: f64,
     /// Iteration cap per term.
     pub max_iterations: u32,
@@ -16,10 +19,11 @@ pub struct PowerOptions {
 impl Default for PowerOptions {
     fn default() -> Self {
         // 1e-6 relative: σ to about six digits, far below 8-bit quantisation
-        // (1/255 ≈ 4e-3); 200 iterations bound the rare nearly-repeated σ pair.
+        // (1/255 ≈ 4e-3); 300 iterations bound the rare nearly-repeated σ
+        // pair, whose subspace is found even when the vector is not.
         PowerOptions {
             tolerance: 1e-6,
-            max_iterations: 200,
+            max_iterations: 300,
             seed: 0x5eed_1f00,
         }
     }
@@ -79,6 +83,7 @@ pub fn power_iteration(
         normalise(&mut v);
         let mut sigma = 0.0;
         let mut iters = 0;
+        let mut prev = v.clone();
         for it in 0..opts.max_iterations {
             iters = it + 1;
             mat_vec(a, rows, cols, &v, &mut u);
@@ -87,12 +92,12 @@ pub fn power_iteration(
                 break;
             }
             mat_t_vec(a, rows, cols, &u, &mut v);
-            let s = normalise(&mut v);
-            let done = (s - sigma).abs() <= opts.tolerance * s;
-            sigma = s;
-            if s == 0.0 || done {
+            sigma = normalise(&mut v);
+            let moved: f64 = v.iter().zip(&prev).map(|(a, b)| (a - b) * (a - b)).sum();
+            if sigma == 0.0 || moved <= opts.tolerance {
                 break;
             }
+            prev.copy_from_slice(&v);
         }
         if !(sigma > 0.0 && sigma.is_finite()) {
             break;

@@ -1,0 +1,268 @@
+//! The whole encoder on small captures: no NaN or Inf anywhere in the model,
+//! the same input gives the same model, boundary and non-manifold edges are
+//! encoded, view resampling survives grazing, duplicate and collinear views,
+//! and on a reduced demo capture the paper's claims are measured.
+
+use crate::util::{self, write};
+use lfm::capture::Capture;
+use lfm::encode::views::ViewSet;
+use lfm::encode::{Options, TermsRule, encode};
+use lfm::model::Partition;
+
+fn tiny_capture(dir: &std::path::Path) -> Capture {
+    let out = util::simulate_into(
+        dir,
+        &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 48, 48, 16, 3),
+    );
+    Capture::open(&out).unwrap()
+}
+
+fn assert_finite(enc: &lfm::encode::Encoded) {
+    assert_eq!(enc.model.first_non_finite(), None, "a map holds NaN or Inf");
+    for el in &enc.model.geometry.elements {
+        assert!(el.frame.iter().chain([&el.centre]).all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn tiny_capture_encodes_finite_and_deterministic() {
+    let dir = util::tmp();
+    let cap = tiny_capture(dir.path());
+    let opts = Options {
+        terms: 3,
+        ..Default::default()
+    };
+    let a = encode(&cap, &opts).unwrap();
+    assert_finite(&a);
+    let g = &a.model.geometry;
+    assert_eq!(g.elements.len(), cap.mesh.edge_table().len());
+    // At most the rule's terms (3 for Y, 2 per chroma channel); fewer only
+    // where the matrix runs out of rank (an element seen from one or two
+    // cameras). With 16 small photos the torus's inner ring is partly never
+    // seen well enough (K > 0.3) to sample: those elements have no term.
+    for m in &a.model.maps {
+        assert!(m.channels[0].len() <= 3 && m.channels[1].len() <= 2 && m.channels[2].len() <= 2);
+    }
+    let seen = a
+        .model
+        .maps
+        .iter()
+        .filter(|m| !m.channels[0].is_empty())
+        .count();
+    assert!(
+        seen * 5 >= a.model.maps.len() * 4,
+        "only {seen} of {} elements have a term",
+        a.model.maps.len()
+    );
+    let full = a
+        .model
+        .maps
+        .iter()
+        .filter(|m| m.channels[0].len() == 3)
+        .count();
+    assert!(
+        full * 2 >= a.model.maps.len(),
+        "only {full} elements have 3 terms"
+    );
+    let b = encode(&cap, &opts).unwrap();
+    assert!(
+        a.model == b.model,
+        "the same capture gave a different model"
+    );
+    let report = lfm::eval::report(&cap, &a, &opts).unwrap();
+    assert_eq!(report.terms.len(), 3);
+    for r in &report.terms {
+        assert!(
+            r.image_psnr_db.is_finite() && r.image_psnr_db > 10.0,
+            "{r:?}"
+        );
+        assert!(
+            r.approx_psnr_normal_db.is_finite() && r.approx_psnr_highlight_db.is_finite(),
+            "{r:?}"
+        );
+    }
+    // More terms never approximate the matrices worse.
+    for w in report.terms.windows(2) {
+        assert!(w[1].approx_psnr_normal_db >= w[0].approx_psnr_normal_db - 1e-9);
+        assert!(w[1].bytes >= w[0].bytes);
+    }
+    assert!(report.raw_image_psnr_db.is_finite());
+    let json = serde_json::to_value(&report).unwrap();
+    for key in ["raw_image_psnr_db", "terms"] {
+        assert!(json.get(key).is_some(), "{key} missing");
+    }
+    for key in [
+        "k",
+        "image_psnr_db",
+        "approx_psnr_normal_db",
+        "approx_psnr_highlight_db",
+        "bytes",
+    ] {
+        assert!(json["terms"][0].get(key).is_some(), "terms[].{key} missing");
+    }
+}
+
+#[test]
+fn every_rule_and_partition_stays_finite() {
+    let dir = util::tmp();
+    let cap = tiny_capture(dir.path());
+    for (partition, rule) in [
+        (Partition::Vertex, TermsRule::Uniform),
+        (Partition::Edge, TermsRule::Brightness),
+        (Partition::Edge, TermsRule::Psnr(40.0)),
+    ] {
+        let opts = Options {
+            terms: 2,
+            partition,
+            rule,
+            view_res: 8,
+            ..Default::default()
+        };
+        let enc = encode(&cap, &opts).unwrap();
+        assert_finite(&enc);
+        if partition == Partition::Vertex {
+            assert_eq!(enc.model.geometry.elements.len(), cap.mesh.positions.len());
+        }
+        if let TermsRule::Psnr(_) = rule {
+            assert!(
+                enc.psnr_terms
+                    .iter()
+                    .all(|&k| (1..=opts.max_terms).contains(&k))
+            );
+        }
+    }
+}
+
+#[test]
+fn open_and_non_manifold_meshes_encode() {
+    // A hemisphere-like open cap plus a fin sharing one edge with it: boundary
+    // edges, and a non-manifold edge used by three triangles.
+    let dir = util::tmp();
+    let mut obj = String::new();
+    let n = 8;
+    for j in 0..=3 {
+        for i in 0..n {
+            let (th, ph) = (j as f32 * 0.4, i as f32 * std::f32::consts::TAU / n as f32);
+            obj += &format!(
+                "v {} {} {}\n",
+                th.sin() * ph.cos(),
+                th.sin() * ph.sin(),
+                th.cos()
+            );
+        }
+    }
+    for j in 0..3 {
+        for i in 0..n {
+            let a = j * n + i + 1;
+            let b = j * n + (i + 1) % n + 1;
+            let (c, d) = (a + n, b + n);
+            obj += &format!("f {a} {c} {b}\nf {b} {c} {d}\n");
+        }
+    }
+    // The fin: a triangle on the edge (v9, v10) sticking out.
+    obj += "v 0.8 0.8 1.2\n";
+    obj += &format!("f 9 10 {}\n", 4 * n + 1);
+    write(&dir.path().join("open.obj"), &obj);
+    let scene = util::torus_scene(r#""diffuse""#, 40, 40, 14, 2).replace(
+        "shape = \"torus\"\nsegments = 24\nrings = 12",
+        "shape = \"file\"\npath = \"open.obj\"",
+    );
+    let cap = Capture::open(&util::simulate_into(dir.path(), &scene)).unwrap();
+    let edges = cap.mesh.edge_table();
+    assert!(edges.boundary_count() > 0 && edges.non_manifold_count() == 1);
+    for partition in [Partition::Edge, Partition::Vertex] {
+        let enc = encode(
+            &cap,
+            &Options {
+                terms: 2,
+                partition,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_finite(&enc);
+    }
+}
+
+#[test]
+fn view_sets_survive_grazing_duplicate_and_collinear_views() {
+    // Grazing views (d·z < 1e-3) project onto the rim of the unit disk.
+    let mut s = ViewSet::new();
+    for i in 0..12 {
+        let a = i as f64 / 12.0 * std::f64::consts::TAU;
+        let r = (1.0f64 - 1e-7).sqrt(); // d·z = 1e-3.5
+        s.add(i, [(r * a.cos() + 1.0) / 2.0, (r * a.sin() + 1.0) / 2.0]);
+    }
+    for q in [[0.5, 0.5], [0.0, 0.0], [1.0, 0.5], [0.51, 0.49]] {
+        let b = s.blend(q);
+        let sum: f32 = b.iter().map(|x| x.1).sum();
+        assert!(
+            (sum - 1.0).abs() < 1e-5 && b.iter().all(|x| x.1.is_finite() && x.1 >= 0.0),
+            "{q:?}: {b:?}"
+        );
+    }
+    // Only two views, then duplicates of them.
+    let mut s = ViewSet::new();
+    s.add(0, [0.2, 0.5]);
+    s.add(1, [0.8, 0.5]);
+    s.add(2, [0.8, 0.5]);
+    let b = s.blend([0.5, 0.9]);
+    let w = |id| b.iter().filter(|x| x.0 == id).map(|x| x.1).sum::<f32>();
+    assert!(
+        (w(0) - 0.5).abs() < 1e-6 && (w(1) - 0.25).abs() < 1e-6 && (w(2) - 0.25).abs() < 1e-6,
+        "{b:?}"
+    );
+}
+
+/// The demo scene, reduced so the suite stays quick: same mesh, material,
+/// lights and effects; fewer and smaller photos.
+fn reduced_demo() -> String {
+    lfm::simulate::DEMO_SCENE
+        .replace("train = 200", "train = 120")
+        .replace("test = 20", "test = 8")
+        .replace("width = 512", "width = 160")
+        .replace("height = 512", "height = 160")
+        .replace("detail = 13", "detail = 7")
+}
+
+#[test]
+fn reduced_demo_meets_the_papers_claims() {
+    let dir = util::tmp();
+    let cap = Capture::open(&util::simulate_into(dir.path(), &reduced_demo())).unwrap();
+    let uniform = Options {
+        terms: 3,
+        ..Default::default()
+    };
+    let enc = encode(&cap, &uniform).unwrap();
+    let rep = lfm::eval::report(&cap, &enc, &uniform).unwrap();
+    let k3 = &rep.terms[2];
+    assert!(
+        k3.image_psnr_db > rep.raw_image_psnr_db - 1.5,
+        "K = 3 image PSNR {:.2} dB is not within 1.5 dB of the unfactored {:.2} dB",
+        k3.image_psnr_db,
+        rep.raw_image_psnr_db
+    );
+    // Non-uniform at the same mean K gives highlight/shadow areas more PSNR.
+    let brightness = Options {
+        rule: TermsRule::Brightness,
+        ..uniform.clone()
+    };
+    let enc_b = encode(&cap, &brightness).unwrap();
+    let rep_b = lfm::eval::report(&cap, &enc_b, &brightness).unwrap();
+    for k in [1, 2] {
+        let (u, b) = (&rep.terms[k], &rep_b.terms[k]);
+        assert!(
+            (b.mean_y_terms - u.mean_y_terms).abs() < 0.01,
+            "mean K differs: {} vs {}",
+            b.mean_y_terms,
+            u.mean_y_terms
+        );
+        assert!(
+            b.approx_psnr_highlight_db > u.approx_psnr_highlight_db,
+            "K={}: non-uniform highlight {:.2} dB <= uniform {:.2} dB",
+            k + 1,
+            b.approx_psnr_highlight_db,
+            u.approx_psnr_highlight_db
+        );
+    }
+}
