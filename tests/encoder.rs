@@ -162,6 +162,15 @@ fn open_and_non_manifold_meshes_encode() {
     // The fin: a triangle on the edge (v9, v10) sticking out.
     obj += "v 0.8 0.8 1.2\n";
     obj += &format!("f 9 10 {}\n", 4 * n + 1);
+    // A sliver on a rim edge: its apex sits 1e-4 of the edge's length off
+    // the edge's midpoint, so its angles at the rim are about 0.01°.
+    let rim = |i: usize| {
+        let (th, ph) = (1.2f32, i as f32 * std::f32::consts::TAU / n as f32);
+        glam::Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos())
+    };
+    let (a, b) = (rim(0), rim(1));
+    let apex = 0.5 * (a + b) + (0.5 * (a + b)).normalize() * (1e-4 * (b - a).length());
+    obj += &format!("v {} {} {}\nf {} {} {}\n", apex.x, apex.y, apex.z, 3 * n + 2, 3 * n + 1, 4 * n + 2);
     write(&dir.path().join("open.obj"), &obj);
     let scene = util::torus_scene(r#""diffuse""#, 40, 40, 14, 2).replace(
         "shape = \"torus\"\nsegments = 24\nrings = 12",

@@ -158,9 +158,13 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
             let t = &enc.row_terms[k];
             let (bytes_f32, bytes) = enc.model.map_bytes(|e| t[e]);
             let err = &enc.row_error[k];
+            let mean_y = t.iter().map(|x| x[0] as f64).sum::<f64>() / t.len().max(1) as f64;
             TermRow {
-                k: k + 1,
-                mean_y_terms: t.iter().map(|x| x[0] as f64).sum::<f64>() / t.len().max(1) as f64,
+                k: match opts.rule {
+                    TermsRule::Psnr(_) => mean_y.ceil() as usize,
+                    _ => k + 1,
+                },
+                mean_y_terms: mean_y,
                 image_psnr_db: row_sse[k].psnr(),
                 approx_psnr_normal_db: psnr(err.sse_normal, err.n_normal),
                 approx_psnr_highlight_db: psnr(err.sse_highlight, err.n_highlight),
