@@ -50,3 +50,23 @@ pub fn write_atomic_with(
     tmp.persist(path).map_err(|e| err(e.error))?;
     Ok(())
 }
+
+/// Like [`write_atomic_with`], but hands out the file itself, for writers
+/// that seek back to fill in a header once the body is written.
+pub fn write_atomic_file(
+    path: &Path,
+    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Result<(), WriteError> {
+    let err = |source| WriteError {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".lfm-tmp-")
+        .tempfile_in(parent_of(path))
+        .map_err(err)?;
+    fill(tmp.as_file_mut()).map_err(err)?;
+    tmp.as_file().sync_all().map_err(err)?;
+    tmp.persist(path).map_err(|e| err(e.error))?;
+    Ok(())
+}

@@ -12,6 +12,7 @@
 //! # Ok::<(), lfm::capture::CaptureError>(())
 //! ```
 
+pub mod archive;
 pub mod capture;
 pub mod encode;
 pub mod eval;

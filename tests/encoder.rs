@@ -170,7 +170,15 @@ fn open_and_non_manifold_meshes_encode() {
     };
     let (a, b) = (rim(0), rim(1));
     let apex = 0.5 * (a + b) + (0.5 * (a + b)).normalize() * (1e-4 * (b - a).length());
-    obj += &format!("v {} {} {}\nf {} {} {}\n", apex.x, apex.y, apex.z, 3 * n + 2, 3 * n + 1, 4 * n + 2);
+    obj += &format!(
+        "v {} {} {}\nf {} {} {}\n",
+        apex.x,
+        apex.y,
+        apex.z,
+        3 * n + 2,
+        3 * n + 1,
+        4 * n + 2
+    );
     write(&dir.path().join("open.obj"), &obj);
     let scene = util::torus_scene(r#""diffuse""#, 40, 40, 14, 2).replace(
         "shape = \"torus\"\nsegments = 24\nrings = 12",

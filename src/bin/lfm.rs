@@ -36,13 +36,42 @@ enum Command {
     Capture(CaptureCommand),
     /// Encode a capture into surface and view maps, and report the error per term.
     Encode(EncodeArgs),
+    /// Show an archive's header, manifest, chunk table and bytes per term.
+    Inspect {
+        /// The archive.
+        archive: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check every MUST of the format spec; exit 1 and one line per violation if any fails.
+    Validate {
+        /// The archive.
+        archive: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Image PSNR of a capture's test views rendered from an archive's first K terms.
+    Eval {
+        /// The archive.
+        archive: PathBuf,
+        /// The capture whose test views to compare against.
+        capture: PathBuf,
+        /// Largest K (default: all terms in the archive).
+        #[arg(long)]
+        terms: Option<usize>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
 struct EncodeArgs {
     /// The capture folder.
     capture: PathBuf,
-    /// Write the model here (interim format until the archive lands; see README).
+    /// Write the archive here (e.g. model.lfm).
     #[arg(short, long)]
     out: Option<PathBuf>,
     #[command(flatten)]
@@ -187,16 +216,63 @@ fn run(cli: Cli) -> Result<()> {
             );
             let enc = lfm::encode::encode(&capture, &opts)?;
             let report = lfm::eval::report(&capture, &enc, &opts)?;
-            println!("{report}");
+            println!("{report}\n");
+            let archive = out.join("demo.lfm");
+            write_archive(&archive, &capture, &enc.model, "uniform")?;
+            run_eval(&archive, &out, None, false)?;
             Ok(())
         }
+        Command::Inspect { archive, json } => {
+            let bytes = read_archive_bytes(&archive)?;
+            let ins = lfm::archive::inspect_bytes(&bytes)
+                .with_context(|| archive.display().to_string())?;
+            let mut stdout = std::io::stdout().lock();
+            if json {
+                serde_json::to_writer_pretty(&mut stdout, &ins)?;
+                writeln!(stdout)?;
+            } else {
+                write!(stdout, "{ins}")?;
+            }
+            Ok(())
+        }
+        Command::Validate { archive, json } => {
+            let bytes = read_archive_bytes(&archive)?;
+            let violations = lfm::archive::validate_bytes(&bytes);
+            let errors: Vec<&String> = violations
+                .iter()
+                .filter(|v| !v.starts_with("note:"))
+                .collect();
+            let mut stdout = std::io::stdout().lock();
+            if json {
+                let v = serde_json::json!({"valid": errors.is_empty(), "violations": violations});
+                serde_json::to_writer_pretty(&mut stdout, &v)?;
+                writeln!(stdout)?;
+            } else {
+                for v in &violations {
+                    writeln!(stdout, "{}: {v}", archive.display())?;
+                }
+                if errors.is_empty() {
+                    writeln!(stdout, "{}: valid", archive.display())?;
+                }
+            }
+            drop(stdout);
+            if !errors.is_empty() {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        Command::Eval {
+            archive,
+            capture,
+            terms,
+            json,
+        } => run_eval(&archive, &capture, terms, json),
         Command::Encode(a) => {
             let opts = a.enc.to_options()?;
             let capture = Capture::open(&a.capture)?;
             let enc = lfm::encode::encode(&capture, &opts)?;
             if let Some(out) = &a.out {
-                lfm::fsio::write_atomic_with(out, |w| lfm::model::interim::write(&enc.model, w))?;
-                eprintln!("wrote {}", out.display());
+                write_archive(out, &capture, &enc.model, &a.enc.terms_rule)?;
             }
             if let Some(dir) = &a.renders {
                 std::fs::create_dir_all(dir)
@@ -264,6 +340,86 @@ fn run_simulate(scene_path: Option<&Path>, out: &Path, verbose: bool, force: boo
             out.display(),
             report.wall_time.as_secs_f64()
         );
+    }
+    Ok(())
+}
+
+fn read_archive_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))
+}
+
+fn write_archive(
+    out: &Path,
+    capture: &Capture,
+    model: &lfm::model::Model,
+    rule: &str,
+) -> Result<()> {
+    let first = capture.train.first();
+    let info = lfm::archive::WriteInfo {
+        terms_rule: rule.to_string(),
+        capture: lfm::archive::CaptureSummary {
+            triangles: capture.mesh.triangles.len() as u64,
+            vertices: capture.mesh.positions.len() as u64,
+            train_views: capture.train.len() as u64,
+            test_views: capture.test.len() as u64,
+            image_width: first.map(|c| c.width).unwrap_or(0),
+            image_height: first.map(|c| c.height).unwrap_or(0),
+        },
+        photo_bytes: capture
+            .train
+            .iter()
+            .map(|c| c.width as u64 * c.height as u64 * 3)
+            .sum(),
+    };
+    let toc = lfm::archive::write(out, model, &info)?;
+    let bytes = toc.last().map(|e| e.end()).unwrap_or(0);
+    eprintln!(
+        "wrote {} ({bytes} bytes, {} chunks)",
+        out.display(),
+        toc.len()
+    );
+    Ok(())
+}
+
+fn run_eval(archive: &Path, capture_dir: &Path, terms: Option<usize>, json: bool) -> Result<()> {
+    let capture = Capture::open(capture_dir)?;
+    let (asm, status) = lfm::archive::read_file(archive, terms)?;
+    if asm.header.is_none() {
+        anyhow::bail!(
+            "{}: {}",
+            archive.display(),
+            status.stopped.unwrap_or_default()
+        );
+    }
+    if let Some(why) = &status.stopped {
+        eprintln!(
+            "{}: {why}; evaluating the {} complete terms",
+            archive.display(),
+            status.complete_terms
+        );
+    }
+    let k = status.complete_terms;
+    let prefix: Vec<u64> = (1..=k)
+        .map(|t| {
+            asm.toc
+                .iter()
+                .filter(|e| e.term as usize == t)
+                .map(|e| e.end())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let manifest = asm.manifest.clone();
+    let model = asm
+        .into_model()
+        .with_context(|| format!("{}: no geometry in the readable part", archive.display()))?;
+    let report = lfm::eval::eval_model(&capture, &model, &prefix, manifest.as_ref())?;
+    let mut stdout = std::io::stdout().lock();
+    if json {
+        serde_json::to_writer_pretty(&mut stdout, &report)?;
+        writeln!(stdout)?;
+    } else {
+        writeln!(stdout, "{report}")?;
     }
     Ok(())
 }

@@ -497,7 +497,11 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
     // Matrices and factoring per element.
     let t3 = Instant::now();
     // Report rows K = 1..=terms; the PSNR rule has no K to vary: one row.
-    let kmax = if matches!(opts.rule, TermsRule::Psnr(_)) { 1 } else { opts.terms };
+    let kmax = if matches!(opts.rule, TermsRule::Psnr(_)) {
+        1
+    } else {
+        opts.terms
+    };
     let bar = progress(opts.progress, elements.len() as u64, "factoring");
     let factored: Vec<(ElementMaps, usize, Vec<RowError>)> = elements
         .par_iter()

@@ -5,8 +5,6 @@
 //! Colour is linear YCrCb (BT.601 weights on linear RGB): channel 0 is Y,
 //! 1 is Cr, 2 is Cb. Chroma usually carries half the terms of luma.
 
-pub mod interim;
-
 use glam::Vec3;
 
 /// How the surface light field is split into independently factored parts.

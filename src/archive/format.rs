@@ -1,0 +1,289 @@
+//! Format constants and fixed-size records of archive v1
+//! (`format-spec/v1/spec.md`), with their byte encodings.
+
+use super::{ArchiveError, Result};
+
+/// `\x89LFM\r\n\x1a\n`: the high byte and the line endings catch text-mode transfers.
+pub const MAGIC: [u8; 8] = [0x89, b'L', b'F', b'M', 0x0D, 0x0A, 0x1A, 0x0A];
+/// Major version written and read.
+pub const MAJOR: u16 = 1;
+/// Minor version written.
+pub const MINOR: u16 = 0;
+/// Header size.
+pub const HEADER_LEN: usize = 64;
+/// TOC entry size.
+pub const TOC_ENTRY_LEN: usize = 48;
+/// Most chunks an archive may declare.
+pub const MAX_CHUNKS: u32 = 65_536;
+/// Largest uncompressed chunk.
+pub const MAX_CHUNK_LEN: u64 = 1 << 30;
+/// The prefetch budget: header, TOC and manifest fit in this many bytes for
+/// archives of at most 64 terms and 8 groups.
+pub const PREFETCH: usize = 16 * 1024;
+
+/// Chunk kinds.
+pub const KIND_MANIFEST: u16 = 1;
+/// Geometry chunk.
+pub const KIND_GEOMETRY: u16 = 2;
+/// Term chunk.
+pub const KIND_TERM: u16 = 3;
+/// Stored as is.
+pub const CODEC_STORED: u16 = 0;
+/// zstd.
+pub const CODEC_ZSTD: u16 = 1;
+
+/// The fixed header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Header {
+    /// Major version.
+    pub major: u16,
+    /// Minor version.
+    pub minor: u16,
+    /// Flags (0 in 1.0).
+    pub flags: u32,
+    /// Chunks in the TOC.
+    pub chunks: u32,
+    /// CRC-32C of the TOC bytes.
+    pub toc_crc: u32,
+    /// Length of the complete archive.
+    pub file_len: u64,
+    /// Terms stored.
+    pub terms: u16,
+    /// Size groups.
+    pub groups: u16,
+}
+
+impl Header {
+    /// Where the first chunk starts.
+    pub fn body_start(&self) -> u64 {
+        (HEADER_LEN + TOC_ENTRY_LEN * self.chunks as usize) as u64
+    }
+
+    /// Encodes the 64 bytes, computing the header checksum.
+    pub fn to_bytes(&self) -> [u8; HEADER_LEN] {
+        let mut b = [0u8; HEADER_LEN];
+        b[..8].copy_from_slice(&MAGIC);
+        b[8..10].copy_from_slice(&self.major.to_le_bytes());
+        b[10..12].copy_from_slice(&self.minor.to_le_bytes());
+        b[12..16].copy_from_slice(&self.flags.to_le_bytes());
+        b[16..20].copy_from_slice(&self.chunks.to_le_bytes());
+        b[20..24].copy_from_slice(&self.toc_crc.to_le_bytes());
+        b[24..32].copy_from_slice(&self.file_len.to_le_bytes());
+        b[32..34].copy_from_slice(&self.terms.to_le_bytes());
+        b[34..36].copy_from_slice(&self.groups.to_le_bytes());
+        let crc = crc32c::crc32c(&b[..60]);
+        b[60..64].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    /// Decodes and checks the header: magic, checksum, major version, limits.
+    /// Reserved bytes and flags are reported by `validate`, not refused here,
+    /// so that newer minor versions stay readable.
+    pub fn parse(b: &[u8]) -> Result<Header> {
+        if b.len() < HEADER_LEN {
+            return Err(ArchiveError::Truncated {
+                what: "header".into(),
+                have: b.len() as u64,
+                need: HEADER_LEN as u64,
+            });
+        }
+        if b[..8] != MAGIC {
+            return Err(ArchiveError::BadMagic);
+        }
+        let major = u16_at(b, 8);
+        if major != MAJOR {
+            return Err(ArchiveError::UnsupportedVersion {
+                major,
+                minor: u16_at(b, 10),
+            });
+        }
+        let crc = u32_at(b, 60);
+        if crc32c::crc32c(&b[..60]) != crc {
+            return Err(ArchiveError::Corrupt {
+                what: "header".into(),
+                why: "header checksum mismatch".into(),
+            });
+        }
+        let h = Header {
+            major,
+            minor: u16_at(b, 10),
+            flags: u32_at(b, 12),
+            chunks: u32_at(b, 16),
+            toc_crc: u32_at(b, 20),
+            file_len: u64_at(b, 24),
+            terms: u16_at(b, 32),
+            groups: u16_at(b, 34),
+        };
+        if h.chunks < 2 || h.chunks > MAX_CHUNKS {
+            return Err(ArchiveError::Corrupt {
+                what: "header".into(),
+                why: format!("chunk count {} outside 2..={MAX_CHUNKS}", h.chunks),
+            });
+        }
+        if h.file_len < h.body_start() {
+            return Err(ArchiveError::Corrupt {
+                what: "header".into(),
+                why: format!("file length {} is shorter than header and TOC", h.file_len),
+            });
+        }
+        Ok(h)
+    }
+
+    /// Whether the reserved bytes of raw header bytes are zero.
+    pub fn reserved_zero(b: &[u8]) -> bool {
+        b.len() >= HEADER_LEN && b[36..60].iter().all(|&x| x == 0)
+    }
+}
+
+/// One TOC entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct TocEntry {
+    /// Chunk kind.
+    pub kind: u16,
+    /// Codec.
+    pub codec: u16,
+    /// Term (1-based) for term chunks, else 0.
+    pub term: u16,
+    /// Size group for term chunks, else 0.
+    pub group: u16,
+    /// Offset of the stored bytes.
+    pub offset: u64,
+    /// Stored length.
+    pub stored_len: u64,
+    /// Length after decoding.
+    pub raw_len: u64,
+    /// CRC-32C of the stored bytes.
+    pub crc: u32,
+    /// Whether the reserved bytes were zero (always true when written by us).
+    #[serde(skip)]
+    pub reserved_zero: bool,
+}
+
+impl TocEntry {
+    /// Encodes the 48 bytes.
+    pub fn to_bytes(&self) -> [u8; TOC_ENTRY_LEN] {
+        let mut b = [0u8; TOC_ENTRY_LEN];
+        b[0..2].copy_from_slice(&self.kind.to_le_bytes());
+        b[2..4].copy_from_slice(&self.codec.to_le_bytes());
+        b[4..6].copy_from_slice(&self.term.to_le_bytes());
+        b[6..8].copy_from_slice(&self.group.to_le_bytes());
+        b[8..16].copy_from_slice(&self.offset.to_le_bytes());
+        b[16..24].copy_from_slice(&self.stored_len.to_le_bytes());
+        b[24..32].copy_from_slice(&self.raw_len.to_le_bytes());
+        b[32..36].copy_from_slice(&self.crc.to_le_bytes());
+        b
+    }
+
+    /// Decodes one entry (48 bytes).
+    pub fn parse(b: &[u8]) -> TocEntry {
+        TocEntry {
+            kind: u16_at(b, 0),
+            codec: u16_at(b, 2),
+            term: u16_at(b, 4),
+            group: u16_at(b, 6),
+            offset: u64_at(b, 8),
+            stored_len: u64_at(b, 16),
+            raw_len: u64_at(b, 24),
+            crc: u32_at(b, 32),
+            reserved_zero: b[36..48].iter().all(|&x| x == 0),
+        }
+    }
+
+    /// End offset of the stored bytes.
+    pub fn end(&self) -> u64 {
+        self.offset.saturating_add(self.stored_len)
+    }
+
+    /// A short name for messages: `manifest`, `geometry`, `term 2 group 3`, `kind 9`.
+    pub fn name(&self) -> String {
+        match self.kind {
+            KIND_MANIFEST => "manifest chunk".into(),
+            KIND_GEOMETRY => "geometry chunk".into(),
+            KIND_TERM => format!("term {} group {} chunk", self.term, self.group),
+            k => format!("chunk of unknown kind {k}"),
+        }
+    }
+}
+
+fn u16_at(b: &[u8], o: usize) -> u16 {
+    u16::from_le_bytes([b[o], b[o + 1]])
+}
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
+}
+fn u64_at(b: &[u8], o: usize) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[o..o + 8]);
+    u64::from_le_bytes(a)
+}
+
+/// Checks a TOC against the header and the spec's ordering rules; returns
+/// one message per violation (empty when all hold).
+pub fn toc_violations(h: &Header, toc: &[TocEntry]) -> Vec<String> {
+    let mut v = Vec::new();
+    let mut expect_off = h.body_start();
+    let mut term_pos = 0usize;
+    for (i, e) in toc.iter().enumerate() {
+        let name = format!("TOC entry {i} ({})", e.name());
+        if e.offset != expect_off {
+            v.push(format!(
+                "{name}: offset {} but the previous chunk ends at {expect_off}",
+                e.offset
+            ));
+        }
+        expect_off = e.end();
+        if !e.reserved_zero {
+            v.push(format!("{name}: reserved bytes are not zero"));
+        }
+        if e.codec != CODEC_STORED && e.codec != CODEC_ZSTD {
+            v.push(format!("{name}: unknown codec {}", e.codec));
+        }
+        if e.codec == CODEC_STORED && e.raw_len != e.stored_len {
+            v.push(format!(
+                "{name}: stored chunk with uncompressed length {} != stored {}",
+                e.raw_len, e.stored_len
+            ));
+        }
+        if e.raw_len > MAX_CHUNK_LEN {
+            v.push(format!(
+                "{name}: uncompressed length {} exceeds 1 GiB",
+                e.raw_len
+            ));
+        }
+        match (i, e.kind) {
+            (0, KIND_MANIFEST) | (1, KIND_GEOMETRY) if e.term != 0 || e.group != 0 => {
+                v.push(format!("{name}: term and group must be 0"));
+            }
+            (0, KIND_MANIFEST) | (1, KIND_GEOMETRY) => {}
+            (0, _) => v.push(format!("{name}: the first chunk must be the manifest")),
+            (1, _) => v.push(format!("{name}: the second chunk must be the geometry")),
+            (_, KIND_TERM) => {
+                let want_term = term_pos / h.groups.max(1) as usize + 1;
+                let want_group = term_pos % h.groups.max(1) as usize;
+                if (e.term as usize, e.group as usize) != (want_term, want_group) {
+                    v.push(format!(
+                        "{name}: expected term {want_term} group {want_group}"
+                    ));
+                }
+                term_pos += 1;
+            }
+            (_, KIND_MANIFEST | KIND_GEOMETRY) => {
+                v.push(format!("{name}: a second manifest or geometry chunk"))
+            }
+            _ => {}
+        }
+    }
+    if expect_off != h.file_len {
+        v.push(format!(
+            "the last chunk ends at {expect_off} but the header says the file is {} bytes",
+            h.file_len
+        ));
+    }
+    if term_pos != h.terms as usize * h.groups as usize {
+        v.push(format!(
+            "{term_pos} term chunks, but the header declares {} terms × {} groups",
+            h.terms, h.groups
+        ));
+    }
+    v
+}

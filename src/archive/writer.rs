@@ -1,0 +1,324 @@
+//! The archive writer: deterministic (same model, same bytes), atomic
+//! (temporary file, then rename) and streaming (one chunk in memory at a time).
+
+use super::format::*;
+use super::layout::Layout;
+use super::{CaptureSummary, Manifest, Quantisation, Result};
+use crate::model::{Model, Partition, texel_count};
+use std::io::{Seek, SeekFrom, Write};
+use std::path::Path;
+
+/// zstd level: 9 compresses the demo's term chunks within 2% of level 19 at
+/// a tenth of the time, and decoding speed does not depend on the level.
+const ZSTD_LEVEL: i32 = 9;
+
+/// What the manifest says beyond the model itself.
+#[derive(Debug, Clone, Default)]
+pub struct WriteInfo {
+    /// How terms were chosen (`uniform`, `brightness`, `psnr=DB`).
+    pub terms_rule: String,
+    /// The source capture.
+    pub capture: CaptureSummary,
+    /// Σ width × height × 3 over the training photos.
+    pub photo_bytes: u64,
+}
+
+/// Writes `model` to `path` atomically; returns the TOC written.
+pub fn write(path: &Path, model: &Model, info: &WriteInfo) -> Result<Vec<TocEntry>> {
+    let mut toc = Vec::new();
+    crate::fsio::write_atomic_file(path, |f| {
+        let mut w = std::io::BufWriter::new(f);
+        toc = write_to(&mut w, model, info)?;
+        w.flush()
+    })?;
+    Ok(toc)
+}
+
+fn put_u32(b: &mut Vec<u8>, v: u32) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+fn put_f32(b: &mut Vec<u8>, v: f32) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+
+/// The number of terms stored: the most any element has in any channel.
+pub fn term_count(model: &Model) -> usize {
+    model
+        .maps
+        .iter()
+        .flat_map(|m| m.channels.iter().map(Vec::len))
+        .max()
+        .unwrap_or(0)
+}
+
+/// Streams the archive into `w`, seeking back at the end to write the header and TOC.
+pub fn write_to<W: Write + Seek>(
+    w: &mut W,
+    model: &Model,
+    info: &WriteInfo,
+) -> std::io::Result<Vec<TocEntry>> {
+    let g = &model.geometry;
+    let layout = Layout::new(g);
+    let terms = term_count(model);
+    let groups = g.size_classes.len();
+    let n_chunks = 2 + terms * groups;
+    if n_chunks > MAX_CHUNKS as usize || terms > u16::MAX as usize || groups > u16::MAX as usize {
+        return Err(std::io::Error::other(
+            "too many terms or size groups for one archive",
+        ));
+    }
+    let start = (HEADER_LEN + TOC_ENTRY_LEN * n_chunks) as u64;
+    w.seek(SeekFrom::Start(0))?;
+    w.write_all(&vec![0u8; start as usize])?;
+    let mut toc = Vec::with_capacity(n_chunks);
+    let mut offset = start;
+    let mut put =
+        |w: &mut W, kind: u16, term: u16, group: u16, raw: Vec<u8>| -> std::io::Result<()> {
+            let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
+            let (codec, bytes) = if stored.len() < raw.len() {
+                (CODEC_ZSTD, stored)
+            } else {
+                (CODEC_STORED, raw.clone())
+            };
+            w.write_all(&bytes)?;
+            toc.push(TocEntry {
+                kind,
+                codec,
+                term,
+                group,
+                offset,
+                stored_len: bytes.len() as u64,
+                raw_len: raw.len() as u64,
+                crc: crc32c::crc32c(&bytes),
+                reserved_zero: true,
+            });
+            offset += bytes.len() as u64;
+            Ok(())
+        };
+    let manifest = manifest(model, info, terms);
+    let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
+    put(w, KIND_MANIFEST, 0, 0, json)?;
+    put(w, KIND_GEOMETRY, 0, 0, encode_geometry(model, &layout))?;
+    for k in 0..terms {
+        for grp in 0..groups {
+            put(
+                w,
+                KIND_TERM,
+                (k + 1) as u16,
+                grp as u16,
+                encode_term(model, &layout, k, grp),
+            )?;
+        }
+    }
+    let mut toc_bytes = Vec::with_capacity(TOC_ENTRY_LEN * toc.len());
+    for e in &toc {
+        toc_bytes.extend_from_slice(&e.to_bytes());
+    }
+    let header = Header {
+        major: MAJOR,
+        minor: MINOR,
+        flags: 0,
+        chunks: toc.len() as u32,
+        toc_crc: crc32c::crc32c(&toc_bytes),
+        file_len: offset,
+        terms: terms as u16,
+        groups: groups as u16,
+    };
+    w.seek(SeekFrom::Start(0))?;
+    w.write_all(&header.to_bytes())?;
+    w.write_all(&toc_bytes)?;
+    w.seek(SeekFrom::Start(offset))?;
+    Ok(toc)
+}
+
+fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
+    let g = &model.geometry;
+    let mut hist = std::collections::BTreeMap::new();
+    for m in &model.maps {
+        *hist.entry(m.channels[0].len().to_string()).or_insert(0u64) += 1;
+    }
+    let n2 = (g.view_res * g.view_res) as u64;
+    Manifest {
+        generator: format!("lfm {}", env!("CARGO_PKG_VERSION")),
+        partition: g.partition,
+        colour_space: "linear-ycrcb-bt601".into(),
+        view_res: g.view_res,
+        size_classes: g.size_classes.clone(),
+        terms: terms as u32,
+        terms_rule: info.terms_rule.clone(),
+        terms_per_element: hist,
+        quantisation: Quantisation {
+            surface: "u8-affine-per-patch".into(),
+            view: "u8-affine-per-map".into(),
+        },
+        capture: info.capture.clone(),
+        raw_resampled_bytes: g.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum(),
+        photo_bytes: info.photo_bytes,
+    }
+}
+
+fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
+    let g = &model.geometry;
+    let mut b = Vec::new();
+    for v in [
+        g.positions.len() as u32,
+        g.triangles.len() as u32,
+        g.elements.len() as u32,
+        match g.partition {
+            Partition::Edge => 0,
+            Partition::Vertex => 1,
+        },
+        g.view_res,
+        g.size_classes.len() as u32,
+    ] {
+        put_u32(&mut b, v);
+    }
+    for &s in &g.size_classes {
+        put_u32(&mut b, s);
+    }
+    for p in g.positions.iter().chain(&g.normals) {
+        for c in p.to_array() {
+            put_f32(&mut b, c);
+        }
+    }
+    for t in &g.triangles {
+        t.iter().for_each(|&v| put_u32(&mut b, v));
+    }
+    b.extend_from_slice(&g.triangle_class);
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+    for t in g.triangle_elements.iter().chain(&g.triangle_slots) {
+        t.iter().for_each(|&v| put_u32(&mut b, v));
+    }
+    for p in &layout.places {
+        p.iter().for_each(|&v| put_u32(&mut b, v));
+    }
+    for (e, el) in g.elements.iter().enumerate() {
+        put_u32(&mut b, el.triangles.len() as u32);
+        put_u32(&mut b, el.rows);
+        for axis in el.frame.iter().chain([&el.centre]) {
+            for c in axis.to_array() {
+                put_f32(&mut b, c);
+            }
+        }
+        put_u32(&mut b, layout.views[e][0]);
+        put_u32(&mut b, layout.views[e][1]);
+        el.triangles.iter().for_each(|&t| put_u32(&mut b, t));
+        el.texel_offsets.iter().for_each(|&o| put_u32(&mut b, o));
+    }
+    b
+}
+
+/// 8-bit affine quantisation: (bytes, scale, bias) with bias = min, scale = range.
+fn quantise(values: impl Iterator<Item = f32> + Clone) -> (Vec<u8>, f32, f32) {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for v in values.clone() {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (values.map(|_| 0).collect(), 0.0, 0.0);
+    }
+    let scale = hi - lo;
+    let q = values
+        .map(|v| {
+            if scale > 0.0 {
+                ((v - lo) / scale * 255.0).round().clamp(0.0, 255.0) as u8
+            } else {
+                0
+            }
+        })
+        .collect();
+    (q, scale, lo)
+}
+
+fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8> {
+    let g = &model.geometry;
+    let grp = &layout.groups[group];
+    let s = grp.s;
+    let n_t = grp.triangles.len();
+    let page = (grp.width * grp.height) as usize;
+    let mut b = Vec::new();
+    for v in [
+        n_t as u32,
+        grp.elements.len() as u32,
+        s,
+        grp.width,
+        grp.height,
+        grp.pages,
+    ] {
+        put_u32(&mut b, v);
+    }
+    let tex = texel_count(s) as usize;
+    let mut atlas = vec![0u8; 3 * grp.pages as usize * page];
+    let mut params = Vec::with_capacity(n_t * 9 * 8);
+    for (rank, &t) in grp.triangles.iter().enumerate() {
+        let (p, x, y) = grp.place(rank as u32);
+        for slot in 0..3 {
+            let e = g.triangle_elements[t as usize][slot];
+            for ch in 0..3 {
+                let term = (e != u32::MAX)
+                    .then(|| {
+                        let el = &g.elements[e as usize];
+                        let off =
+                            el.texel_offsets[g.triangle_slots[t as usize][slot] as usize] as usize;
+                        model.maps[e as usize].channels[ch]
+                            .get(k)
+                            .map(|term| &term.surface[off..off + tex])
+                    })
+                    .flatten();
+                let (q, scale, bias) = match term {
+                    Some(vals) => quantise(vals.iter().copied()),
+                    None => (Vec::new(), 0.0, 0.0),
+                };
+                put_f32(&mut params, scale);
+                put_f32(&mut params, bias);
+                let base = (ch * grp.pages as usize + p as usize) * page;
+                let mut idx = 0;
+                for j in 0..s {
+                    for i in 0..s - j {
+                        if let Some(&v) = q.get(idx) {
+                            let (px, py) = (x + slot as u32 * s + i, y + j);
+                            atlas[base + (py * grp.width + px) as usize] = v;
+                        }
+                        idx += 1;
+                    }
+                }
+            }
+        }
+    }
+    b.extend_from_slice(&atlas);
+    b.extend_from_slice(&params);
+    let n2 = (g.view_res * g.view_res) as usize;
+    let mut presence = Vec::with_capacity(grp.elements.len());
+    let mut views = Vec::with_capacity(grp.elements.len() * 3 * n2);
+    let mut vparams = Vec::with_capacity(grp.elements.len() * 3 * 8);
+    for &e in &grp.elements {
+        let mut mask = 0u8;
+        for ch in 0..3 {
+            match model.maps[e as usize].channels[ch].get(k) {
+                Some(term) => {
+                    mask |= 1 << ch;
+                    let (q, scale, bias) = quantise(term.view.iter().copied());
+                    views.extend_from_slice(&q);
+                    put_f32(&mut vparams, scale);
+                    put_f32(&mut vparams, bias);
+                }
+                None => {
+                    views.extend(std::iter::repeat_n(0u8, n2));
+                    put_f32(&mut vparams, 0.0);
+                    put_f32(&mut vparams, 0.0);
+                }
+            }
+        }
+        presence.push(mask);
+    }
+    b.extend_from_slice(&presence);
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+    b.extend_from_slice(&views);
+    b.extend_from_slice(&vparams);
+    b
+}
