@@ -46,9 +46,7 @@ pub fn write_atomic_with(
         fill(&mut buf).map_err(err)?;
         buf.flush().map_err(err)?;
     }
-    tmp.as_file().sync_all().map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
-    Ok(())
+    publish(tmp, path).map_err(err)
 }
 
 /// Like [`write_atomic_with`], but hands out the file itself, for writers
@@ -66,7 +64,19 @@ pub fn write_atomic_file(
         .tempfile_in(parent_of(path))
         .map_err(err)?;
     fill(tmp.as_file_mut()).map_err(err)?;
-    tmp.as_file().sync_all().map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
+    publish(tmp, path).map_err(err)
+}
+
+/// Makes the finished temporary file readable by others (tempfile creates it
+/// 0600; outputs are meant to be served and shared), syncs and renames it.
+fn publish(tmp: tempfile::NamedTempFile, path: &Path) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }

@@ -4,6 +4,8 @@
 mod util;
 
 mod bad_input;
+mod cli;
+mod conformance;
 mod conventions;
 mod encoder;
 mod factoring;

@@ -1,0 +1,108 @@
+//! The `lfm` binary end to end on a small capture: simulate, capture info,
+//! encode to an archive, then inspect, validate and eval it and a truncated
+//! copy, checking exit codes and output.
+
+use crate::util;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn lfm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args(args)
+        .output()
+        .expect("run lfm")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn simulate_encode_inspect_validate_eval() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let scene = d.join("s.toml");
+    util::write(
+        &scene,
+        util::torus_scene(r#""diffuse", "glossy""#, 40, 40, 14, 3),
+    );
+    let cap = d.join("cap");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let o = lfm(&["simulate", &s(&scene), "-o", &s(&cap)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = lfm(&["capture", "info", &s(&cap), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(info["train_cameras"], 14);
+    assert_eq!(info["centre_in_view"], 1.0);
+
+    let archive = d.join("m.lfm");
+    let o = lfm(&[
+        "encode",
+        &s(&cap),
+        "-o",
+        &s(&archive),
+        "--terms",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["terms"].as_array().unwrap().len(), 2);
+
+    let o = lfm(&["validate", &s(&archive)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = lfm(&["inspect", &s(&archive), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let ins: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(ins["header"]["terms"], 2);
+    let o = lfm(&["eval", &s(&archive), &s(&cap), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let ev: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = ev["terms"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    // The archive renders as the encoder's model did, up to 8-bit quantisation.
+    for (a, b) in rows.iter().zip(report["terms"].as_array().unwrap()) {
+        let (x, y) = (
+            a["image_psnr_db"].as_f64().unwrap(),
+            b["image_psnr_db"].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() < 0.3, "archive {x} dB vs model {y} dB");
+    }
+    assert!(ev["compression_ratio"]["raw_resampled"].as_f64().unwrap() > 1.0);
+
+    // A truncated copy: validate fails, inspect and eval still work on the complete terms.
+    let bytes = std::fs::read(&archive).unwrap();
+    let term1_end = ins["terms"][0]["cumulative"].as_u64().unwrap() as usize;
+    let cut = d.join("cut.lfm");
+    std::fs::write(&cut, &bytes[..term1_end + (bytes.len() - term1_end) / 2]).unwrap();
+    let o = lfm(&["validate", &s(&cut)]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("bytes"), "{}", text(&o));
+    let o = lfm(&["inspect", &s(&cut)]);
+    assert!(
+        o.status.success() && text(&o).contains("truncated"),
+        "{}",
+        text(&o)
+    );
+    let o = lfm(&["eval", &s(&cut), &s(&cap), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let ev: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(ev["terms"].as_array().unwrap().len(), 1);
+    assert_eq!(
+        ev["terms"][0]["bytes"].as_u64().unwrap() as usize,
+        term1_end
+    );
+
+    // Errors name the file and exit 2.
+    let o = lfm(&["inspect", &s(&d.join("missing.lfm"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("missing.lfm"), "{}", text(&o));
+    let o = lfm(&["validate", &s(&scene)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("magic"), "{}", text(&o));
+}

@@ -1,0 +1,369 @@
+//! Archive conformance: every golden fixture in `format-spec/fixtures/`
+//! decodes to its expected contents; the writer is deterministic and
+//! reproduces the fixture; truncation at every byte and bit flips in every
+//! chunk never panic, name the chunk, and keep the complete terms readable.
+
+use glam::Vec3;
+use lfm::archive::{self, Assembler, WriteInfo, read_bytes, validate_bytes};
+use lfm::capture::Mesh;
+use lfm::model::{ElementMaps, Geometry, Model, Partition, Term};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+fn fixtures_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures")
+}
+
+/// A tetrahedron model built by hand (independent of the encoder): two size
+/// classes, 4×4 view maps, element e with 1 + e mod 3 luma terms, chroma
+/// half that rounded up, values from a fixed formula.
+fn tetra_model(partition: Partition) -> Model {
+    let positions = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    let triangles = vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]];
+    let mesh = Mesh::new(Path::new("tetra"), positions, None, triangles).unwrap();
+    let edges = mesh.edge_table();
+    let sizes = [2u32, 4];
+    let triangle_class = vec![0u8, 1, 0, 1];
+    let tps: Vec<u32> = triangle_class.iter().map(|&c| sizes[c as usize]).collect();
+    let (elements, triangle_elements, triangle_slots) = lfm::encode::partition::build_elements(
+        partition,
+        &mesh.positions,
+        &mesh.normals,
+        &mesh.triangles,
+        &edges,
+        &tps,
+    );
+    let n2 = 16;
+    let maps = elements
+        .iter()
+        .enumerate()
+        .map(|(e, el)| {
+            let ky = 1 + e % 3;
+            let kc = ky.div_ceil(2);
+            let mut m = ElementMaps::default();
+            for ch in 0..3 {
+                let k = if ch == 0 { ky } else { kc };
+                m.channels[ch] = (0..k)
+                    .map(|t| {
+                        let f = |i: usize, salt: f32| {
+                            ((i as f32 * 0.37 + salt + e as f32 * 1.3 + t as f32 * 2.1 + ch as f32)
+                                .sin()
+                                * 0.5)
+                                / (1.0 + t as f32)
+                        };
+                        Term {
+                            surface: (0..el.rows as usize)
+                                .map(|i| f(i, 0.0) + if t == 0 { 0.6 } else { 0.0 })
+                                .collect(),
+                            view: (0..n2).map(|i| f(i, 5.0)).collect(),
+                        }
+                    })
+                    .collect();
+            }
+            m
+        })
+        .collect();
+    Model {
+        geometry: Geometry {
+            positions: mesh.positions,
+            normals: mesh.normals,
+            triangles: mesh.triangles,
+            partition,
+            elements,
+            triangle_elements,
+            triangle_slots,
+            size_classes: sizes.to_vec(),
+            triangle_class,
+            view_res: 4,
+        },
+        maps,
+    }
+}
+
+fn info() -> WriteInfo {
+    WriteInfo {
+        terms_rule: "uniform".into(),
+        photo_bytes: 12_345,
+        ..Default::default()
+    }
+}
+
+fn write_bytes(model: &Model) -> Vec<u8> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    archive::write_to(&mut cur, model, &info()).unwrap();
+    cur.into_inner()
+}
+
+fn round6(v: f32) -> f64 {
+    (v as f64 * 1e6).round() / 1e6
+}
+
+/// The decoded contents a fixture's JSON records.
+fn contents(a: &Assembler) -> Value {
+    let h = a.header.unwrap();
+    let model = a.model().unwrap();
+    let g = &model.geometry;
+    json!({
+        "version": [h.major, h.minor],
+        "terms": h.terms,
+        "groups": h.groups,
+        "file_len": h.file_len,
+        "chunks": a.toc.iter().map(|e| json!([e.kind, e.term, e.group, e.raw_len])).collect::<Vec<_>>(),
+        "partition": format!("{:?}", g.partition),
+        "vertices": g.positions.len(),
+        "triangles": g.triangles,
+        "size_classes": g.size_classes,
+        "triangle_class": g.triangle_class,
+        "view_res": g.view_res,
+        "elements": g.elements.iter().map(|e| json!({"triangles": e.triangles, "rows": e.rows})).collect::<Vec<_>>(),
+        "maps": model.maps.iter().map(|m| m.channels.iter().map(|terms| terms.iter().map(|t| json!({
+            "surface": t.surface.iter().map(|&v| round6(v)).collect::<Vec<_>>(),
+            "view": t.view.iter().map(|&v| round6(v)).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>()).collect::<Vec<_>>()).collect::<Vec<_>>(),
+    })
+}
+
+fn assert_close(got: &Value, want: &Value, path: &str) {
+    match (got, want) {
+        (Value::Number(a), Value::Number(b)) => {
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            assert!(
+                (a - b).abs() <= 2e-6 * (1.0 + b.abs()),
+                "{path}: {a} != {b}"
+            );
+        }
+        (Value::Array(a), Value::Array(b)) => {
+            assert_eq!(a.len(), b.len(), "{path}: lengths differ");
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert_close(x, y, &format!("{path}[{i}]"));
+            }
+        }
+        (Value::Object(a), Value::Object(b)) => {
+            for (k, y) in b {
+                assert_close(
+                    a.get(k).unwrap_or_else(|| panic!("{path}.{k} missing")),
+                    y,
+                    &format!("{path}.{k}"),
+                );
+            }
+        }
+        _ => assert_eq!(got, want, "{path}"),
+    }
+}
+
+/// The fixtures this suite knows how to make. Fixtures are add-only: a
+/// missing one is written (set LFM_WRITE_FIXTURES=1), an existing one is never touched.
+fn known_fixtures() -> Vec<(&'static str, Model)> {
+    vec![
+        ("tetra-edge-v1.0", tetra_model(Partition::Edge)),
+        ("tetra-vertex-v1.0", tetra_model(Partition::Vertex)),
+    ]
+}
+
+#[test]
+fn every_fixture_decodes_to_its_expected_contents() {
+    let dir = fixtures_dir();
+    if std::env::var_os("LFM_WRITE_FIXTURES").is_some() {
+        for (name, model) in known_fixtures() {
+            let lfm = dir.join(format!("{name}.lfm"));
+            if !lfm.exists() {
+                let bytes = write_bytes(&model);
+                std::fs::write(&lfm, &bytes).unwrap();
+                let (a, _) = read_bytes(&bytes, None);
+                let text = serde_json::to_string_pretty(&contents(&a)).unwrap();
+                std::fs::write(dir.join(format!("{name}.json")), text + "\n").unwrap();
+            }
+        }
+    }
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "lfm") {
+            let bytes = std::fs::read(&p).unwrap();
+            assert!(
+                validate_bytes(&bytes)
+                    .iter()
+                    .all(|v| v.starts_with("note:")),
+                "{}: {:?}",
+                p.display(),
+                validate_bytes(&bytes)
+            );
+            let (a, status) = read_bytes(&bytes, None);
+            assert_eq!(status.stopped, None, "{}", p.display());
+            let want: Value =
+                serde_json::from_str(&std::fs::read_to_string(p.with_extension("json")).unwrap())
+                    .unwrap();
+            assert_close(&contents(&a), &want, &p.display().to_string());
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "expected the golden fixtures in {}", dir.display());
+}
+
+#[test]
+fn writer_is_deterministic_and_reproduces_the_fixtures() {
+    for (name, model) in known_fixtures() {
+        let a = write_bytes(&model);
+        assert_eq!(a, write_bytes(&model));
+        let golden = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        assert!(
+            a == golden,
+            "{name}: the writer no longer reproduces the golden bytes"
+        );
+    }
+}
+
+#[test]
+fn decoded_maps_are_within_quantisation_error() {
+    let model = tetra_model(Partition::Edge);
+    let (a, _) = read_bytes(&write_bytes(&model), None);
+    let back = a.into_model().unwrap();
+    assert!(back.geometry == model.geometry);
+    for (m, b) in model.maps.iter().zip(&back.maps) {
+        for ch in 0..3 {
+            assert_eq!(m.channels[ch].len(), b.channels[ch].len());
+            for (t, u) in m.channels[ch].iter().zip(&b.channels[ch]) {
+                // Error ≤ range / 510 per value; ranges here are below 2.
+                for (x, y) in t
+                    .surface
+                    .iter()
+                    .zip(&u.surface)
+                    .chain(t.view.iter().zip(&u.view))
+                {
+                    assert!((x - y).abs() <= 2.0 / 510.0 + 1e-6, "{x} vs {y}");
+                }
+            }
+        }
+    }
+}
+
+fn term_ends(bytes: &[u8]) -> Vec<u64> {
+    let ins = archive::inspect_bytes(bytes).unwrap();
+    ins.terms.iter().map(|t| t.cumulative).collect()
+}
+
+#[test]
+fn truncation_at_every_byte_keeps_complete_terms() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let ends = term_ends(&bytes);
+    assert_eq!(ends.len(), 3);
+    for cut in 0..bytes.len() {
+        let (a, status) = read_bytes(&bytes[..cut], None);
+        let want = ends.iter().filter(|&&e| e <= cut as u64).count();
+        assert_eq!(status.complete_terms, want, "cut at {cut}");
+        assert!(status.stopped.is_some(), "cut at {cut} not reported");
+        if want > 0 {
+            let m = a.into_model().unwrap();
+            assert!(m.maps.iter().all(|e| e.channels[0].len() <= want));
+        }
+        assert!(
+            !validate_bytes(&bytes[..cut]).is_empty(),
+            "a truncated copy validated at {cut}"
+        );
+    }
+}
+
+#[test]
+fn bit_flips_in_every_chunk_name_the_chunk() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let toc = archive::inspect_bytes(&bytes).unwrap().chunks;
+    for e in &toc {
+        for at in [e.offset, e.offset + e.stored_len / 2, e.end() - 1] {
+            let mut bad = bytes.clone();
+            bad[at as usize] ^= 0x10;
+            let (_, status) = read_bytes(&bad, None);
+            let why = status.stopped.expect("a flipped bit went unnoticed");
+            assert!(
+                why.contains(&e.name()),
+                "flip at {at} in {}: {why}",
+                e.name()
+            );
+            // Terms wholly before the damaged chunk are still complete.
+            let want = (1..=3u16)
+                .filter(|&t| {
+                    toc.iter()
+                        .filter(|x| x.kind == 3 && x.term == t)
+                        .all(|x| x.end() <= e.offset)
+                })
+                .count();
+            assert_eq!(status.complete_terms, want, "{why}");
+            assert!(
+                validate_bytes(&bad).iter().any(|v| v.contains(&e.name())),
+                "validate missed {}",
+                e.name()
+            );
+        }
+    }
+    // Header and TOC damage is reported as such.
+    for (at, what) in [(20usize, "header"), (64 + 5, "table of contents")] {
+        let mut bad = bytes.clone();
+        bad[at] ^= 1;
+        let (_, status) = read_bytes(&bad, None);
+        assert!(
+            status.stopped.as_deref().unwrap_or("").contains(what),
+            "{at}: {:?}",
+            status.stopped
+        );
+    }
+}
+
+#[test]
+fn versions_and_unknown_kinds_follow_the_spec() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let rehash = |b: &mut Vec<u8>| {
+        let crc = crc32c_of(&b[..60]);
+        b[60..64].copy_from_slice(&crc.to_le_bytes());
+    };
+    // Unknown major: refused, saying which.
+    let mut v2 = bytes.clone();
+    v2[8] = 2;
+    rehash(&mut v2);
+    let (_, status) = read_bytes(&v2, None);
+    assert!(status.stopped.unwrap().contains("version 2.0"));
+    // Newer minor: read as usual.
+    let mut minor = bytes.clone();
+    minor[10] = 7;
+    rehash(&mut minor);
+    let (_, status) = read_bytes(&minor, None);
+    assert_eq!((status.stopped, status.complete_terms), (None, 3));
+    // Wrong magic.
+    let (_, status) = read_bytes(
+        b"PK\x03\x04 not an archive at all, but long enough to hold a header....",
+        None,
+    );
+    assert!(status.stopped.unwrap().contains("magic"));
+}
+
+fn crc32c_of(b: &[u8]) -> u32 {
+    // Bitwise CRC-32C (Castagnoli, reflected 0x82F63B78), independent of the crate's.
+    let mut crc = !0u32;
+    for &byte in b {
+        crc ^= byte as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0x82F6_3B78
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+#[test]
+fn header_checksum_matches_an_independent_crc32c() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    assert_eq!(
+        u32::from_le_bytes(bytes[60..64].try_into().unwrap()),
+        crc32c_of(&bytes[..60])
+    );
+    assert_eq!(&bytes[..8], b"\x89LFM\r\n\x1a\n");
+    // The prefetch budget: header, TOC and manifest within 16 KiB.
+    let ins = archive::inspect_bytes(&bytes).unwrap();
+    assert!(ins.chunks[0].end() <= 16 * 1024);
+}
