@@ -367,3 +367,47 @@ fn header_checksum_matches_an_independent_crc32c() {
     let ins = archive::inspect_bytes(&bytes).unwrap();
     assert!(ins.chunks[0].end() <= 16 * 1024);
 }
+
+#[test]
+fn unknown_chunk_kinds_are_skipped() {
+    // Rebuild the fixture with one extra chunk of kind 9 at the end.
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let n = ins.chunks.len();
+    let extra = b"a future kind of chunk".to_vec();
+    let shift = 48u64;
+    let mut toc: Vec<u8> = Vec::new();
+    for e in &ins.chunks {
+        let mut e = *e;
+        e.offset += shift;
+        toc.extend_from_slice(&e.to_bytes());
+    }
+    let body_end = bytes.len() as u64 + shift;
+    let unknown = archive::TocEntry {
+        kind: 9,
+        codec: 0,
+        term: 0,
+        group: 0,
+        offset: body_end,
+        stored_len: extra.len() as u64,
+        raw_len: extra.len() as u64,
+        crc: crc32c_of(&extra),
+        reserved_zero: true,
+    };
+    toc.extend_from_slice(&unknown.to_bytes());
+    let mut h = ins.header;
+    h.chunks = n as u32 + 1;
+    h.toc_crc = crc32c_of(&toc);
+    h.file_len = body_end + extra.len() as u64;
+    let mut out = h.to_bytes().to_vec();
+    out.extend_from_slice(&toc);
+    out.extend_from_slice(&bytes[64 + 48 * n..]);
+    out.extend_from_slice(&extra);
+    let (_, status) = read_bytes(&out, None);
+    assert_eq!((status.stopped, status.complete_terms), (None, 3));
+    let v = validate_bytes(&out);
+    assert!(
+        v.iter().all(|x| x.starts_with("note:")) && v.iter().any(|x| x.contains("kind 9")),
+        "{v:?}"
+    );
+}

@@ -113,6 +113,9 @@ struct EncodeOptions {
     /// Texels per pixel along a triangle's longest side in its sharpest view.
     #[arg(long, default_value_t = 0.5)]
     texel_density: f32,
+    /// power (power iteration, the paper's) or svd (exact truncated SVD, the slow reference).
+    #[arg(long, default_value = "power")]
+    factor: String,
 }
 
 impl EncodeOptions {
@@ -131,8 +134,14 @@ impl EncodeOptions {
             "vertex" => lfm::model::Partition::Vertex,
             p => anyhow::bail!("--partition {p:?}: expected edge or vertex"),
         };
+        let factoring = match self.factor.as_str() {
+            "power" => lfm::encode::Factoring::Power,
+            "svd" => lfm::encode::Factoring::Svd,
+            f => anyhow::bail!("--factor {f:?}: expected power or svd"),
+        };
         Ok(lfm::encode::Options {
             partition,
+            factoring,
             k_full: self.k_full,
             k_part: self.k_part,
             view_res: self.view_res,

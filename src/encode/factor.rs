@@ -46,6 +46,17 @@ pub struct Factors {
     pub iterations: Vec<u32>,
 }
 
+impl Factors {
+    /// Keeps the first `k` terms.
+    pub fn truncate(&mut self, k: usize) {
+        self.surface.truncate(k);
+        self.view.truncate(k);
+        self.sigma.truncate(k);
+        self.residual.truncate(k);
+        self.iterations.truncate(k);
+    }
+}
+
 fn energy(a: &[f32]) -> f64 {
     a.iter().map(|&x| (x as f64) * (x as f64)).sum()
 }
@@ -176,4 +187,50 @@ fn mat_t_vec(a: &[f32], rows: usize, cols: usize, u: &[f64], out: &mut [f64]) {
     for (o, a) in out.iter_mut().zip(acc) {
         *o = a as f64;
     }
+}
+
+/// The exact truncated SVD (nalgebra's Golub–Kahan), with the same output
+/// conventions as [`power_iteration`]: the reference the power iteration is
+/// measured against, and a `--factor svd` variant. Deflates `a` likewise.
+pub fn exact_svd(a: &mut [f32], rows: usize, cols: usize, max_terms: usize) -> Factors {
+    let mut out = Factors {
+        energy: energy(a),
+        ..Default::default()
+    };
+    if rows == 0 || cols == 0 {
+        return out;
+    }
+    let m = nalgebra::DMatrix::<f64>::from_row_iterator(rows, cols, a.iter().map(|&x| x as f64));
+    let svd = m.svd(true, true);
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+        return out;
+    };
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
+    for &i in order.iter().take(max_terms) {
+        let sigma = svd.singular_values[i];
+        // The same stopping rule as power iteration: nothing left to take.
+        if !(sigma > 1e-12 * out.energy.sqrt().max(1e-300)) {
+            break;
+        }
+        let mut uu: Vec<f64> = u.column(i).iter().copied().collect();
+        let mut vv: Vec<f64> = vt.row(i).iter().copied().collect();
+        if vv.iter().sum::<f64>() < 0.0 {
+            uu.iter_mut().for_each(|x| *x = -*x);
+            vv.iter_mut().for_each(|x| *x = -*x);
+        }
+        let su: Vec<f32> = uu.iter().map(|&x| (x * sigma) as f32).collect();
+        let vf: Vec<f32> = vv.iter().map(|&x| x as f32).collect();
+        for (r, row) in a.chunks_mut(cols).enumerate() {
+            for (x, &vc) in row.iter_mut().zip(&vf) {
+                *x -= su[r] * vc;
+            }
+        }
+        out.residual.push(energy(a));
+        out.surface.push(su);
+        out.view.push(vf);
+        out.sigma.push(sigma);
+        out.iterations.push(0);
+    }
+    out
 }

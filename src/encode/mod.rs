@@ -57,6 +57,15 @@ pub enum TermsRule {
     Psnr(f64),
 }
 
+/// How element matrices are factored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Factoring {
+    /// Power iteration with deflation (the paper's choice, after Camahort).
+    Power,
+    /// The exact truncated SVD: the reference, much slower on large matrices.
+    Svd,
+}
+
 /// The share of elements, by deviation of their mean Y from the median, that
 /// count as highlight/shadow (and the same share, least deviating, that gets
 /// a term fewer under the brightness rule). A quarter keeps the mean K exact
@@ -92,6 +101,8 @@ pub struct Options {
     pub texel_density: f32,
     /// Available texels-per-side classes, increasing.
     pub size_classes: Vec<u32>,
+    /// Power iteration or the exact SVD.
+    pub factoring: Factoring,
     /// Power iteration.
     pub power: PowerOptions,
     /// Progress bars on stderr.
@@ -114,6 +125,7 @@ impl Default for Options {
             // grid's 256 columns, where factoring compresses best.
             texel_density: 0.5,
             size_classes: vec![2, 4, 8, 16, 32],
+            factoring: Factoring::Power,
             power: PowerOptions::default(),
             progress: false,
         }
@@ -783,16 +795,25 @@ fn factor_element(
         _ => None,
     };
     let [my, mcr, mcb] = &mut mats;
-    let fy = power_iteration(my, rows, n2, need_y, &opts.power, |_, res| {
-        target.is_some_and(|t| res <= t)
-    });
+    let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| match opts.factoring {
+        Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
+        Factoring::Svd => {
+            let mut f = factor::exact_svd(m, rows, n2, k);
+            // The same early stop as power iteration's, applied afterwards.
+            if let Some(i) = f.residual.iter().position(|&r| stop(r)) {
+                f.truncate(i + 1);
+            }
+            f
+        }
+    };
+    let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t));
     let psnr_terms = fy.sigma.len().max(1);
     let need_c = match opts.rule {
         TermsRule::Psnr(_) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),
     };
-    let fcr = power_iteration(mcr, rows, n2, need_c, &opts.power, |_, _| false);
-    let fcb = power_iteration(mcb, rows, n2, need_c, &opts.power, |_, _| false);
+    let fcr = run(mcr, need_c, &|_| false);
+    let fcb = run(mcb, need_c, &|_| false);
     let factors = [fy, fcr, fcb];
 
     // Approximation error per report row, in linear RGB over valid entries.
