@@ -210,7 +210,7 @@ pub fn exact_svd(a: &mut [f32], rows: usize, cols: usize, max_terms: usize) -> F
     for &i in order.iter().take(max_terms) {
         let sigma = svd.singular_values[i];
         // The same stopping rule as power iteration: nothing left to take.
-        if !(sigma > 1e-12 * out.energy.sqrt().max(1e-300)) {
+        if sigma.is_nan() || sigma <= 1e-12 * out.energy.sqrt().max(1e-300) {
             break;
         }
         let mut uu: Vec<f64> = u.column(i).iter().copied().collect();
