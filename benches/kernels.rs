@@ -3,7 +3,7 @@
 //! and the CPU renderer. Inputs shrink under debug assertions, so that
 //! `cargo test --benches` stays quick; figures come from `cargo bench`.
 
-#![allow(missing_docs)]
+#![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::{DVec3, Vec3};
