@@ -36,6 +36,9 @@ enum Command {
     Capture(CaptureCommand),
     /// Encode a capture into surface and view maps, and report the error per term.
     Encode(EncodeArgs),
+    /// Measure what accuracy costs: encoder variants and baselines, per K.
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// Show an archive's header, manifest, chunk table and bytes per term.
     Inspect {
         /// The archive.
@@ -64,6 +67,28 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Image PSNR, SSIM, approximation PSNR, bytes and time for every variant
+    /// and K, and two baselines; writes report.md, results.csv and images.
+    Accuracy {
+        /// The capture folder.
+        capture: PathBuf,
+        /// Report folder.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Fewer variants, K <= 2, at most 4 test views.
+        #[arg(long)]
+        quick: bool,
+        /// Largest K.
+        #[arg(long, default_value_t = 6)]
+        terms_max: usize,
+        /// Target of the psnr=DB variant.
+        #[arg(long, default_value_t = 45.0)]
+        psnr_target: f64,
     },
 }
 
@@ -276,6 +301,38 @@ fn run(cli: Cli) -> Result<()> {
             terms,
             json,
         } => run_eval(&archive, &capture, terms, json),
+        Command::Bench(BenchCommand::Accuracy {
+            capture,
+            out,
+            quick,
+            terms_max,
+            psnr_target,
+        }) => {
+            let cap = Capture::open(&capture)?;
+            let base = lfm::encode::Options {
+                progress: true,
+                ..Default::default()
+            };
+            let a = lfm::eval::accuracy::AccuracyOptions {
+                quick,
+                k_max: terms_max,
+                psnr_target,
+            };
+            let (acc, images) = lfm::eval::accuracy::run(&cap, &base, &a)?;
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("{}: cannot create", out.display()))?;
+            lfm::fsio::write_atomic(&out.join("report.md"), acc.markdown().as_bytes())?;
+            lfm::fsio::write_atomic(&out.join("results.csv"), acc.csv().as_bytes())?;
+            lfm::fsio::write_atomic(
+                &out.join("results.json"),
+                serde_json::to_string_pretty(&acc)?.as_bytes(),
+            )?;
+            for (name, png) in images {
+                lfm::fsio::write_atomic(&out.join(name), &png)?;
+            }
+            println!("{}", acc.markdown());
+            Ok(())
+        }
         Command::Encode(a) => {
             let opts = a.enc.to_options()?;
             let capture = Capture::open(&a.capture)?;

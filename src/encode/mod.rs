@@ -22,6 +22,7 @@ use factor::{PowerOptions, power_iteration};
 use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use views::{Blend, ViewSet};
 use visibility::{DepthBuffer, ViewSample};
@@ -232,9 +233,9 @@ pub struct Encoded {
 /// straight from the texel samples.
 pub struct RawField {
     geometry_partition: Partition,
-    samples: Vec<Vec<ViewSample>>,
+    samples: Arc<Vec<Vec<ViewSample>>>,
     /// Per triangle and texel: mean linear RGB over its valid samples.
-    fallback: Vec<Vec<[f32; 3]>>,
+    fallback: Arc<Vec<Vec<[f32; 3]>>>,
     /// Per element, per view cell: the blend.
     blends: Vec<Vec<Blend>>,
     /// Per size class: slot weights per texel.
@@ -324,8 +325,61 @@ fn progress(on: bool, len: u64, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
+/// The photos sampled onto the surface: the part of encoding that does not
+/// depend on the partition, the view grid, the terms or the factoring, so
+/// variants of those can share it.
+pub struct Sampled {
+    /// Each triangle's size class.
+    pub triangle_class: Vec<u8>,
+    /// Each triangle's texels per side.
+    pub texels_per_side: Vec<u32>,
+    size_classes: Vec<u32>,
+    texel_density: f32,
+    k_part: f32,
+    samples: Arc<Vec<Vec<ViewSample>>>,
+    fallback: Arc<Vec<Vec<[f32; 3]>>>,
+    /// Triangle × photo sample sets kept.
+    pub view_samples: usize,
+    /// Size classes and texel points.
+    pub setup: Duration,
+    /// ID/depth buffers, K and texel sampling.
+    pub visibility: Duration,
+}
+
+impl Sampled {
+    /// Per texel of triangle `t`, the median over its valid samples of each
+    /// channel (linear RGB; black where no photo saw it): a view-independent texture.
+    pub fn texel_median(&self, t: usize) -> Vec<[f32; 3]> {
+        let list = &self.samples[t];
+        let n = texel_count(self.texels_per_side[t]) as usize;
+        (0..n)
+            .map(|i| {
+                let mut out = [0f32; 3];
+                for (ch, o) in out.iter_mut().enumerate() {
+                    let mut v: Vec<f32> = list
+                        .iter()
+                        .filter(|s| s.valid[i])
+                        .map(|s| s.colour[i][ch].to_f32())
+                        .collect();
+                    if !v.is_empty() {
+                        v.sort_by(f32::total_cmp);
+                        *o = v[v.len() / 2];
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+}
+
 /// Encodes a capture's training views.
 pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
+    let sampled = sample(capture, opts)?;
+    encode_sampled(capture, &sampled, opts)
+}
+
+/// Visibility and surface resampling: every training photo sampled onto every texel.
+pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     opts.check()?;
     let cams = &capture.train;
     if cams.is_empty() {
@@ -388,15 +442,6 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
         .iter()
         .map(|&c| classes[c as usize])
         .collect();
-    let edges = mesh.edge_table();
-    let (elements, triangle_elements, triangle_slots) = partition::build_elements(
-        opts.partition,
-        &mesh.positions,
-        &mesh.normals,
-        &mesh.triangles,
-        &edges,
-        &tps,
-    );
     let texel_points: Vec<Vec<Vec3>> = (0..n_tris)
         .map(|t| {
             let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
@@ -470,6 +515,52 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
         })
         .collect();
     let visibility_time = t1.elapsed();
+    Ok(Sampled {
+        triangle_class,
+        texels_per_side: tps,
+        size_classes: classes.clone(),
+        texel_density: opts.texel_density,
+        k_part: opts.k_part,
+        samples: Arc::new(samples),
+        fallback: Arc::new(fallback),
+        view_samples,
+        setup,
+        visibility: visibility_time,
+    })
+}
+
+/// Encodes from shared samples: partition, view resampling and factoring.
+/// `opts` must agree with the options the samples were made with on size
+/// classes, texel density and `k_part`.
+pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> Result<Encoded> {
+    opts.check()?;
+    if opts.size_classes != sampled.size_classes
+        || opts.texel_density != sampled.texel_density
+        || opts.k_part != sampled.k_part
+    {
+        return Err(EncodeError::Options(
+            "size classes, texel density and k_part must match the sampling's".into(),
+        ));
+    }
+    let t_el = Instant::now();
+    let mesh = &capture.mesh;
+    let cams = &capture.train;
+    let classes = &opts.size_classes;
+    let tps = &sampled.texels_per_side;
+    let triangle_class = &sampled.triangle_class;
+    let samples = &sampled.samples;
+    let edges = mesh.edge_table();
+    let (elements, triangle_elements, triangle_slots) = partition::build_elements(
+        opts.partition,
+        &mesh.positions,
+        &mesh.normals,
+        &mesh.triangles,
+        &edges,
+        tps,
+    );
+    let setup = sampled.setup + t_el.elapsed();
+    let visibility_time = sampled.visibility;
+    let view_samples = sampled.view_samples;
 
     // View resampling per element.
     let t2 = Instant::now();
@@ -478,7 +569,7 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
     let resampled: Vec<(Vec<Blend>, f32, usize, usize)> = elements
         .par_iter()
         .map(|el| {
-            let r = resample_views(el, &samples, cams, opts);
+            let r = resample_views(el, samples, cams, opts);
             bar.inc(1);
             r
         })
@@ -497,8 +588,8 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
         .collect();
     let raw = RawField {
         geometry_partition: opts.partition,
-        samples,
-        fallback,
+        samples: Arc::clone(samples),
+        fallback: Arc::clone(&sampled.fallback),
         blends,
         weight_tables,
         triangle_class: triangle_class.clone(),
@@ -554,7 +645,7 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
         triangle_elements,
         triangle_slots,
         size_classes: classes.clone(),
-        triangle_class,
+        triangle_class: triangle_class.clone(),
         view_res: n,
     };
     Ok(Encoded {

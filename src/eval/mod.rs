@@ -8,6 +8,9 @@
 //! pooled over all test views; a pixel the renderer leaves empty counts as
 //! black. PSNR = 10·log10(1 / MSE).
 
+pub mod accuracy;
+pub mod baselines;
+
 use crate::capture::{Capture, CaptureError, linear_to_srgb};
 use crate::encode::{Encoded, Options, TermsRule};
 use crate::model::Truncated;
@@ -61,6 +64,83 @@ pub fn image_sse(
             acc.sum += d * d;
         }
         acc.count += 3;
+    }
+}
+
+/// Adds one view's SSIM (Wang et al. 2004: 11-tap Gaussian window, σ = 1.5,
+/// C1 = 0.01², C2 = 0.03², on sRGB values per channel) averaged over the
+/// pixels whose ground-truth alpha exceeds 0.5: `acc.sum` gets the SSIM sum,
+/// `acc.count` the pixel-channels.
+pub fn image_ssim(
+    rendered: &[Option<[f32; 3]>],
+    photo: &crate::capture::LinearImage,
+    acc: &mut Sse,
+) {
+    let (w, h) = (photo.width as usize, photo.height as usize);
+    let kernel: Vec<f32> = {
+        let k: Vec<f32> = (-5..=5)
+            .map(|i: i32| (-(i * i) as f32 / (2.0 * 1.5 * 1.5)).exp())
+            .collect();
+        let s: f32 = k.iter().sum();
+        k.into_iter().map(|v| v / s).collect()
+    };
+    // Separable blur with weights renormalised at the border.
+    let blur = |img: &[f32]| -> Vec<f32> {
+        let mut tmp = vec![0f32; w * h];
+        let mut out = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (mut a, mut ws) = (0f32, 0f32);
+                for (k, &kw) in kernel.iter().enumerate() {
+                    let xx = x as i64 + k as i64 - 5;
+                    if xx >= 0 && (xx as usize) < w {
+                        a += kw * img[y * w + xx as usize];
+                        ws += kw;
+                    }
+                }
+                tmp[y * w + x] = a / ws;
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let (mut a, mut ws) = (0f32, 0f32);
+                for (k, &kw) in kernel.iter().enumerate() {
+                    let yy = y as i64 + k as i64 - 5;
+                    if yy >= 0 && (yy as usize) < h {
+                        a += kw * tmp[yy as usize * w + x];
+                        ws += kw;
+                    }
+                }
+                out[y * w + x] = a / ws;
+            }
+        }
+        out
+    };
+    let (c1, c2) = (0.01f32 * 0.01, 0.03f32 * 0.03);
+    for ch in 0..3 {
+        let x: Vec<f32> = rendered
+            .iter()
+            .map(|p| linear_to_srgb(p.map(|c| c[ch]).unwrap_or(0.0)))
+            .collect();
+        let y: Vec<f32> = photo.pixels.iter().map(|p| linear_to_srgb(p[ch])).collect();
+        let xx: Vec<f32> = x.iter().map(|v| v * v).collect();
+        let yy: Vec<f32> = y.iter().map(|v| v * v).collect();
+        let xy: Vec<f32> = x.iter().zip(&y).map(|(a, b)| a * b).collect();
+        let (mx, my, sxx, syy, sxy) = (blur(&x), blur(&y), blur(&xx), blur(&yy), blur(&xy));
+        for i in 0..w * h {
+            if photo.has_alpha && photo.pixels[i][3] <= 0.5 {
+                continue;
+            }
+            let (vx, vy, cov) = (
+                sxx[i] - mx[i] * mx[i],
+                syy[i] - my[i] * my[i],
+                sxy[i] - mx[i] * my[i],
+            );
+            let s = ((2.0 * mx[i] * my[i] + c1) * (2.0 * cov + c2))
+                / ((mx[i] * mx[i] + my[i] * my[i] + c1) * (vx + vy + c2));
+            acc.sum += s as f64;
+            acc.count += 1;
+        }
     }
 }
 

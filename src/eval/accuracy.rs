@@ -1,0 +1,459 @@
+//! `lfm bench accuracy`: what accuracy costs. Encoder variants (partition,
+//! terms rule, factoring, view grid, quantisation) share one visibility and
+//! resampling pass; for each and every K the test views are rendered and
+//! scored (PSNR, SSIM), beside two baselines (view-independent texture, ULR).
+
+use super::baselines::{Lumigraph, render_texture};
+use super::{Sse, image_sse, image_ssim, rendered_png};
+use crate::capture::{Capture, linear_to_srgb};
+use crate::encode::{self, Encoded, Factoring, Options, TermsRule};
+use crate::model::{Model, Partition, Truncated};
+use crate::raycast::Bvh;
+use crate::render::GBuffer;
+use serde::Serialize;
+use std::time::Instant;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct AccuracyOptions {
+    /// Fewer variants, K ≤ 2, at most 4 test views: under a minute on the demo.
+    pub quick: bool,
+    /// Largest K.
+    pub k_max: usize,
+    /// Target of the `psnr=DB` variant.
+    pub psnr_target: f64,
+}
+
+impl Default for AccuracyOptions {
+    fn default() -> Self {
+        AccuracyOptions {
+            quick: false,
+            k_max: 6,
+            psnr_target: 45.0,
+        }
+    }
+}
+
+/// One result row (a variant at one K, or a baseline with k = 0).
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// Variant or baseline name.
+    pub variant: String,
+    /// Terms (0 for baselines).
+    pub k: usize,
+    /// Mean luma terms per element.
+    pub mean_y_terms: f64,
+    /// Image PSNR of the test views, dB.
+    pub image_psnr_db: f64,
+    /// Mean SSIM over object pixels.
+    pub ssim: f64,
+    /// Approximation PSNR, normal elements (NaN for baselines).
+    pub approx_psnr_normal_db: f64,
+    /// Approximation PSNR, highlight/shadow elements.
+    pub approx_psnr_highlight_db: f64,
+    /// Bytes: 8-bit maps (variants), one texture (texture), the photos (ULR).
+    pub bytes: u64,
+    /// Resampled light field at 8-bit RGB over `bytes`.
+    pub compression_ratio: f64,
+    /// Encode seconds: shared sampling plus this variant's view resampling and factoring.
+    pub encode_seconds: f64,
+    /// CPU shading time per test view, ms.
+    pub render_ms_per_frame: f64,
+}
+
+/// The whole bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct Accuracy {
+    /// All rows.
+    pub rows: Vec<Row>,
+    /// Unfactored image PSNR per variant.
+    pub raw_image_psnr_db: Vec<(String, f64)>,
+    /// Seconds of the shared visibility and resampling pass.
+    pub sampling_seconds: f64,
+    /// Test views scored.
+    pub test_views: usize,
+    /// Quick mode.
+    pub quick: bool,
+}
+
+/// A file to write into the report folder: (name, bytes).
+pub type NamedFile = (String, Vec<u8>);
+
+struct Variant {
+    name: String,
+    opts: Options,
+    /// Round-trip the maps through 8-bit (the archive) or f16.
+    quantise: Quantise,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Quantise {
+    None,
+    Archive8,
+    F16,
+}
+
+fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
+    let v = |name: &str, f: &dyn Fn(&mut Options), quantise| {
+        let mut opts = base.clone();
+        f(&mut opts);
+        Variant {
+            name: name.to_string(),
+            opts,
+            quantise,
+        }
+    };
+    let mut out = vec![
+        v("edge-uniform", &|_| {}, Quantise::None),
+        v(
+            "vertex-uniform",
+            &|o| o.partition = Partition::Vertex,
+            Quantise::None,
+        ),
+        v(
+            "edge-brightness",
+            &|o| o.rule = TermsRule::Brightness,
+            Quantise::None,
+        ),
+        v("edge-uniform-8bit", &|_| {}, Quantise::Archive8),
+    ];
+    if !a.quick {
+        let t = a.psnr_target;
+        out.push(v(
+            &format!("edge-psnr={t}"),
+            &|o| o.rule = TermsRule::Psnr(t),
+            Quantise::None,
+        ));
+        out.push(v(
+            "edge-svd",
+            &|o| o.factoring = Factoring::Svd,
+            Quantise::None,
+        ));
+        out.push(v("edge-view8", &|o| o.view_res = 8, Quantise::None));
+        out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
+        out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
+    }
+    out
+}
+
+fn quantised(model: &Model, q: Quantise) -> Model {
+    match q {
+        Quantise::None => model.clone(),
+        Quantise::F16 => {
+            let mut m = model.clone();
+            for e in &mut m.maps {
+                for terms in &mut e.channels {
+                    for t in terms {
+                        for v in t.surface.iter_mut().chain(t.view.iter_mut()) {
+                            *v = half::f16::from_f32(*v).to_f32();
+                        }
+                    }
+                }
+            }
+            m
+        }
+        Quantise::Archive8 => {
+            let mut cur = std::io::Cursor::new(Vec::new());
+            let ok = crate::archive::write_to(&mut cur, model, &Default::default()).is_ok();
+            let (asm, _) = crate::archive::read_bytes(cur.get_ref(), None);
+            match (ok, asm.into_model()) {
+                (true, Some(m)) => m,
+                _ => model.clone(),
+            }
+        }
+    }
+}
+
+/// Runs every variant and baseline on the capture's test views.
+pub fn run(
+    capture: &Capture,
+    base: &Options,
+    a: &AccuracyOptions,
+) -> encode::Result<(Accuracy, Vec<NamedFile>)> {
+    let mut base = base.clone();
+    base.terms = if a.quick { a.k_max.min(2) } else { a.k_max };
+    let test: Vec<&crate::capture::Camera> = capture
+        .test
+        .iter()
+        .take(if a.quick { 4 } else { usize::MAX })
+        .collect();
+    let photos = test
+        .iter()
+        .map(|c| c.load_image())
+        .collect::<Result<Vec<_>, _>>()?;
+    let t0 = Instant::now();
+    let sampled = encode::sample(capture, &base)?;
+    let sampling = t0.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    let mut raw = Vec::new();
+    let mut images = Vec::new();
+    let n_views = test.len().max(1) as f64;
+    let mut fig5: Vec<(String, Vec<Option<[f32; 3]>>)> = Vec::new();
+    for var in variants(&base, a) {
+        let t = Instant::now();
+        let enc: Encoded = encode::encode_sampled(capture, &sampled, &var.opts)?;
+        let encode_seconds = sampling + t.elapsed().as_secs_f64();
+        let model = quantised(&enc.model, var.quantise);
+        let geom = &model.geometry;
+        let bvh = Bvh::new(&geom.positions, &geom.triangles);
+        let gbs: Vec<GBuffer> = test.iter().map(|c| GBuffer::new(geom, &bvh, c)).collect();
+        if var.quantise == Quantise::None {
+            let mut sse = Sse::default();
+            for (gb, photo) in gbs.iter().zip(&photos) {
+                image_sse(&gb.shade(geom, &enc.raw), photo, &mut sse);
+            }
+            raw.push((var.name.clone(), sse.psnr()));
+        }
+        let n2 = (geom.view_res * geom.view_res) as u64;
+        let raw_bytes: u64 = geom.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum();
+        for (k, terms) in enc.row_terms.iter().enumerate() {
+            let field = Truncated {
+                model: &model,
+                terms,
+            };
+            let (mut sse, mut ssim) = (Sse::default(), Sse::default());
+            let mut shade_s = 0.0;
+            for (i, (gb, photo)) in gbs.iter().zip(&photos).enumerate() {
+                let t = Instant::now();
+                let img = gb.shade(geom, &field);
+                shade_s += t.elapsed().as_secs_f64();
+                image_sse(&img, photo, &mut sse);
+                image_ssim(&img, photo, &mut ssim);
+                if i == 0 {
+                    if var.name == "edge-uniform" {
+                        images.push((format!("k{}", k + 1), img.clone()));
+                    }
+                    if k == 1 && (var.name == "edge-uniform" || var.name == "vertex-uniform") {
+                        fig5.push((var.name.clone(), img));
+                    }
+                }
+            }
+            let (_, bytes) = model.map_bytes(|e| terms[e]);
+            let err = &enc.row_error[k];
+            rows.push(Row {
+                variant: var.name.clone(),
+                k: match var.opts.rule {
+                    TermsRule::Psnr(_) => terms.iter().map(|t| t[0]).max().unwrap_or(0),
+                    _ => k + 1,
+                },
+                mean_y_terms: terms.iter().map(|t| t[0] as f64).sum::<f64>()
+                    / terms.len().max(1) as f64,
+                image_psnr_db: sse.psnr(),
+                ssim: ssim.sum / ssim.count.max(1) as f64,
+                approx_psnr_normal_db: super::psnr(err.sse_normal, err.n_normal),
+                approx_psnr_highlight_db: super::psnr(err.sse_highlight, err.n_highlight),
+                bytes,
+                compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
+                encode_seconds,
+                render_ms_per_frame: 1e3 * shade_s / n_views,
+            });
+        }
+    }
+    // Baselines, on the edge-uniform geometry.
+    let enc = encode::encode_sampled(capture, &sampled, &base)?;
+    let geom = &enc.model.geometry;
+    let bvh = Bvh::new(&geom.positions, &geom.triangles);
+    let n2 = (geom.view_res * geom.view_res) as u64;
+    let raw_bytes: u64 = geom.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum();
+    let texels: Vec<Vec<[f32; 3]>> = (0..geom.triangles.len())
+        .map(|t| sampled.texel_median(t))
+        .collect();
+    let tex_bytes: u64 = texels.iter().map(|t| t.len() as u64 * 3).sum();
+    let ulr = Lumigraph::new(capture, 4)?;
+    for (name, bytes) in [("texture", tex_bytes), ("ulr", ulr.bytes())] {
+        let (mut sse, mut ssim) = (Sse::default(), Sse::default());
+        let mut shade_s = 0.0;
+        for (i, (cam, photo)) in test.iter().zip(&photos).enumerate() {
+            let gb = GBuffer::new(geom, &bvh, cam);
+            let t = Instant::now();
+            let img = if name == "texture" {
+                render_texture(&gb, geom, &texels)
+            } else {
+                ulr.render(&gb, geom, &bvh, cam)
+            };
+            shade_s += t.elapsed().as_secs_f64();
+            image_sse(&img, photo, &mut sse);
+            image_ssim(&img, photo, &mut ssim);
+            if i == 0 {
+                images.push((name.to_string(), img));
+            }
+        }
+        rows.push(Row {
+            variant: name.into(),
+            k: 0,
+            mean_y_terms: 0.0,
+            image_psnr_db: sse.psnr(),
+            ssim: ssim.sum / ssim.count.max(1) as f64,
+            approx_psnr_normal_db: f64::NAN,
+            approx_psnr_highlight_db: f64::NAN,
+            bytes,
+            compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
+            encode_seconds: if name == "texture" { sampling } else { 0.0 },
+            render_ms_per_frame: 1e3 * shade_s / n_views,
+        });
+    }
+    let mut files = Vec::new();
+    if let (Some(cam), Some(photo)) = (test.first(), photos.first()) {
+        let gt: Vec<Option<[f32; 3]>> = photo
+            .pixels
+            .iter()
+            .map(|p| (!photo.has_alpha || p[3] > 0.5).then_some([p[0], p[1], p[2]]))
+            .collect();
+        let (w, h) = (cam.width, cam.height);
+        let mut sheet: Vec<(String, Vec<Option<[f32; 3]>>)> =
+            vec![("ground truth".into(), gt.clone())];
+        sheet.extend(images);
+        files.push(("contact.png".into(), contact_sheet(w, h, &sheet, &gt)));
+        let mut f5 = vec![("ground truth".into(), gt.clone())];
+        f5.extend(fig5);
+        files.push(("fig5.png".into(), contact_sheet(w, h, &f5, &gt)));
+        if let Ok(png) = rendered_png(w, h, &gt) {
+            files.push(("ground_truth.png".into(), png));
+        }
+    }
+    Ok((
+        Accuracy {
+            rows,
+            raw_image_psnr_db: raw,
+            sampling_seconds: sampling,
+            test_views: test.len(),
+            quick: a.quick,
+        },
+        files,
+    ))
+}
+
+/// Images side by side (top row) over their error heat maps against `gt`
+/// (bottom row: |error| in sRGB, ×4, black → red → yellow → white).
+fn contact_sheet(
+    w: u32,
+    h: u32,
+    imgs: &[(String, Vec<Option<[f32; 3]>>)],
+    gt: &[Option<[f32; 3]>],
+) -> Vec<u8> {
+    let n = imgs.len() as u32;
+    let (sw, sh) = (w * n, h * 2);
+    let mut rgba = vec![0u8; (sw * sh * 4) as usize];
+    let enc = |v: f32| (linear_to_srgb(v) * 255.0).round() as u8;
+    for (k, (_, img)) in imgs.iter().enumerate() {
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                let top = ((y * sw + k as u32 * w + x) * 4) as usize;
+                if let Some(c) = img[i] {
+                    rgba[top..top + 4].copy_from_slice(&[enc(c[0]), enc(c[1]), enc(c[2]), 255]);
+                } else {
+                    rgba[top + 3] = 255;
+                }
+                let bot = (((y + h) * sw + k as u32 * w + x) * 4) as usize;
+                let g = gt[i].unwrap_or([0.0; 3]);
+                let c = img[i].unwrap_or([0.0; 3]);
+                let e: f32 = (0..3)
+                    .map(|ch| (linear_to_srgb(c[ch]) - linear_to_srgb(g[ch])).abs())
+                    .sum::<f32>()
+                    / 3.0;
+                let t = (e * 4.0).clamp(0.0, 1.0) * 3.0;
+                let heat = [
+                    t.min(1.0),
+                    (t - 1.0).clamp(0.0, 1.0),
+                    (t - 2.0).clamp(0.0, 1.0),
+                ];
+                rgba[bot..bot + 4].copy_from_slice(&[
+                    (heat[0] * 255.0) as u8,
+                    (heat[1] * 255.0) as u8,
+                    (heat[2] * 255.0) as u8,
+                    255,
+                ]);
+            }
+        }
+    }
+    crate::capture::write_png_rgba8(sw, sh, &rgba).unwrap_or_default()
+}
+
+impl Accuracy {
+    /// `results.csv`.
+    pub fn csv(&self) -> String {
+        let mut s = String::from(
+            "variant,k,mean_y_terms,image_psnr_db,ssim,approx_psnr_normal_db,approx_psnr_highlight_db,bytes,compression_ratio,encode_seconds,render_ms_per_frame\n",
+        );
+        for r in &self.rows {
+            let f = |v: f64| {
+                if v.is_finite() {
+                    format!("{v:.4}")
+                } else {
+                    String::new()
+                }
+            };
+            s += &format!(
+                "{},{},{},{},{},{},{},{},{},{},{}\n",
+                r.variant,
+                r.k,
+                f(r.mean_y_terms),
+                f(r.image_psnr_db),
+                f(r.ssim),
+                f(r.approx_psnr_normal_db),
+                f(r.approx_psnr_highlight_db),
+                r.bytes,
+                f(r.compression_ratio),
+                f(r.encode_seconds),
+                f(r.render_ms_per_frame)
+            );
+        }
+        s
+    }
+
+    /// `report.md`: all rows, the paper's Table 1 layout, the unfactored bounds.
+    pub fn markdown(&self) -> String {
+        let mut s = String::from("# Accuracy against cost\n\n");
+        s += &format!(
+            "{} test views{}; shared visibility and resampling {:.1} s. Bytes are the maps at 8 bits (variants), one 8-bit texture (texture) or the photos as 8-bit RGB (ulr).\n\n",
+            self.test_views,
+            if self.quick { " (quick mode)" } else { "" },
+            self.sampling_seconds
+        );
+        s += "| variant | K | mean Y terms | image PSNR (dB) | SSIM | approx. normal (dB) | approx. highlight (dB) | bytes | ratio | encode (s) | render (ms/frame) |\n";
+        s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+        let f = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.2}")
+            } else {
+                "–".into()
+            }
+        };
+        for r in &self.rows {
+            s += &format!(
+                "| {} | {} | {} | {} | {:.4} | {} | {} | {} | {} | {} | {} |\n",
+                r.variant,
+                r.k,
+                f(r.mean_y_terms),
+                f(r.image_psnr_db),
+                r.ssim,
+                f(r.approx_psnr_normal_db),
+                f(r.approx_psnr_highlight_db),
+                r.bytes,
+                f(r.compression_ratio),
+                f(r.encode_seconds),
+                f(r.render_ms_per_frame)
+            );
+        }
+        s += "\n## Unfactored bound (image PSNR of the resampled field)\n\n";
+        for (v, p) in &self.raw_image_psnr_db {
+            s += &format!("- {v}: {p:.2} dB\n");
+        }
+        s += "\n## The paper's Table 1, on this capture\n\nApproximation PSNR (dB); highlight/shadow = the quarter of elements whose mean Y lies farthest from the median.\n\n";
+        s += "| K | normal area | highlight area, uniform | highlight area, non-uniform |\n| ---: | ---: | ---: | ---: |\n";
+        let find = |v: &str, k: usize| self.rows.iter().find(|r| r.variant == v && r.k == k);
+        for k in 1..=6 {
+            if let (Some(u), Some(b)) = (find("edge-uniform", k), find("edge-brightness", k)) {
+                s += &format!(
+                    "| {k} | {} | {} | {} |\n",
+                    f(u.approx_psnr_normal_db),
+                    f(u.approx_psnr_highlight_db),
+                    f(b.approx_psnr_highlight_db)
+                );
+            }
+        }
+        s += "\n`contact.png`: a test view per K (edge, uniform) and the baselines beside the ground truth, error heat maps below (|error| × 4). `fig5.png`: the paper's Fig. 5 comparison, edge against vertex partition at two terms.\n";
+        s
+    }
+}

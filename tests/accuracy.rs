@@ -1,0 +1,85 @@
+//! `lfm bench accuracy --quick` on a small capture: the report has every
+//! variant and baseline, each figure is finite and in range, and the files
+//! are written.
+
+use crate::util;
+use lfm::capture::Capture;
+use lfm::eval::accuracy::{AccuracyOptions, run};
+
+#[test]
+fn quick_accuracy_report_is_complete_and_in_range() {
+    let dir = util::tmp();
+    let cap = Capture::open(&util::simulate_into(
+        dir.path(),
+        &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 48, 48, 24, 3),
+    ))
+    .unwrap();
+    let a = AccuracyOptions {
+        quick: true,
+        ..Default::default()
+    };
+    let (acc, files) = run(&cap, &Default::default(), &a).unwrap();
+    let names: Vec<&str> = acc.rows.iter().map(|r| r.variant.as_str()).collect();
+    for v in [
+        "edge-uniform",
+        "vertex-uniform",
+        "edge-brightness",
+        "edge-uniform-8bit",
+        "texture",
+        "ulr",
+    ] {
+        assert!(names.contains(&v), "{v} missing from {names:?}");
+    }
+    assert_eq!(
+        acc.rows
+            .iter()
+            .filter(|r| r.variant == "edge-uniform")
+            .count(),
+        2,
+        "quick mode stops at K = 2"
+    );
+    for r in &acc.rows {
+        assert!(
+            r.image_psnr_db.is_finite() && (5.0..80.0).contains(&r.image_psnr_db),
+            "{r:?}"
+        );
+        assert!((-1.0..=1.0).contains(&r.ssim), "{r:?}");
+        assert!(
+            r.bytes > 0 && r.compression_ratio > 0.0 && r.render_ms_per_frame >= 0.0,
+            "{r:?}"
+        );
+        if r.k > 0 {
+            assert!(
+                r.approx_psnr_normal_db.is_finite() && r.approx_psnr_normal_db > 10.0,
+                "{r:?}"
+            );
+            assert!(r.encode_seconds > 0.0, "{r:?}");
+        }
+    }
+    // 8-bit quantisation costs well under a dB here.
+    let get = |v: &str, k: usize| {
+        acc.rows
+            .iter()
+            .find(|r| r.variant == v && r.k == k)
+            .unwrap()
+    };
+    assert!(
+        (get("edge-uniform", 2).image_psnr_db - get("edge-uniform-8bit", 2).image_psnr_db).abs()
+            < 0.5
+    );
+    let md = acc.markdown();
+    assert!(
+        md.contains("Table 1") && md.contains("| edge-uniform | 2 |"),
+        "{md}"
+    );
+    let csv = acc.csv();
+    assert_eq!(csv.lines().count(), acc.rows.len() + 1);
+    let file_names: Vec<&str> = files.iter().map(|f| f.0.as_str()).collect();
+    assert!(
+        file_names.contains(&"contact.png") && file_names.contains(&"fig5.png"),
+        "{file_names:?}"
+    );
+    for (_, png) in &files {
+        assert!(png.starts_with(b"\x89PNG"));
+    }
+}
