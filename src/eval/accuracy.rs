@@ -311,16 +311,22 @@ pub fn run(
             files.push(("ground_truth.png".into(), png));
         }
     }
-    Ok((
-        Accuracy {
-            rows,
-            raw_image_psnr_db: raw,
-            sampling_seconds: sampling,
-            test_views: test.len(),
-            quick: a.quick,
-        },
-        files,
-    ))
+    let acc = Accuracy {
+        rows,
+        raw_image_psnr_db: raw,
+        sampling_seconds: sampling,
+        test_views: test.len(),
+        quick: a.quick,
+    };
+    for (name, plot) in [
+        ("rate_distortion.png", super::plots::rate_distortion(&acc)),
+        ("psnr_vs_encode_time.png", super::plots::encode_time(&acc)),
+    ] {
+        if let Ok(png) = plot {
+            files.push((name.to_string(), png));
+        }
+    }
+    Ok((acc, files))
 }
 
 /// Images side by side (top row) over their error heat maps against `gt`
@@ -453,6 +459,7 @@ impl Accuracy {
                 );
             }
         }
+        s += "\n![rate-distortion](rate_distortion.png)\n\n![PSNR against encode time](psnr_vs_encode_time.png)\n";
         s += "\n`contact.png`: a test view per K (edge, uniform) and the baselines beside the ground truth, error heat maps below (|error| × 4). `fig5.png`: the paper's Fig. 5 comparison, edge against vertex partition at two terms.\n";
         s
     }

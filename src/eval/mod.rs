@@ -10,6 +10,7 @@
 
 pub mod accuracy;
 pub mod baselines;
+pub mod plots;
 
 use crate::capture::{Capture, CaptureError, linear_to_srgb};
 use crate::encode::{Encoded, Options, TermsRule};

@@ -1,0 +1,133 @@
+//! PNG plots of the accuracy bench: image PSNR against bytes (rate–distortion,
+//! one curve per variant, baselines as points) and against encode time.
+
+use super::accuracy::{Accuracy, Row};
+use plotters::prelude::*;
+
+const SIZE: (u32, u32) = (900, 600);
+
+fn e<E: std::fmt::Display>(err: E) -> String {
+    err.to_string()
+}
+
+fn register_font() {
+    // DejaVu Sans is compiled in: plots render the same on any machine.
+    let _ =
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+}
+
+/// Image PSNR against `x` (log axis), a curve per variant.
+fn plot(
+    acc: &Accuracy,
+    title: &str,
+    x_desc: &str,
+    x: impl Fn(&Row) -> f64,
+    x_fmt: &dyn Fn(&f64) -> String,
+) -> Result<Vec<u8>, String> {
+    register_font();
+    let pts: Vec<&Row> = acc
+        .rows
+        .iter()
+        .filter(|r| r.image_psnr_db.is_finite() && x(r) > 0.0)
+        .collect();
+    if pts.is_empty() {
+        return Err("nothing to plot".into());
+    }
+    let (xmin, xmax) = pts.iter().fold((f64::INFINITY, 0f64), |(a, b), r| {
+        (a.min(x(r)), b.max(x(r)))
+    });
+    let (ymin, ymax) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r.image_psnr_db), b.max(r.image_psnr_db))
+        });
+    let mut buf = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(
+                (xmin * 0.8..xmax * 1.25).log_scale(),
+                (ymin - 0.5)..(ymax + 0.5),
+            )
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_labels(6)
+            .x_label_formatter(x_fmt)
+            .x_desc(x_desc)
+            .y_desc("image PSNR of the test views (dB)")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(e)?;
+        let mut names: Vec<&str> = Vec::new();
+        for r in &pts {
+            if !names.contains(&r.variant.as_str()) {
+                names.push(&r.variant);
+            }
+        }
+        for (i, name) in names.iter().enumerate() {
+            let colour = Palette99::pick(i).to_rgba();
+            let mut series: Vec<(f64, f64)> = pts
+                .iter()
+                .filter(|r| r.variant == *name)
+                .map(|r| (x(r), r.image_psnr_db))
+                .collect();
+            series.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
+                .map_err(e)?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    series
+                        .into_iter()
+                        .map(|p| Circle::new(p, 4, colour.filled())),
+                )
+                .map_err(e)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(e)?;
+        root.present().map_err(e)?;
+    }
+    let rgba: Vec<u8> = buf
+        .chunks(3)
+        .flat_map(|p| [p[0], p[1], p[2], 255])
+        .collect();
+    crate::capture::write_png_rgba8(SIZE.0, SIZE.1, &rgba).map_err(|e| e.to_string())
+}
+
+/// Rate–distortion: image PSNR against bytes.
+pub fn rate_distortion(acc: &Accuracy) -> Result<Vec<u8>, String> {
+    plot(
+        acc,
+        "Image PSNR against bytes",
+        "MB (8-bit maps; baselines: one texture, the photos)",
+        |r| r.bytes as f64,
+        &|v| format!("{:.2}", v / 1e6),
+    )
+}
+
+/// Image PSNR against encode time.
+pub fn encode_time(acc: &Accuracy) -> Result<Vec<u8>, String> {
+    plot(
+        acc,
+        "Image PSNR against encode time",
+        "encode seconds (shared sampling included)",
+        |r| r.encode_seconds,
+        &|v| format!("{v:.1}"),
+    )
+}
