@@ -80,6 +80,7 @@ fn tetra_model(partition: Partition) -> Model {
             size_classes: sizes.to_vec(),
             triangle_class,
             view_res: 4,
+            colour: Default::default(),
         },
         maps,
     }

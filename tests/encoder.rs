@@ -283,3 +283,64 @@ fn reduced_demo_meets_the_papers_claims() {
         );
     }
 }
+
+#[test]
+fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
+    let dir = util::tmp();
+    let cap = tiny_capture(dir.path());
+    let opts = Options {
+        terms: 2,
+        factoring: lfm::encode::Factoring::Nmf,
+        view_res: 8,
+        ..Default::default()
+    };
+    let enc = encode(&cap, &opts).unwrap();
+    assert_finite(&enc);
+    assert_eq!(enc.model.geometry.colour, lfm::model::ColourSpace::Rgb);
+    assert_eq!(enc.row_k, vec![2]);
+    // Non-negative factors in every channel, K terms for R, G and B alike
+    // (fewer only in a channel that is all zero).
+    let full = enc
+        .model
+        .maps
+        .iter()
+        .filter(|m| m.channels.iter().all(|c| c.len() == 2))
+        .count();
+    assert!(
+        full * 2 > enc.model.maps.len(),
+        "{full} of {}",
+        enc.model.maps.len()
+    );
+    for m in &enc.model.maps {
+        assert!(m.channels.iter().all(|c| c.len() <= 2));
+        for t in m.channels.iter().flatten() {
+            assert!(t.surface.iter().chain(&t.view).all(|&x| x >= 0.0));
+        }
+    }
+    let rep = lfm::eval::report(&cap, &enc, &opts).unwrap();
+    assert_eq!(rep.terms.len(), 1);
+    assert_eq!(rep.terms[0].k, 2);
+    assert!(rep.terms[0].image_psnr_db > 15.0, "{:?}", rep.terms[0]);
+    // Brightness or PSNR rules with NMF are refused.
+    let bad = Options {
+        rule: TermsRule::Brightness,
+        ..opts.clone()
+    };
+    assert!(
+        encode(&cap, &bad)
+            .err()
+            .expect("refused")
+            .to_string()
+            .contains("uniform")
+    );
+    // The archive records the colour space and the decoder restores it.
+    let mut cur = std::io::Cursor::new(Vec::new());
+    lfm::archive::write_to(&mut cur, &enc.model, &Default::default()).unwrap();
+    let (asm, status) = lfm::archive::read_bytes(cur.get_ref(), None);
+    assert_eq!(status.stopped, None);
+    assert_eq!(asm.manifest.as_ref().unwrap().colour_space, "linear-rgb");
+    assert_eq!(
+        asm.into_model().unwrap().geometry.colour,
+        lfm::model::ColourSpace::Rgb
+    );
+}

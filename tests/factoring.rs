@@ -159,3 +159,41 @@ fn same_matrix_same_terms() {
     assert_eq!(a.surface, b.surface);
     assert_eq!(a.view, b.view);
 }
+
+#[test]
+fn nmf_factors_are_non_negative_and_reduce_the_residual() {
+    use lfm::encode::factor::nmf;
+    let mut rng = Lcg(21);
+    // A non-negative rank-3 matrix plus a little non-negative noise.
+    let (r, c) = (30, 24);
+    let u: Vec<[f64; 3]> = (0..r)
+        .map(|_| [rng.next(), rng.next(), rng.next()])
+        .collect();
+    let v: Vec<[f64; 3]> = (0..c)
+        .map(|_| [rng.next(), rng.next(), rng.next()])
+        .collect();
+    let m: Vec<f32> = (0..r * c)
+        .map(|i| {
+            (0..3).map(|t| u[i / c][t] * v[i % c][t]).sum::<f64>() as f32 + 0.01 * rng.next() as f32
+        })
+        .collect();
+    let mut a = m.clone();
+    let f = nmf(&mut a, r, c, 3, 9);
+    assert_eq!(f.sigma.len(), 3);
+    for t in f.surface.iter().chain(&f.view) {
+        assert!(t.iter().all(|&x| x >= 0.0 && x.is_finite()));
+    }
+    // Terms come largest first and the residual shrinks with each.
+    assert!(f.sigma.windows(2).all(|w| w[0] >= w[1]), "{:?}", f.sigma);
+    assert!(f.residual.windows(2).all(|w| w[1] <= w[0] + 1e-9));
+    // Three terms explain a rank-3 matrix to within its noise.
+    assert!(
+        f.residual[2] < 1e-3 * f.energy,
+        "{} of {}",
+        f.residual[2],
+        f.energy
+    );
+    // Zero and empty inputs.
+    assert!(nmf(&mut vec![0.0; 12], 3, 4, 2, 1).sigma.is_empty());
+    assert!(nmf(&mut [], 0, 0, 2, 1).sigma.is_empty());
+}

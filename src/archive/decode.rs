@@ -453,6 +453,7 @@ fn parse_geometry(raw: &[u8]) -> std::result::Result<GeometryParts, String> {
         size_classes: classes,
         triangle_class: class,
         view_res,
+        colour: Default::default(),
     };
     Ok((geometry, places, views))
 }
@@ -593,7 +594,15 @@ impl Assembler {
                 self.header = Some(h);
                 self.toc = toc;
             }
-            Event::Manifest(m) => self.manifest = Some(*m),
+            Event::Manifest(m) => {
+                if crate::model::ColourSpace::from_name(&m.colour_space).is_none() {
+                    return Err(ArchiveError::corrupt(
+                        "manifest chunk",
+                        format!("unknown colour space {:?}", m.colour_space),
+                    ));
+                }
+                self.manifest = Some(*m);
+            }
             Event::Geometry(g, _places, views) => {
                 let mut groups = vec![Vec::new(); g.size_classes.len()];
                 for (t, &c) in g.triangle_class.iter().enumerate() {
@@ -619,7 +628,14 @@ impl Assembler {
                 self.groups = groups;
                 self.group_elements = ge;
                 self.views = views;
-                self.geometry = Some(*g);
+                let mut g = *g;
+                // The manifest comes first in every archive; it names the channels.
+                g.colour = self
+                    .manifest
+                    .as_ref()
+                    .and_then(|m| crate::model::ColourSpace::from_name(&m.colour_space))
+                    .unwrap_or_default();
+                self.geometry = Some(g);
             }
             Event::Term(tc) => self.apply_term(*tc)?,
             Event::Skipped(_) | Event::End => {}

@@ -138,7 +138,8 @@ struct EncodeOptions {
     /// Texels per pixel along a triangle's longest side in its sharpest view.
     #[arg(long, default_value_t = 0.5)]
     texel_density: f32,
-    /// power (power iteration, the paper's) or svd (exact truncated SVD, the slow reference).
+    /// power (power iteration, the paper's), svd (exact truncated SVD, the slow reference)
+    /// or nmf (Lee-Seung on R, G, B; uniform terms; one report row).
     #[arg(long, default_value = "power")]
     factor: String,
 }
@@ -162,7 +163,8 @@ impl EncodeOptions {
         let factoring = match self.factor.as_str() {
             "power" => lfm::encode::Factoring::Power,
             "svd" => lfm::encode::Factoring::Svd,
-            f => anyhow::bail!("--factor {f:?}: expected power or svd"),
+            "nmf" => lfm::encode::Factoring::Nmf,
+            f => anyhow::bail!("--factor {f:?}: expected power, svd or nmf"),
         };
         Ok(lfm::encode::Options {
             partition,

@@ -234,3 +234,131 @@ pub fn exact_svd(a: &mut [f32], rows: usize, cols: usize, max_terms: usize) -> F
     }
     out
 }
+
+/// NMF iteration cap: multiplicative updates converge slowly, and by 200
+/// iterations the residual changes by well under 0.1% per iteration on
+/// light-field matrices.
+pub const NMF_ITERATIONS: u32 = 200;
+/// NMF stops when an iteration improves the residual by less than this share.
+pub const NMF_TOLERANCE: f64 = 1e-5;
+
+/// Non-negative matrix factorisation by Lee and Seung's multiplicative
+/// updates for the Frobenius norm: A ≈ W·H with W (rows × k), H (k × cols)
+/// non-negative. Negative entries of `a` (there are none in a light field)
+/// are clamped to zero first. Returns the terms with `surface` = W's columns
+/// and `view` = H's rows, ordered by the energy of their product; `a` is left
+/// holding the residual. Iterates at most [`NMF_ITERATIONS`] times, stopping
+/// once an iteration improves the residual by less than [`NMF_TOLERANCE`].
+pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Factors {
+    let mut out = Factors {
+        energy: energy(a),
+        ..Default::default()
+    };
+    if rows == 0 || cols == 0 || k == 0 || out.energy == 0.0 {
+        return out;
+    }
+    let am: Vec<f64> = a.iter().map(|&x| (x as f64).max(0.0)).collect();
+    let mut rng = seed;
+    let mut next = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        0.5 + (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // Start at the scale of the data: W·H ≈ mean(A) everywhere.
+    let mean = am.iter().sum::<f64>() / am.len() as f64;
+    let s = (mean / k as f64).sqrt().max(1e-12);
+    let mut w: Vec<f64> = (0..rows * k).map(|_| s * next()).collect();
+    let mut h: Vec<f64> = (0..k * cols).map(|_| s * next()).collect();
+    const EPS: f64 = 1e-12;
+    let residual = |w: &[f64], h: &[f64]| -> f64 {
+        let mut e = 0.0;
+        for r in 0..rows {
+            for c in 0..cols {
+                let v: f64 = (0..k).map(|t| w[r * k + t] * h[t * cols + c]).sum();
+                e += (am[r * cols + c] - v).powi(2);
+            }
+        }
+        e
+    };
+    let mut prev = f64::INFINITY;
+    for _ in 0..NMF_ITERATIONS {
+        // H ← H ⊙ (WᵀA) ⊘ (WᵀW H)
+        let mut wta = vec![0f64; k * cols];
+        for r in 0..rows {
+            for t in 0..k {
+                let wr = w[r * k + t];
+                for c in 0..cols {
+                    wta[t * cols + c] += wr * am[r * cols + c];
+                }
+            }
+        }
+        let mut wtw = vec![0f64; k * k];
+        for r in 0..rows {
+            for i in 0..k {
+                for j in 0..k {
+                    wtw[i * k + j] += w[r * k + i] * w[r * k + j];
+                }
+            }
+        }
+        for t in 0..k {
+            for c in 0..cols {
+                let den: f64 = (0..k).map(|j| wtw[t * k + j] * h[j * cols + c]).sum();
+                h[t * cols + c] *= wta[t * cols + c] / (den + EPS);
+            }
+        }
+        // W ← W ⊙ (A Hᵀ) ⊘ (W H Hᵀ)
+        let mut hht = vec![0f64; k * k];
+        for i in 0..k {
+            for j in 0..k {
+                hht[i * k + j] = (0..cols).map(|c| h[i * cols + c] * h[j * cols + c]).sum();
+            }
+        }
+        for r in 0..rows {
+            let row = &am[r * cols..(r + 1) * cols];
+            for t in 0..k {
+                let num: f64 = (0..cols).map(|c| row[c] * h[t * cols + c]).sum();
+                let den: f64 = (0..k).map(|j| w[r * k + j] * hht[j * k + t]).sum();
+                w[r * k + t] *= num / (den + EPS);
+            }
+        }
+        let e = residual(&w, &h);
+        if prev.is_finite() && (prev - e) <= NMF_TOLERANCE * prev {
+            break;
+        }
+        prev = e;
+    }
+    // Order terms by the energy of their rank-1 products, largest first.
+    let mut order: Vec<(f64, usize)> = (0..k)
+        .map(|t| {
+            let wn: f64 = (0..rows).map(|r| w[r * k + t].powi(2)).sum();
+            let hn: f64 = (0..cols).map(|c| h[t * cols + c].powi(2)).sum();
+            (wn * hn, t)
+        })
+        .collect();
+    order.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+    for (_, t) in order {
+        let hn = (0..cols)
+            .map(|c| h[t * cols + c].powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if hn.is_nan() || hn <= 0.0 {
+            continue;
+        }
+        // Unit-length view maps, as power iteration gives, the scale in the surface map.
+        let su: Vec<f32> = (0..rows).map(|r| (w[r * k + t] * hn) as f32).collect();
+        let vf: Vec<f32> = (0..cols).map(|c| (h[t * cols + c] / hn) as f32).collect();
+        for (r, row) in a.chunks_mut(cols).enumerate() {
+            for (x, &vc) in row.iter_mut().zip(&vf) {
+                *x -= su[r] * vc;
+            }
+        }
+        out.residual.push(energy(a));
+        out.sigma
+            .push(hn * (0..rows).map(|r| w[r * k + t].powi(2)).sum::<f64>().sqrt());
+        out.surface.push(su);
+        out.view.push(vf);
+        out.iterations.push(0);
+    }
+    out
+}

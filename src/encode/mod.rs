@@ -65,6 +65,9 @@ pub enum Factoring {
     Power,
     /// The exact truncated SVD: the reference, much slower on large matrices.
     Svd,
+    /// Non-negative matrix factorisation (Lee–Seung multiplicative updates)
+    /// of the R, G and B matrices, uniform terms (as in the paper).
+    Nmf,
 }
 
 /// The share of elements, by deviation of their mean Y from the median, that
@@ -154,6 +157,9 @@ impl Options {
         if !(self.texel_density > 0.0 && self.texel_density.is_finite()) {
             return bad("texel density must be positive");
         }
+        if self.factoring == Factoring::Nmf && self.rule != TermsRule::Uniform {
+            return bad("NMF takes uniform terms (its factors are not ordered by energy)");
+        }
         if let TermsRule::Psnr(db) = self.rule {
             if !(db.is_finite() && db > 0.0) {
                 return bad("the PSNR target must be a positive number of dB");
@@ -174,6 +180,10 @@ impl Options {
             },
             TermsRule::Psnr(_) => psnr_terms,
         };
+        // NMF factors R, G and B alike; YCrCb chroma gets half the terms.
+        if self.factoring == Factoring::Nmf {
+            return [y, y, y];
+        }
         let c = y.div_ceil(2);
         [y, c, c]
     }
@@ -217,6 +227,8 @@ pub struct Encoded {
     pub psnr_terms: Vec<usize>,
     /// Report rows K = 1..=terms: per-element term counts.
     pub row_terms: Vec<Vec<[usize; 3]>>,
+    /// The K each report row stands for.
+    pub row_k: Vec<usize>,
     /// Report rows: approximation error.
     pub row_error: Vec<RowError>,
     /// Stage times.
@@ -599,18 +611,22 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
 
     // Matrices and factoring per element.
     let t3 = Instant::now();
-    // Report rows K = 1..=terms; the PSNR rule has no K to vary: one row.
-    let kmax = if matches!(opts.rule, TermsRule::Psnr(_)) {
-        1
+    // Report rows K = 1..=terms. The PSNR rule has no K to vary, and NMF's
+    // terms are not nested (a K-term NMF is not a prefix of a K+1-term
+    // one): one row, at K = terms.
+    let single = matches!(opts.rule, TermsRule::Psnr(_)) || opts.factoring == Factoring::Nmf;
+    let kmax = if single { 1 } else { opts.terms };
+    let row_k: Vec<usize> = if single {
+        vec![opts.terms]
     } else {
-        opts.terms
+        (1..=kmax).collect()
     };
     let bar = progress(opts.progress, elements.len() as u64, "factoring");
     let factored: Vec<(ElementMaps, usize, Vec<RowError>)> = elements
         .par_iter()
         .enumerate()
         .map(|(e, el)| {
-            let r = factor_element(e, el, &raw, class[e], opts, kmax);
+            let r = factor_element(e, el, &raw, class[e], opts, &row_k);
             bar.inc(1);
             r
         })
@@ -619,14 +635,15 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let factoring = t3.elapsed();
 
     let psnr_terms: Vec<usize> = factored.iter().map(|f| f.1).collect();
-    let row_terms: Vec<Vec<[usize; 3]>> = (1..=kmax)
-        .map(|k| {
+    let row_terms: Vec<Vec<[usize; 3]>> = row_k
+        .iter()
+        .map(|&k| {
             (0..elements.len())
                 .map(|e| opts.terms_for(k, class[e], psnr_terms[e]))
                 .collect()
         })
         .collect();
-    let mut row_error = vec![RowError::default(); kmax];
+    let mut row_error = vec![RowError::default(); row_k.len()];
     for (_, _, errs) in &factored {
         for (acc, r) in row_error.iter_mut().zip(errs) {
             acc.sse_normal += r.sse_normal;
@@ -647,6 +664,11 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         size_classes: classes.clone(),
         triangle_class: triangle_class.clone(),
         view_res: n,
+        colour: if opts.factoring == Factoring::Nmf {
+            crate::model::ColourSpace::Rgb
+        } else {
+            crate::model::ColourSpace::YCrCb
+        },
     };
     Ok(Encoded {
         model: Model { geometry, maps },
@@ -654,6 +676,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         class,
         psnr_terms,
         row_terms,
+        row_k,
         row_error,
         timings: Timings {
             setup,
@@ -818,8 +841,9 @@ fn factor_element(
     raw: &RawField,
     class: i8,
     opts: &Options,
-    kmax: usize,
+    row_k: &[usize],
 ) -> (ElementMaps, usize, Vec<RowError>) {
+    let kmax = row_k.iter().copied().max().unwrap_or(1);
     let n2 = (opts.view_res * opts.view_res) as usize;
     let rows = el.rows as usize;
     let mut mats = [
@@ -865,7 +889,12 @@ fn factor_element(
                 } else {
                     (raw.fallback[t][i], false)
                 };
-                let ycc = rgb_to_ycrcb(v.map(|x| x * weights[i]));
+                let weighted = v.map(|x| x * weights[i]);
+                let ycc = if opts.factoring == Factoring::Nmf {
+                    weighted
+                } else {
+                    rgb_to_ycrcb(weighted)
+                };
                 let idx = (off + i) * n2 + c;
                 for ch in 0..3 {
                     mats[ch][idx] = ycc[ch];
@@ -888,6 +917,7 @@ fn factor_element(
     let [my, mcr, mcb] = &mut mats;
     let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| match opts.factoring {
         Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
+        Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.power.seed),
         Factoring::Svd => {
             let mut f = factor::exact_svd(m, rows, n2, k);
             // The same early stop as power iteration's, applied afterwards.
@@ -899,8 +929,9 @@ fn factor_element(
     };
     let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t));
     let psnr_terms = fy.sigma.len().max(1);
-    let need_c = match opts.rule {
-        TermsRule::Psnr(_) => psnr_terms.div_ceil(2),
+    let need_c = match (opts.factoring, opts.rule) {
+        (Factoring::Nmf, _) => need_y,
+        (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),
     };
     let fcr = run(mcr, need_c, &|_| false);
@@ -910,8 +941,8 @@ fn factor_element(
     // Approximation error per report row, in linear RGB over valid entries.
     let mut resid = originals;
     let mut applied = [0usize; 3];
-    let mut errors = Vec::with_capacity(kmax);
-    for k in 1..=kmax {
+    let mut errors = Vec::with_capacity(row_k.len());
+    for &k in row_k {
         let want = opts.terms_for(k, class, psnr_terms);
         for ch in 0..3 {
             let f = &factors[ch];
@@ -928,7 +959,12 @@ fn factor_element(
         let (mut sse, mut cnt) = (0f64, 0u64);
         for idx in 0..rows * n2 {
             if valid[idx] {
-                let rgb = ycrcb_to_rgb([resid[0][idx], resid[1][idx], resid[2][idx]]);
+                let r = [resid[0][idx], resid[1][idx], resid[2][idx]];
+                let rgb = if opts.factoring == Factoring::Nmf {
+                    r
+                } else {
+                    ycrcb_to_rgb(r)
+                };
                 sse += rgb.iter().map(|&d| (d as f64) * (d as f64)).sum::<f64>();
                 cnt += 3;
             }

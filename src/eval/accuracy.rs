@@ -132,6 +132,17 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         out.push(v("edge-view8", &|o| o.view_res = 8, Quantise::None));
         out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
+        // NMF terms are not nested: one encode per K.
+        for k in 1..=base.terms {
+            out.push(v(
+                "edge-nmf",
+                &|o| {
+                    o.factoring = Factoring::Nmf;
+                    o.terms = k;
+                },
+                Quantise::None,
+            ));
+        }
     }
     out
 }
@@ -197,7 +208,7 @@ pub fn run(
         let geom = &model.geometry;
         let bvh = Bvh::new(&geom.positions, &geom.triangles);
         let gbs: Vec<GBuffer> = test.iter().map(|c| GBuffer::new(geom, &bvh, c)).collect();
-        if var.quantise == Quantise::None {
+        if var.quantise == Quantise::None && !raw.iter().any(|(n, _)| *n == var.name) {
             let mut sse = Sse::default();
             for (gb, photo) in gbs.iter().zip(&photos) {
                 image_sse(&gb.shade(geom, &enc.raw), photo, &mut sse);
@@ -234,7 +245,7 @@ pub fn run(
                 variant: var.name.clone(),
                 k: match var.opts.rule {
                     TermsRule::Psnr(_) => terms.iter().map(|t| t[0]).max().unwrap_or(0),
-                    _ => k + 1,
+                    _ => enc.row_k[k],
                 },
                 mean_y_terms: terms.iter().map(|t| t[0] as f64).sum::<f64>()
                     / terms.len().max(1) as f64,

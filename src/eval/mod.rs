@@ -243,7 +243,7 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
             TermRow {
                 k: match opts.rule {
                     TermsRule::Psnr(_) => mean_y.ceil() as usize,
-                    _ => k + 1,
+                    _ => enc.row_k[k],
                 },
                 mean_y_terms: mean_y,
                 image_psnr_db: row_sse[k].psnr(),

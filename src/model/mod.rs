@@ -17,6 +17,36 @@ pub enum Partition {
     Vertex,
 }
 
+/// The colour space of the maps' three channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ColourSpace {
+    /// Linear Y, Cr, Cb (BT.601 weights): chroma can carry fewer terms.
+    #[default]
+    YCrCb,
+    /// Linear R, G, B: for non-negative factorisations (NMF), whose factors
+    /// must stay non-negative and so cannot mix channels.
+    Rgb,
+}
+
+impl ColourSpace {
+    /// The manifest's name for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ColourSpace::YCrCb => "linear-ycrcb-bt601",
+            ColourSpace::Rgb => "linear-rgb",
+        }
+    }
+
+    /// Parses a manifest name.
+    pub fn from_name(s: &str) -> Option<ColourSpace> {
+        match s {
+            "linear-ycrcb-bt601" => Some(ColourSpace::YCrCb),
+            "linear-rgb" => Some(ColourSpace::Rgb),
+            _ => None,
+        }
+    }
+}
+
 /// One partition element: an edge's bi-triangle (or a vertex's ring).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Element {
@@ -56,6 +86,8 @@ pub struct Geometry {
     pub triangle_class: Vec<u8>,
     /// View maps are `view_res × view_res`.
     pub view_res: u32,
+    /// What the maps' channels are.
+    pub colour: ColourSpace,
 }
 
 impl Geometry {
@@ -170,7 +202,10 @@ impl LightField for Truncated<'_> {
                 ycc[c] += s * v;
             }
         }
-        ycrcb_to_rgb(ycc)
+        match g.colour {
+            ColourSpace::YCrCb => ycrcb_to_rgb(ycc),
+            ColourSpace::Rgb => ycc,
+        }
     }
 }
 
