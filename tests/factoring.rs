@@ -194,6 +194,6 @@ fn nmf_factors_are_non_negative_and_reduce_the_residual() {
         f.energy
     );
     // Zero and empty inputs.
-    assert!(nmf(&mut vec![0.0; 12], 3, 4, 2, 1).sigma.is_empty());
+    assert!(nmf(&mut [0.0; 12], 3, 4, 2, 1).sigma.is_empty());
     assert!(nmf(&mut [], 0, 0, 2, 1).sigma.is_empty());
 }
