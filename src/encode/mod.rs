@@ -15,7 +15,7 @@ pub mod visibility;
 use crate::capture::{Capture, CaptureError};
 use crate::model::{
     Element, ElementMaps, Geometry, LightField, Model, Partition, Term, rgb_to_ycrcb,
-    texel_barycentrics, texel_count, view_coords, view_taps, ycrcb_to_rgb,
+    texel_barycentrics, texel_count, view_taps, ycrcb_to_rgb,
 };
 use crate::raycast::Bvh;
 use factor::{PowerOptions, power_iteration};
@@ -244,7 +244,6 @@ pub struct Encoded {
 /// The unfactored field: each element's cell blends over its views, read
 /// straight from the texel samples.
 pub struct RawField {
-    geometry_partition: Partition,
     samples: Arc<Vec<Vec<ViewSample>>>,
     /// Per triangle and texel: mean linear RGB over its valid samples.
     fallback: Arc<Vec<Vec<[f32; 3]>>>,
@@ -317,7 +316,6 @@ impl LightField for RawField {
                 }
             }
         }
-        let _ = self.geometry_partition;
         out
     }
 }
@@ -591,7 +589,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let part_added = resampled.iter().map(|r| r.3).sum();
     let mean_y: Vec<f32> = resampled.iter().map(|r| r.1).collect();
     let blends: Vec<Vec<Blend>> = resampled.into_iter().map(|r| r.0).collect();
-    let class = classify(&mean_y, &elements);
+    let class = classify(&mean_y);
     let view_resampling = t2.elapsed();
 
     let weight_tables: Vec<Vec<[f32; 3]>> = classes
@@ -599,7 +597,6 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         .map(|&s| partition::weight_table(opts.partition, s))
         .collect();
     let raw = RawField {
-        geometry_partition: opts.partition,
         samples: Arc::clone(samples),
         fallback: Arc::clone(&sampled.fallback),
         blends,
@@ -1002,7 +999,7 @@ fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {
 /// Splits elements by how far their mean Y lies from the median: the top
 /// [`HIGHLIGHT_SHARE`] are highlight/shadow (+1), the bottom share least
 /// deviating (−1). Elements without any view are normal.
-fn classify(mean_y: &[f32], elements: &[Element]) -> Vec<i8> {
+fn classify(mean_y: &[f32]) -> Vec<i8> {
     let mut ys: Vec<f32> = mean_y.to_vec();
     ys.sort_by(f32::total_cmp);
     let median = if ys.is_empty() { 0.0 } else { ys[ys.len() / 2] };
@@ -1019,11 +1016,5 @@ fn classify(mean_y: &[f32], elements: &[Element]) -> Vec<i8> {
             class[e] = -1;
         }
     }
-    let _ = elements;
     class
-}
-
-/// The view-map coordinates of direction `d` in an element's frame.
-pub fn element_view_coords(el: &Element, d: Vec3) -> (f32, f32) {
-    view_coords(&el.frame, d)
 }
