@@ -33,20 +33,11 @@ pub fn write_atomic_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), WriteError> {
-    let err = |source| WriteError {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".lfm-tmp-")
-        .tempfile_in(parent_of(path))
-        .map_err(err)?;
-    {
-        let mut buf = std::io::BufWriter::new(tmp.as_file_mut());
-        fill(&mut buf).map_err(err)?;
-        buf.flush().map_err(err)?;
-    }
-    publish(tmp, path).map_err(err)
+    write_atomic_file(path, |f| {
+        let mut buf = std::io::BufWriter::new(f);
+        fill(&mut buf)?;
+        buf.flush()
+    })
 }
 
 /// Like [`write_atomic_with`], but hands out the file itself, for writers
