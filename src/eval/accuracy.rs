@@ -57,6 +57,10 @@ pub struct Row {
     pub compression_ratio: f64,
     /// Encode seconds: shared sampling plus this variant's view resampling and factoring.
     pub encode_seconds: f64,
+    /// Of which: view resampling (Delaunay, part-visible test), seconds.
+    pub view_resampling_seconds: f64,
+    /// Of which: matrices and factoring, seconds.
+    pub factoring_seconds: f64,
     /// CPU shading time per test view, ms.
     pub render_ms_per_frame: f64,
 }
@@ -256,6 +260,8 @@ pub fn run(
                 bytes,
                 compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
                 encode_seconds,
+                view_resampling_seconds: enc.timings.view_resampling.as_secs_f64(),
+                factoring_seconds: enc.timings.factoring.as_secs_f64(),
                 render_ms_per_frame: 1e3 * shade_s / n_views,
             });
         }
@@ -300,6 +306,8 @@ pub fn run(
             bytes,
             compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
             encode_seconds: if name == "texture" { sampling } else { 0.0 },
+            view_resampling_seconds: 0.0,
+            factoring_seconds: 0.0,
             render_ms_per_frame: 1e3 * shade_s / n_views,
         });
     }
@@ -391,7 +399,7 @@ impl Accuracy {
     /// `results.csv`.
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "variant,k,mean_y_terms,image_psnr_db,ssim,approx_psnr_normal_db,approx_psnr_highlight_db,bytes,compression_ratio,encode_seconds,render_ms_per_frame\n",
+            "variant,k,mean_y_terms,image_psnr_db,ssim,approx_psnr_normal_db,approx_psnr_highlight_db,bytes,compression_ratio,encode_seconds,view_resampling_seconds,factoring_seconds,render_ms_per_frame\n",
         );
         for r in &self.rows {
             let f = |v: f64| {
@@ -402,7 +410,7 @@ impl Accuracy {
                 }
             };
             s += &format!(
-                "{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.variant,
                 r.k,
                 f(r.mean_y_terms),
@@ -413,6 +421,8 @@ impl Accuracy {
                 r.bytes,
                 f(r.compression_ratio),
                 f(r.encode_seconds),
+                f(r.view_resampling_seconds),
+                f(r.factoring_seconds),
                 f(r.render_ms_per_frame)
             );
         }
@@ -423,7 +433,7 @@ impl Accuracy {
     pub fn markdown(&self) -> String {
         let mut s = String::from("# Accuracy against cost\n\n");
         s += &format!(
-            "{} test views{}; shared visibility and resampling {:.1} s. Bytes are the maps at 8 bits (variants), one 8-bit texture (texture) or the photos as 8-bit RGB (ulr).\n\n",
+            "{} test views{}; shared visibility and surface resampling {:.1} s (included in each variant's encode time; factoring time in `results.csv`). Bytes are the maps at 8 bits (variants), one 8-bit texture (texture) or the photos as 8-bit RGB (ulr).\n\n",
             self.test_views,
             if self.quick { " (quick mode)" } else { "" },
             self.sampling_seconds
