@@ -239,7 +239,8 @@ pub fn exact_svd(a: &mut [f32], rows: usize, cols: usize, max_terms: usize) -> F
 /// iterations the residual changes by well under 0.1% per iteration on
 /// light-field matrices.
 pub const NMF_ITERATIONS: u32 = 200;
-/// NMF stops when an iteration improves the residual by less than this share.
+/// NMF stops when an iteration improves the residual by less than this share
+/// (tested over ten iterations at a time).
 pub const NMF_TOLERANCE: f64 = 1e-5;
 
 /// Non-negative matrix factorisation by Lee and Seung's multiplicative
@@ -282,6 +283,7 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
         e
     };
     let mut prev = f64::INFINITY;
+    let mut it = 0u32;
     for _ in 0..NMF_ITERATIONS {
         // H ← H ⊙ (WᵀA) ⊘ (WᵀW H)
         let mut wta = vec![0f64; k * cols];
@@ -322,11 +324,15 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
                 w[r * k + t] *= num / (den + EPS);
             }
         }
-        let e = residual(&w, &h);
-        if prev.is_finite() && (prev - e) <= NMF_TOLERANCE * prev {
-            break;
+        // The residual costs as much as an update: test it every tenth iteration.
+        it += 1;
+        if it % 10 == 0 {
+            let e = residual(&w, &h);
+            if prev.is_finite() && (prev - e) <= 10.0 * NMF_TOLERANCE * prev {
+                break;
+            }
+            prev = e;
         }
-        prev = e;
     }
     // Order terms by the energy of their rank-1 products, largest first.
     let mut order: Vec<(f64, usize)> = (0..k)
