@@ -248,7 +248,9 @@ pub fn run(
             rows.push(Row {
                 variant: var.name.clone(),
                 k: match var.opts.rule {
-                    TermsRule::Psnr(_) => terms.iter().map(|t| t[0]).max().unwrap_or(0),
+                    TermsRule::Psnr(_) => (terms.iter().map(|t| t[0]).sum::<usize>() as f64
+                        / terms.len().max(1) as f64)
+                        .ceil() as usize,
                     _ => enc.row_k[k],
                 },
                 mean_y_terms: terms.iter().map(|t| t[0] as f64).sum::<f64>()
