@@ -13,7 +13,9 @@ mod layout;
 mod validate;
 mod writer;
 
-pub use decode::{Assembler, Decoder, Event, Status, TermChunk, read_bytes, read_file};
+pub use decode::{
+    Assembler, Decoder, Event, Status, TermChunk, read_bytes, read_file, read_stream,
+};
 pub use format::{Header, TocEntry};
 pub use layout::{GroupLayout, Layout};
 pub use validate::{Inspection, inspect_bytes, validate_bytes};

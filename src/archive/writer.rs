@@ -137,7 +137,6 @@ fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
     for m in &model.maps {
         *hist.entry(m.channels[0].len().to_string()).or_insert(0u64) += 1;
     }
-    let n2 = (g.view_res * g.view_res) as u64;
     Manifest {
         generator: format!("lfm {}", env!("CARGO_PKG_VERSION")),
         partition: g.partition,
@@ -152,7 +151,7 @@ fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
             view: "u8-affine-per-map".into(),
         },
         capture: info.capture.clone(),
-        raw_resampled_bytes: g.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum(),
+        raw_resampled_bytes: g.raw_resampled_bytes(),
         photo_bytes: info.photo_bytes,
     }
 }

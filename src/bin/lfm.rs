@@ -262,13 +262,7 @@ fn run(cli: Cli) -> Result<()> {
             let bytes = read_archive_bytes(&archive)?;
             let ins = lfm::archive::inspect_bytes(&bytes)
                 .with_context(|| archive.display().to_string())?;
-            let mut stdout = std::io::stdout().lock();
-            if json {
-                serde_json::to_writer_pretty(&mut stdout, &ins)?;
-                writeln!(stdout)?;
-            } else {
-                write!(stdout, "{ins}")?;
-            }
+            emit(json, &ins)?;
             Ok(())
         }
         Command::Validate { archive, json } => {
@@ -350,14 +344,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             if a.report || a.json {
-                let report = lfm::eval::report(&capture, &enc, &opts)?;
-                let mut stdout = std::io::stdout().lock();
-                if a.json {
-                    serde_json::to_writer_pretty(&mut stdout, &report)?;
-                    writeln!(stdout)?;
-                } else {
-                    writeln!(stdout, "{report}")?;
-                }
+                emit(a.json, &lfm::eval::report(&capture, &enc, &opts)?)?;
             }
             Ok(())
         }
@@ -365,13 +352,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Capture(CaptureCommand::Info { dir, json }) => {
             let capture = Capture::open(&dir)?;
             let info = CaptureInfo::new(&capture);
-            let mut stdout = std::io::stdout().lock();
-            if json {
-                serde_json::to_writer_pretty(&mut stdout, &info)?;
-                writeln!(stdout)?;
-            } else {
-                writeln!(stdout, "{info}")?;
-            }
+            emit(json, &info)?;
             Ok(())
         }
     }
@@ -408,6 +389,22 @@ fn run_simulate(scene_path: Option<&Path>, out: &Path, verbose: bool, force: boo
             out.display(),
             report.wall_time.as_secs_f64()
         );
+    }
+    Ok(())
+}
+
+/// Prints a result as pretty JSON or as its table (`Display`), one trailing newline either way.
+fn emit<T: serde::Serialize + std::fmt::Display>(json: bool, value: &T) -> Result<()> {
+    let mut stdout = std::io::stdout().lock();
+    if json {
+        serde_json::to_writer_pretty(&mut stdout, value)?;
+        writeln!(stdout)?;
+    } else {
+        let text = value.to_string();
+        write!(stdout, "{text}")?;
+        if !text.ends_with('\n') {
+            writeln!(stdout)?;
+        }
     }
     Ok(())
 }
@@ -482,12 +479,6 @@ fn run_eval(archive: &Path, capture_dir: &Path, terms: Option<usize>, json: bool
         .into_model()
         .with_context(|| format!("{}: no geometry in the readable part", archive.display()))?;
     let report = lfm::eval::eval_model(&capture, &model, &prefix, manifest.as_ref())?;
-    let mut stdout = std::io::stdout().lock();
-    if json {
-        serde_json::to_writer_pretty(&mut stdout, &report)?;
-        writeln!(stdout)?;
-    } else {
-        writeln!(stdout, "{report}")?;
-    }
+    emit(json, &report)?;
     Ok(())
 }

@@ -219,8 +219,7 @@ pub fn run(
             }
             raw.push((var.name.clone(), sse.psnr()));
         }
-        let n2 = (geom.view_res * geom.view_res) as u64;
-        let raw_bytes: u64 = geom.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum();
+        let raw_bytes = geom.raw_resampled_bytes();
         for (k, terms) in enc.row_terms.iter().enumerate() {
             let field = Truncated {
                 model: &model,
@@ -272,8 +271,7 @@ pub fn run(
     let enc = encode::encode_sampled(capture, &sampled, &base)?;
     let geom = &enc.model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
-    let n2 = (geom.view_res * geom.view_res) as u64;
-    let raw_bytes: u64 = geom.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum();
+    let raw_bytes = geom.raw_resampled_bytes();
     let texels: Vec<Vec<[f32; 3]>> = (0..geom.triangles.len())
         .map(|t| sampled.texel_median(t))
         .collect();

@@ -95,6 +95,13 @@ impl Geometry {
     pub fn texels_per_side(&self, t: usize) -> u32 {
         self.size_classes[self.triangle_class[t] as usize]
     }
+
+    /// The resampled light field at 8-bit RGB: Σ over elements of rows ×
+    /// view cells × 3, the reference for compression ratios.
+    pub fn raw_resampled_bytes(&self) -> u64 {
+        let n2 = (self.view_res * self.view_res) as u64;
+        self.elements.iter().map(|e| e.rows as u64 * n2 * 3).sum()
+    }
 }
 
 /// One approximation term: a surface map (one value per element texel) and a
