@@ -64,6 +64,12 @@ fn tiny_capture_encodes_finite_and_deterministic() {
         full * 2 >= a.model.maps.len(),
         "only {full} elements have 3 terms"
     );
+    // Per-K factoring time: one row per K, growing with K, within the
+    // measured wall time (the report's error rows are not encoding).
+    let t = &a.timings.row_factoring_seconds;
+    assert_eq!(t.len(), 3);
+    assert!(t[0] > 0.0 && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
+    assert!(t[2] <= a.timings.factoring.as_secs_f64() + 1e-9);
     let b = encode(&cap, &opts).unwrap();
     assert!(
         a.model == b.model,

@@ -193,6 +193,16 @@ fn nmf_factors_are_non_negative_and_reduce_the_residual() {
         f.residual[2],
         f.energy
     );
+    // No rank-3 factorisation beats the truncated SVD (Eckart–Young): a
+    // check on the residual bookkeeping. (Multiplicative updates stop at the
+    // iteration cap about 3× above it here: they converge slowly.)
+    let svd = lfm::encode::factor::exact_svd(&mut m.clone(), r, c, 3);
+    assert!(
+        f.residual[2] >= svd.residual[2] * (1.0 - 1e-4),
+        "nmf {} svd {}",
+        f.residual[2],
+        svd.residual[2]
+    );
     // Zero and empty inputs.
     assert!(nmf(&mut [0.0; 12], 3, 4, 2, 1).sigma.is_empty());
     assert!(nmf(&mut [], 0, 0, 2, 1).sigma.is_empty());

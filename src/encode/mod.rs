@@ -200,6 +200,11 @@ pub struct Timings {
     pub view_resampling: Duration,
     /// Matrix assembly and power iteration.
     pub factoring: Duration,
+    /// Wall seconds of `factoring` that report row k needed: the wall time in
+    /// proportion to the thread time spent on assembly and on the terms up to
+    /// that row's (measured per element and term; the threads share out
+    /// elements evenly, so the proportion carries over to wall time).
+    pub row_factoring_seconds: Vec<f64>,
 }
 
 /// Approximation error of one report row, summed over elements.
@@ -619,7 +624,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         (1..=kmax).collect()
     };
     let bar = progress(opts.progress, elements.len() as u64, "factoring");
-    let factored: Vec<(ElementMaps, usize, Vec<RowError>)> = elements
+    let factored: Vec<FactoredElement> = elements
         .par_iter()
         .enumerate()
         .map(|(e, el)| {
@@ -631,7 +636,19 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     bar.finish_and_clear();
     let factoring = t3.elapsed();
 
-    let psnr_terms: Vec<usize> = factored.iter().map(|f| f.1).collect();
+    let total_cpu: f64 = factored.iter().map(|f| f.seconds).sum();
+    let row_factoring_seconds: Vec<f64> = (0..row_k.len())
+        .map(|k| {
+            let cpu: f64 = factored.iter().map(|f| f.row_seconds[k]).sum();
+            factoring.as_secs_f64()
+                * if total_cpu > 0.0 {
+                    cpu / total_cpu
+                } else {
+                    1.0
+                }
+        })
+        .collect();
+    let psnr_terms: Vec<usize> = factored.iter().map(|f| f.psnr_terms).collect();
     let row_terms: Vec<Vec<[usize; 3]>> = row_k
         .iter()
         .map(|&k| {
@@ -641,15 +658,15 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         })
         .collect();
     let mut row_error = vec![RowError::default(); row_k.len()];
-    for (_, _, errs) in &factored {
-        for (acc, r) in row_error.iter_mut().zip(errs) {
+    for f in &factored {
+        for (acc, r) in row_error.iter_mut().zip(&f.errors) {
             acc.sse_normal += r.sse_normal;
             acc.n_normal += r.n_normal;
             acc.sse_highlight += r.sse_highlight;
             acc.n_highlight += r.n_highlight;
         }
     }
-    let maps = factored.into_iter().map(|f| f.0).collect();
+    let maps = factored.into_iter().map(|f| f.maps).collect();
     let geometry = Geometry {
         positions: mesh.positions.clone(),
         normals: mesh.normals.clone(),
@@ -680,6 +697,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             visibility: visibility_time,
             view_resampling,
             factoring,
+            row_factoring_seconds,
         },
         view_samples,
         part_views_added: part_added,
@@ -832,6 +850,18 @@ fn prediction_error(el: &Element, samples: &[Vec<ViewSample>], blend: &Blend, ca
 
 /// Assembles an element's YCrCb matrices, factors them, and measures the
 /// approximation error of every report row.
+/// One element's factoring: its maps, the PSNR rule's term count, the
+/// error per report row, and the thread time it took.
+struct FactoredElement {
+    maps: ElementMaps,
+    psnr_terms: usize,
+    errors: Vec<RowError>,
+    /// Thread seconds for the whole element (the error rows included).
+    seconds: f64,
+    /// Thread seconds a model truncated at each row needs: assembly plus its terms.
+    row_seconds: Vec<f64>,
+}
+
 fn factor_element(
     e: usize,
     el: &Element,
@@ -839,7 +869,8 @@ fn factor_element(
     class: i8,
     opts: &Options,
     row_k: &[usize],
-) -> (ElementMaps, usize, Vec<RowError>) {
+) -> FactoredElement {
+    let started = Instant::now();
     let kmax = row_k.iter().copied().max().unwrap_or(1);
     let n2 = (opts.view_res * opts.view_res) as usize;
     let rows = el.rows as usize;
@@ -901,6 +932,7 @@ fn factor_element(
         }
     }
     let originals = mats.clone();
+    let assembly = started.elapsed().as_secs_f64();
     // Terms needed: the most any report row (or the rule) asks for.
     let need_y = match opts.rule {
         TermsRule::Uniform => kmax,
@@ -934,6 +966,22 @@ fn factor_element(
     let fcr = run(mcr, need_c, &|_| false);
     let fcb = run(mcb, need_c, &|_| false);
     let factors = [fy, fcr, fcb];
+    let row_seconds: Vec<f64> = row_k
+        .iter()
+        .map(|&k| {
+            let want = opts.terms_for(k, class, psnr_terms);
+            assembly
+                + (0..3)
+                    .map(|ch| {
+                        factors[ch]
+                            .seconds
+                            .iter()
+                            .take(want[ch].max(1))
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+        })
+        .collect();
 
     // Approximation error per report row, in linear RGB over valid entries.
     let mut resid = originals;
@@ -989,7 +1037,13 @@ fn factor_element(
             .map(|(surface, view)| Term { surface, view })
             .collect();
     }
-    (maps, psnr_terms, errors)
+    FactoredElement {
+        maps,
+        psnr_terms,
+        errors,
+        seconds: started.elapsed().as_secs_f64(),
+        row_seconds,
+    }
 }
 
 fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {

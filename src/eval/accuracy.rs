@@ -55,7 +55,9 @@ pub struct Row {
     pub bytes: u64,
     /// Resampled light field at 8-bit RGB over `bytes`.
     pub compression_ratio: f64,
-    /// Encode seconds: shared sampling plus this variant's view resampling and factoring.
+    /// Encode seconds to this row's K: shared sampling plus this variant's
+    /// view resampling and the factoring this K needs (see
+    /// [`encode::Timings::row_factoring_seconds`]).
     pub encode_seconds: f64,
     /// Of which: view resampling (Delaunay, part-visible test), seconds.
     pub view_resampling_seconds: f64,
@@ -207,7 +209,10 @@ pub fn run(
     for var in variants(&base, a) {
         let t = Instant::now();
         let enc: Encoded = encode::encode_sampled(capture, &sampled, &var.opts)?;
-        let encode_seconds = sampling + t.elapsed().as_secs_f64();
+        // What encoding to this row's K alone costs: the whole encode less the
+        // factoring time that only larger K needed.
+        let whole = sampling + t.elapsed().as_secs_f64();
+        let full_factoring = enc.timings.factoring.as_secs_f64();
         let model = quantised(&enc.model, var.quantise);
         let geom = &model.geometry;
         let bvh = Bvh::new(&geom.positions, &geom.triangles);
@@ -260,9 +265,9 @@ pub fn run(
                 approx_psnr_highlight_db: super::psnr(err.sse_highlight, err.n_highlight),
                 bytes,
                 compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
-                encode_seconds,
+                encode_seconds: whole - full_factoring + enc.timings.row_factoring_seconds[k],
                 view_resampling_seconds: enc.timings.view_resampling.as_secs_f64(),
-                factoring_seconds: enc.timings.factoring.as_secs_f64(),
+                factoring_seconds: enc.timings.row_factoring_seconds[k],
                 render_ms_per_frame: 1e3 * shade_s / n_views,
             });
         }
