@@ -20,4 +20,5 @@ pub mod fsio;
 pub mod model;
 pub mod raycast;
 pub mod render;
+pub mod serve;
 pub mod simulate;

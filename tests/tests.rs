@@ -12,5 +12,6 @@ mod encoder;
 mod factoring;
 mod formats;
 mod partition;
+mod serve;
 mod simulator;
 mod topology;

@@ -9,6 +9,7 @@
 
 mod decode;
 pub mod format;
+pub mod http;
 mod layout;
 mod validate;
 mod writer;
@@ -18,7 +19,7 @@ pub use decode::{
 };
 pub use format::{Header, TocEntry};
 pub use layout::{GroupLayout, Layout};
-pub use validate::{Inspection, inspect_bytes, validate_bytes};
+pub use validate::{Inspection, inspect_bytes, read_head, validate_bytes};
 pub use writer::{WriteInfo, write, write_to};
 
 use std::path::PathBuf;
@@ -77,6 +78,14 @@ pub enum ArchiveError {
         /// The operating system's reason.
         #[source]
         source: std::io::Error,
+    },
+    /// An HTTP read failed.
+    #[error("{url}: {why}")]
+    Http {
+        /// The URL.
+        url: String,
+        /// What went wrong (status, connection, a bad Content-Range).
+        why: String,
     },
     /// Writing failed.
     #[error(transparent)]

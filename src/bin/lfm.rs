@@ -28,6 +28,12 @@ enum Command {
         /// Print the time spent per effect.
         #[arg(short, long)]
         verbose: bool,
+        /// Exit after the evaluation instead of serving the folder.
+        #[arg(long)]
+        no_serve: bool,
+        /// Where to serve the demo's folder.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: String,
     },
     /// Render a capture (NeRF layout) from a scene file.
     Simulate(SimulateArgs),
@@ -41,24 +47,24 @@ enum Command {
     Bench(BenchCommand),
     /// Show an archive's header, manifest, chunk table and bytes per term.
     Inspect {
-        /// The archive.
-        archive: PathBuf,
+        /// The archive: a file or an http:// URL (only the head is fetched).
+        archive: String,
         /// Print JSON.
         #[arg(long)]
         json: bool,
     },
     /// Check every MUST of the format spec; exit 1 and one line per violation if any fails.
     Validate {
-        /// The archive.
-        archive: PathBuf,
+        /// The archive: a file or an http:// URL.
+        archive: String,
         /// Print JSON.
         #[arg(long)]
         json: bool,
     },
     /// Image PSNR of a capture's test views rendered from an archive's first K terms.
     Eval {
-        /// The archive.
-        archive: PathBuf,
+        /// The archive: a file or an http:// URL (only the bytes the terms need are fetched).
+        archive: String,
         /// The capture whose test views to compare against.
         capture: PathBuf,
         /// Largest K (default: all terms in the archive).
@@ -233,7 +239,12 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { out, verbose } => {
+        Command::Demo {
+            out,
+            verbose,
+            no_serve,
+            addr,
+        } => {
             eprintln!(
                 "lfm demo: simulating the built-in demo capture into {}",
                 out.display()
@@ -255,18 +266,28 @@ fn run(cli: Cli) -> Result<()> {
             println!("{report}\n");
             let archive = out.join("demo.lfm");
             write_archive(&archive, &capture, &enc.model, "uniform")?;
-            run_eval(&archive, &out, None, false)?;
-            Ok(())
+            run_eval(&archive.display().to_string(), &out, None, false)?;
+            if no_serve {
+                return Ok(());
+            }
+            serve_folder(&out, &addr)
         }
         Command::Inspect { archive, json } => {
-            let bytes = read_archive_bytes(&archive)?;
-            let ins = lfm::archive::inspect_bytes(&bytes)
-                .with_context(|| archive.display().to_string())?;
+            let ins = if is_url(&archive) {
+                lfm::archive::http::inspect_url(&archive)?
+            } else {
+                let bytes = read_archive_bytes(Path::new(&archive))?;
+                lfm::archive::inspect_bytes(&bytes).with_context(|| archive.clone())?
+            };
             emit(json, &ins)?;
             Ok(())
         }
         Command::Validate { archive, json } => {
-            let bytes = read_archive_bytes(&archive)?;
+            let bytes = if is_url(&archive) {
+                lfm::archive::http::fetch_url(&archive)?
+            } else {
+                read_archive_bytes(Path::new(&archive))?
+            };
             let violations = lfm::archive::validate_bytes(&bytes);
             let errors: Vec<&String> = violations
                 .iter()
@@ -279,10 +300,10 @@ fn run(cli: Cli) -> Result<()> {
                 writeln!(stdout)?;
             } else {
                 for v in &violations {
-                    writeln!(stdout, "{}: {v}", archive.display())?;
+                    writeln!(stdout, "{archive}: {v}")?;
                 }
                 if errors.is_empty() {
-                    writeln!(stdout, "{}: valid", archive.display())?;
+                    writeln!(stdout, "{archive}: valid")?;
                 }
             }
             drop(stdout);
@@ -446,20 +467,41 @@ fn write_archive(
     Ok(())
 }
 
-fn run_eval(archive: &Path, capture_dir: &Path, terms: Option<usize>, json: bool) -> Result<()> {
+fn is_url(s: &str) -> bool {
+    lfm::archive::http::is_url(s)
+}
+
+/// Serves `dir` with lfm-serve's router until Ctrl-C or SIGTERM.
+fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
+    let config = lfm::serve::Config {
+        dir: dir.to_path_buf(),
+        addr: addr.to_string(),
+        ..Default::default()
+    };
+    lfm::serve::init_tracing();
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(lfm::serve::run(config, |url| {
+        println!("serving {} at {url}  (Ctrl-C stops)", dir.display());
+        println!("  {url}api/archives   {url}archives/demo.lfm   {url}api/archives/demo/stream?terms=2&rate=2000000");
+    }))?;
+    Ok(())
+}
+
+fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool) -> Result<()> {
     let capture = Capture::open(capture_dir)?;
-    let (asm, status) = lfm::archive::read_file(archive, terms)?;
+    let (asm, status) = if is_url(archive) {
+        let (asm, status, fetched) = lfm::archive::http::read_url(archive, terms)?;
+        eprintln!("{archive}: fetched {fetched} bytes");
+        (asm, status)
+    } else {
+        lfm::archive::read_file(Path::new(archive), terms)?
+    };
     if asm.header.is_none() {
-        anyhow::bail!(
-            "{}: {}",
-            archive.display(),
-            status.stopped.unwrap_or_default()
-        );
+        anyhow::bail!("{archive}: {}", status.stopped.unwrap_or_default());
     }
     if let Some(why) = &status.stopped {
         eprintln!(
-            "{}: {why}; evaluating the {} complete terms",
-            archive.display(),
+            "{archive}: {why}; evaluating the {} complete terms",
             status.complete_terms
         );
     }
@@ -477,7 +519,7 @@ fn run_eval(archive: &Path, capture_dir: &Path, terms: Option<usize>, json: bool
     let manifest = asm.manifest.clone();
     let model = asm
         .into_model()
-        .with_context(|| format!("{}: no geometry in the readable part", archive.display()))?;
+        .with_context(|| format!("{archive}: no geometry in the readable part"))?;
     let report = lfm::eval::eval_model(&capture, &model, &prefix, manifest.as_ref())?;
     emit(json, &report)?;
     Ok(())

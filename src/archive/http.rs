@@ -1,0 +1,217 @@
+//! Reading an archive from an `http://` URL by byte ranges, from `lfm-serve`
+//! or any static host: the head (header, TOC, manifest) in one small range,
+//! then one range for exactly the bytes the wanted terms need, streamed
+//! through the push decoder. Servers that ignore `Range` (200 with the whole
+//! file) still work; only more bytes travel.
+
+use super::decode::{Assembler, Status, read_stream};
+use super::format::{Header, KIND_TERM, TocEntry};
+use super::validate::{Inspection, inspect_bytes, read_head};
+use super::{ArchiveError, Result};
+use std::io::Read;
+use std::time::Duration;
+
+/// Whether `s` names an HTTP(S) URL rather than a file.
+pub fn is_url(s: &str) -> bool {
+    let l = s.to_ascii_lowercase();
+    l.starts_with("http://") || l.starts_with("https://")
+}
+
+/// An archive at a URL; counts the body bytes fetched.
+pub struct Remote {
+    agent: ureq::Agent,
+    url: String,
+    /// Body bytes received so far.
+    pub fetched: u64,
+    /// Complete length, once a response has told it.
+    pub len: Option<u64>,
+}
+
+impl Remote {
+    /// A reader for `url` (nothing is fetched yet).
+    pub fn new(url: &str) -> Remote {
+        let config = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_connect(Some(Duration::from_secs(10)))
+            // A stalled server fails the read instead of hanging it.
+            .timeout_recv_response(Some(Duration::from_secs(30)))
+            .build();
+        Remote {
+            agent: ureq::Agent::new_with_config(config),
+            url: url.to_string(),
+            fetched: 0,
+            len: None,
+        }
+    }
+
+    fn err(&self, why: impl Into<String>) -> ArchiveError {
+        ArchiveError::Http {
+            url: self.url.clone(),
+            why: why.into(),
+        }
+    }
+
+    /// GETs bytes `start..start+len` (`len` None: to the end). Returns the
+    /// body reader and the offset its first byte has: `start` after a 206, 0
+    /// when the server ignored the range and sent the whole file.
+    pub fn range(&mut self, start: u64, len: Option<u64>) -> Result<(u64, Box<dyn Read + Send>)> {
+        let spec = match len {
+            Some(n) => format!("bytes={start}-{}", start + n.max(1) - 1),
+            None => format!("bytes={start}-"),
+        };
+        let resp = self
+            .agent
+            .get(&self.url)
+            .header("Range", &spec)
+            .call()
+            .map_err(|e| self.err(e.to_string()))?;
+        let status = resp.status().as_u16();
+        let header = |name: &str| {
+            resp.headers()
+                .get(name)
+                .and_then(|v| v.to_str().ok())
+                .map(str::to_string)
+        };
+        let (offset, total) = match status {
+            206 => {
+                // Content-Range: bytes a-b/total
+                let cr = header("content-range").unwrap_or_default();
+                let parsed = cr.strip_prefix("bytes ").and_then(|r| {
+                    let (span, total) = r.split_once('/')?;
+                    let (a, _) = span.split_once('-')?;
+                    Some((a.parse::<u64>().ok()?, total.parse::<u64>().ok()))
+                });
+                match parsed {
+                    Some((a, t)) if a == start => (a, t),
+                    _ => return Err(self.err(format!("206 with unusable Content-Range {cr:?}"))),
+                }
+            }
+            200 => (0, header("content-length").and_then(|v| v.parse().ok())),
+            416 => return Err(self.err(format!("range {spec} not satisfiable (416)"))),
+            s => return Err(self.err(format!("HTTP status {s} for {spec}"))),
+        };
+        if total.is_some() {
+            self.len = total;
+        }
+        let body = resp.into_body().into_reader();
+        Ok((offset, Box::new(body)))
+    }
+
+    /// Reads `len` bytes at `start` (fewer at the end of the file).
+    pub fn read_at(&mut self, start: u64, len: u64) -> Result<Vec<u8>> {
+        let (offset, mut r) = self.range(start, Some(len))?;
+        let url = self.url.clone();
+        let io = |e: std::io::Error| ArchiveError::Http {
+            url: url.clone(),
+            why: e.to_string(),
+        };
+        if offset < start {
+            // The whole file came back: skip to `start`.
+            std::io::copy(&mut (&mut r).take(start - offset), &mut std::io::sink()).map_err(io)?;
+            self.fetched += start - offset;
+        }
+        let mut out = Vec::new();
+        r.take(len).read_to_end(&mut out).map_err(io)?;
+        self.fetched += out.len() as u64;
+        Ok(out)
+    }
+
+    /// The header, TOC and manifest (see [`read_head`]).
+    pub fn head(&mut self) -> Result<Vec<u8>> {
+        let url = self.url.clone();
+        read_head(
+            |at, n| self.read_at(at, n).map_err(std::io::Error::other),
+            &url,
+        )
+    }
+
+    /// The whole file.
+    pub fn all(&mut self) -> Result<Vec<u8>> {
+        let (_, r) = self.range(0, None)?;
+        let mut out = Vec::new();
+        let url = self.url.clone();
+        Counting(r, &mut self.fetched)
+            .read_to_end(&mut out)
+            .map_err(|e| ArchiveError::Http {
+                url,
+                why: e.to_string(),
+            })?;
+        Ok(out)
+    }
+}
+
+/// Counts the bytes that pass.
+struct Counting<'a, R>(R, &'a mut u64);
+
+impl<R: Read> Read for Counting<'_, R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.0.read(buf)?;
+        *self.1 += n as u64;
+        Ok(n)
+    }
+}
+
+/// Where the bytes that the first `max_terms` terms need end (all: the file).
+pub fn prefix_end(h: &Header, toc: &[TocEntry], max_terms: Option<usize>) -> u64 {
+    match max_terms {
+        None => h.file_len,
+        Some(k) => toc
+            .iter()
+            .filter(|e| e.kind != KIND_TERM || (e.term as usize) <= k)
+            .map(TocEntry::end)
+            .max()
+            .unwrap_or(h.body_start())
+            .min(h.file_len),
+    }
+}
+
+/// Decodes the archive at `url` up to `max_terms` terms, fetching only the
+/// head and the bytes those terms need. Returns what [`super::read_file`]
+/// does and the body bytes fetched.
+pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Status, u64)> {
+    let mut remote = Remote::new(url);
+    let head = remote.head()?;
+    let insp = inspect_bytes(&head)?;
+    let end = prefix_end(&insp.header, &insp.chunks, max_terms);
+    let have = head.len() as u64;
+    let rest: Box<dyn Read + Send> = if end > have {
+        let (offset, mut r) = remote.range(have, Some(end - have))?;
+        if offset < have {
+            std::io::copy(&mut (&mut r).take(have - offset), &mut std::io::sink())
+                .map_err(|e| remote.err(e.to_string()))?;
+            remote.fetched += have - offset;
+        }
+        Box::new(r.take(end - have))
+    } else {
+        Box::new(std::io::empty())
+    };
+    let mut fetched = remote.fetched;
+    let mut reader = std::io::Cursor::new(head).chain(Counting(rest, &mut fetched));
+    let (asm, status) = read_stream(&mut reader, max_terms).map_err(|e| ArchiveError::Http {
+        url: url.to_string(),
+        why: e.to_string(),
+    })?;
+    drop(reader);
+    Ok((asm, status, fetched))
+}
+
+/// `lfm inspect` on a URL: the head only, with the file's length from the
+/// server.
+pub fn inspect_url(url: &str) -> Result<Inspection> {
+    let mut remote = Remote::new(url);
+    let head = remote.head()?;
+    let mut insp = inspect_bytes(&head)?;
+    let len = remote.len.unwrap_or(head.len() as u64);
+    insp.bytes_present = len;
+    insp.complete_terms = insp
+        .terms
+        .iter()
+        .take_while(|t| t.cumulative <= len)
+        .count();
+    Ok(insp)
+}
+
+/// The whole archive at `url` (for `lfm validate`, which checks every byte).
+pub fn fetch_url(url: &str) -> Result<Vec<u8>> {
+    Remote::new(url).all()
+}

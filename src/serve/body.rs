@@ -1,0 +1,116 @@
+//! Response bodies read from disk in bounded pieces: at most one piece
+//! (64 KiB, or less when throttled) is in memory per response, whatever the
+//! archive's size. A client that stops reading stops the reads (the body is
+//! polled only as the socket drains); one that disconnects drops the body
+//! and with it the file.
+
+use axum::body::Body;
+use bytes::Bytes;
+use std::io::SeekFrom;
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncSeekExt};
+use tokio::time::Instant;
+
+/// Largest piece read and sent at once.
+pub const PIECE: u64 = 64 * 1024;
+
+/// One part of a body.
+#[derive(Debug, Clone)]
+pub enum Segment {
+    /// Literal bytes (multipart boundaries).
+    Bytes(Bytes),
+    /// `len` bytes of the file from `start`.
+    File {
+        /// First byte.
+        start: u64,
+        /// Length.
+        len: u64,
+    },
+}
+
+struct State {
+    file: tokio::fs::File,
+    segments: std::vec::IntoIter<Segment>,
+    /// The file range in progress: (next byte, end).
+    current: Option<(u64, u64)>,
+    /// Offsets at which a piece must end, ascending: chunk boundaries, so
+    /// each archive chunk leaves in its own frames and is flushed whole.
+    breaks: Vec<u64>,
+    rate: Option<u64>,
+    started: Instant,
+    sent: u64,
+}
+
+/// A body of `segments` read from `file`; `rate` (bytes per second)
+/// throttles it; pieces end at every offset in `breaks`.
+pub fn body(
+    file: tokio::fs::File,
+    segments: Vec<Segment>,
+    rate: Option<u64>,
+    mut breaks: Vec<u64>,
+) -> Body {
+    breaks.sort_unstable();
+    let state = State {
+        file,
+        segments: segments.into_iter(),
+        current: None,
+        breaks,
+        rate: rate.filter(|&r| r > 0),
+        started: Instant::now(),
+        sent: 0,
+    };
+    let stream = futures_util::stream::unfold(state, |mut s| async move {
+        match next_piece(&mut s).await {
+            Ok(Some(b)) => Some((Ok::<Bytes, std::io::Error>(b), s)),
+            Ok(None) => None,
+            Err(e) => {
+                tracing::warn!(error = %e, "reading the archive failed mid-response");
+                Some((Err(e), s))
+            }
+        }
+    });
+    Body::from_stream(stream)
+}
+
+async fn next_piece(s: &mut State) -> std::io::Result<Option<Bytes>> {
+    loop {
+        if let Some((pos, end)) = s.current {
+            if pos < end {
+                let mut n = (end - pos).min(PIECE);
+                if let Some(rate) = s.rate {
+                    // About sixteen pieces a second, so refinement is smooth.
+                    n = n.min((rate / 16).clamp(1024, PIECE));
+                }
+                if let Some(&b) = s.breaks.iter().find(|&&b| b > pos && b < pos + n) {
+                    n = b - pos;
+                }
+                let mut buf = vec![0u8; n as usize];
+                s.file.read_exact(&mut buf).await?;
+                s.current = Some((pos + n, end));
+                pace(s, n).await;
+                return Ok(Some(Bytes::from(buf)));
+            }
+            s.current = None;
+        }
+        match s.segments.next() {
+            None => return Ok(None),
+            Some(Segment::Bytes(b)) => {
+                pace(s, b.len() as u64).await;
+                return Ok(Some(b));
+            }
+            Some(Segment::File { start, len }) => {
+                s.file.seek(SeekFrom::Start(start)).await?;
+                s.current = Some((start, start + len));
+            }
+        }
+    }
+}
+
+/// Sleeps until `sent` bytes are due at the throttled rate.
+async fn pace(s: &mut State, n: u64) {
+    if let Some(rate) = s.rate {
+        let due = s.started + Duration::from_secs_f64(s.sent as f64 / rate as f64);
+        tokio::time::sleep_until(due).await;
+    }
+    s.sent += n;
+}

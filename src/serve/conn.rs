@@ -1,0 +1,190 @@
+//! Connections that close when they stall. hyper has no write timeout, so a
+//! client that stops reading would hold its socket, its file and its task
+//! forever; and an idle or trickling request (slowloris) would hold a
+//! connection likewise. Each connection here fails once a read or a write
+//! has waited longer than the stall limit without progress.
+
+use std::io;
+use std::pin::Pin;
+use std::task::{Context, Poll, ready};
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::time::{Instant, Sleep};
+
+/// A TCP listener whose connections time out when stalled.
+pub struct StallListener {
+    inner: TcpListener,
+    limit: Duration,
+}
+
+impl StallListener {
+    /// Wraps `inner`; `limit` is the longest wait a read or write may have.
+    pub fn new(inner: TcpListener, limit: Duration) -> StallListener {
+        StallListener { inner, limit }
+    }
+}
+
+impl axum::serve::Listener for StallListener {
+    type Io = StallStream;
+    type Addr = std::net::SocketAddr;
+
+    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
+        loop {
+            match self.inner.accept().await {
+                Ok((s, a)) => {
+                    let _ = s.set_nodelay(true);
+                    return (StallStream::new(s, self.limit), a);
+                }
+                // Out of file descriptors and the like: wait, do not spin.
+                Err(e) => {
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            }
+        }
+    }
+
+    fn local_addr(&self) -> io::Result<Self::Addr> {
+        self.inner.local_addr()
+    }
+}
+
+/// A TCP stream with read and write stall timers.
+pub struct StallStream {
+    inner: TcpStream,
+    limit: Duration,
+    read_timer: Pin<Box<Sleep>>,
+    read_waiting: bool,
+    write_timer: Pin<Box<Sleep>>,
+    write_waiting: bool,
+}
+
+impl StallStream {
+    fn new(inner: TcpStream, limit: Duration) -> StallStream {
+        StallStream {
+            inner,
+            limit,
+            read_timer: Box::pin(tokio::time::sleep(limit)),
+            read_waiting: false,
+            write_timer: Box::pin(tokio::time::sleep(limit)),
+            write_waiting: false,
+        }
+    }
+}
+
+impl StallStream {
+    /// A write went through. hyper keeps a read pending while it sends a
+    /// response (to notice a closed connection), so progress either way
+    /// counts: a long, healthy stream is not a stalled read.
+    fn wrote(&mut self) {
+        self.write_waiting = false;
+        if self.read_waiting {
+            self.read_timer.as_mut().reset(Instant::now() + self.limit);
+        }
+    }
+}
+
+/// Arms `timer` when a wait starts; fails when it fires.
+fn stalled(
+    timer: &mut Pin<Box<Sleep>>,
+    waiting: &mut bool,
+    limit: Duration,
+    cx: &mut Context<'_>,
+) -> Poll<io::Error> {
+    if !*waiting {
+        *waiting = true;
+        timer.as_mut().reset(Instant::now() + limit);
+    }
+    ready!(timer.as_mut().poll(cx));
+    Poll::Ready(io::Error::new(
+        io::ErrorKind::TimedOut,
+        "connection stalled",
+    ))
+}
+
+impl AsyncRead for StallStream {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        let this = self.get_mut();
+        match Pin::new(&mut this.inner).poll_read(cx, buf) {
+            Poll::Ready(r) => {
+                this.read_waiting = false;
+                Poll::Ready(r)
+            }
+            Poll::Pending => {
+                match stalled(&mut this.read_timer, &mut this.read_waiting, this.limit, cx) {
+                    Poll::Ready(e) => Poll::Ready(Err(e)),
+                    Poll::Pending => Poll::Pending,
+                }
+            }
+        }
+    }
+}
+
+impl AsyncWrite for StallStream {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
+        let this = self.get_mut();
+        match Pin::new(&mut this.inner).poll_write(cx, buf) {
+            Poll::Ready(r) => {
+                this.wrote();
+                Poll::Ready(r)
+            }
+            Poll::Pending => {
+                match stalled(
+                    &mut this.write_timer,
+                    &mut this.write_waiting,
+                    this.limit,
+                    cx,
+                ) {
+                    Poll::Ready(e) => Poll::Ready(Err(e)),
+                    Poll::Pending => Poll::Pending,
+                }
+            }
+        }
+    }
+
+    fn poll_write_vectored(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[io::IoSlice<'_>],
+    ) -> Poll<io::Result<usize>> {
+        let this = self.get_mut();
+        match Pin::new(&mut this.inner).poll_write_vectored(cx, bufs) {
+            Poll::Ready(r) => {
+                this.wrote();
+                Poll::Ready(r)
+            }
+            Poll::Pending => {
+                match stalled(
+                    &mut this.write_timer,
+                    &mut this.write_waiting,
+                    this.limit,
+                    cx,
+                ) {
+                    Poll::Ready(e) => Poll::Ready(Err(e)),
+                    Poll::Pending => Poll::Pending,
+                }
+            }
+        }
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.inner.is_write_vectored()
+    }
+
+    fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.get_mut().inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.get_mut().inner).poll_shutdown(cx)
+    }
+}

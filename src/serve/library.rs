@@ -1,0 +1,233 @@
+//! The folder of archives: name checks, confinement to the folder, and a
+//! cache of each archive's head keyed by the file's identity, so a replaced
+//! archive is seen at once and an unchanged one is parsed once.
+
+use super::ApiError;
+use crate::archive::{Header, Manifest, TocEntry, inspect_bytes, read_head};
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
+
+/// What the server knows of one archive, read from its head.
+#[derive(Debug, Clone)]
+pub struct Meta {
+    /// Name without `.lfm`.
+    pub name: String,
+    /// File length.
+    pub len: u64,
+    /// Strong validator: CRC-32C of the header and TOC (which hold every
+    /// chunk's checksum) and the length, so identical bytes give the same tag
+    /// on every host.
+    pub etag: String,
+    /// The file's modification time.
+    pub modified: SystemTime,
+    /// The header.
+    pub header: Header,
+    /// The chunk table.
+    pub toc: Vec<TocEntry>,
+    /// The manifest.
+    pub manifest: Option<Manifest>,
+}
+
+impl Meta {
+    /// Where the bytes of the first `k` terms end (the header, TOC, manifest
+    /// and geometry included).
+    pub fn prefix_end(&self, k: usize) -> u64 {
+        crate::archive::http::prefix_end(&self.header, &self.toc, Some(k))
+    }
+}
+
+/// An opened archive: the file handle (so a replacement after this point
+/// does not mix old and new bytes) and its head.
+pub struct Opened {
+    /// The open file.
+    pub file: File,
+    /// Its head.
+    pub meta: Arc<Meta>,
+}
+
+/// Identity of a file version: a replacement by rename changes the inode,
+/// an in-place rewrite the time or length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Stamp {
+    len: u64,
+    modified: Option<SystemTime>,
+    inode: u64,
+}
+
+fn stamp(md: &std::fs::Metadata) -> Stamp {
+    #[cfg(unix)]
+    let inode = std::os::unix::fs::MetadataExt::ino(md);
+    #[cfg(not(unix))]
+    let inode = 0;
+    Stamp {
+        len: md.len(),
+        modified: md.modified().ok(),
+        inode,
+    }
+}
+
+/// A cache entry: the resolved path, its file version, the head read from it.
+type Cached = (PathBuf, Stamp, Arc<Meta>);
+
+/// The served folder.
+pub struct Library {
+    root: PathBuf,
+    cache: Mutex<HashMap<String, Cached>>,
+}
+
+/// Checks an archive name from a URL (already percent-decoded): one plain
+/// path component, so `..`, `/`, `\`, absolute paths and hidden files (the
+/// encoder's temporary files start with a dot) never reach the filesystem.
+pub fn check_name(name: &str) -> Result<(), ApiError> {
+    let bad = name.is_empty()
+        || name.len() > 255
+        || name.starts_with('.')
+        || name.contains(['/', '\\', '\0', ':'])
+        || name.chars().any(char::is_control);
+    if bad {
+        Err(ApiError::bad_request(format!(
+            "invalid archive name {name:?}: a plain file name is expected"
+        )))
+    } else {
+        Ok(())
+    }
+}
+
+impl Library {
+    /// Serves `root`, which must be a readable folder.
+    pub fn new(root: &Path) -> std::io::Result<Library> {
+        let root = std::fs::canonicalize(root)?;
+        if !root.is_dir() {
+            return Err(std::io::Error::other("not a folder"));
+        }
+        Ok(Library {
+            root,
+            cache: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// The folder served.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Opens archive `name` (without `.lfm`).
+    pub fn open(&self, name: &str) -> Result<Opened, ApiError> {
+        check_name(name)?;
+        let not_found = || ApiError::not_found(format!("no archive named {name:?}"));
+        let path = self.root.join(format!("{name}.lfm"));
+        // Resolve symlinks, then insist on staying inside the folder.
+        let real = std::fs::canonicalize(&path).map_err(|_| not_found())?;
+        if !real.starts_with(&self.root) {
+            tracing::warn!(name, "refused: the archive's path leaves the served folder");
+            return Err(not_found());
+        }
+        let file = File::open(&real).map_err(|e| {
+            tracing::warn!(name, error = %e, "cannot open archive");
+            not_found()
+        })?;
+        let md = file.metadata().map_err(ApiError::internal)?;
+        if !md.is_file() {
+            return Err(not_found());
+        }
+        let st = stamp(&md);
+        // Keyed by name: two names may link to one file.
+        if let Some((p, s, m)) = self.lock().get(name)
+            && *s == st
+            && *p == real
+        {
+            return Ok(Opened {
+                file,
+                meta: Arc::clone(m),
+            });
+        }
+        let meta = Arc::new(read_meta(name, &file, &md)?);
+        self.lock()
+            .insert(name.to_string(), (real, st, Arc::clone(&meta)));
+        Ok(Opened { file, meta })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Cached>> {
+        // A panic while holding the lock leaves only a cache behind.
+        self.cache.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Every complete, readable archive in the folder, by name. Files that
+    /// are not archives, are incomplete or leave the folder are left out.
+    pub fn list(&self) -> Result<Vec<Arc<Meta>>, ApiError> {
+        let mut out = Vec::new();
+        let dir = std::fs::read_dir(&self.root).map_err(ApiError::internal)?;
+        let mut names: Vec<String> = dir
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.file_name().to_str().map(str::to_string))
+            .filter_map(|n| n.strip_suffix(".lfm").map(str::to_string))
+            .filter(|n| check_name(n).is_ok())
+            .collect();
+        names.sort();
+        let mut seen = std::collections::HashSet::new();
+        for n in names {
+            match self.open(&n) {
+                Ok(o) => {
+                    seen.insert(o.meta.name.clone());
+                    out.push(o.meta);
+                }
+                Err(e) => tracing::debug!(name = n, error = %e.message, "left out of the listing"),
+            }
+        }
+        // Forget archives that are gone.
+        self.lock().retain(|n, _| seen.contains(n));
+        Ok(out)
+    }
+}
+
+fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, ApiError> {
+    let len = md.len();
+    let head = read_head(|at, n| read_at(file, at, n), name).map_err(|e| {
+        ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
+    })?;
+    let insp = inspect_bytes(&head).map_err(|e| {
+        ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
+    })?;
+    // A file shorter than its header says is still being copied in place
+    // (our encoder renames complete files into place; `cp` does not).
+    if insp.header.file_len != len {
+        return Err(ApiError::unavailable(format!(
+            "archive {name:?} is incomplete: {len} of {} bytes",
+            insp.header.file_len
+        )));
+    }
+    let toc_end = (insp.header.body_start() as usize).min(head.len());
+    let crc = crc32c::crc32c(&head[..toc_end]);
+    Ok(Meta {
+        name: name.to_string(),
+        len,
+        etag: format!("\"{len:x}-{crc:08x}\""),
+        modified: md.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+        header: insp.header,
+        toc: insp.chunks,
+        manifest: insp.manifest,
+    })
+}
+
+/// Reads up to `n` bytes at `at` without moving a shared cursor.
+fn read_at(file: &File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
+    let mut out = vec![0u8; n as usize];
+    let mut got = 0;
+    while got < out.len() {
+        #[cfg(unix)]
+        let r = std::os::unix::fs::FileExt::read_at(file, &mut out[got..], at + got as u64);
+        #[cfg(not(unix))]
+        let r = std::os::windows::fs::FileExt::seek_read(file, &mut out[got..], at + got as u64);
+        match r {
+            Ok(0) => break,
+            Ok(k) => got += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    out.truncate(got);
+    Ok(out)
+}

@@ -1,0 +1,745 @@
+//! lfm-serve: every route and error through `oneshot`, range and
+//! conditional edge cases, path safety, atomic replacement, a throttled
+//! stream over a real socket, and the HTTP range reader against it.
+
+use crate::util;
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use lfm::archive::{self, http as remote};
+use std::path::{Path, PathBuf};
+use tower::ServiceExt;
+
+const FIXTURE: &str = "format-spec/fixtures/tetra-edge-v1.0.lfm";
+const FIXTURE_2: &str = "format-spec/fixtures/tetra-vertex-v1.0.lfm";
+
+fn fixture(p: &str) -> Vec<u8> {
+    std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join(p)).unwrap()
+}
+
+/// A served folder with `tetra.lfm` (3 terms, 2878 bytes).
+fn folder() -> (tempfile::TempDir, PathBuf) {
+    let dir = util::tmp();
+    let root = dir.path().join("served");
+    std::fs::create_dir(&root).unwrap();
+    std::fs::write(root.join("tetra.lfm"), fixture(FIXTURE)).unwrap();
+    (dir, root)
+}
+
+struct Reply {
+    status: StatusCode,
+    headers: axum::http::HeaderMap,
+    body: Vec<u8>,
+}
+
+impl Reply {
+    fn json(&self) -> serde_json::Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("{e}: {:?}", String::from_utf8_lossy(&self.body)))
+    }
+    fn header(&self, name: &str) -> &str {
+        self.headers
+            .get(name)
+            .map(|v| v.to_str().unwrap())
+            .unwrap_or("")
+    }
+}
+
+async fn call(root: &Path, req: Request<Body>) -> Reply {
+    let app = lfm::serve::app(root).unwrap();
+    let res = app.oneshot(req).await.unwrap();
+    let status = res.status();
+    let headers = res.headers().clone();
+    let body = axum::body::to_bytes(res.into_body(), usize::MAX)
+        .await
+        .unwrap()
+        .to_vec();
+    Reply {
+        status,
+        headers,
+        body,
+    }
+}
+
+async fn get(root: &Path, uri: &str, headers: &[(&str, &str)]) -> Reply {
+    let mut b = Request::get(uri);
+    for (k, v) in headers {
+        b = b.header(*k, *v);
+    }
+    call(root, b.body(Body::empty()).unwrap()).await
+}
+
+/// An error: the status, a JSON body with `error`, and no server path in it.
+fn assert_json_error(r: &Reply, status: StatusCode, root: &Path) {
+    assert_eq!(r.status, status, "{:?}", String::from_utf8_lossy(&r.body));
+    assert!(r.header("content-type").starts_with("application/json"));
+    let j = r.json();
+    assert!(j["error"].as_str().is_some_and(|s| !s.is_empty()), "{j}");
+    let text = String::from_utf8_lossy(&r.body);
+    let parent = root.parent().unwrap().to_str().unwrap();
+    assert!(!text.contains(parent), "error leaks a path: {text}");
+}
+
+#[tokio::test]
+async fn health_index_listing_and_manifest() {
+    let (_d, root) = folder();
+    // Not archives, or not ready: left out of the listing.
+    std::fs::write(root.join(".lfm-tmp-abc.lfm"), fixture(FIXTURE)).unwrap();
+    std::fs::write(root.join("junk.lfm"), b"not an archive").unwrap();
+    let bytes = fixture(FIXTURE_2);
+    std::fs::write(root.join("half.lfm"), &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::write(root.join("notes.txt"), b"x").unwrap();
+
+    let r = get(&root, "/healthz", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.json()["status"], "ok");
+    let r = get(&root, "/", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert!(r.header("content-type").starts_with("text/html"));
+    assert!(String::from_utf8_lossy(&r.body).contains("/api/archives"));
+
+    let r = get(&root, "/api/archives", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    let j = r.json();
+    let list = j["archives"].as_array().unwrap();
+    assert_eq!(list.len(), 1, "{j}");
+    let a = &list[0];
+    assert_eq!(a["name"], "tetra");
+    assert_eq!(a["bytes"], 2878);
+    assert_eq!(a["terms"], 3);
+    assert_eq!(a["triangles"], 0);
+    let etag = a["etag"].as_str().unwrap();
+    assert!(etag.starts_with('"') && etag.ends_with('"'));
+
+    let r = get(&root, "/api/archives/tetra", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    let j = r.json();
+    let (asm, _) = archive::read_bytes(&fixture(FIXTURE), None);
+    let want = serde_json::to_value(asm.manifest.unwrap()).unwrap();
+    assert_eq!(j["manifest"], want);
+    assert_eq!(j["terms"][0]["prefix_bytes"], 2035);
+    assert_eq!(j["terms"][2]["prefix_bytes"], 2878);
+    assert_eq!(r.header("etag"), etag);
+
+    // Errors, each as JSON.
+    assert_json_error(
+        &get(&root, "/api/archives/nope", &[]).await,
+        StatusCode::NOT_FOUND,
+        &root,
+    );
+    assert_json_error(
+        &get(&root, "/api/archives/junk", &[]).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        &root,
+    );
+    assert_json_error(
+        &get(&root, "/api/archives/half", &[]).await,
+        StatusCode::SERVICE_UNAVAILABLE,
+        &root,
+    );
+    assert_json_error(
+        &get(&root, "/no/such/route", &[]).await,
+        StatusCode::NOT_FOUND,
+        &root,
+    );
+    let post = Request::post("/api/archives").body(Body::empty()).unwrap();
+    assert_json_error(
+        &call(&root, post).await,
+        StatusCode::METHOD_NOT_ALLOWED,
+        &root,
+    );
+    assert_json_error(
+        &get(&root, "/archives/tetra.bin", &[]).await,
+        StatusCode::NOT_FOUND,
+        &root,
+    );
+    // A missing folder is refused at start, naming it.
+    let e = lfm::serve::app(&root.join("missing")).err().unwrap();
+    assert!(e.to_string().contains("missing"), "{e}");
+}
+
+#[tokio::test]
+async fn raw_file_head_and_validators() {
+    let (_d, root) = folder();
+    let bytes = fixture(FIXTURE);
+    let r = get(&root, "/archives/tetra.lfm", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.body, bytes);
+    assert_eq!(r.header("content-length"), "2878");
+    assert_eq!(r.header("accept-ranges"), "bytes");
+    assert_eq!(r.header("content-type"), lfm::serve::ARCHIVE_TYPE);
+    let etag = r.header("etag").to_string();
+    let modified = r.header("last-modified").to_string();
+    assert!(!modified.is_empty());
+
+    let head = Request::head("/archives/tetra.lfm")
+        .body(Body::empty())
+        .unwrap();
+    let h = call(&root, head).await;
+    assert_eq!(h.status, StatusCode::OK);
+    assert!(h.body.is_empty());
+    assert_eq!(h.header("content-length"), "2878");
+    assert_eq!(h.header("etag"), etag);
+
+    // If-None-Match: a match (or *) is 304 with the validators; another tag is 200.
+    for tag in [etag.as_str(), "*", &format!("\"x\", {etag}")] {
+        let r = get(&root, "/archives/tetra.lfm", &[("if-none-match", tag)]).await;
+        assert_eq!(r.status, StatusCode::NOT_MODIFIED, "{tag}");
+        assert!(r.body.is_empty());
+        assert_eq!(r.header("etag"), etag);
+    }
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("if-none-match", "\"other\"")],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
+    // If-Modified-Since at the file's time: 304; long ago: 200.
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("if-modified-since", &modified)],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::NOT_MODIFIED);
+    let old = "Sun, 06 Nov 1994 08:49:37 GMT";
+    let r = get(&root, "/archives/tetra.lfm", &[("if-modified-since", old)]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    // If-None-Match wins over If-Modified-Since (RFC 9110 §13.2.2).
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[
+            ("if-none-match", "\"other\""),
+            ("if-modified-since", &modified),
+        ],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
+
+    // If-Range: the current tag gets the range, a stale one the whole file.
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("range", "bytes=0-9"), ("if-range", &etag)],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(r.body, &bytes[..10]);
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("range", "bytes=0-9"), ("if-range", "\"stale\"")],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.body, bytes);
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("range", "bytes=0-9"), ("if-range", old)],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn byte_range_edge_cases() {
+    let (_d, root) = folder();
+    let bytes = fixture(FIXTURE);
+    let n = bytes.len();
+    let range = |spec: &'static str| {
+        let root = root.clone();
+        async move { get(&root, "/archives/tetra.lfm", &[("range", spec)]).await }
+    };
+    // (spec, first byte, last byte) of a single satisfiable range.
+    let cases: [(&str, usize, usize); 6] = [
+        ("bytes=0-99", 0, 99),
+        ("bytes=2800-", 2800, n - 1),
+        ("bytes=-100", n - 100, n - 1),
+        ("bytes=-99999", 0, n - 1),
+        ("bytes=2870-9999", 2870, n - 1),
+        ("bytes=5-5", 5, 5),
+    ];
+    for (spec, a, b) in cases {
+        let r = range(spec).await;
+        assert_eq!(r.status, StatusCode::PARTIAL_CONTENT, "{spec}");
+        assert_eq!(r.body, &bytes[a..=b], "{spec}");
+        assert_eq!(
+            r.header("content-range"),
+            format!("bytes {a}-{b}/{n}"),
+            "{spec}"
+        );
+        assert_eq!(r.header("content-length"), (b - a + 1).to_string());
+    }
+    // Unsatisfiable or malformed: 416 with the length.
+    for spec in [
+        "bytes=5000-",
+        "bytes=2878-",
+        "bytes=10-5",
+        "bytes=abc",
+        "bytes=-0",
+        "bytes=0-1,1-2",
+    ] {
+        let r = range(spec).await;
+        assert_eq!(r.status, StatusCode::RANGE_NOT_SATISFIABLE, "{spec}");
+        assert_eq!(r.header("content-range"), format!("bytes */{n}"), "{spec}");
+    }
+    // Another unit is ignored.
+    let r = range("items=0-1").await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.body.len(), n);
+    // Multiple ranges: multipart/byteranges with both parts.
+    let r = range("bytes=0-9,100-109").await;
+    assert_eq!(r.status, StatusCode::PARTIAL_CONTENT);
+    let ct = r.header("content-type").to_string();
+    let boundary = ct
+        .strip_prefix("multipart/byteranges; boundary=")
+        .unwrap()
+        .to_string();
+    assert_eq!(r.header("content-length"), r.body.len().to_string());
+    let parts = split_multipart(&r.body, &boundary);
+    assert_eq!(parts.len(), 2);
+    assert_eq!(parts[0].0, format!("bytes 0-9/{n}"));
+    assert_eq!(parts[0].1, &bytes[0..10]);
+    assert_eq!(parts[1].0, format!("bytes 100-109/{n}"));
+    assert_eq!(parts[1].1, &bytes[100..110]);
+    // Too many ranges: the whole file.
+    let many = (0..20)
+        .map(|i| format!("{}-{}", i * 10, i * 10 + 1))
+        .collect::<Vec<_>>()
+        .join(",");
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("range", &format!("bytes={many}"))],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.body, bytes);
+}
+
+/// (Content-Range, bytes) of each part.
+fn split_multipart(body: &[u8], boundary: &str) -> Vec<(String, Vec<u8>)> {
+    let delim = format!("\r\n--{boundary}");
+    let text = body;
+    let mut out = Vec::new();
+    let mut pos = 0;
+    let find = |hay: &[u8], needle: &[u8], from: usize| {
+        hay[from..]
+            .windows(needle.len())
+            .position(|w| w == needle)
+            .map(|p| p + from)
+    };
+    while let Some(start) = find(text, delim.as_bytes(), pos) {
+        let after = start + delim.len();
+        if text[after..].starts_with(b"--") {
+            break;
+        }
+        let head_end = find(text, b"\r\n\r\n", after).unwrap();
+        let head = String::from_utf8_lossy(&text[after..head_end]).to_string();
+        let cr = head
+            .lines()
+            .find_map(|l| l.strip_prefix("Content-Range: "))
+            .unwrap()
+            .to_string();
+        let data_start = head_end + 4;
+        let next = find(text, delim.as_bytes(), data_start).unwrap();
+        out.push((cr, text[data_start..next].to_vec()));
+        pos = next;
+    }
+    out
+}
+
+#[cfg(unix)]
+#[tokio::test]
+async fn only_archives_inside_the_folder_are_served() {
+    let (d, root) = folder();
+    // An archive outside the folder, and links to it and to one inside.
+    let outside = d.path().join("secret.lfm");
+    std::fs::write(&outside, fixture(FIXTURE_2)).unwrap();
+    std::os::unix::fs::symlink(&outside, root.join("escape.lfm")).unwrap();
+    std::os::unix::fs::symlink(root.join("tetra.lfm"), root.join("alias.lfm")).unwrap();
+    std::os::unix::fs::symlink(d.path(), root.join("up")).unwrap();
+
+    for uri in [
+        "/archives/..%2Fsecret.lfm",
+        "/archives/%2E%2E%2Fsecret.lfm",
+        "/archives/%2Fetc%2Fpasswd.lfm",
+        "/archives/up%2Fsecret.lfm",
+        "/archives/..%5Csecret.lfm",
+        "/api/archives/..%2Fsecret",
+        "/api/archives/%2E%2E",
+        "/api/archives/.lfm-tmp-x",
+        "/api/archives/..%2Fsecret/stream",
+    ] {
+        assert_json_error(&get(&root, uri, &[]).await, StatusCode::BAD_REQUEST, &root);
+    }
+    // Dot segments never match a route; symlinks that leave the folder are not found.
+    for uri in [
+        "/archives/../secret.lfm",
+        "/api/archives/../../secret",
+        "/archives/escape.lfm",
+        "/api/archives/escape",
+        "/archives//etc/passwd",
+    ] {
+        let r = get(&root, uri, &[]).await;
+        assert_json_error(&r, StatusCode::NOT_FOUND, &root);
+    }
+    // A link that stays inside is an ordinary archive.
+    let r = get(&root, "/archives/alias.lfm", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.body, fixture(FIXTURE));
+    let j = get(&root, "/api/archives", &[]).await.json();
+    let names: Vec<&str> = j["archives"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["alias", "tetra"]);
+}
+
+#[tokio::test]
+async fn replaced_archives_are_picked_up_without_restart() {
+    let (d, root) = folder();
+    let app = lfm::serve::app(&root).unwrap();
+    let fetch = |app: axum::Router| async move {
+        let res = app
+            .oneshot(
+                Request::get("/archives/tetra.lfm")
+                    .body(Body::empty())
+                    .unwrap(),
+            )
+            .await
+            .unwrap();
+        let tag = res.headers()["etag"].to_str().unwrap().to_string();
+        let body = axum::body::to_bytes(res.into_body(), usize::MAX)
+            .await
+            .unwrap();
+        (tag, body.to_vec())
+    };
+    let (tag1, body1) = fetch(app.clone()).await;
+    assert_eq!(body1, fixture(FIXTURE));
+    // Replace it the way the encoder does: write elsewhere, rename over.
+    let tmp = d.path().join("new.lfm");
+    std::fs::write(&tmp, fixture(FIXTURE_2)).unwrap();
+    std::fs::rename(&tmp, root.join("tetra.lfm")).unwrap();
+    let (tag2, body2) = fetch(app.clone()).await;
+    assert_eq!(body2, fixture(FIXTURE_2));
+    assert_ne!(tag1, tag2);
+    // A new archive appears in the listing of the same router.
+    std::fs::write(root.join("second.lfm"), fixture(FIXTURE)).unwrap();
+    let res = app
+        .oneshot(Request::get("/api/archives").body(Body::empty()).unwrap())
+        .await
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(
+        &axum::body::to_bytes(res.into_body(), usize::MAX)
+            .await
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(j["archives"].as_array().unwrap().len(), 2);
+}
+
+#[tokio::test]
+async fn stream_route_sends_a_valid_prefix() {
+    let (_d, root) = folder();
+    let bytes = fixture(FIXTURE);
+    for (q, end, terms) in [
+        ("?terms=1", 2035, 1),
+        ("?terms=2", 2647, 2),
+        ("", 2878, 3),
+        ("?terms=99", 2878, 3),
+        ("?terms=0", 964, 0),
+    ] {
+        let r = get(&root, &format!("/api/archives/tetra/stream{q}"), &[]).await;
+        assert_eq!(r.status, StatusCode::OK, "{q}");
+        assert_eq!(r.body, &bytes[..end], "{q}");
+        assert_eq!(r.header("x-lfm-terms"), terms.to_string());
+        let (asm, status) = archive::read_bytes(&r.body, None);
+        assert_eq!(status.complete_terms, terms, "{q}");
+        assert!(asm.header.is_some());
+    }
+    for q in ["?terms=abc", "?rate=10", "?terms=-1"] {
+        assert_json_error(
+            &get(&root, &format!("/api/archives/tetra/stream{q}"), &[]).await,
+            StatusCode::BAD_REQUEST,
+            &root,
+        );
+    }
+    assert_json_error(
+        &get(&root, "/api/archives/nope/stream", &[]).await,
+        StatusCode::NOT_FOUND,
+        &root,
+    );
+}
+
+/// Starts the server on port 0 in a thread of its own; returns the base URL
+/// and a sender that stops it.
+pub fn spawn_server(root: &Path) -> (String, tokio::sync::oneshot::Sender<()>) {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let (url_tx, url_rx) = std::sync::mpsc::channel();
+    let config = lfm::serve::Config {
+        dir: root.to_path_buf(),
+        addr: "127.0.0.1:0".into(),
+        ..Default::default()
+    };
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let l = tokio::net::TcpListener::bind(&config.addr).await.unwrap();
+            url_tx
+                .send(format!("http://{}", l.local_addr().unwrap()))
+                .unwrap();
+            lfm::serve::serve(l, &config, async {
+                let _ = rx.await;
+            })
+            .await
+            .unwrap();
+        });
+    });
+    (url_rx.recv().unwrap(), tx)
+}
+
+#[test]
+fn throttled_stream_decodes_term_one_before_term_two_arrives() {
+    use std::io::Read;
+    let (_d, root) = folder();
+    let (base, stop) = spawn_server(&root);
+    let url = format!("{base}/api/archives/tetra/stream?rate=1024");
+    let started = std::time::Instant::now();
+    let resp = ureq::get(&url).call().unwrap();
+    assert_eq!(resp.status(), 200);
+    let mut body = resp.into_body().into_reader();
+    let mut dec = archive::Decoder::new();
+    let mut asm = archive::Assembler::default();
+    let mut received = 0usize;
+    let mut at_term = Vec::new();
+    let mut buf = [0u8; 256];
+    loop {
+        let n = body.read(&mut buf).unwrap();
+        if n == 0 {
+            break;
+        }
+        received += n;
+        dec.push(&buf[..n]);
+        while let Some(ev) = dec.next_event().unwrap() {
+            let term = matches!(ev, archive::Event::Term(_));
+            asm.apply(ev).unwrap();
+            if term && asm.complete_terms > at_term.len() {
+                at_term.push(received);
+            }
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    assert_eq!(received, 2878);
+    assert_eq!(at_term.len(), 3, "{at_term:?}");
+    // Term 1 was whole when the bytes through its last chunk (2035) had
+    // come, before the end of term 2's bytes (2647) was sent.
+    assert!(at_term[0] < 2647, "term 1 decoded at {} bytes", at_term[0]);
+    // At 1 KiB/s the 2878 bytes take well over a second (the first piece
+    // leaves at once).
+    assert!(elapsed > 1.2, "unthrottled: {elapsed} s");
+    let _ = stop.send(());
+}
+
+/// A small simulated capture and its 3-term archive (a few tens of KiB,
+/// larger than the reader's 16 KiB head read).
+fn encoded_capture(dir: &Path) -> (PathBuf, PathBuf) {
+    let cap_dir = util::simulate_into(
+        dir,
+        &util::torus_scene(r#""diffuse", "glossy""#, 48, 48, 14, 2),
+    );
+    let cap = lfm::capture::Capture::open(&cap_dir).unwrap();
+    let opts = lfm::encode::Options {
+        terms: 3,
+        ..Default::default()
+    };
+    let enc = lfm::encode::encode(&cap, &opts).unwrap();
+    let served = dir.join("served");
+    std::fs::create_dir_all(&served).unwrap();
+    let path = served.join("torus.lfm");
+    archive::write(&path, &enc.model, &Default::default()).unwrap();
+    (cap_dir, path)
+}
+
+#[test]
+fn range_reader_fetches_only_what_the_terms_need() {
+    let d = util::tmp();
+    let (_, path) = encoded_capture(d.path());
+    let root = path.parent().unwrap();
+    let (base, stop) = spawn_server(root);
+    let url = format!("{base}/archives/torus.lfm");
+    let bytes = std::fs::read(&path).unwrap();
+    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let term1_end = ins.terms[0].cumulative as usize;
+    assert!(
+        term1_end > archive::format::PREFETCH && bytes.len() > term1_end,
+        "the archive should be larger than the head read"
+    );
+    let (local, _) = archive::read_bytes(&bytes, None);
+    let (asm, status, fetched) = remote::read_url(&url, None).unwrap();
+    assert_eq!(status.complete_terms, 3);
+    assert_eq!(fetched as usize, bytes.len());
+    assert_eq!(asm.into_model(), local.into_model());
+    // One term: exactly the bytes through term 1's last chunk.
+    let (asm1, status1, fetched1) = remote::read_url(&url, Some(1)).unwrap();
+    assert_eq!(status1.complete_terms, 1);
+    assert_eq!(fetched1 as usize, term1_end);
+    let (want, _) = archive::read_bytes(&bytes, Some(1));
+    assert_eq!(asm1.into_model(), want.into_model());
+    // Inspect reads the head only.
+    let ins_remote = remote::inspect_url(&url).unwrap();
+    assert_eq!(ins_remote.bytes_present as usize, bytes.len());
+    assert_eq!(ins_remote.complete_terms, 3);
+    assert_eq!(ins_remote.chunks, ins.chunks);
+    assert_eq!(remote::fetch_url(&url).unwrap(), bytes);
+    // Errors name the URL and the status.
+    let e = remote::read_url(&format!("{base}/archives/nope.lfm"), None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("nope.lfm") && e.contains("404"), "{e}");
+    let e = remote::read_url("http://127.0.0.1:9/x.lfm", None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("127.0.0.1:9"), "{e}");
+    let _ = stop.send(());
+}
+
+/// nginx on 127.0.0.1 with a temporary config; killed on drop.
+struct Nginx {
+    child: std::process::Child,
+    port: u16,
+}
+
+impl Drop for Nginx {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_nginx(root: &Path, work: &Path) -> Option<Nginx> {
+    let bin = ["/usr/sbin/nginx", "/usr/bin/nginx"]
+        .into_iter()
+        .find(|p| Path::new(p).exists());
+    let Some(bin) = bin else {
+        assert!(
+            std::env::var_os("LFM_REQUIRE_NGINX").is_none(),
+            "LFM_REQUIRE_NGINX is set but nginx is not installed"
+        );
+        eprintln!("note: nginx not installed; the static-hosting test is skipped");
+        return None;
+    };
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let w = work.display();
+    // One process as the invoking user: no worker needs to read our files
+    // under another uid, and nothing is written outside `work`.
+    let conf = format!(
+        r#"daemon off;
+master_process off;
+worker_processes 1;
+pid {w}/nginx.pid;
+error_log {w}/error.log;
+events {{ worker_connections 64; }}
+http {{
+  access_log off;
+  client_body_temp_path {w}/body;
+  proxy_temp_path {w}/proxy;
+  fastcgi_temp_path {w}/fastcgi;
+  uwsgi_temp_path {w}/uwsgi;
+  scgi_temp_path {w}/scgi;
+  types {{ application/vnd.lfm lfm; }}
+  server {{
+    listen 127.0.0.1:{port};
+    root {root};
+    location /archives/ {{ alias {root}/; }}
+  }}
+}}
+"#,
+        root = root.display()
+    );
+    std::fs::write(work.join("nginx.conf"), conf).unwrap();
+    let child = std::process::Command::new(bin)
+        .arg("-p")
+        .arg(work)
+        .arg("-e")
+        .arg(work.join("error.log"))
+        .arg("-c")
+        .arg(work.join("nginx.conf"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ng = Nginx { child, port };
+    for _ in 0..100 {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return Some(ng);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!(
+        "nginx did not start: {}",
+        std::fs::read_to_string(work.join("error.log")).unwrap_or_default()
+    );
+}
+
+#[test]
+fn static_hosting_by_nginx_serves_the_same_archive() {
+    let d = util::tmp();
+    let (cap, path) = encoded_capture(d.path());
+    let root = path.parent().unwrap();
+    let work = d.path().join("nginx");
+    std::fs::create_dir(&work).unwrap();
+    let Some(ng) = start_nginx(root, &work) else {
+        return;
+    };
+    let url = format!("http://127.0.0.1:{}/archives/torus.lfm", ng.port);
+    let bytes = std::fs::read(&path).unwrap();
+    let ins = archive::inspect_bytes(&bytes).unwrap();
+    // By ranges, the same bytes as from disk.
+    let (_, status1, fetched1) = remote::read_url(&url, Some(1)).unwrap();
+    assert_eq!(status1.complete_terms, 1);
+    assert_eq!(fetched1, ins.terms[0].cumulative);
+    // The CLI end to end: eval over HTTP equals eval of the file.
+    let lfm = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        o
+    };
+    let (c, p) = (cap.to_str().unwrap(), path.to_str().unwrap());
+    let remote_eval: serde_json::Value =
+        serde_json::from_slice(&lfm(&["eval", &url, c, "--json", "--terms", "2"]).stdout).unwrap();
+    let local_eval: serde_json::Value =
+        serde_json::from_slice(&lfm(&["eval", p, c, "--json", "--terms", "2"]).stdout).unwrap();
+    assert_eq!(remote_eval["terms"], local_eval["terms"]);
+    let o = lfm(&["eval", &url, c, "--terms", "1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("fetched {} bytes", ins.terms[0].cumulative)),
+        "{err}"
+    );
+    let o = lfm(&["validate", &url]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("valid"));
+    let o = lfm(&["inspect", &url, "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["bytes_present"].as_u64(), Some(bytes.len() as u64));
+}
