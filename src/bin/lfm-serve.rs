@@ -10,7 +10,7 @@ use std::time::Duration;
 #[derive(Parser)]
 #[command(
     version,
-    after_help = "Routes:\n  GET /api/archives                          listing (JSON)\n  GET /api/archives/NAME                     manifest (JSON)\n  GET /api/archives/NAME/stream?terms=K&rate=BYTES_PER_SEC\n                                             archive prefix through term K, flushed per chunk\n  GET|HEAD /archives/NAME.lfm                the file, with Range, ETag, If-None-Match, If-Range\n  GET /                                      viewer\n  GET /healthz                               liveness\n\nLogging: RUST_LOG sets the filter (default info), e.g. RUST_LOG=debug or\nRUST_LOG=lfm=debug,tower_http=debug for one line per request with its id.\nSIGTERM or Ctrl-C stops accepting, lets responses in flight finish for the\ngrace period, then exits."
+    after_help = "Routes:\n  GET /api/archives                          listing (JSON)\n  GET /api/archives/NAME                     manifest (JSON)\n  GET /api/archives/NAME/stream?terms=K&rate=BYTES_PER_SEC\n                                             archive prefix through term K, flushed per chunk\n  GET|HEAD /archives/NAME.lfm                the file, with Range, ETag, If-None-Match, If-Range\n  GET /                                      viewer\n  GET /healthz                               liveness\n\nLogging: RUST_LOG sets the filter (default info), e.g. RUST_LOG=debug or\nRUST_LOG=warn for errors only. At info each response logs its status and\nlatency inside a span with its request id (also sent as x-request-id).\nSIGTERM or Ctrl-C stops accepting, lets responses in flight finish for the\ngrace period, then exits."
 )]
 struct Cli {
     /// The folder of `.lfm` archives (not searched recursively).

@@ -179,14 +179,18 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
     let state = AppState {
         library: Arc::new(library),
     };
-    let trace = TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
-        let id = req
-            .headers()
-            .get("x-request-id")
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("-");
-        tracing::info_span!("request", id, method = %req.method(), uri = %req.uri())
-    });
+    let trace = TraceLayer::new_for_http()
+        .make_span_with(|req: &Request<_>| {
+            let id = req
+                .headers()
+                .get("x-request-id")
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("-");
+            tracing::info_span!("request", id, method = %req.method(), uri = %req.uri())
+        })
+        // One line per response at info: status and latency, inside the span
+        // that carries the request id.
+        .on_response(tower_http::trace::DefaultOnResponse::new().level(tracing::Level::INFO));
     Ok(Router::new()
         .route("/", get(index))
         .route("/healthz", get(healthz))
@@ -349,9 +353,8 @@ async fn stream(
     // Frames end at the TOC's end and at every chunk's end.
     let mut breaks: Vec<u64> = vec![m.header.body_start()];
     breaks.extend(m.toc.iter().map(|e| e.end()).filter(|&e| e < end));
-    let file = tokio::fs::File::from_std(o.file);
     let b = body::body(
-        file,
+        o.file,
         vec![Segment::File { start: 0, len: end }],
         q.rate,
         breaks,
@@ -377,11 +380,27 @@ async fn raw(
     let Some(name) = file.strip_suffix(".lfm") else {
         return Err(ApiError::not_found(format!("no archive file {file:?}")));
     };
-    let o = open(&st, name.to_string()).await?;
+    let lib = Arc::clone(&st.library);
+    let (name, hdrs) = (name.to_string(), headers.clone());
+    let is_head = method == Method::HEAD;
+    // Open, decide and, for a small range, read in one trip to the blocking
+    // pool: per-request overhead is what limits small-range throughput.
+    let (o, plan, small) = blocking(move || {
+        let o = lib.open(&name)?;
+        let etag: ETag = o.meta.etag.parse().map_err(ApiError::internal)?;
+        let plan = ranges::plan(&hdrs, &etag, o.meta.modified, o.meta.len);
+        let small = match &plan {
+            Plan::Partial(r) if !is_head && r.end() - r.start() < body::PIECE => Some(
+                body::read_exact_at(&o.file, *r.start(), r.end() - r.start() + 1)
+                    .map_err(ApiError::internal)?,
+            ),
+            _ => None,
+        };
+        Ok((o, plan, small))
+    })
+    .await?;
     let m = Arc::clone(&o.meta);
-    let etag: ETag = m.etag.parse().map_err(ApiError::internal)?;
-    let plan = ranges::plan(&headers, &etag, m.modified, m.len);
-    let file = tokio::fs::File::from_std(o.file);
+    let file = o.file;
     let boundary = format!("lfm-{}", m.etag.trim_matches('"'));
     let (status, segments, length, ctype, range_hdr) = match &plan {
         Plan::NotModified => (StatusCode::NOT_MODIFIED, vec![], None, None, None),
@@ -446,7 +465,9 @@ async fn raw(
             )
         }
     };
-    let body = if method == Method::HEAD || segments.is_empty() {
+    let body = if let Some(b) = small {
+        axum::body::Body::from(b)
+    } else if is_head || segments.is_empty() {
         axum::body::Body::empty()
     } else {
         body::body(file, segments, None, vec![])
@@ -478,8 +499,10 @@ async fn raw(
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .try_init();
 }
