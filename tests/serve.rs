@@ -479,13 +479,16 @@ async fn stream_route_sends_a_valid_prefix() {
 /// Starts the server on port 0 in a thread of its own; returns the base URL
 /// and a sender that stops it.
 pub fn spawn_server(root: &Path) -> (String, tokio::sync::oneshot::Sender<()>) {
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let (url_tx, url_rx) = std::sync::mpsc::channel();
-    let config = lfm::serve::Config {
+    spawn_server_with(lfm::serve::Config {
         dir: root.to_path_buf(),
         addr: "127.0.0.1:0".into(),
         ..Default::default()
-    };
+    })
+}
+
+fn spawn_server_with(config: lfm::serve::Config) -> (String, tokio::sync::oneshot::Sender<()>) {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let (url_tx, url_rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
@@ -742,4 +745,74 @@ fn static_hosting_by_nginx_serves_the_same_archive() {
     let o = lfm(&["inspect", &url, "--json"]);
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["bytes_present"].as_u64(), Some(bytes.len() as u64));
+}
+
+/// Server-side connections on `port` that are open (ESTABLISHED) or that
+/// the peer closed but the server still holds (CLOSE_WAIT: the leak a
+/// forgotten connection shows as). Counted from /proc/net/tcp, so other
+/// tests running in this process do not disturb it.
+#[cfg(target_os = "linux")]
+fn server_connections(port: u16) -> usize {
+    let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap();
+    tcp.lines()
+        .skip(1)
+        .filter(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            let local_port = f[1].rsplit(':').next().unwrap();
+            u16::from_str_radix(local_port, 16).ok() == Some(port) && (f[3] == "01" || f[3] == "08")
+        })
+        .count()
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn disconnected_and_stalled_clients_free_their_resources() {
+    use std::io::{Read, Write};
+    use std::time::{Duration, Instant};
+    let (_d, root) = folder();
+    let (base, stop) = spawn_server_with(lfm::serve::Config {
+        dir: root.clone(),
+        addr: "127.0.0.1:0".into(),
+        stall_timeout: Duration::from_millis(600),
+        ..Default::default()
+    });
+    let addr = base.trim_start_matches("http://").to_string();
+    let port: u16 = addr.rsplit(':').next().unwrap().parse().unwrap();
+    let held = || server_connections(port);
+    let settle = || {
+        let t = Instant::now();
+        while held() > 0 && t.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        held()
+    };
+    let request = "GET /api/archives/tetra/stream?rate=1024 HTTP/1.1\r\nHost: x\r\n\r\n";
+    // Twenty throttled streams, each read a little, then dropped mid-stream:
+    // the server holds a socket and a file per stream while they last, and
+    // frees both when the client goes.
+    let mut clients = Vec::new();
+    for _ in 0..20 {
+        let mut c = std::net::TcpStream::connect(&addr).unwrap();
+        c.write_all(request.as_bytes()).unwrap();
+        let mut buf = [0u8; 512];
+        assert!(c.read(&mut buf).unwrap() > 0);
+        clients.push(c);
+    }
+    let during = held();
+    assert_eq!(during, 20);
+    drop(clients);
+    let after = settle();
+    assert_eq!(after, 0, "{after} of 20 dropped streams still held");
+    // A client that connects and never sends a request is closed by the
+    // stall timer.
+    let mut idle = std::net::TcpStream::connect(&addr).unwrap();
+    idle.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let t = Instant::now();
+    let mut buf = [0u8; 64];
+    let n = idle.read(&mut buf).unwrap_or(0);
+    assert_eq!(n, 0, "the server should close an idle connection");
+    assert!(t.elapsed() < Duration::from_secs(4));
+    // (A response whose client stops reading is the write side of the same
+    // timer: tested in src/serve/conn.rs, where the socket can be filled.)
+    let _ = stop.send(());
 }

@@ -188,3 +188,42 @@ impl AsyncWrite for StallStream {
         Pin::new(&mut self.get_mut().inner).poll_shutdown(cx)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    /// Both directions: a peer that never reads makes writes fail once the
+    /// socket buffers are full; one that never writes makes reads fail.
+    #[tokio::test]
+    async fn stalled_reads_and_writes_fail_after_the_limit() {
+        let l = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = l.local_addr().expect("addr");
+        let mut listener = StallListener::new(l, Duration::from_millis(300));
+        let peer = tokio::spawn(async move {
+            let s = TcpStream::connect(addr).await.expect("connect");
+            // Hold the connection without reading or writing.
+            tokio::time::sleep(Duration::from_secs(10)).await;
+            drop(s);
+        });
+        let (mut s, _) = axum::serve::Listener::accept(&mut listener).await;
+        let started = Instant::now();
+        let mut buf = [0u8; 16];
+        let e = s.read(&mut buf).await.expect_err("read should stall");
+        assert_eq!(e.kind(), io::ErrorKind::TimedOut);
+        assert!(started.elapsed() >= Duration::from_millis(250));
+        let piece = vec![0u8; 1 << 16];
+        let mut sent = 0usize;
+        let e = loop {
+            match s.write(&piece).await {
+                Ok(n) => sent += n,
+                Err(e) => break e,
+            }
+            assert!(sent < 1 << 30, "wrote 1 GiB to a peer that never reads");
+        };
+        assert_eq!(e.kind(), io::ErrorKind::TimedOut);
+        assert!(sent > 0);
+        peer.abort();
+    }
+}
