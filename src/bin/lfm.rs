@@ -483,7 +483,8 @@ fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
     rt.block_on(lfm::serve::run(config, |url| {
         println!("serving {} at {url}  (Ctrl-C stops)", dir.display());
         println!("  {url}api/archives   {url}archives/demo.lfm   {url}api/archives/demo/stream?terms=2&rate=2000000");
-    }))?;
+    }))
+    .context("serving the demo folder (--addr picks another address, --no-serve skips serving)")?;
     Ok(())
 }
 

@@ -119,16 +119,20 @@ async fn pace(s: &mut State, n: u64) {
 }
 
 /// Exactly `n` bytes at `at`; a file that shrank under us is an error.
+/// Each response owns its file handle, so seeking it is safe; reading with
+/// `read_to_end` into spare capacity skips zero-filling the buffer, a
+/// third of the memory traffic of a piece.
 pub fn read_exact_at(file: &std::fs::File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
-    let mut buf = vec![0u8; n as usize];
-    #[cfg(unix)]
-    std::os::unix::fs::FileExt::read_exact_at(file, &mut buf, at)?;
-    #[cfg(not(unix))]
-    {
-        use std::io::{Read, Seek};
-        let mut f = file;
-        f.seek(std::io::SeekFrom::Start(at))?;
-        f.read_exact(&mut buf)?;
+    use std::io::{Read, Seek};
+    let mut f = file;
+    f.seek(std::io::SeekFrom::Start(at))?;
+    let mut buf = Vec::with_capacity(n as usize);
+    f.take(n).read_to_end(&mut buf)?;
+    if (buf.len() as u64) < n {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::UnexpectedEof,
+            "the archive shrank while it was being sent",
+        ));
     }
     Ok(buf)
 }
