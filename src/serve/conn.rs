@@ -116,11 +116,32 @@ impl AsyncRead for StallStream {
                 Poll::Ready(r)
             }
             Poll::Pending => {
-                match stalled(&mut this.read_timer, &mut this.read_waiting, this.limit, cx) {
-                    Poll::Ready(e) => Poll::Ready(Err(e)),
-                    Poll::Pending => Poll::Pending,
-                }
+                stalled(&mut this.read_timer, &mut this.read_waiting, this.limit, cx).map(Err)
             }
+        }
+    }
+}
+
+impl StallStream {
+    /// The outcome of a write attempt: progress clears the stall, a wait
+    /// arms (or fires) the write timer.
+    fn after_write(
+        &mut self,
+        r: Poll<io::Result<usize>>,
+        cx: &mut Context<'_>,
+    ) -> Poll<io::Result<usize>> {
+        match r {
+            Poll::Ready(r) => {
+                self.wrote();
+                Poll::Ready(r)
+            }
+            Poll::Pending => stalled(
+                &mut self.write_timer,
+                &mut self.write_waiting,
+                self.limit,
+                cx,
+            )
+            .map(Err),
         }
     }
 }
@@ -132,23 +153,8 @@ impl AsyncWrite for StallStream {
         buf: &[u8],
     ) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
-        match Pin::new(&mut this.inner).poll_write(cx, buf) {
-            Poll::Ready(r) => {
-                this.wrote();
-                Poll::Ready(r)
-            }
-            Poll::Pending => {
-                match stalled(
-                    &mut this.write_timer,
-                    &mut this.write_waiting,
-                    this.limit,
-                    cx,
-                ) {
-                    Poll::Ready(e) => Poll::Ready(Err(e)),
-                    Poll::Pending => Poll::Pending,
-                }
-            }
-        }
+        let r = Pin::new(&mut this.inner).poll_write(cx, buf);
+        this.after_write(r, cx)
     }
 
     fn poll_write_vectored(
@@ -157,23 +163,8 @@ impl AsyncWrite for StallStream {
         bufs: &[io::IoSlice<'_>],
     ) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
-        match Pin::new(&mut this.inner).poll_write_vectored(cx, bufs) {
-            Poll::Ready(r) => {
-                this.wrote();
-                Poll::Ready(r)
-            }
-            Poll::Pending => {
-                match stalled(
-                    &mut this.write_timer,
-                    &mut this.write_waiting,
-                    this.limit,
-                    cx,
-                ) {
-                    Poll::Ready(e) => Poll::Ready(Err(e)),
-                    Poll::Pending => Poll::Pending,
-                }
-            }
-        }
+        let r = Pin::new(&mut this.inner).poll_write_vectored(cx, bufs);
+        this.after_write(r, cx)
     }
 
     fn is_write_vectored(&self) -> bool {
