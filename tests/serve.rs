@@ -816,3 +816,49 @@ fn disconnected_and_stalled_clients_free_their_resources() {
     // timer: tested in src/serve/conn.rs, where the socket can be filled.)
     let _ = stop.send(());
 }
+
+mod range_plan {
+    //! `ranges::plan` against RFC 9110 §14.1.2 written out independently,
+    //! for single ranges of every form on files of every small length.
+    use axum::http::{HeaderMap, HeaderValue};
+    use lfm::serve::ranges::{Plan, plan};
+    use proptest::prelude::*;
+
+    /// (first, last) of the bytes a single range selects, or None when
+    /// unsatisfiable.
+    fn expected(first: Option<u64>, last: Option<u64>, len: u64) -> Option<(u64, u64)> {
+        match (first, last) {
+            // a-b and a-: satisfiable when a < len and a <= b; b clamps to the end.
+            (Some(a), Some(b)) if a <= b && a < len => Some((a, b.min(len - 1))),
+            (Some(a), None) if a < len => Some((a, len - 1)),
+            // -n: the last n bytes, all of them when n >= len; n = 0 selects nothing.
+            (None, Some(n)) if n > 0 && len > 0 => Some((len.saturating_sub(n), len - 1)),
+            _ => None,
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn single_ranges_follow_the_rfc(
+            len in 1u64..5000,
+            first in proptest::option::of(0u64..6000),
+            last in proptest::option::of(0u64..6000),
+        ) {
+            prop_assume!(first.is_some() || last.is_some());
+            let spec = format!(
+                "bytes={}-{}",
+                first.map(|x| x.to_string()).unwrap_or_default(),
+                last.map(|x| x.to_string()).unwrap_or_default()
+            );
+            let mut h = HeaderMap::new();
+            h.insert("range", HeaderValue::from_str(&spec).unwrap());
+            let etag: headers::ETag = "\"t\"".parse().unwrap();
+            let got = plan(&h, &etag, std::time::SystemTime::UNIX_EPOCH, len);
+            let want = match expected(first, last, len) {
+                Some((a, b)) => Plan::Partial(a..=b),
+                None => Plan::Unsatisfiable,
+            };
+            prop_assert_eq!(got, want, "{} on {} bytes", spec, len);
+        }
+    }
+}
