@@ -1,7 +1,8 @@
 //! Response bodies read from disk in bounded pieces: at most one piece
 //! ([`PIECE`], or less when throttled) is in memory per response, whatever
 //! the archive's size. Each piece is one positioned read on the blocking
-//! pool straight into the buffer hyper sends (no seek, no second copy). A client that stops reading stops the reads (the body is
+//! pool straight into the buffer hyper sends (no seek, no second copy), so
+//! responses can share one handle per archive. A client that stops reading stops the reads (the body is
 //! polled only as the socket drains); one that disconnects drops the body
 //! and with it the file.
 
@@ -11,9 +12,9 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::time::Instant;
 
-/// Largest piece read and sent at once: 256 KiB halves the per-piece
-/// overhead of 64 KiB on whole-file GETs (measured with benches/serve.sh)
-/// and keeps 1,000 unthrottled clients under 256 MiB of buffers.
+/// Largest piece read and sent at once: 256 KiB makes a quarter of the
+/// blocking-pool trips of 64 KiB on whole-file GETs and keeps 1,000
+/// unthrottled clients under 256 MiB of buffers.
 pub const PIECE: u64 = 256 * 1024;
 
 /// One part of a body.
@@ -46,14 +47,14 @@ struct State {
 /// A body of `segments` read from `file`; `rate` (bytes per second)
 /// throttles it; pieces end at every offset in `breaks`.
 pub fn body(
-    file: std::fs::File,
+    file: Arc<std::fs::File>,
     segments: Vec<Segment>,
     rate: Option<u64>,
     mut breaks: Vec<u64>,
 ) -> Body {
     breaks.sort_unstable();
     let state = State {
-        file: Arc::new(file),
+        file,
         segments: segments.into_iter(),
         current: None,
         breaks,
@@ -118,21 +119,22 @@ async fn pace(s: &mut State, n: u64) {
     s.sent += n;
 }
 
-/// Exactly `n` bytes at `at`; a file that shrank under us is an error.
-/// Each response owns its file handle, so seeking it is safe; reading with
-/// `read_to_end` into spare capacity skips zero-filling the buffer, a
-/// third of the memory traffic of a piece.
+/// Exactly `n` bytes at `at`, by a positioned read (the handle is shared
+/// between responses); a file that shrank under us is an error.
 pub fn read_exact_at(file: &std::fs::File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
-    use std::io::{Read, Seek};
-    let mut f = file;
-    f.seek(std::io::SeekFrom::Start(at))?;
-    let mut buf = Vec::with_capacity(n as usize);
-    f.take(n).read_to_end(&mut buf)?;
-    if (buf.len() as u64) < n {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::UnexpectedEof,
-            "the archive shrank while it was being sent",
-        ));
+    let mut buf = vec![0u8; n as usize];
+    #[cfg(unix)]
+    std::os::unix::fs::FileExt::read_exact_at(file, &mut buf, at)?;
+    #[cfg(windows)]
+    {
+        let mut got = 0;
+        while got < buf.len() {
+            match std::os::windows::fs::FileExt::seek_read(file, &mut buf[got..], at + got as u64)?
+            {
+                0 => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+                k => got += k,
+            }
+        }
     }
     Ok(buf)
 }

@@ -42,8 +42,8 @@ impl Meta {
 /// An opened archive: the file handle (so a replacement after this point
 /// does not mix old and new bytes) and its head.
 pub struct Opened {
-    /// The open file.
-    pub file: File,
+    /// The open file, shared: read it only with positioned reads.
+    pub file: Arc<File>,
     /// Its head.
     pub meta: Arc<Meta>,
 }
@@ -69,8 +69,9 @@ fn stamp(md: &std::fs::Metadata) -> Stamp {
     }
 }
 
-/// A cache entry: the resolved path, its file version, the head read from it.
-type Cached = (PathBuf, Stamp, Arc<Meta>);
+/// A cache entry: the resolved path, its file version, the head read from
+/// it and an open handle to it.
+type Cached = (PathBuf, Stamp, Arc<Meta>, Arc<File>);
 
 /// The served folder.
 pub struct Library {
@@ -114,17 +115,30 @@ impl Library {
         &self.root
     }
 
-    /// Opens archive `name` (without `.lfm`).
+    /// Opens archive `name` (without `.lfm`). A plain file whose inode,
+    /// length and time match the cache costs one `lstat`: the handle and the
+    /// head are shared with earlier requests (bodies use positioned reads).
     pub fn open(&self, name: &str) -> Result<Opened, ApiError> {
         check_name(name)?;
         let not_found = || ApiError::not_found(format!("no archive named {name:?}"));
         let path = self.root.join(format!("{name}.lfm"));
-        // Resolve symlinks, then insist on staying inside the folder.
-        let real = std::fs::canonicalize(&path).map_err(|_| not_found())?;
-        if !real.starts_with(&self.root) {
-            tracing::warn!(name, "refused: the archive's path leaves the served folder");
-            return Err(not_found());
-        }
+        let lmd = std::fs::symlink_metadata(&path).map_err(|_| not_found())?;
+        let real = if lmd.file_type().is_file() {
+            // A plain file in the canonical folder, named by one plain
+            // component: its path is already canonical.
+            if let Some(hit) = self.cached(name, &path, stamp(&lmd)) {
+                return Ok(hit);
+            }
+            path
+        } else {
+            // A link: resolve it, then insist on staying inside the folder.
+            let real = std::fs::canonicalize(&path).map_err(|_| not_found())?;
+            if !real.starts_with(&self.root) {
+                tracing::warn!(name, "refused: the archive's path leaves the served folder");
+                return Err(not_found());
+            }
+            real
+        };
         let file = File::open(&real).map_err(|e| {
             tracing::warn!(name, error = %e, "cannot open archive");
             not_found()
@@ -134,20 +148,26 @@ impl Library {
             return Err(not_found());
         }
         let st = stamp(&md);
-        // Keyed by name: two names may link to one file.
-        if let Some((p, s, m)) = self.lock().get(name)
-            && *s == st
-            && *p == real
-        {
-            return Ok(Opened {
-                file,
-                meta: Arc::clone(m),
-            });
+        if let Some(hit) = self.cached(name, &real, st) {
+            return Ok(hit);
         }
         let meta = Arc::new(read_meta(name, &file, &md)?);
-        self.lock()
-            .insert(name.to_string(), (real, st, Arc::clone(&meta)));
+        let file = Arc::new(file);
+        self.lock().insert(
+            name.to_string(),
+            (real, st, Arc::clone(&meta), Arc::clone(&file)),
+        );
         Ok(Opened { file, meta })
+    }
+
+    /// The cached handle and head of `name` if they are of this file version.
+    fn cached(&self, name: &str, real: &Path, st: Stamp) -> Option<Opened> {
+        let cache = self.lock();
+        let (p, s, m, f) = cache.get(name)?;
+        (*s == st && p == real).then(|| Opened {
+            file: Arc::clone(f),
+            meta: Arc::clone(m),
+        })
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Cached>> {
