@@ -862,3 +862,71 @@ mod range_plan {
         }
     }
 }
+
+/// Python's `http.server` ignores `Range` and answers 200 with the whole
+/// file: the reader must still decode exactly the terms asked for.
+#[test]
+fn range_reader_copes_with_a_server_that_ignores_ranges() {
+    let Some(python) = ["/usr/bin/python3", "/usr/local/bin/python3"]
+        .into_iter()
+        .find(|p| Path::new(p).exists())
+        .map(str::to_string)
+        .or_else(|| {
+            std::process::Command::new("python3")
+                .arg("--version")
+                .output()
+                .ok()
+                .filter(|o| o.status.success())
+                .map(|_| "python3".to_string())
+        })
+    else {
+        eprintln!("note: python3 not found; the no-range server test is skipped");
+        return;
+    };
+    let d = util::tmp();
+    let (_, path) = encoded_capture(d.path());
+    let root = path.parent().unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let child = std::process::Command::new(python)
+        .args([
+            "-m",
+            "http.server",
+            "--bind",
+            "127.0.0.1",
+            &port.to_string(),
+        ])
+        .current_dir(root)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let _guard = Kill(child);
+    let url = format!("http://127.0.0.1:{port}/torus.lfm");
+    let ready = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        ureq::get(&url).call().is_ok()
+    });
+    assert!(ready, "python http.server did not start");
+    let bytes = std::fs::read(&path).unwrap();
+    for k in [Some(1), None] {
+        let (asm, status, fetched) = remote::read_url(&url, k).unwrap();
+        let (want, want_status) = archive::read_bytes(&bytes, k);
+        assert_eq!(status.complete_terms, want_status.complete_terms);
+        assert_eq!(asm.into_model(), want.into_model());
+        assert!(fetched as usize >= want_status.prefix_bytes as usize);
+    }
+    let ins = remote::inspect_url(&url).unwrap();
+    assert_eq!(ins.bytes_present as usize, bytes.len());
+    assert_eq!(remote::fetch_url(&url).unwrap(), bytes);
+}
