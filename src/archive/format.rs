@@ -217,6 +217,21 @@ fn u64_at(b: &[u8], o: usize) -> u64 {
     u64::from_le_bytes(a)
 }
 
+/// Where the bytes that the first `max_terms` terms need end: the header,
+/// TOC, manifest and geometry included (all: the file's length).
+pub fn prefix_end(h: &Header, toc: &[TocEntry], max_terms: Option<usize>) -> u64 {
+    match max_terms {
+        None => h.file_len,
+        Some(k) => toc
+            .iter()
+            .filter(|e| e.kind != KIND_TERM || (e.term as usize) <= k)
+            .map(TocEntry::end)
+            .max()
+            .unwrap_or(h.body_start())
+            .min(h.file_len),
+    }
+}
+
 /// Checks a TOC against the header and the spec's ordering rules; returns
 /// one message per violation (empty when all hold).
 pub fn toc_violations(h: &Header, toc: &[TocEntry]) -> Vec<String> {

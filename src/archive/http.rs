@@ -5,7 +5,7 @@
 //! file) still work; only more bytes travel.
 
 use super::decode::{Assembler, Status, read_stream};
-use super::format::{Header, KIND_TERM, TocEntry};
+use super::format::prefix_end;
 use super::validate::{Inspection, inspect_bytes, read_head};
 use super::{ArchiveError, Result};
 use std::io::Read;
@@ -97,21 +97,25 @@ impl Remote {
         Ok((offset, Box::new(body)))
     }
 
-    /// Reads `len` bytes at `start` (fewer at the end of the file).
-    pub fn read_at(&mut self, start: u64, len: u64) -> Result<Vec<u8>> {
+    /// A reader of `len` bytes from `start`, whether the server sent the
+    /// range or the whole file (then the bytes before `start` are skipped
+    /// and counted as fetched).
+    fn reader_at(&mut self, start: u64, len: u64) -> Result<std::io::Take<Box<dyn Read + Send>>> {
         let (offset, mut r) = self.range(start, Some(len))?;
-        let url = self.url.clone();
-        let io = |e: std::io::Error| ArchiveError::Http {
-            url: url.clone(),
-            why: e.to_string(),
-        };
         if offset < start {
-            // The whole file came back: skip to `start`.
-            std::io::copy(&mut (&mut r).take(start - offset), &mut std::io::sink()).map_err(io)?;
+            std::io::copy(&mut (&mut r).take(start - offset), &mut std::io::sink())
+                .map_err(|e| self.err(e.to_string()))?;
             self.fetched += start - offset;
         }
+        Ok(r.take(len))
+    }
+
+    /// Reads `len` bytes at `start` (fewer at the end of the file).
+    pub fn read_at(&mut self, start: u64, len: u64) -> Result<Vec<u8>> {
         let mut out = Vec::new();
-        r.take(len).read_to_end(&mut out).map_err(io)?;
+        self.reader_at(start, len)?
+            .read_to_end(&mut out)
+            .map_err(|e| self.err(e.to_string()))?;
         self.fetched += out.len() as u64;
         Ok(out)
     }
@@ -151,20 +155,6 @@ impl<R: Read> Read for Counting<'_, R> {
     }
 }
 
-/// Where the bytes that the first `max_terms` terms need end (all: the file).
-pub fn prefix_end(h: &Header, toc: &[TocEntry], max_terms: Option<usize>) -> u64 {
-    match max_terms {
-        None => h.file_len,
-        Some(k) => toc
-            .iter()
-            .filter(|e| e.kind != KIND_TERM || (e.term as usize) <= k)
-            .map(TocEntry::end)
-            .max()
-            .unwrap_or(h.body_start())
-            .min(h.file_len),
-    }
-}
-
 /// Decodes the archive at `url` up to `max_terms` terms, fetching only the
 /// head and the bytes those terms need. Returns what [`super::read_file`]
 /// does and the body bytes fetched.
@@ -175,13 +165,7 @@ pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Statu
     let end = prefix_end(&insp.header, &insp.chunks, max_terms);
     let have = head.len() as u64;
     let rest: Box<dyn Read + Send> = if end > have {
-        let (offset, mut r) = remote.range(have, Some(end - have))?;
-        if offset < have {
-            std::io::copy(&mut (&mut r).take(have - offset), &mut std::io::sink())
-                .map_err(|e| remote.err(e.to_string()))?;
-            remote.fetched += have - offset;
-        }
-        Box::new(r.take(end - have))
+        Box::new(remote.reader_at(have, end - have)?)
     } else {
         Box::new(std::io::empty())
     };

@@ -507,16 +507,12 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
         );
     }
     let k = status.complete_terms;
-    let prefix: Vec<u64> = (1..=k)
-        .map(|t| {
-            asm.toc
-                .iter()
-                .filter(|e| e.term as usize == t)
-                .map(|e| e.end())
-                .max()
-                .unwrap_or(0)
-        })
-        .collect();
+    let prefix: Vec<u64> = match &asm.header {
+        Some(h) => (1..=k)
+            .map(|t| lfm::archive::format::prefix_end(h, &asm.toc, Some(t)))
+            .collect(),
+        None => Vec::new(),
+    };
     let manifest = asm.manifest.clone();
     let model = asm
         .into_model()

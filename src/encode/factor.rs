@@ -61,6 +61,44 @@ impl Factors {
     }
 }
 
+impl Factors {
+    /// Records the term `su vfᵀ` (surface map with σ in it, unit view map),
+    /// removes it from the row-major matrix `a` and returns the residual
+    /// energy: the one deflation step every factoring method ends a term with.
+    fn push_term(
+        &mut self,
+        a: &mut [f32],
+        cols: usize,
+        (su, vf, sigma): (Vec<f32>, Vec<f32>, f64),
+        iterations: u32,
+        seconds: f64,
+    ) -> f64 {
+        for (r, row) in a.chunks_mut(cols).enumerate() {
+            let ur = su[r];
+            for (x, &vc) in row.iter_mut().zip(&vf) {
+                *x -= ur * vc;
+            }
+        }
+        let res = energy(a);
+        self.surface.push(su);
+        self.view.push(vf);
+        self.sigma.push(sigma);
+        self.residual.push(res);
+        self.iterations.push(iterations);
+        self.seconds.push(seconds);
+        res
+    }
+}
+
+/// Flips a singular pair so that the view vector sums positive: term 1 is
+/// then the positive "average" term.
+fn positive_view(u: &mut [f64], v: &mut [f64]) {
+    if v.iter().sum::<f64>() < 0.0 {
+        u.iter_mut().for_each(|x| *x = -*x);
+        v.iter_mut().for_each(|x| *x = -*x);
+    }
+}
+
 fn energy(a: &[f32]) -> f64 {
     a.iter().map(|&x| (x as f64) * (x as f64)).sum()
 }
@@ -118,26 +156,16 @@ pub fn power_iteration(
         if !(sigma > 0.0 && sigma.is_finite()) {
             break;
         }
-        // Make the view map mostly positive, so term 1 is the positive average.
-        if v.iter().sum::<f64>() < 0.0 {
-            u.iter_mut().for_each(|x| *x = -*x);
-            v.iter_mut().for_each(|x| *x = -*x);
-        }
+        positive_view(&mut u, &mut v);
         let su: Vec<f32> = u.iter().map(|&x| (x * sigma) as f32).collect();
         let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
-        for (r, row) in a.chunks_mut(cols).enumerate() {
-            let ur = su[r];
-            for (x, &vc) in row.iter_mut().zip(&vf) {
-                *x -= ur * vc;
-            }
-        }
-        let res = energy(a);
-        out.surface.push(su);
-        out.view.push(vf);
-        out.sigma.push(sigma);
-        out.residual.push(res);
-        out.iterations.push(iters);
-        out.seconds.push(started.elapsed().as_secs_f64());
+        let res = out.push_term(
+            a,
+            cols,
+            (su, vf, sigma),
+            iters,
+            started.elapsed().as_secs_f64(),
+        );
         if stop(k + 1, res) {
             break;
         }
@@ -222,23 +250,10 @@ pub fn exact_svd(a: &mut [f32], rows: usize, cols: usize, max_terms: usize) -> F
         }
         let mut uu: Vec<f64> = u.column(i).iter().copied().collect();
         let mut vv: Vec<f64> = vt.row(i).iter().copied().collect();
-        if vv.iter().sum::<f64>() < 0.0 {
-            uu.iter_mut().for_each(|x| *x = -*x);
-            vv.iter_mut().for_each(|x| *x = -*x);
-        }
+        positive_view(&mut uu, &mut vv);
         let su: Vec<f32> = uu.iter().map(|&x| (x * sigma) as f32).collect();
         let vf: Vec<f32> = vv.iter().map(|&x| x as f32).collect();
-        for (r, row) in a.chunks_mut(cols).enumerate() {
-            for (x, &vc) in row.iter_mut().zip(&vf) {
-                *x -= su[r] * vc;
-            }
-        }
-        out.residual.push(energy(a));
-        out.surface.push(su);
-        out.view.push(vf);
-        out.sigma.push(sigma);
-        out.iterations.push(0);
-        out.seconds.push(0.0);
+        out.push_term(a, cols, (su, vf, sigma), 0, 0.0);
     }
     if let Some(s) = out.seconds.first_mut() {
         *s = started.elapsed().as_secs_f64();
@@ -396,18 +411,8 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
         // Unit-length view maps, as power iteration gives, the scale in the surface map.
         let su: Vec<f32> = (0..rows).map(|r| (w[r * k + t] * hn) as f32).collect();
         let vf: Vec<f32> = (0..cols).map(|c| (h[t * cols + c] / hn) as f32).collect();
-        for (r, row) in a.chunks_mut(cols).enumerate() {
-            for (x, &vc) in row.iter_mut().zip(&vf) {
-                *x -= su[r] * vc;
-            }
-        }
-        out.residual.push(energy(a));
-        out.sigma
-            .push(hn * (0..rows).map(|r| w[r * k + t].powi(2)).sum::<f64>().sqrt());
-        out.surface.push(su);
-        out.view.push(vf);
-        out.iterations.push(iterations);
-        out.seconds.push(0.0);
+        let sigma = hn * (0..rows).map(|r| w[r * k + t].powi(2)).sum::<f64>().sqrt();
+        out.push_term(a, cols, (su, vf, sigma), iterations, 0.0);
     }
     if let Some(s) = out.seconds.first_mut() {
         *s = started.elapsed().as_secs_f64();

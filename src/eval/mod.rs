@@ -85,30 +85,23 @@ pub fn image_ssim(
         let s: f32 = k.iter().sum();
         k.into_iter().map(|v| v / s).collect()
     };
-    // Separable blur with weights renormalised at the border.
-    let blur = |img: &[f32]| -> Vec<f32> {
-        let mut tmp = vec![0f32; w * h];
+    // One pass of the separable blur, along x or y, with the weights
+    // renormalised at the border.
+    let pass = |src: &[f32], along_x: bool| -> Vec<f32> {
         let mut out = vec![0f32; w * h];
         for y in 0..h {
             for x in 0..w {
+                let (pos, n) = if along_x { (x, w) } else { (y, h) };
                 let (mut a, mut ws) = (0f32, 0f32);
                 for (k, &kw) in kernel.iter().enumerate() {
-                    let xx = x as i64 + k as i64 - 5;
-                    if xx >= 0 && (xx as usize) < w {
-                        a += kw * img[y * w + xx as usize];
-                        ws += kw;
-                    }
-                }
-                tmp[y * w + x] = a / ws;
-            }
-        }
-        for y in 0..h {
-            for x in 0..w {
-                let (mut a, mut ws) = (0f32, 0f32);
-                for (k, &kw) in kernel.iter().enumerate() {
-                    let yy = y as i64 + k as i64 - 5;
-                    if yy >= 0 && (yy as usize) < h {
-                        a += kw * tmp[yy as usize * w + x];
+                    let p = pos as i64 + k as i64 - 5;
+                    if p >= 0 && (p as usize) < n {
+                        let i = if along_x {
+                            y * w + p as usize
+                        } else {
+                            p as usize * w + x
+                        };
+                        a += kw * src[i];
                         ws += kw;
                     }
                 }
@@ -117,6 +110,7 @@ pub fn image_ssim(
         }
         out
     };
+    let blur = |img: &[f32]| pass(&pass(img, true), false);
     let (c1, c2) = (0.01f32 * 0.01, 0.03f32 * 0.03);
     for ch in 0..3 {
         let x: Vec<f32> = rendered

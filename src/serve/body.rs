@@ -122,19 +122,12 @@ async fn pace(s: &mut State, n: u64) {
 /// Exactly `n` bytes at `at`, by a positioned read (the handle is shared
 /// between responses); a file that shrank under us is an error.
 pub fn read_exact_at(file: &std::fs::File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
-    let mut buf = vec![0u8; n as usize];
-    #[cfg(unix)]
-    std::os::unix::fs::FileExt::read_exact_at(file, &mut buf, at)?;
-    #[cfg(windows)]
-    {
-        let mut got = 0;
-        while got < buf.len() {
-            match std::os::windows::fs::FileExt::seek_read(file, &mut buf[got..], at + got as u64)?
-            {
-                0 => return Err(std::io::ErrorKind::UnexpectedEof.into()),
-                k => got += k,
-            }
-        }
+    let buf = super::library::read_at(file, at, n)?;
+    if (buf.len() as u64) < n {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::UnexpectedEof,
+            "the archive shrank while it was being sent",
+        ));
     }
     Ok(buf)
 }

@@ -35,7 +35,7 @@ impl Meta {
     /// Where the bytes of the first `k` terms end (the header, TOC, manifest
     /// and geometry included).
     pub fn prefix_end(&self, k: usize) -> u64 {
-        crate::archive::http::prefix_end(&self.header, &self.toc, Some(k))
+        crate::archive::format::prefix_end(&self.header, &self.toc, Some(k))
     }
 }
 
@@ -232,8 +232,9 @@ fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, Ap
     })
 }
 
-/// Reads up to `n` bytes at `at` without moving a shared cursor.
-fn read_at(file: &File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
+/// Reads up to `n` bytes at `at` (fewer at the end of the file) without
+/// moving the handle's offset, so one handle serves many readers.
+pub(super) fn read_at(file: &File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
     let mut out = vec![0u8; n as usize];
     let mut got = 0;
     while got < out.len() {
