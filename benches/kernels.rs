@@ -53,7 +53,7 @@ fn factoring(cr: &mut Criterion) {
     g.bench_function("exact SVD (nalgebra)", |b| {
         b.iter(|| {
             let mut m = a.clone();
-            black_box(exact_svd(&mut m, r, c, 4))
+            black_box(exact_svd(&mut m, r, c, 4).expect("the bench matrix converges"))
         })
     });
     g.finish();

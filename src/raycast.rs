@@ -65,6 +65,10 @@ impl Bvh {
 
     /// The closest hit with `t` in `(t_min, t_max)`.
     pub fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        // An empty mesh has one empty root, which is not a leaf: nothing to hit.
+        if self.tris.is_empty() {
+            return None;
+        }
         let inv = dir.recip();
         let mut best: Option<Hit> = None;
         let mut t_far = t_max;
@@ -120,6 +124,9 @@ impl Bvh {
 
     /// Whether anything is hit with `t` in `(t_min, t_max)`.
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        if self.tris.is_empty() {
+            return false;
+        }
         let inv = dir.recip();
         let mut stack = [0u32; 64];
         let mut sp = 1;
@@ -320,6 +327,14 @@ mod tests {
             }
         }
         best
+    }
+
+    #[test]
+    fn an_empty_mesh_is_never_hit() {
+        // The root of an empty hierarchy has no primitives and no children.
+        let bvh = Bvh::new(&[], &[]);
+        assert_eq!(bvh.closest(Vec3::ZERO, Vec3::Z, 0.0, f32::INFINITY), None);
+        assert!(!bvh.occluded(Vec3::ZERO, Vec3::Z, 0.0, f32::INFINITY));
     }
 
     #[test]

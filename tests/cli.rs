@@ -39,6 +39,11 @@ fn simulate_encode_inspect_validate_eval() {
     let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(info["train_cameras"], 14);
     assert_eq!(info["centre_in_view"], 1.0);
+    // Every photo has a mask, and the masks cover the torus' visible surface
+    // (its inner side is hidden in some views, never in all).
+    assert_eq!(info["masked_photos"], 14);
+    let cov = info["mask_coverage"].as_f64().unwrap();
+    assert!(cov > 0.95, "mask coverage {cov}");
 
     let archive = d.join("m.lfm");
     let o = lfm(&[
@@ -96,6 +101,31 @@ fn simulate_encode_inspect_validate_eval() {
     assert_eq!(
         ev["terms"][0]["bytes"].as_u64().unwrap() as usize,
         term1_end
+    );
+
+    // A cut at the end of term 1 is a valid prefix: exit 3, and --json says 1 of 2.
+    let prefix = d.join("prefix.lfm");
+    std::fs::write(&prefix, &bytes[..term1_end]).unwrap();
+    let o = lfm(&["validate", &s(&prefix)]);
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(
+        text(&o).contains("valid prefix: 1 of 2 terms"),
+        "{}",
+        text(&o)
+    );
+    let o = lfm(&["validate", &s(&prefix), "--json"]);
+    assert_eq!(o.status.code(), Some(3));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["outcome"], "prefix");
+    assert_eq!(
+        (v["complete_terms"].as_u64(), v["declared_terms"].as_u64()),
+        (Some(1), Some(2))
+    );
+    let o = lfm(&["validate", &s(&archive), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (o.status.code(), v["outcome"].as_str()),
+        (Some(0), Some("valid"))
     );
 
     // Errors name the file and exit 2.

@@ -86,7 +86,9 @@ fn tetra_model(partition: Partition) -> Model {
     }
 }
 
-fn info() -> WriteInfo {
+/// What the v1.0 fixtures were written with: a capture summary that does
+/// not match the geometry (1.1 made that a violation; 1.0 files stay valid).
+fn info_v1_0() -> WriteInfo {
     WriteInfo {
         terms_rule: "uniform".into(),
         photo_bytes: 12_345,
@@ -94,10 +96,150 @@ fn info() -> WriteInfo {
     }
 }
 
+/// A consistent capture summary: two 64×48 training photos, one test photo
+/// (the writer fills in triangles and vertices from the geometry).
+fn info() -> WriteInfo {
+    WriteInfo {
+        terms_rule: "uniform".into(),
+        capture: archive::CaptureSummary {
+            train_views: 2,
+            test_views: 1,
+            image_width: 64,
+            image_height: 48,
+            ..Default::default()
+        },
+        photo_bytes: 2 * 64 * 48 * 3,
+    }
+}
+
+/// A strip of eight triangles built by hand for the cases the tetrahedra
+/// miss: two triangles of class 2 and six of class 683, whose atlas (one
+/// 3·683-wide block per row, five rows per page) needs two pages; triangle
+/// 0's boundary side (0, 1) has no element (slot 0 = none), and the element
+/// that side had is kept without triangles (its view maps stay, in group 0).
+/// Luma has two terms, chroma one, so term 2 stores absent chroma channels.
+/// Surface values vary in runs of 64 texels along i and alternate along j,
+/// so the two 42 MB pages compress to a few KiB.
+fn strip_model() -> Model {
+    let positions: Vec<Vec3> = (0..10)
+        .map(|k| Vec3::new(k as f32 * 0.5, (k % 2) as f32, 0.1 * (k as f32 * 0.7).sin()))
+        .collect();
+    let triangles: Vec<[u32; 3]> = (0..8u32)
+        .map(|k| {
+            if k % 2 == 0 {
+                [k, k + 1, k + 2]
+            } else {
+                [k + 1, k, k + 2]
+            }
+        })
+        .collect();
+    let mesh = Mesh::new(Path::new("strip"), positions, None, triangles).unwrap();
+    let edges = mesh.edge_table();
+    let sizes = [2u32, 683];
+    let triangle_class = vec![0u8, 0, 1, 1, 1, 1, 1, 1];
+    let tps: Vec<u32> = triangle_class.iter().map(|&c| sizes[c as usize]).collect();
+    let (mut elements, mut triangle_elements, triangle_slots) =
+        lfm::encode::partition::build_elements(
+            Partition::Edge,
+            &mesh.positions,
+            &mesh.normals,
+            &mesh.triangles,
+            &edges,
+            &tps,
+        );
+    // Side (0, 1) of triangle 0 is the strip's end, a boundary edge: its
+    // element holds triangle 0 alone. Detach it.
+    let lone = triangle_elements[0][0] as usize;
+    assert_eq!(
+        elements[lone].triangles,
+        vec![0],
+        "side (0, 1) of triangle 0 is a boundary"
+    );
+    triangle_elements[0][0] = u32::MAX;
+    elements[lone].triangles.clear();
+    elements[lone].texel_offsets.clear();
+    elements[lone].rows = 0;
+    let n2 = 16;
+    let maps = elements
+        .iter()
+        .enumerate()
+        .map(|(e, el)| {
+            let mut m = ElementMaps::default();
+            for ch in 0..3 {
+                let k = if ch == 0 { 2 } else { 1 };
+                m.channels[ch] = (0..k)
+                    .map(|t| {
+                        let mut surface = Vec::with_capacity(el.rows as usize);
+                        for (slot, &tri) in el.triangles.iter().enumerate() {
+                            let s = tps[tri as usize];
+                            for j in 0..s {
+                                for i in 0..s - j {
+                                    let alt = ((i / 64 + j) % 2) as f32;
+                                    surface.push(
+                                        0.2 + 0.05 * (e % 5) as f32
+                                            + 0.1 * slot as f32
+                                            + 0.3 * alt / (1 + t + ch) as f32,
+                                    );
+                                }
+                            }
+                        }
+                        Term {
+                            surface,
+                            view: (0..n2)
+                                .map(|i| {
+                                    ((i as f32 * 0.4 + e as f32 + ch as f32).cos() * 0.5)
+                                        / (1 + t) as f32
+                                })
+                                .collect(),
+                        }
+                    })
+                    .collect();
+            }
+            m
+        })
+        .collect();
+    Model {
+        geometry: Geometry {
+            positions: mesh.positions,
+            normals: mesh.normals,
+            triangles: mesh.triangles,
+            partition: Partition::Edge,
+            elements,
+            triangle_elements,
+            triangle_slots,
+            size_classes: sizes.to_vec(),
+            triangle_class,
+            view_res: 4,
+            colour: Default::default(),
+        },
+        maps,
+    }
+}
+
 fn write_bytes(model: &Model) -> Vec<u8> {
+    write_with(model, &info())
+}
+
+fn write_with(model: &Model, info: &WriteInfo) -> Vec<u8> {
     let mut cur = std::io::Cursor::new(Vec::new());
-    archive::write_to(&mut cur, model, &info()).unwrap();
+    archive::write_to(&mut cur, model, info).unwrap();
     cur.into_inner()
+}
+
+/// A map as the fixture JSON records it: every value (rounded to 1e-6) for
+/// maps of up to 4096 values, else a digest (length, sum, first and last 8).
+fn map_json(v: &[f32]) -> Value {
+    if v.len() <= 4096 {
+        json!(v.iter().map(|&x| round6(x)).collect::<Vec<_>>())
+    } else {
+        let sum: f64 = v.iter().map(|&x| x as f64).sum();
+        json!({
+            "len": v.len(),
+            "sum": (sum * 1e3).round() / 1e3,
+            "head": v[..8].iter().map(|&x| round6(x)).collect::<Vec<_>>(),
+            "tail": v[v.len() - 8..].iter().map(|&x| round6(x)).collect::<Vec<_>>(),
+        })
+    }
 }
 
 fn round6(v: f32) -> f64 {
@@ -123,8 +265,8 @@ fn contents(a: &Assembler) -> Value {
         "view_res": g.view_res,
         "elements": g.elements.iter().map(|e| json!({"triangles": e.triangles, "rows": e.rows})).collect::<Vec<_>>(),
         "maps": model.maps.iter().map(|m| m.channels.iter().map(|terms| terms.iter().map(|t| json!({
-            "surface": t.surface.iter().map(|&v| round6(v)).collect::<Vec<_>>(),
-            "view": t.view.iter().map(|&v| round6(v)).collect::<Vec<_>>(),
+            "surface": map_json(&t.surface),
+            "view": map_json(&t.view),
         })).collect::<Vec<_>>()).collect::<Vec<_>>()).collect::<Vec<_>>(),
     })
 }
@@ -157,12 +299,16 @@ fn assert_close(got: &Value, want: &Value, path: &str) {
     }
 }
 
-/// The fixtures this suite knows how to make. Fixtures are add-only: a
-/// missing one is written (set LFM_WRITE_FIXTURES=1), an existing one is never touched.
-fn known_fixtures() -> Vec<(&'static str, Model)> {
+/// The fixtures this suite knows how to make, and what they were written
+/// with. Fixtures are add-only: a missing one is written (set
+/// LFM_WRITE_FIXTURES=1), an existing one is never touched. The v1.0 ones
+/// were written by a 1.0 writer and can no longer be reproduced (the writer
+/// now writes 1.1); they stay to show that 1.0 files are still read.
+fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
     vec![
-        ("tetra-edge-v1.0", tetra_model(Partition::Edge)),
-        ("tetra-vertex-v1.0", tetra_model(Partition::Vertex)),
+        ("tetra-edge-v1.1", tetra_model(Partition::Edge), info()),
+        ("tetra-vertex-v1.1", tetra_model(Partition::Vertex), info()),
+        ("strip-pages-v1.1", strip_model(), info()),
     ]
 }
 
@@ -170,10 +316,10 @@ fn known_fixtures() -> Vec<(&'static str, Model)> {
 fn every_fixture_decodes_to_its_expected_contents() {
     let dir = fixtures_dir();
     if std::env::var_os("LFM_WRITE_FIXTURES").is_some() {
-        for (name, model) in known_fixtures() {
+        for (name, model, info) in known_fixtures() {
             let lfm = dir.join(format!("{name}.lfm"));
             if !lfm.exists() {
-                let bytes = write_bytes(&model);
+                let bytes = write_with(&model, &info);
                 std::fs::write(&lfm, &bytes).unwrap();
                 let (a, _) = read_bytes(&bytes, None);
                 let text = serde_json::to_string_pretty(&contents(&a)).unwrap();
@@ -186,13 +332,13 @@ fn every_fixture_decodes_to_its_expected_contents() {
         let p = entry.unwrap().path();
         if p.extension().is_some_and(|e| e == "lfm") {
             let bytes = std::fs::read(&p).unwrap();
-            assert!(
-                validate_bytes(&bytes)
-                    .iter()
-                    .all(|v| v.starts_with("note:")),
+            let v = archive::validate(&bytes);
+            assert_eq!(
+                v.outcome(),
+                archive::Outcome::Valid,
                 "{}: {:?}",
                 p.display(),
-                validate_bytes(&bytes)
+                v.violations
             );
             let (a, status) = read_bytes(&bytes, None);
             assert_eq!(status.stopped, None, "{}", p.display());
@@ -203,19 +349,62 @@ fn every_fixture_decodes_to_its_expected_contents() {
             n += 1;
         }
     }
-    assert!(n >= 2, "expected the golden fixtures in {}", dir.display());
+    assert!(n >= 5, "expected the golden fixtures in {}", dir.display());
 }
 
 #[test]
 fn writer_is_deterministic_and_reproduces_the_fixtures() {
-    for (name, model) in known_fixtures() {
-        let a = write_bytes(&model);
-        assert_eq!(a, write_bytes(&model));
+    for (name, model, info) in known_fixtures() {
+        let a = write_with(&model, &info);
+        assert_eq!(a, write_with(&model, &info));
         let golden = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
         assert!(
             a == golden,
             "{name}: the writer no longer reproduces the golden bytes"
         );
+    }
+    // The 1.0 fixtures differ from today's output in the minor version and
+    // in the manifest's capture summary, nowhere else that a reader uses.
+    for (name, model) in [
+        ("tetra-edge-v1.0", tetra_model(Partition::Edge)),
+        ("tetra-vertex-v1.0", tetra_model(Partition::Vertex)),
+    ] {
+        let golden = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        let (old, _) = read_bytes(&golden, None);
+        let (new, _) = read_bytes(&write_with(&model, &info_v1_0()), None);
+        assert_eq!(old.header.unwrap().minor, 0);
+        assert!(old.into_model() == new.into_model(), "{name}");
+    }
+}
+
+#[test]
+fn the_strip_fixture_has_two_pages_an_empty_slot_and_an_element_without_triangles() {
+    let bytes = std::fs::read(fixtures_dir().join("strip-pages-v1.1.lfm")).unwrap();
+    let (a, status) = read_bytes(&bytes, None);
+    assert_eq!(status.stopped, None);
+    let m = a.into_model().unwrap();
+    let g = &m.geometry;
+    let layout = archive::Layout::new(g);
+    assert_eq!(layout.groups[1].pages, 2, "{:?}", layout.groups[1]);
+    // Rank 5 opens page 1 at its origin.
+    assert_eq!(layout.places[7], [1, 0, 0, 5]);
+    assert_eq!(g.triangle_elements[0][0], u32::MAX);
+    let empty = g
+        .elements
+        .iter()
+        .position(|e| e.triangles.is_empty())
+        .unwrap();
+    assert_eq!(layout.views[empty][0], 0);
+    assert_eq!(m.maps[empty].channels[0].len(), 2);
+    // The page-1 triangle's values came back (not zeros from a misplaced page).
+    let model = strip_model();
+    let e = g.triangle_elements[7][0] as usize;
+    for (x, y) in model.maps[e].channels[0][0]
+        .surface
+        .iter()
+        .zip(&m.maps[e].channels[0][0].surface)
+    {
+        assert!((x - y).abs() <= 0.3 / 510.0 + 1e-6, "{x} vs {y}");
     }
 }
 
@@ -244,7 +433,7 @@ fn decoded_maps_are_within_quantisation_error() {
 }
 
 fn term_ends(bytes: &[u8]) -> Vec<u64> {
-    let ins = archive::inspect_bytes(bytes).unwrap();
+    let ins = archive::inspect_bytes(bytes, true).unwrap();
     ins.terms.iter().map(|t| t.cumulative).collect()
 }
 
@@ -253,6 +442,8 @@ fn truncation_at_every_byte_keeps_complete_terms() {
     let bytes = write_bytes(&tetra_model(Partition::Edge));
     let ends = term_ends(&bytes);
     assert_eq!(ends.len(), 3);
+    let toc = archive::inspect_bytes(&bytes, false).unwrap().chunks;
+    assert_eq!(toc.len(), 8);
     for cut in 0..bytes.len() {
         let (a, status) = read_bytes(&bytes[..cut], None);
         let want = ends.iter().filter(|&&e| e <= cut as u64).count();
@@ -262,17 +453,39 @@ fn truncation_at_every_byte_keeps_complete_terms() {
             let m = a.into_model().unwrap();
             assert!(m.maps.iter().all(|e| e.channels[0].len() <= want));
         }
-        assert!(
-            !validate_bytes(&bytes[..cut]).is_empty(),
-            "a truncated copy validated at {cut}"
+        // A cut at a chunk boundary is a valid prefix (exit 3, k of T
+        // terms), anywhere else a violation; never a complete archive.
+        let v = archive::validate(&bytes[..cut]);
+        let boundary = cut as u64 == 64 + 48 * 8 || toc.iter().any(|e| e.end() == cut as u64);
+        let want_outcome = if boundary {
+            archive::Outcome::Prefix
+        } else {
+            archive::Outcome::Invalid
+        };
+        assert_eq!(
+            v.outcome(),
+            want_outcome,
+            "cut at {cut}: {:?}",
+            v.violations
         );
+        if boundary {
+            assert_eq!(
+                (v.complete_terms, v.declared_terms),
+                (want, 3),
+                "cut at {cut}"
+            );
+            // The inspector counts what the decoder counts.
+            let ins = archive::inspect_bytes(&bytes[..cut], true).unwrap();
+            assert_eq!(ins.complete_terms, want, "cut at {cut}");
+        }
     }
+    assert_eq!(archive::validate(&bytes).outcome(), archive::Outcome::Valid);
 }
 
 #[test]
 fn bit_flips_in_every_chunk_name_the_chunk() {
     let bytes = write_bytes(&tetra_model(Partition::Edge));
-    let toc = archive::inspect_bytes(&bytes).unwrap().chunks;
+    let toc = archive::inspect_bytes(&bytes, true).unwrap().chunks;
     for e in &toc {
         for at in [e.offset, e.offset + e.stored_len / 2, e.end() - 1] {
             let mut bad = bytes.clone();
@@ -293,6 +506,15 @@ fn bit_flips_in_every_chunk_name_the_chunk() {
                 })
                 .count();
             assert_eq!(status.complete_terms, want, "{why}");
+            // inspect verifies before it counts (it used to count lengths only).
+            let ins = archive::inspect_bytes(&bad, true).unwrap();
+            assert_eq!(
+                ins.complete_terms,
+                want,
+                "inspect after a flip in {}",
+                e.name()
+            );
+            assert!(ins.stopped.is_some_and(|w| w.contains(&e.name())));
             assert!(
                 validate_bytes(&bad).iter().any(|v| v.contains(&e.name())),
                 "validate missed {}",
@@ -311,6 +533,14 @@ fn bit_flips_in_every_chunk_name_the_chunk() {
             status.stopped
         );
     }
+    // A flipped TOC byte leaves no term complete, with or without --no-verify.
+    let mut bad = bytes.clone();
+    bad[64 + 5] ^= 1;
+    for verify in [true, false] {
+        let ins = archive::inspect_bytes(&bad, verify).unwrap();
+        assert_eq!(ins.complete_terms, 0, "verify {verify}");
+        assert!(ins.stopped.unwrap().contains("table of contents"));
+    }
 }
 
 #[test]
@@ -325,7 +555,7 @@ fn versions_and_unknown_kinds_follow_the_spec() {
     v2[8] = 2;
     rehash(&mut v2);
     let (_, status) = read_bytes(&v2, None);
-    assert!(status.stopped.unwrap().contains("version 2.0"));
+    assert!(status.stopped.unwrap().contains("version 2."));
     // Newer minor: read as usual.
     let mut minor = bytes.clone();
     minor[10] = 7;
@@ -365,7 +595,7 @@ fn header_checksum_matches_an_independent_crc32c() {
     );
     assert_eq!(&bytes[..8], b"\x89LFM\r\n\x1a\n");
     // The prefetch budget: header, TOC and manifest within 16 KiB.
-    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let ins = archive::inspect_bytes(&bytes, true).unwrap();
     assert!(ins.chunks[0].end() <= 16 * 1024);
 }
 
@@ -373,7 +603,7 @@ fn header_checksum_matches_an_independent_crc32c() {
 fn unknown_chunk_kinds_are_skipped() {
     // Rebuild the fixture with one extra chunk of kind 9 at the end.
     let bytes = write_bytes(&tetra_model(Partition::Edge));
-    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let ins = archive::inspect_bytes(&bytes, true).unwrap();
     let n = ins.chunks.len();
     let extra = b"a future kind of chunk".to_vec();
     let shift = 48u64;

@@ -196,7 +196,7 @@ fn nmf_factors_are_non_negative_and_reduce_the_residual() {
     // No rank-3 factorisation beats the truncated SVD (Eckart–Young): a
     // check on the residual bookkeeping. (Multiplicative updates stop at the
     // iteration cap about 3× above it here: they converge slowly.)
-    let svd = lfm::encode::factor::exact_svd(&mut m.clone(), r, c, 3);
+    let svd = lfm::encode::factor::exact_svd(&mut m.clone(), r, c, 3).expect("converges");
     assert!(
         f.residual[2] >= svd.residual[2] * (1.0 - 1e-4),
         "nmf {} svd {}",

@@ -580,7 +580,7 @@ fn range_reader_fetches_only_what_the_terms_need() {
     let (base, stop) = spawn_server(root);
     let url = format!("{base}/archives/torus.lfm");
     let bytes = std::fs::read(&path).unwrap();
-    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let ins = archive::inspect_bytes(&bytes, true).unwrap();
     let term1_end = ins.terms[0].cumulative as usize;
     assert!(
         term1_end > archive::format::PREFETCH && bytes.len() > term1_end,
@@ -598,7 +598,7 @@ fn range_reader_fetches_only_what_the_terms_need() {
     let (want, _) = archive::read_bytes(&bytes, Some(1));
     assert_eq!(asm1.into_model(), want.into_model());
     // Inspect reads the head only.
-    let ins_remote = remote::inspect_url(&url).unwrap();
+    let ins_remote = remote::inspect_url(&url, false).unwrap();
     assert_eq!(ins_remote.bytes_present as usize, bytes.len());
     assert_eq!(ins_remote.complete_terms, 3);
     assert_eq!(ins_remote.chunks, ins.chunks);
@@ -710,7 +710,7 @@ fn static_hosting_by_nginx_serves_the_same_archive() {
     };
     let url = format!("http://127.0.0.1:{}/archives/torus.lfm", ng.port);
     let bytes = std::fs::read(&path).unwrap();
-    let ins = archive::inspect_bytes(&bytes).unwrap();
+    let ins = archive::inspect_bytes(&bytes, true).unwrap();
     // By ranges, the same bytes as from disk.
     let (_, status1, fetched1) = remote::read_url(&url, Some(1)).unwrap();
     assert_eq!(status1.complete_terms, 1);
@@ -880,6 +880,12 @@ fn range_reader_copes_with_a_server_that_ignores_ranges() {
                 .map(|_| "python3".to_string())
         })
     else {
+        // CI sets LFM_REQUIRE_PYTHON (and installs python3) so that this
+        // test cannot pass there by skipping.
+        assert!(
+            std::env::var_os("LFM_REQUIRE_PYTHON").is_none(),
+            "LFM_REQUIRE_PYTHON is set but python3 is not installed"
+        );
         eprintln!("note: python3 not found; the no-range server test is skipped");
         return;
     };
@@ -926,7 +932,7 @@ fn range_reader_copes_with_a_server_that_ignores_ranges() {
         assert_eq!(asm.into_model(), want.into_model());
         assert!(fetched as usize >= want_status.prefix_bytes as usize);
     }
-    let ins = remote::inspect_url(&url).unwrap();
+    let ins = remote::inspect_url(&url, false).unwrap();
     assert_eq!(ins.bytes_present as usize, bytes.len());
     assert_eq!(remote::fetch_url(&url).unwrap(), bytes);
 }

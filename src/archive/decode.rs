@@ -186,6 +186,43 @@ impl Decoder {
                         "the first two chunks must be the manifest and the geometry",
                     ));
                 }
+                // Term chunks in (term, group) order, T × G of them, and no
+                // second manifest or geometry: the assembler counts on it.
+                let groups = h.groups as usize;
+                let mut pos = 0usize;
+                for (i, e) in toc.iter().enumerate().skip(2) {
+                    match e.kind {
+                        KIND_MANIFEST | KIND_GEOMETRY => {
+                            return Err(ArchiveError::corrupt(
+                                "table of contents",
+                                format!("entry {i}: a second manifest or geometry chunk"),
+                            ));
+                        }
+                        KIND_TERM => {
+                            let want = (pos / groups.max(1) + 1, pos % groups.max(1));
+                            if groups == 0 || (e.term as usize, e.group as usize) != want {
+                                return Err(ArchiveError::corrupt(
+                                    "table of contents",
+                                    format!(
+                                        "entry {i} is term {} group {}, expected term {} group {}",
+                                        e.term, e.group, want.0, want.1
+                                    ),
+                                ));
+                            }
+                            pos += 1;
+                        }
+                        _ => {}
+                    }
+                }
+                if pos != h.terms as usize * groups {
+                    return Err(ArchiveError::corrupt(
+                        "table of contents",
+                        format!(
+                            "{pos} term chunks, the header declares {} terms × {groups} groups",
+                            h.terms
+                        ),
+                    ));
+                }
                 self.toc = toc.clone();
                 self.state = State::Chunks(0);
                 Ok(Some(Event::Toc(h, toc)))
@@ -249,6 +286,16 @@ impl Decoder {
             KIND_GEOMETRY => {
                 let (g, places, views) =
                     parse_geometry(raw).map_err(|why| ArchiveError::corrupt(e.name(), why))?;
+                let groups = self.header.map(|h| h.groups as usize).unwrap_or(0);
+                if g.size_classes.len() != groups {
+                    return Err(ArchiveError::corrupt(
+                        e.name(),
+                        format!(
+                            "{} size classes, the header declares {groups} groups",
+                            g.size_classes.len()
+                        ),
+                    ));
+                }
                 self.view_res = g.view_res;
                 self.classes = g.size_classes.clone();
                 let mut sizes = vec![(0usize, 0usize); g.size_classes.len()];
@@ -339,15 +386,22 @@ fn parse_geometry(raw: &[u8]) -> std::result::Result<GeometryParts, String> {
         1 => Partition::Vertex,
         p => return Err(format!("unknown partition {p}")),
     };
-    if !(1..=1024).contains(&view_res) {
-        return Err(format!("view resolution {view_res} out of range"));
+    if !(1..=MAX_VIEW_RES).contains(&view_res) {
+        return Err(format!(
+            "view resolution {view_res} outside 1..={MAX_VIEW_RES}"
+        ));
     }
     c.fits(nc as u64, 4, "size classes")?;
     let classes: Vec<u32> = (0..nc)
         .map(|_| c.u32())
         .collect::<std::result::Result<_, _>>()?;
-    if classes.is_empty() || classes.iter().any(|&s| s == 0 || s > 1024) {
-        return Err("size classes must be in 1..=1024".into());
+    if classes.is_empty() || classes.iter().any(|&s| s == 0 || s > MAX_SIZE_CLASS) {
+        return Err(format!(
+            "size classes {classes:?}: there must be at least one, each in 1..={MAX_SIZE_CLASS}"
+        ));
+    }
+    if classes.windows(2).any(|w| w[0] >= w[1]) {
+        return Err(format!("size classes {classes:?} are not increasing"));
     }
     c.fits(nv as u64, 24, "vertices")?;
     let positions: Vec<Vec3> = (0..nv)
@@ -356,6 +410,13 @@ fn parse_geometry(raw: &[u8]) -> std::result::Result<GeometryParts, String> {
     let normals: Vec<Vec3> = (0..nv)
         .map(|_| c.vec3())
         .collect::<std::result::Result<_, _>>()?;
+    // Non-finite geometry would reach the ray caster and the frames as NaN.
+    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i}: non-finite position"));
+    }
+    if let Some(i) = normals.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i}: non-finite normal"));
+    }
     c.fits(nt as u64, 12 + 1 + 24 + 16, "triangles")?;
     let triangles: Vec<[u32; 3]> = (0..nt)
         .map(|_| c.u32x3())
@@ -384,6 +445,9 @@ fn parse_geometry(raw: &[u8]) -> std::result::Result<GeometryParts, String> {
         let (n, rows) = (c.u32()?, c.u32()?);
         let frame = [c.vec3()?, c.vec3()?, c.vec3()?];
         let centre = c.vec3()?;
+        if !(frame.iter().all(|a| a.is_finite()) && centre.is_finite()) {
+            return Err(format!("element {e}: non-finite frame or centre"));
+        }
         let (vg, vr) = (c.u32()?, c.u32()?);
         if vg >= nc {
             return Err(format!("element {e} has view group {vg} of {nc}"));
@@ -521,7 +585,9 @@ fn parse_term(
         patches.push(tri);
     }
     let presence = c.bytes(n_e)?.to_vec();
-    c.bytes((4 - n_e % 4) % 4)?;
+    // Padding brings the offset within the chunk to a multiple of 4 (the
+    // atlas before it can have an odd length when s is odd).
+    c.bytes((4 - c.pos % 4) % 4)?;
     let n2 = (view_res * view_res) as usize;
     let vbytes = c.bytes(n_e * 3 * n2)?;
     let mut views = Vec::with_capacity(n_e);

@@ -7,8 +7,8 @@ use super::{ArchiveError, Result};
 pub const MAGIC: [u8; 8] = [0x89, b'L', b'F', b'M', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version written and read.
 pub const MAJOR: u16 = 1;
-/// Minor version written.
-pub const MINOR: u16 = 0;
+/// Minor version written: 1.1 adds consistency rules, no new bytes.
+pub const MINOR: u16 = 1;
 /// Header size.
 pub const HEADER_LEN: usize = 64;
 /// TOC entry size.
@@ -20,6 +20,12 @@ pub const MAX_CHUNK_LEN: u64 = 1 << 30;
 /// The prefetch budget: header, TOC and manifest fit in this many bytes for
 /// archives of at most 64 terms and 8 groups.
 pub const PREFETCH: usize = 16 * 1024;
+
+/// Largest size class (texels per triangle side): a 3s-wide block must fit a
+/// 4096-texel page row, and 1024 keeps a page's texel count within u32.
+pub const MAX_SIZE_CLASS: u32 = 1024;
+/// Largest view-map resolution.
+pub const MAX_VIEW_RES: u32 = 1024;
 
 /// Chunk kinds.
 pub const KIND_MANIFEST: u16 = 1;

@@ -161,7 +161,7 @@ impl<R: Read> Read for Counting<'_, R> {
 pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Status, u64)> {
     let mut remote = Remote::new(url);
     let head = remote.head()?;
-    let insp = inspect_bytes(&head)?;
+    let insp = inspect_bytes(&head, false)?;
     let end = prefix_end(&insp.header, &insp.chunks, max_terms);
     let have = head.len() as u64;
     let rest: Box<dyn Read + Send> = if end > have {
@@ -179,12 +179,17 @@ pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Statu
     Ok((asm, status, fetched))
 }
 
-/// `lfm inspect` on a URL: the head only, with the file's length from the
-/// server.
-pub fn inspect_url(url: &str) -> Result<Inspection> {
+/// `lfm inspect` on a URL. With `verify`, the whole file is fetched and
+/// every chunk checked; without, only the head, with the file's length from
+/// the server.
+pub fn inspect_url(url: &str, verify: bool) -> Result<Inspection> {
     let mut remote = Remote::new(url);
+    if verify {
+        let all = remote.all()?;
+        return inspect_bytes(&all, true);
+    }
     let head = remote.head()?;
-    let mut insp = inspect_bytes(&head)?;
+    let mut insp = inspect_bytes(&head, false)?;
     let len = remote.len.unwrap_or(head.len() as u64);
     insp.bytes_present = len;
     insp.complete_terms = insp

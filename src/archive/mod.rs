@@ -19,7 +19,9 @@ pub use decode::{
 };
 pub use format::{Header, TocEntry};
 pub use layout::{GroupLayout, Layout};
-pub use validate::{Inspection, inspect_bytes, read_head, validate_bytes};
+pub use validate::{
+    Inspection, Outcome, Validation, inspect_bytes, read_head, validate, validate_bytes,
+};
 pub use writer::{WriteInfo, write, write_to};
 
 use std::path::PathBuf;
@@ -85,6 +87,14 @@ pub enum ArchiveError {
         /// The URL.
         url: String,
         /// What went wrong (status, connection, a bad Content-Range).
+        why: String,
+    },
+    /// The model cannot be stored as it is (a non-finite value, a size out of range).
+    #[error("{path}: not written: {why}")]
+    NotWritable {
+        /// The archive that was to be written.
+        path: PathBuf,
+        /// What is wrong with the model.
         why: String,
     },
     /// Writing failed.

@@ -6,25 +6,93 @@ use super::format::*;
 use super::{Manifest, Result};
 use serde::Serialize;
 
-/// Checks every MUST of the spec on the bytes of a whole archive (a
-/// truncated one fails the length rule, and its complete chunks are still
-/// checked). Returns the violations; empty means valid.
+/// What `lfm validate` found.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Validation {
+    /// Every MUST that fails, one line each; empty when all hold.
+    pub violations: Vec<String>,
+    /// Things a reader skips but a writer may want to know (unknown chunk kinds).
+    pub notes: Vec<String>,
+    /// Bytes given.
+    pub bytes: u64,
+    /// Bytes the header declares (0 when the header is unreadable).
+    pub declared_bytes: u64,
+    /// Terms complete in the bytes given.
+    pub complete_terms: usize,
+    /// Terms the header declares.
+    pub declared_terms: usize,
+}
+
+/// The three outcomes, each with its exit status (spec: *Validation*).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// A complete archive: every MUST holds. Exit status 0.
+    Valid,
+    /// A valid prefix: it ends at a chunk boundary before the declared end,
+    /// and every MUST that its bytes can be checked against holds. Exit status 3.
+    Prefix,
+    /// At least one MUST fails. Exit status 1.
+    Invalid,
+}
+
+impl Outcome {
+    /// The exit status `lfm validate` uses.
+    pub fn exit_code(self) -> i32 {
+        match self {
+            Outcome::Valid => 0,
+            Outcome::Prefix => 3,
+            Outcome::Invalid => 1,
+        }
+    }
+}
+
+impl Validation {
+    /// Which of the three outcomes.
+    pub fn outcome(&self) -> Outcome {
+        if !self.violations.is_empty() {
+            Outcome::Invalid
+        } else if self.bytes < self.declared_bytes {
+            Outcome::Prefix
+        } else {
+            Outcome::Valid
+        }
+    }
+}
+
+/// The violations and notes of [`validate`] as one list, notes prefixed `note:`.
 pub fn validate_bytes(bytes: &[u8]) -> Vec<String> {
-    let mut v = Vec::new();
+    let v = validate(bytes);
+    let mut out = v.violations;
+    out.extend(v.notes.into_iter().map(|n| format!("note: {n}")));
+    out
+}
+
+/// Checks every MUST of the spec on the bytes of an archive or of a prefix
+/// of one. A prefix that ends at a chunk boundary is checked as far as its
+/// bytes go and is not a violation (a prefix ending inside a chunk is).
+pub fn validate(bytes: &[u8]) -> Validation {
+    let mut r = Validation {
+        bytes: bytes.len() as u64,
+        ..Default::default()
+    };
+    let v = &mut r.violations;
     if bytes.len() < HEADER_LEN {
         v.push(format!(
             "the file has {} bytes, fewer than the 64-byte header",
             bytes.len()
         ));
-        return v;
+        return r;
     }
     let h = match Header::parse(&bytes[..HEADER_LEN]) {
         Ok(h) => h,
         Err(e) => {
             v.push(format!("header: {e}"));
-            return v;
+            return r;
         }
     };
+    r.declared_bytes = h.file_len;
+    r.declared_terms = h.terms as usize;
     if h.flags != 0 {
         v.push(format!("header: flags are {:#x}, must be 0", h.flags));
     }
@@ -34,25 +102,37 @@ pub fn validate_bytes(bytes: &[u8]) -> Vec<String> {
     let toc_end = h.body_start() as usize;
     if bytes.len() < toc_end {
         v.push(format!(
-            "truncated: the table of contents ends at byte {toc_end}, the file has {}",
+            "truncated inside the table of contents: it ends at byte {toc_end}, the file has {}",
             bytes.len()
         ));
-        return v;
+        return r;
     }
     let toc_bytes = &bytes[HEADER_LEN..toc_end];
     if crc32c::crc32c(toc_bytes) != h.toc_crc {
         v.push("table of contents: checksum mismatch".into());
-        return v;
+        return r;
     }
     let toc: Vec<TocEntry> = toc_bytes
         .chunks_exact(TOC_ENTRY_LEN)
         .map(TocEntry::parse)
         .collect();
     v.extend(toc_violations(&h, &toc));
-    if (bytes.len() as u64) != h.file_len {
+    let len = bytes.len() as u64;
+    if len > h.file_len {
         v.push(format!(
-            "the file has {} bytes, the header declares {}",
-            bytes.len(),
+            "{} bytes after the declared end at byte {}",
+            len - h.file_len,
+            h.file_len
+        ));
+    } else if len < h.file_len && len != h.body_start() && !toc.iter().any(|e| e.end() == len) {
+        // A clean prefix ends where a chunk ends; name the chunk it cuts.
+        let cut = toc
+            .iter()
+            .find(|e| e.offset < len && e.end() > len)
+            .map(|e| format!("the {} (bytes {}..{})", e.name(), e.offset, e.end()))
+            .unwrap_or_else(|| "a chunk".into());
+        v.push(format!(
+            "truncated at byte {len} inside {cut}; the header declares {} bytes",
             h.file_len
         ));
     }
@@ -64,7 +144,7 @@ pub fn validate_bytes(bytes: &[u8]) -> Vec<String> {
         match d.next_event() {
             Ok(Some(Event::End)) | Ok(None) => break,
             Ok(Some(Event::Skipped(k))) => {
-                v.push(format!("note: skipped a chunk of unknown kind {k}"))
+                r.notes.push(format!("skipped a chunk of unknown kind {k}"))
             }
             Ok(Some(ev)) => {
                 if let Err(e) = a.apply(ev) {
@@ -78,27 +158,81 @@ pub fn validate_bytes(bytes: &[u8]) -> Vec<String> {
             }
         }
     }
+    r.complete_terms = a.complete_terms;
+    let complete = len == h.file_len;
     if let (Some(m), Some(model)) = (&a.manifest, a.model()) {
-        let g = &model.geometry;
-        if m.view_res != g.view_res
-            || m.size_classes != g.size_classes
-            || m.partition != g.partition
-        {
-            v.push(
-                "manifest: view_res, size_classes or partition disagree with the geometry".into(),
-            );
+        v.extend(manifest_violations(&h, m, &model, complete));
+    }
+    r
+}
+
+/// The manifest's agreement with the header and the geometry (and, for a
+/// complete archive, with the decoded terms). Rules marked 1.1 in the spec
+/// apply to files of minor version 1 and later; 1.0 writers did not keep them.
+fn manifest_violations(
+    h: &Header,
+    m: &Manifest,
+    model: &crate::model::Model,
+    complete: bool,
+) -> Vec<String> {
+    let mut v = Vec::new();
+    let g = &model.geometry;
+    if m.view_res != g.view_res {
+        v.push(format!(
+            "manifest: view_res {} but the geometry's is {}",
+            m.view_res, g.view_res
+        ));
+    }
+    if m.size_classes != g.size_classes {
+        v.push(format!(
+            "manifest: size_classes {:?} but the geometry's are {:?}",
+            m.size_classes, g.size_classes
+        ));
+    }
+    if m.partition != g.partition {
+        v.push(format!(
+            "manifest: partition {:?} but the geometry's is {:?}",
+            m.partition, g.partition
+        ));
+    }
+    if m.terms != h.terms as u32 {
+        v.push(format!(
+            "manifest: terms {} but the header says {}",
+            m.terms, h.terms
+        ));
+    }
+    if h.minor < 1 {
+        return v;
+    }
+    let (nv, nt) = (g.positions.len() as u64, g.triangles.len() as u64);
+    if (m.capture.triangles, m.capture.vertices) != (nt, nv) {
+        v.push(format!(
+            "manifest: capture has {} triangles and {} vertices, the geometry {nt} and {nv}",
+            m.capture.triangles, m.capture.vertices
+        ));
+    }
+    if m.capture.train_views == 0 && m.photo_bytes != 0 {
+        v.push(format!(
+            "manifest: photo_bytes {} with no training views",
+            m.photo_bytes
+        ));
+    }
+    if m.raw_resampled_bytes != g.raw_resampled_bytes() {
+        v.push(format!(
+            "manifest: raw_resampled_bytes {} but the geometry gives {}",
+            m.raw_resampled_bytes,
+            g.raw_resampled_bytes()
+        ));
+    }
+    if complete {
+        let mut hist = std::collections::BTreeMap::new();
+        for e in &model.maps {
+            *hist.entry(e.channels[0].len().to_string()).or_insert(0u64) += 1;
         }
-        if m.terms != h.terms as u32 {
+        if hist != m.terms_per_element {
             v.push(format!(
-                "manifest: terms {} but the header says {}",
-                m.terms, h.terms
-            ));
-        }
-        if g.size_classes.len() != h.groups as usize {
-            v.push(format!(
-                "header: {} groups but the geometry has {} size classes",
-                h.groups,
-                g.size_classes.len()
+                "manifest: terms_per_element {:?} but the terms give {hist:?}",
+                m.terms_per_element
             ));
         }
     }
@@ -118,8 +252,14 @@ pub struct Inspection {
     pub terms: Vec<TermBytes>,
     /// Bytes present.
     pub bytes_present: u64,
-    /// Complete terms in the bytes present.
+    /// Complete terms in the bytes present: with `verified`, exactly as the
+    /// decoder counts them (checksums and chunk contents checked); without,
+    /// the terms whose chunks lie inside the bytes present.
     pub complete_terms: usize,
+    /// Whether every chunk present was decoded and its checksum checked.
+    pub verified: bool,
+    /// With `verified`, why decoding stopped before the declared end, if it did.
+    pub stopped: Option<String>,
 }
 
 /// Bytes of one term.
@@ -133,8 +273,11 @@ pub struct TermBytes {
     pub cumulative: u64,
 }
 
-/// Inspects the bytes of an archive (a prefix is enough: header, TOC and manifest).
-pub fn inspect_bytes(bytes: &[u8]) -> Result<Inspection> {
+/// Inspects the bytes of an archive or of a prefix of one. With `verify`,
+/// every chunk present is decoded (checksums included) and complete terms are
+/// counted as the decoder counts them; without, only the header, the TOC and
+/// the manifest are read, which is all a server's listing needs.
+pub fn inspect_bytes(bytes: &[u8], verify: bool) -> Result<Inspection> {
     let h = Header::parse(bytes)?;
     let toc_end = h.body_start() as usize;
     if bytes.len() < toc_end {
@@ -176,10 +319,22 @@ pub fn inspect_bytes(bytes: &[u8]) -> Result<Inspection> {
             }),
         }
     }
-    let complete_terms = terms
-        .iter()
-        .take_while(|t| t.cumulative <= bytes.len() as u64)
-        .count();
+    // The TOC's checksum is cheap and every figure below rests on it.
+    let (complete_terms, stopped) = if crc32c::crc32c(&bytes[HEADER_LEN..toc_end]) != h.toc_crc {
+        (
+            0,
+            Some("corrupt table of contents: checksum mismatch".to_string()),
+        )
+    } else if verify {
+        let (_, status) = super::decode::read_bytes(bytes, None);
+        (status.complete_terms, status.stopped)
+    } else {
+        let n = terms
+            .iter()
+            .take_while(|t| t.cumulative <= bytes.len() as u64)
+            .count();
+        (n, None)
+    };
     Ok(Inspection {
         header: h,
         manifest,
@@ -187,6 +342,8 @@ pub fn inspect_bytes(bytes: &[u8]) -> Result<Inspection> {
         terms,
         bytes_present: bytes.len() as u64,
         complete_terms,
+        verified: verify,
+        stopped,
     })
 }
 
@@ -201,8 +358,26 @@ impl std::fmt::Display for Inspection {
         if self.bytes_present < h.file_len {
             writeln!(
                 f,
-                "truncated: {} of {} bytes present, {} complete terms",
-                self.bytes_present, h.file_len, self.complete_terms
+                "truncated: {} of {} bytes present",
+                self.bytes_present, h.file_len
+            )?;
+        }
+        if self.verified {
+            writeln!(
+                f,
+                "verified: {} of {} terms complete{}",
+                self.complete_terms,
+                h.terms,
+                match &self.stopped {
+                    Some(why) => format!("; stopped: {why}"),
+                    None => String::new(),
+                }
+            )?;
+        } else {
+            writeln!(
+                f,
+                "not verified (--no-verify): {} of {} terms lie in the bytes present",
+                self.complete_terms, h.terms
             )?;
         }
         if let Some(m) = &self.manifest {

@@ -25,6 +25,11 @@ pub struct WriteInfo {
 
 /// Writes `model` to `path` atomically; returns the TOC written.
 pub fn write(path: &Path, model: &Model, info: &WriteInfo) -> Result<Vec<TocEntry>> {
+    // Refused before the temporary file exists, with the reason as it is.
+    check_writable(model).map_err(|why| super::ArchiveError::NotWritable {
+        path: path.to_path_buf(),
+        why,
+    })?;
     let mut toc = Vec::new();
     crate::fsio::write_atomic_file(path, |f| {
         let mut w = std::io::BufWriter::new(f);
@@ -51,12 +56,55 @@ pub fn term_count(model: &Model) -> usize {
         .unwrap_or(0)
 }
 
+/// Why `model` cannot be stored, if it cannot: a non-finite number (which
+/// 8-bit quantisation would silently turn into zeros), or a size class or
+/// view resolution outside what the spec allows.
+pub fn check_writable(model: &Model) -> std::result::Result<(), String> {
+    let g = &model.geometry;
+    if let Some((e, c, k)) = model.first_non_finite() {
+        return Err(format!(
+            "element {e}, channel {c}, term {}: a map holds a NaN or infinite value",
+            k + 1
+        ));
+    }
+    let finite = |v: &glam::Vec3| v.is_finite();
+    if let Some(i) = g.positions.iter().position(|p| !finite(p)) {
+        return Err(format!("vertex {i}: non-finite position"));
+    }
+    if let Some(i) = g.normals.iter().position(|p| !finite(p)) {
+        return Err(format!("vertex {i}: non-finite normal"));
+    }
+    if let Some(i) = g
+        .elements
+        .iter()
+        .position(|el| !(el.frame.iter().all(finite) && el.centre.is_finite()))
+    {
+        return Err(format!("element {i}: non-finite frame or centre"));
+    }
+    if let Some(s) = g
+        .size_classes
+        .iter()
+        .find(|&&s| !(1..=MAX_SIZE_CLASS).contains(&s))
+    {
+        return Err(format!("size class {s} outside 1..={MAX_SIZE_CLASS}"));
+    }
+    if !(1..=MAX_VIEW_RES).contains(&g.view_res) {
+        return Err(format!(
+            "view resolution {} outside 1..={MAX_VIEW_RES}",
+            g.view_res
+        ));
+    }
+    Ok(())
+}
+
 /// Streams the archive into `w`, seeking back at the end to write the header and TOC.
 pub fn write_to<W: Write + Seek>(
     w: &mut W,
     model: &Model,
     info: &WriteInfo,
 ) -> std::io::Result<Vec<TocEntry>> {
+    check_writable(model)
+        .map_err(|why| std::io::Error::new(std::io::ErrorKind::InvalidInput, why))?;
     let g = &model.geometry;
     let layout = Layout::new(g);
     let terms = term_count(model);
@@ -150,7 +198,12 @@ fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
             surface: "u8-affine-per-patch".into(),
             view: "u8-affine-per-map".into(),
         },
-        capture: info.capture.clone(),
+        // The geometry is the capture's mesh as it is (spec 1.1 requires the two to agree).
+        capture: CaptureSummary {
+            triangles: g.triangles.len() as u64,
+            vertices: g.positions.len() as u64,
+            ..info.capture.clone()
+        },
         raw_resampled_bytes: g.raw_resampled_bytes(),
         photo_bytes: info.photo_bytes,
     }

@@ -45,15 +45,22 @@ enum Command {
     /// Measure what accuracy costs: encoder variants and baselines, per K.
     #[command(subcommand)]
     Bench(BenchCommand),
-    /// Show an archive's header, manifest, chunk table and bytes per term.
+    /// Show an archive's header, manifest, chunk table and bytes per term,
+    /// after checking every chunk's checksum and contents.
     Inspect {
-        /// The archive: a file or an http:// URL (only the head is fetched).
+        /// The archive: a file or an http:// URL.
         archive: String,
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Skip decoding the chunks: read only the header, TOC and manifest
+        /// (for a URL, one small range instead of the whole file).
+        #[arg(long)]
+        no_verify: bool,
     },
-    /// Check every MUST of the format spec; exit 1 and one line per violation if any fails.
+    /// Check every MUST of the format spec. Exit 0: a complete valid archive;
+    /// 3: a valid prefix (it ends at a chunk boundary, k of T terms); 1: a
+    /// violation, one line each.
     Validate {
         /// The archive: a file or an http:// URL.
         archive: String,
@@ -262,6 +269,7 @@ fn run(cli: Cli) -> Result<()> {
                 opts.terms
             );
             let enc = lfm::encode::encode(&capture, &opts)?;
+            warn_partial(&out, enc.seen_area_share);
             let report = lfm::eval::report(&capture, &enc, &opts)?;
             println!("{report}\n");
             let archive = out.join("demo.lfm");
@@ -272,12 +280,16 @@ fn run(cli: Cli) -> Result<()> {
             }
             serve_folder(&out, &addr)
         }
-        Command::Inspect { archive, json } => {
+        Command::Inspect {
+            archive,
+            json,
+            no_verify,
+        } => {
             let ins = if is_url(&archive) {
-                lfm::archive::http::inspect_url(&archive)?
+                lfm::archive::http::inspect_url(&archive, !no_verify)?
             } else {
                 let bytes = read_archive_bytes(Path::new(&archive))?;
-                lfm::archive::inspect_bytes(&bytes).with_context(|| archive.clone())?
+                lfm::archive::inspect_bytes(&bytes, !no_verify).with_context(|| archive.clone())?
             };
             emit(json, &ins)?;
             Ok(())
@@ -288,27 +300,46 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 read_archive_bytes(Path::new(&archive))?
             };
-            let violations = lfm::archive::validate_bytes(&bytes);
-            let errors: Vec<&String> = violations
-                .iter()
-                .filter(|v| !v.starts_with("note:"))
-                .collect();
+            let report = lfm::archive::validate(&bytes);
+            let outcome = report.outcome();
             let mut stdout = std::io::stdout().lock();
             if json {
-                let v = serde_json::json!({"valid": errors.is_empty(), "violations": violations});
+                let v = serde_json::json!({
+                    "outcome": outcome,
+                    "valid": outcome != lfm::archive::Outcome::Invalid,
+                    "complete": outcome == lfm::archive::Outcome::Valid,
+                    "violations": report.violations,
+                    "notes": report.notes,
+                    "bytes": report.bytes,
+                    "declared_bytes": report.declared_bytes,
+                    "complete_terms": report.complete_terms,
+                    "declared_terms": report.declared_terms,
+                });
                 serde_json::to_writer_pretty(&mut stdout, &v)?;
                 writeln!(stdout)?;
             } else {
-                for v in &violations {
+                for v in &report.violations {
                     writeln!(stdout, "{archive}: {v}")?;
                 }
-                if errors.is_empty() {
-                    writeln!(stdout, "{archive}: valid")?;
+                for n in &report.notes {
+                    writeln!(stdout, "{archive}: note: {n}")?;
+                }
+                match outcome {
+                    lfm::archive::Outcome::Valid => writeln!(stdout, "{archive}: valid")?,
+                    lfm::archive::Outcome::Prefix => writeln!(
+                        stdout,
+                        "{archive}: valid prefix: {} of {} terms, {} of {} bytes",
+                        report.complete_terms,
+                        report.declared_terms,
+                        report.bytes,
+                        report.declared_bytes
+                    )?,
+                    lfm::archive::Outcome::Invalid => {}
                 }
             }
             drop(stdout);
-            if !errors.is_empty() {
-                std::process::exit(1);
+            if outcome != lfm::archive::Outcome::Valid {
+                std::process::exit(outcome.exit_code());
             }
             Ok(())
         }
@@ -354,6 +385,7 @@ fn run(cli: Cli) -> Result<()> {
             let opts = a.enc.to_options()?;
             let capture = Capture::open(&a.capture)?;
             let enc = lfm::encode::encode(&capture, &opts)?;
+            warn_partial(&a.capture, enc.seen_area_share);
             if let Some(out) = &a.out {
                 write_archive(out, &capture, &enc.model, &a.enc.terms_rule)?;
             }
@@ -372,7 +404,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Simulate(a) => run_simulate(a.scene.as_deref(), &a.out, a.verbose, a.force),
         Command::Capture(CaptureCommand::Info { dir, json }) => {
             let capture = Capture::open(&dir)?;
-            let info = CaptureInfo::new(&capture);
+            let info = CaptureInfo::with_coverage(&capture)?;
+            if info
+                .mask_coverage
+                .is_some_and(|c| c < lfm::encode::SEEN_SHARE_WARNING)
+            {
+                eprintln!(
+                    "lfm: warning: {}: the masks cover only {:.1}% of the mesh's surface: empty masks or a misregistered mesh",
+                    dir.display(),
+                    100.0 * info.mask_coverage.unwrap_or(0.0)
+                );
+            }
             emit(json, &info)?;
             Ok(())
         }
@@ -465,6 +507,19 @@ fn write_archive(
         toc.len()
     );
     Ok(())
+}
+
+/// Warns when the photos see less of the surface than a capture around an
+/// object does (see `SEEN_SHARE_WARNING`).
+fn warn_partial(capture: &Path, share: f64) {
+    if share < lfm::encode::SEEN_SHARE_WARNING {
+        eprintln!(
+            "lfm: warning: {}: the training photos see only {:.1}% of the mesh's surface (by area); \
+             the rest renders black: check the alpha masks and the mesh's registration",
+            capture.display(),
+            100.0 * share
+        );
+    }
 }
 
 fn is_url(s: &str) -> bool {

@@ -31,7 +31,26 @@ impl LinearImage {
                 path: path.to_path_buf(),
                 source,
             })?;
-        Ok(Self::from_dynamic(&img))
+        let out = Self::from_dynamic(&img);
+        if let Some((i, channel, value)) = out.first_non_finite() {
+            return Err(CaptureError::NonFinitePixel {
+                path: path.to_path_buf(),
+                x: (i % out.width.max(1) as usize) as u32,
+                y: (i / out.width.max(1) as usize) as u32,
+                channel,
+                value,
+            });
+        }
+        Ok(out)
+    }
+
+    /// The first non-finite value: (pixel index, channel, value). Only float
+    /// files can hold one; integer ones are always finite.
+    pub fn first_non_finite(&self) -> Option<(usize, usize, f32)> {
+        self.pixels
+            .iter()
+            .enumerate()
+            .find_map(|(i, p)| p.iter().position(|v| !v.is_finite()).map(|c| (i, c, p[c])))
     }
 
     /// Converts a decoded image; integer formats are treated as sRGB-encoded.

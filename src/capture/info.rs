@@ -37,6 +37,14 @@ pub struct CaptureInfo {
     /// Share of all cameras whose image contains the projected bbox centre;
     /// far below 1 means the camera convention is probably misread.
     pub centre_in_view: f64,
+    /// Share of the mesh's area (triangle centroids, weighted by area) that
+    /// projects onto a foreground pixel (alpha > 0.5, or any pixel of a photo
+    /// without alpha) in at least one training photo; `None` until
+    /// [`CaptureInfo::with_coverage`] has read the photos. Near 0 means empty
+    /// masks or a mesh registered elsewhere than the photos show it.
+    pub mask_coverage: Option<f64>,
+    /// Training photos that carry an alpha mask (counted with `mask_coverage`).
+    pub masked_photos: Option<usize>,
 }
 
 impl CaptureInfo {
@@ -81,7 +89,55 @@ impl CaptureInfo {
             } else {
                 inside as f64 / total as f64
             },
+            mask_coverage: None,
+            masked_photos: None,
         }
+    }
+
+    /// Also reads every training photo (one at a time per thread) to measure
+    /// how much of the mesh its masks cover.
+    pub fn with_coverage(c: &Capture) -> super::Result<CaptureInfo> {
+        use rayon::prelude::*;
+        let mut info = CaptureInfo::new(c);
+        let mesh = &c.mesh;
+        let tris: Vec<(glam::DVec3, f64)> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, p] = t.map(|v| mesh.positions[v as usize].as_dvec3());
+                ((a + b + p) / 3.0, 0.5 * (b - a).cross(p - a).length())
+            })
+            .collect();
+        let per_photo: Vec<(Vec<bool>, bool)> = c
+            .train
+            .par_iter()
+            .map(|cam| {
+                let img = cam.load_image()?;
+                let hit = tris
+                    .iter()
+                    .map(|(centre, _)| {
+                        cam.project(*centre).is_some_and(|p| {
+                            cam.in_image(p)
+                                && img.get(
+                                    (p.x as u32).min(img.width - 1),
+                                    (p.y as u32).min(img.height - 1),
+                                )[3] > 0.5
+                        })
+                    })
+                    .collect();
+                Ok((hit, img.has_alpha))
+            })
+            .collect::<super::Result<_>>()?;
+        let total: f64 = tris.iter().map(|t| t.1).sum();
+        let covered: f64 = tris
+            .iter()
+            .enumerate()
+            .filter(|(t, _)| per_photo.iter().any(|(hit, _)| hit[*t]))
+            .map(|(_, t)| t.1)
+            .sum();
+        info.mask_coverage = Some(if total > 0.0 { covered / total } else { 0.0 });
+        info.masked_photos = Some(per_photo.iter().filter(|p| p.1).count());
+        Ok(info)
     }
 }
 
@@ -115,6 +171,15 @@ impl std::fmt::Display for CaptureInfo {
             f,
             "centre in view   {:.1}% of cameras",
             100.0 * self.centre_in_view
-        )
+        )?;
+        if let (Some(cov), Some(masked)) = (self.mask_coverage, self.masked_photos) {
+            write!(
+                f,
+                "\nmask coverage    {:.1}% of the surface lies on foreground in some training photo ({masked} of {} photos have alpha masks)",
+                100.0 * cov,
+                self.train_cameras
+            )?;
+        }
+        Ok(())
     }
 }

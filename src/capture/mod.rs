@@ -89,6 +89,24 @@ pub enum CaptureError {
         #[source]
         source: ::image::ImageError,
     },
+    /// A float (EXR) photo holds a NaN or infinite value: a renderer's or a
+    /// converter's fault that would otherwise spread through the encoder's
+    /// averages as NaN or vanish into zeros.
+    #[error(
+        "{path}: pixel ({x}, {y}) channel {channel} is {value}: photos must hold finite values (repair or re-render the image)"
+    )]
+    NonFinitePixel {
+        /// The image file.
+        path: PathBuf,
+        /// Column.
+        x: u32,
+        /// Row (0 at the top).
+        y: u32,
+        /// 0 R, 1 G, 2 B, 3 alpha.
+        channel: usize,
+        /// The value found.
+        value: f32,
+    },
     /// A folder holds no capture this crate recognises.
     #[error(
         "{dir}: not a capture: expected transforms_train.json, transforms.json, or COLMAP cameras.txt + images.txt (in sparse/0/, sparse/ or the folder itself)"

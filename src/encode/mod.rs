@@ -18,7 +18,7 @@ use crate::model::{
     texel_barycentrics, texel_count, view_taps, ycrcb_to_rgb,
 };
 use crate::raycast::Bvh;
-use factor::{PowerOptions, power_iteration};
+use factor::{Factors, PowerOptions, power_iteration};
 use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
@@ -43,6 +43,10 @@ pub enum EncodeError {
     /// The capture cannot be encoded (e.g. no training camera).
     #[error("{0}")]
     Input(String),
+    /// A report or bench step failed (an image or plot that cannot be
+    /// encoded, a model that does not survive the archive round trip).
+    #[error("{0}")]
+    Report(String),
 }
 
 /// How many terms each element gets.
@@ -244,7 +248,14 @@ pub struct Encoded {
     pub part_views_added: usize,
     /// Part-visible views tried.
     pub part_views_tried: usize,
+    /// The share of the mesh's area that at least one training photo sees.
+    pub seen_area_share: f64,
 }
+
+/// Below this share of the surface seen, `lfm encode` warns: a capture
+/// around an object misses little more than its underside, so seeing less
+/// than half of it points at wrong masks or a misregistered mesh.
+pub const SEEN_SHARE_WARNING: f64 = 0.5;
 
 /// The unfactored field: each element's cell blends over its views, read
 /// straight from the texel samples.
@@ -344,6 +355,9 @@ fn progress(on: bool, len: u64, what: &str) -> indicatif::ProgressBar {
 /// depend on the partition, the view grid, the terms or the factoring, so
 /// variants of those can share it.
 pub struct Sampled {
+    /// The share of the mesh's area that at least one training photo sees
+    /// (a visible texel with foreground alpha, K above the part-visible threshold).
+    pub seen_area_share: f64,
     /// Each triangle's size class.
     pub triangle_class: Vec<u8>,
     /// Each triangle's texels per side.
@@ -506,6 +520,36 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
             view_samples += 1;
         }
     }
+    // The share of the surface (by area) that some training photo sees:
+    // none means the masks are empty or the mesh sits elsewhere than the
+    // photos show it, and an encode would store an archive of nothing.
+    let area: Vec<f64> = mesh
+        .triangles
+        .iter()
+        .map(|tri| {
+            let [a, b, c] = tri.map(|v| mesh.positions[v as usize].as_dvec3());
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .collect();
+    let total_area: f64 = area.iter().sum();
+    let seen_area: f64 = (0..n_tris)
+        .filter(|&t| !samples[t].is_empty())
+        .map(|t| area[t])
+        .sum();
+    let seen_area_share = if total_area > 0.0 {
+        seen_area / total_area
+    } else {
+        0.0
+    };
+    if view_samples == 0 || seen_area_share == 0.0 {
+        return Err(EncodeError::Input(format!(
+            "{}: no training photo shows the mesh (no triangle is visible with a foreground \
+             alpha in any of {} photos): check that the alpha masks are not empty and that \
+             the mesh is registered with the cameras (`lfm capture info` reports the coverage)",
+            capture.root.display(),
+            cams.len()
+        )));
+    }
     let fallback: Vec<Vec<[f32; 3]>> = samples
         .iter()
         .enumerate()
@@ -531,6 +575,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         .collect();
     let visibility_time = t1.elapsed();
     Ok(Sampled {
+        seen_area_share,
         triangle_class,
         texels_per_side: tps,
         size_classes: classes.clone(),
@@ -632,7 +677,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             bar.inc(1);
             r
         })
-        .collect();
+        .collect::<Result<_>>()?;
     bar.finish_and_clear();
     let factoring = t3.elapsed();
 
@@ -702,6 +747,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         view_samples,
         part_views_added: part_added,
         part_views_tried: part_tried,
+        seen_area_share: sampled.seen_area_share,
     })
 }
 
@@ -797,7 +843,12 @@ fn resample_views(
             }
         }
     }
-    let mean = if cnt > 0.0 { (sum / cnt) as f32 } else { 0.0 };
+    // NaN marks an element that no chosen view sees: it has no brightness to rank.
+    let mean = if cnt > 0.0 {
+        (sum / cnt) as f32
+    } else {
+        f32::NAN
+    };
     (blends, mean, tried, added)
 }
 
@@ -869,7 +920,7 @@ fn factor_element(
     class: i8,
     opts: &Options,
     row_k: &[usize],
-) -> FactoredElement {
+) -> Result<FactoredElement> {
     let started = Instant::now();
     let kmax = row_k.iter().copied().max().unwrap_or(1);
     let n2 = (opts.view_res * opts.view_res) as usize;
@@ -944,27 +995,30 @@ fn factor_element(
         _ => None,
     };
     let [my, mcr, mcb] = &mut mats;
-    let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| match opts.factoring {
-        Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
-        Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.power.seed),
-        Factoring::Svd => {
-            let mut f = factor::exact_svd(m, rows, n2, k);
-            // The same early stop as power iteration's, applied afterwards.
-            if let Some(i) = f.residual.iter().position(|&r| stop(r)) {
-                f.truncate(i + 1);
+    let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| -> Result<Factors> {
+        Ok(match opts.factoring {
+            Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
+            Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.power.seed),
+            Factoring::Svd => {
+                let mut f = factor::exact_svd(m, rows, n2, k)
+                    .map_err(|why| EncodeError::Input(format!("element {e}: {why}")))?;
+                // The same early stop as power iteration's, applied afterwards.
+                if let Some(i) = f.residual.iter().position(|&r| stop(r)) {
+                    f.truncate(i + 1);
+                }
+                f
             }
-            f
-        }
+        })
     };
-    let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t));
+    let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t))?;
     let psnr_terms = fy.sigma.len().max(1);
     let need_c = match (opts.factoring, opts.rule) {
         (Factoring::Nmf, _) => need_y,
         (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),
     };
-    let fcr = run(mcr, need_c, &|_| false);
-    let fcb = run(mcb, need_c, &|_| false);
+    let fcr = run(mcr, need_c, &|_| false)?;
+    let fcb = run(mcb, need_c, &|_| false)?;
     let factors = [fy, fcr, fcb];
     let row_seconds: Vec<f64> = row_k
         .iter()
@@ -1037,13 +1091,13 @@ fn factor_element(
             .map(|(surface, view)| Term { surface, view })
             .collect();
     }
-    FactoredElement {
+    Ok(FactoredElement {
         maps,
         psnr_terms,
         errors,
         seconds: started.elapsed().as_secs_f64(),
         row_seconds,
-    }
+    })
 }
 
 fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {
@@ -1052,15 +1106,17 @@ fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {
 
 /// Splits elements by how far their mean Y lies from the median: the top
 /// [`HIGHLIGHT_SHARE`] are highlight/shadow (+1), the bottom share least
-/// deviating (−1). Elements without any view are normal.
-fn classify(mean_y: &[f32]) -> Vec<i8> {
-    let mut ys: Vec<f32> = mean_y.to_vec();
+/// deviating (−1). Elements no view sees (mean Y NaN) are left out of the
+/// median and the ranking and stay normal: a 0 there would lie far from the
+/// median and take highlight terms from elements that have a highlight.
+pub(crate) fn classify(mean_y: &[f32]) -> Vec<i8> {
+    let mut ys: Vec<f32> = mean_y.iter().copied().filter(|y| y.is_finite()).collect();
     ys.sort_by(f32::total_cmp);
     let median = if ys.is_empty() { 0.0 } else { ys[ys.len() / 2] };
     let dev: Vec<f32> = mean_y.iter().map(|y| (y - median).abs()).collect();
-    let mut order: Vec<usize> = (0..dev.len()).collect();
+    let mut order: Vec<usize> = (0..dev.len()).filter(|&e| dev[e].is_finite()).collect();
     order.sort_by(|&a, &b| dev[b].total_cmp(&dev[a]).then(a.cmp(&b)));
-    let share = ((dev.len() as f64) * HIGHLIGHT_SHARE).round() as usize;
+    let share = ((order.len() as f64) * HIGHLIGHT_SHARE).round() as usize;
     let mut class = vec![0i8; dev.len()];
     for &e in order.iter().take(share) {
         class[e] = 1;
@@ -1071,4 +1127,30 @@ fn classify(mean_y: &[f32]) -> Vec<i8> {
         }
     }
     class
+}
+
+#[cfg(test)]
+mod tests {
+    use super::classify;
+
+    #[test]
+    fn unseen_elements_are_not_ranked_as_highlights() {
+        // Eight seen elements, one brighter (a highlight), and four that no
+        // camera sees. Read as Y = 0, those four would lie farther from the
+        // median than the highlight and take the top quarter.
+        let mut y = vec![0.30, 0.31, 0.29, 0.32, 0.30, 0.28, 0.31, 0.45];
+        y.extend([f32::NAN; 4]);
+        let class = classify(&y);
+        assert_eq!(class[7], 1, "the highlight: {class:?}");
+        assert!(class[8..].iter().all(|&c| c == 0), "unseen: {class:?}");
+        // A quarter of the eight seen elements: two highlights, two fewer.
+        assert_eq!(class.iter().filter(|&&c| c == 1).count(), 2);
+        assert_eq!(class.iter().filter(|&&c| c == -1).count(), 2);
+        // The old reading (unseen as 0) does rank them first: the test can fail.
+        let zeros: Vec<f32> = y
+            .iter()
+            .map(|v| if v.is_nan() { 0.0 } else { *v })
+            .collect();
+        assert_ne!(classify(&zeros)[7], 1);
+    }
 }

@@ -153,9 +153,12 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
     out
 }
 
-fn quantised(model: &Model, q: Quantise) -> Model {
+/// The model as the variant stores it. The 8-bit variant goes through the
+/// archive writer and decoder; if that fails the row would silently measure
+/// the unquantised model, so it is an error instead.
+fn quantised(model: &Model, q: Quantise) -> encode::Result<Model> {
     match q {
-        Quantise::None => model.clone(),
+        Quantise::None => Ok(model.clone()),
         Quantise::F16 => {
             let mut m = model.clone();
             for e in &mut m.maps {
@@ -167,16 +170,21 @@ fn quantised(model: &Model, q: Quantise) -> Model {
                     }
                 }
             }
-            m
+            Ok(m)
         }
         Quantise::Archive8 => {
+            let fail = |why: String| {
+                encode::EncodeError::Report(format!("8-bit archive round trip: {why}"))
+            };
             let mut cur = std::io::Cursor::new(Vec::new());
-            let ok = crate::archive::write_to(&mut cur, model, &Default::default()).is_ok();
-            let (asm, _) = crate::archive::read_bytes(cur.get_ref(), None);
-            match (ok, asm.into_model()) {
-                (true, Some(m)) => m,
-                _ => model.clone(),
+            crate::archive::write_to(&mut cur, model, &Default::default())
+                .map_err(|e| fail(format!("writing: {e}")))?;
+            let (asm, status) = crate::archive::read_bytes(cur.get_ref(), None);
+            if let Some(why) = status.stopped {
+                return Err(fail(format!("reading back: {why}")));
             }
+            asm.into_model()
+                .ok_or_else(|| fail("reading back: no geometry".into()))
         }
     }
 }
@@ -213,7 +221,7 @@ pub fn run(
         // factoring time that only larger K needed.
         let whole = sampling + t.elapsed().as_secs_f64();
         let full_factoring = enc.timings.factoring.as_secs_f64();
-        let model = quantised(&enc.model, var.quantise);
+        let model = quantised(&enc.model, var.quantise)?;
         let geom = &model.geometry;
         let bvh = Bvh::new(&geom.positions, &geom.triangles);
         let gbs: Vec<GBuffer> = test.iter().map(|c| GBuffer::new(geom, &bvh, c)).collect();
@@ -327,13 +335,23 @@ pub fn run(
         let mut sheet: Vec<(String, Vec<Option<[f32; 3]>>)> =
             vec![("ground truth".into(), gt.clone())];
         sheet.extend(images);
-        files.push(("contact.png".into(), contact_sheet(w, h, &sheet, &gt)));
+        let png_err = |name: &str, e: &dyn std::fmt::Display| {
+            encode::EncodeError::Report(format!("{name}: cannot encode the PNG: {e}"))
+        };
+        files.push((
+            "contact.png".into(),
+            contact_sheet(w, h, &sheet, &gt).map_err(|e| png_err("contact.png", &e))?,
+        ));
         let mut f5 = vec![("ground truth".into(), gt.clone())];
         f5.extend(fig5);
-        files.push(("fig5.png".into(), contact_sheet(w, h, &f5, &gt)));
-        if let Ok(png) = rendered_png(w, h, &gt) {
-            files.push(("ground_truth.png".into(), png));
-        }
+        files.push((
+            "fig5.png".into(),
+            contact_sheet(w, h, &f5, &gt).map_err(|e| png_err("fig5.png", &e))?,
+        ));
+        files.push((
+            "ground_truth.png".into(),
+            rendered_png(w, h, &gt).map_err(|e| png_err("ground_truth.png", &e))?,
+        ));
     }
     let acc = Accuracy {
         rows,
@@ -346,9 +364,10 @@ pub fn run(
         ("rate_distortion.png", super::plots::rate_distortion(&acc)),
         ("psnr_vs_encode_time.png", super::plots::encode_time(&acc)),
     ] {
-        if let Ok(png) = plot {
-            files.push((name.to_string(), png));
-        }
+        let png = plot.map_err(|e| {
+            encode::EncodeError::Report(format!("{name}: cannot draw the plot: {e}"))
+        })?;
+        files.push((name.to_string(), png));
     }
     Ok((acc, files))
 }
@@ -360,7 +379,7 @@ fn contact_sheet(
     h: u32,
     imgs: &[(String, Vec<Option<[f32; 3]>>)],
     gt: &[Option<[f32; 3]>],
-) -> Vec<u8> {
+) -> Result<Vec<u8>, ::image::ImageError> {
     let n = imgs.len() as u32;
     let (sw, sh) = (w * n, h * 2);
     let mut rgba = vec![0u8; (sw * sh * 4) as usize];
@@ -397,7 +416,7 @@ fn contact_sheet(
             }
         }
     }
-    crate::capture::write_png_rgba8(sw, sh, &rgba).unwrap_or_default()
+    crate::capture::write_png_rgba8(sw, sh, &rgba)
 }
 
 impl Accuracy {

@@ -202,6 +202,8 @@ pub struct Report {
     pub part_views_tried: usize,
     /// Part-visible views added.
     pub part_views_added: usize,
+    /// The share of the mesh's area that some training photo sees.
+    pub seen_area_share: f64,
     /// Time per stage.
     pub seconds: StageSeconds,
 }
@@ -270,6 +272,7 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         view_samples: enc.view_samples,
         part_views_tried: enc.part_views_tried,
         part_views_added: enc.part_views_added,
+        seen_area_share: enc.seen_area_share,
         seconds: StageSeconds {
             setup: secs(enc.timings.setup),
             visibility: secs(enc.timings.visibility),
@@ -294,6 +297,11 @@ impl std::fmt::Display for Report {
             self.highlight_elements
         )?;
         writeln!(f, "split: {}", self.split)?;
+        writeln!(
+            f,
+            "surface seen by the training photos: {:.1}% of its area",
+            100.0 * self.seen_area_share
+        )?;
         writeln!(
             f,
             "{:>3} {:>7} {:>12} {:>14} {:>17} {:>12} {:>12}",
@@ -431,9 +439,17 @@ pub fn eval_model(
 ) -> Result<EvalReport, CaptureError> {
     let geom = &model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
-    let kmax = prefix_bytes.len();
-    let rows: Vec<Vec<[usize; 3]>> = (1..=kmax)
-        .map(|k| vec![[k; 3]; geom.elements.len()])
+    // Without a complete term the model still renders (as background):
+    // one row, K = 0, so that a geometry-only prefix has a figure too.
+    let ks: Vec<usize> = if prefix_bytes.is_empty() {
+        vec![0]
+    } else {
+        (1..=prefix_bytes.len()).collect()
+    };
+    let kmax = ks.len();
+    let rows: Vec<Vec<[usize; 3]>> = ks
+        .iter()
+        .map(|&k| vec![[k; 3]; geom.elements.len()])
         .collect();
     let mut sse = vec![Sse::default(); kmax];
     for cam in &capture.test {
@@ -459,9 +475,9 @@ pub fn eval_model(
         raw_image_psnr_db: None,
         terms: (0..kmax)
             .map(|k| EvalRow {
-                k: k + 1,
+                k: ks[k],
                 image_psnr_db: sse[k].psnr(),
-                bytes: prefix_bytes[k],
+                bytes: prefix_bytes.get(k).copied().unwrap_or(0),
             })
             .collect(),
         bytes_total,

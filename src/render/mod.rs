@@ -125,3 +125,35 @@ pub fn render(
 ) -> Vec<Option<[f32; 3]>> {
     GBuffer::new(geom, bvh, cam).shade(geom, field)
 }
+
+/// A camera that sees the whole model from outside its bounding box (on its
+/// +z side, 60° field of view): for previews, fuzzing and tests that need a
+/// view of an archive without a capture. An empty model gets a camera at
+/// the origin's +z side; non-finite bounds (from extreme coordinates) fall
+/// back to the same.
+pub fn overview_camera(geom: &Geometry, width: u32, height: u32) -> Camera {
+    let (mut lo, mut hi) = (
+        glam::DVec3::splat(f64::INFINITY),
+        glam::DVec3::splat(f64::NEG_INFINITY),
+    );
+    for p in &geom.positions {
+        lo = lo.min(p.as_dvec3());
+        hi = hi.max(p.as_dvec3());
+    }
+    let (centre, radius) = if lo.is_finite() && hi.is_finite() && (hi - lo).is_finite() {
+        (0.5 * (lo + hi), (0.5 * (hi - lo).length()).max(1e-6))
+    } else {
+        (glam::DVec3::ZERO, 1.0)
+    };
+    let eye = centre + glam::DVec3::Z * (2.5 * radius);
+    Camera::look_at(
+        "overview".into(),
+        std::path::PathBuf::new(),
+        eye,
+        centre,
+        glam::DVec3::Y,
+        60f64.to_radians(),
+        width.max(1),
+        height.max(1),
+    )
+}

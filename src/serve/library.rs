@@ -208,9 +208,14 @@ fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, Ap
     let head = read_head(|at, n| read_at(file, at, n), name).map_err(|e| {
         ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
     })?;
-    let insp = inspect_bytes(&head).map_err(|e| {
+    let insp = inspect_bytes(&head, false).map_err(|e| {
         ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
     })?;
+    if let Some(why) = &insp.stopped {
+        return Err(ApiError::unprocessable(format!(
+            "{name:?} is not a readable lfm archive: {why}"
+        )));
+    }
     // A file shorter than its header says is still being copied in place
     // (our encoder renames complete files into place; `cp` does not).
     if insp.header.file_len != len {
