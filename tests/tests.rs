@@ -14,4 +14,6 @@ mod formats;
 mod partition;
 mod serve;
 mod simulator;
+mod spec_example;
 mod topology;
+mod trust;

@@ -18,5 +18,5 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     let _ = lfm::archive::validate_bytes(data);
-    let _ = lfm::archive::inspect_bytes(data);
+    let _ = lfm::archive::inspect_bytes(data, true);
 });

@@ -459,6 +459,9 @@ fn parse_geometry(raw: &[u8]) -> std::result::Result<GeometryParts, String> {
         let offs: Vec<u32> = (0..n)
             .map(|_| c.u32())
             .collect::<std::result::Result<_, _>>()?;
+        if tris.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(format!("element {e}: triangles are not increasing"));
+        }
         // Offsets must follow from the triangles' texel counts.
         let mut expect = 0u64;
         for (k, &t) in tris.iter().enumerate() {

@@ -309,7 +309,8 @@ pub fn inspect_bytes(bytes: &[u8], verify: bool) -> Result<Inspection> {
     for e in toc.iter().filter(|e| e.kind == KIND_TERM) {
         match terms.last_mut() {
             Some(t) if t.term == e.term => {
-                t.bytes += e.stored_len;
+                // Saturating: a corrupt TOC may declare any lengths.
+                t.bytes = t.bytes.saturating_add(e.stored_len);
                 t.cumulative = e.end();
             }
             _ => terms.push(TermBytes {

@@ -134,7 +134,7 @@ impl CaptureInfo {
             .enumerate()
             .filter(|(t, _)| per_photo.iter().any(|(hit, _)| hit[*t]))
             .map(|(_, t)| t.1)
-            .sum();
+            .fold(0.0, |a, b| a + b); // not sum(): an empty f64 sum is -0.0
         info.mask_coverage = Some(if total > 0.0 { covered / total } else { 0.0 });
         info.masked_photos = Some(per_photo.iter().filter(|p| p.1).count());
         Ok(info)

@@ -535,7 +535,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     let seen_area: f64 = (0..n_tris)
         .filter(|&t| !samples[t].is_empty())
         .map(|t| area[t])
-        .sum();
+        .fold(0.0, |a, b| a + b);
     let seen_area_share = if total_area > 0.0 {
         seen_area / total_area
     } else {

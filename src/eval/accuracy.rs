@@ -509,3 +509,61 @@ impl Accuracy {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_archive_round_trip_is_an_error_not_the_unquantised_model() {
+        // A NaN map cannot be stored; the 8-bit row used to measure the
+        // float model instead, silently.
+        let mut g = crate::model::Geometry {
+            positions: vec![glam::Vec3::ZERO, glam::Vec3::X, glam::Vec3::Y],
+            normals: vec![glam::Vec3::Z; 3],
+            triangles: vec![[0, 1, 2]],
+            partition: crate::model::Partition::Edge,
+            elements: Vec::new(),
+            triangle_elements: vec![[u32::MAX; 3]],
+            triangle_slots: vec![[0; 3]],
+            size_classes: vec![2],
+            triangle_class: vec![0],
+            view_res: 2,
+            colour: Default::default(),
+        };
+        g.elements.push(crate::model::Element {
+            triangles: vec![0],
+            texel_offsets: vec![0],
+            rows: 3,
+            frame: [glam::Vec3::X, glam::Vec3::Y, glam::Vec3::Z],
+            centre: glam::Vec3::ZERO,
+        });
+        g.triangle_elements[0][0] = 0;
+        let mut maps = crate::model::ElementMaps::default();
+        maps.channels[0].push(crate::model::Term {
+            surface: vec![f32::NAN, 0.0, 0.0],
+            view: vec![1.0; 4],
+        });
+        let model = Model {
+            geometry: g,
+            maps: vec![maps],
+        };
+        let e = quantised(&model, Quantise::Archive8)
+            .expect_err("a NaN map cannot round-trip")
+            .to_string();
+        assert!(e.contains("8-bit archive round trip"), "{e}");
+        maps_finite_round_trip(model);
+    }
+
+    fn maps_finite_round_trip(mut model: Model) {
+        model.maps[0].channels[0][0].surface[0] = 0.5;
+        let m = quantised(&model, Quantise::Archive8).expect("a finite map round-trips");
+        assert!((m.maps[0].channels[0][0].surface[0] - 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn an_image_that_cannot_be_encoded_is_an_error() {
+        // A zero-sized sheet has no PNG; it used to be written as an empty file.
+        assert!(contact_sheet(0, 0, &[], &[]).is_err());
+    }
+}

@@ -1,0 +1,66 @@
+#![allow(dead_code)] // each target uses a part
+//! What the fuzz targets share with `tests/trust.rs`, which replays every
+//! input the fuzzers once crashed on (`tests/fuzz-crashes/`).
+
+use lfm::archive::format::{HEADER_LEN, TOC_ENTRY_LEN};
+
+/// Rewrites every checksum (chunks, TOC, header) so that mutations reach the
+/// chunk parsers and everything after them instead of stopping at a CRC.
+pub fn reseal(data: &[u8]) -> Vec<u8> {
+    let mut b = data.to_vec();
+    if b.len() >= HEADER_LEN {
+        let n = u32::from_le_bytes([b[16], b[17], b[18], b[19]]) as usize;
+        let toc_end = HEADER_LEN + TOC_ENTRY_LEN * n.min(4096);
+        if n <= 4096 && b.len() >= toc_end {
+            for i in 0..n {
+                let e = HEADER_LEN + TOC_ENTRY_LEN * i;
+                let off = u64::from_le_bytes(b[e + 8..e + 16].try_into().unwrap_or([0; 8]));
+                let len = u64::from_le_bytes(b[e + 16..e + 24].try_into().unwrap_or([0; 8]));
+                let chunk = usize::try_from(off)
+                    .ok()
+                    .zip(usize::try_from(len).ok())
+                    .and_then(|(o, l)| b.get(o..o.checked_add(l)?));
+                if let Some(chunk) = chunk {
+                    let crc = crc32c::crc32c(chunk);
+                    b[e + 32..e + 36].copy_from_slice(&crc.to_le_bytes());
+                }
+            }
+            let crc = crc32c::crc32c(&b[HEADER_LEN..toc_end]);
+            b[20..24].copy_from_slice(&crc.to_le_bytes());
+        }
+        let crc = crc32c::crc32c(&b[..60]);
+        b[60..64].copy_from_slice(&crc.to_le_bytes());
+    }
+    b
+}
+
+/// Everything a tool does with an archive, past decoding: validate, inspect
+/// (verifying), decode, assemble the model, build its BVH and render one small
+/// view on the CPU at every term count, as `lfm eval` does.
+pub fn exercise(b: &[u8]) {
+    let _ = lfm::archive::validate(b);
+    let _ = lfm::archive::inspect_bytes(b, true);
+    let _ = lfm::archive::inspect_bytes(b, false);
+    let (asm, _status) = lfm::archive::read_bytes(b, None);
+    let Some(model) = asm.into_model() else {
+        return;
+    };
+    let g = &model.geometry;
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let cam = lfm::render::overview_camera(g, 12, 9);
+    let kmax = model
+        .maps
+        .iter()
+        .flat_map(|m| m.channels.iter().map(Vec::len))
+        .max()
+        .unwrap_or(0);
+    let gb = lfm::render::GBuffer::new(g, &bvh, &cam);
+    for k in 0..=kmax {
+        let terms = vec![[k; 3]; g.elements.len()];
+        let field = lfm::model::Truncated {
+            model: &model,
+            terms: &terms,
+        };
+        let _ = gb.shade(g, &field);
+    }
+}
