@@ -257,7 +257,7 @@ fn contents(a: &Assembler) -> Value {
         "groups": h.groups,
         "file_len": h.file_len,
         "chunks": a.toc.iter().map(|e| json!([e.kind, e.term, e.group, e.raw_len])).collect::<Vec<_>>(),
-        "partition": format!("{:?}", g.partition),
+        "partition": format!("{:?}", g.partition).to_lowercase(),
         "vertices": g.positions.len(),
         "triangles": g.triangles,
         "size_classes": g.size_classes,
@@ -342,9 +342,14 @@ fn every_fixture_decodes_to_its_expected_contents() {
             );
             let (a, status) = read_bytes(&bytes, None);
             assert_eq!(status.stopped, None, "{}", p.display());
-            let want: Value =
+            let mut want: Value =
                 serde_json::from_str(&std::fs::read_to_string(p.with_extension("json")).unwrap())
                     .unwrap();
+            // The v1.0 fixtures' JSON capitalises the partition ("Edge");
+            // the manifest and newer fixtures write it lowercase.
+            if let Some(Value::String(part)) = want.get_mut("partition") {
+                *part = part.to_lowercase();
+            }
             assert_close(&contents(&a), &want, &p.display().to_string());
             n += 1;
         }
@@ -597,6 +602,58 @@ fn header_checksum_matches_an_independent_crc32c() {
     // The prefetch budget: header, TOC and manifest within 16 KiB.
     let ins = archive::inspect_bytes(&bytes, true).unwrap();
     assert!(ins.chunks[0].end() <= 16 * 1024);
+}
+
+/// The tetrahedron with `groups` size classes (the extra ones empty) and
+/// `terms` luma terms per element.
+fn wide_model(groups: usize, terms: usize) -> Model {
+    let mut m = tetra_model(Partition::Edge);
+    m.geometry.size_classes = (0..groups as u32)
+        .map(|g| if g == 0 { 2 } else { 2 + 2 * g })
+        .collect();
+    for e in &mut m.maps {
+        let t0 = e.channels[0][0].clone();
+        e.channels[0] = vec![t0; terms];
+    }
+    m
+}
+
+#[test]
+fn the_prefetch_budget_holds_as_the_spec_states_it() {
+    // Up to 300 chunks, one 16 KiB read holds header, TOC and manifest.
+    let bytes = write_bytes(&wide_model(8, 37));
+    let (a, status) = read_bytes(&bytes, None);
+    assert_eq!((status.stopped, a.toc.len()), (None, 2 + 37 * 8));
+    assert!(a.toc[0].end() <= 16 * 1024, "{}", a.toc[0].end());
+    let mut reads = 0;
+    let head = archive::read_head(
+        |at, n| {
+            reads += 1;
+            Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+        },
+        "memory",
+    )
+    .unwrap();
+    assert_eq!(reads, 1);
+    assert!(head.len() as u64 >= a.toc[0].end());
+    // 64 terms × 8 groups: the TOC alone is 48 × 514 = 24,672 bytes, past
+    // 16 KiB (1.0's text claimed otherwise); the reader reads on, once.
+    let bytes = write_bytes(&wide_model(8, 64));
+    let (a, _) = read_bytes(&bytes, None);
+    assert_eq!(64 + 48 * a.toc.len(), 64 + 24_672);
+    let mut reads = 0;
+    let head = archive::read_head(
+        |at, n| {
+            reads += 1;
+            Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+        },
+        "memory",
+    )
+    .unwrap();
+    assert!(
+        reads <= 3 && head.len() as u64 >= a.toc[0].end(),
+        "{reads} reads"
+    );
 }
 
 #[test]

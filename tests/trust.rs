@@ -315,3 +315,60 @@ fn inputs_that_crashed_the_fuzzers_no_longer_do() {
         }
     }
 }
+
+/// The 1.1 consistency rules: each edit of a fixture's manifest (resealed)
+/// is a violation naming the member; the 1.1-only ones do not apply to 1.0 files.
+#[test]
+fn manifest_consistency_rules_are_checked() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures");
+    let edit = |name: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        let bytes = std::fs::read(fixtures.join(name)).unwrap();
+        let (asm, _) = archive::read_bytes(&bytes, None);
+        let m = asm.toc[0];
+        let raw = zstd::decode_all(&bytes[m.offset as usize..m.end() as usize])
+            .unwrap_or_else(|_| bytes[m.offset as usize..m.end() as usize].to_vec());
+        let mut json: serde_json::Value = serde_json::from_slice(&raw).unwrap();
+        f(&mut json);
+        let out = reseal_with_chunk(&bytes, 0, &serde_json::to_vec(&json).unwrap());
+        archive::validate(&out)
+    };
+    type Edit = (&'static str, bool, fn(&mut serde_json::Value));
+    let cases: [Edit; 7] = [
+        ("capture", true, |j| j["capture"]["triangles"] = 5.into()),
+        ("raw_resampled_bytes", true, |j| {
+            j["raw_resampled_bytes"] = 1.into()
+        }),
+        ("terms_per_element", true, |j| {
+            j["terms_per_element"] = serde_json::json!({"1": 6})
+        }),
+        ("photo_bytes", true, |j| {
+            j["capture"]["train_views"] = 0.into();
+            j["photo_bytes"] = 99.into();
+        }),
+        ("view_res", false, |j| j["view_res"] = 8.into()),
+        ("terms", false, |j| j["terms"] = 2.into()),
+        ("size_classes", false, |j| {
+            j["size_classes"] = serde_json::json!([2, 8])
+        }),
+    ];
+    for (member, only_1_1, f) in cases {
+        let v = edit("tetra-edge-v1.1.lfm", &f);
+        assert_eq!(v.outcome(), Outcome::Invalid, "{member}");
+        assert!(
+            v.violations.iter().any(|m| m.contains(member)),
+            "{member}: {:?}",
+            v.violations
+        );
+        let old = edit("tetra-edge-v1.0.lfm", &f);
+        let want = if only_1_1 {
+            Outcome::Valid
+        } else {
+            Outcome::Invalid
+        };
+        assert_eq!(old.outcome(), want, "{member} on 1.0: {:?}", old.violations);
+    }
+    // Unedited (but resealed as stored chunks), both are valid.
+    for name in ["tetra-edge-v1.1.lfm", "tetra-edge-v1.0.lfm"] {
+        assert_eq!(edit(name, &|_| {}).outcome(), Outcome::Valid, "{name}");
+    }
+}

@@ -18,7 +18,7 @@ pub const MAX_CHUNKS: u32 = 65_536;
 /// Largest uncompressed chunk.
 pub const MAX_CHUNK_LEN: u64 = 1 << 30;
 /// The prefetch budget: header, TOC and manifest fit in this many bytes for
-/// archives of at most 64 terms and 8 groups.
+/// archives of up to about 300 chunks (spec: *Prefetch budget*).
 pub const PREFETCH: usize = 16 * 1024;
 
 /// Largest size class (texels per triangle side): a 3s-wide block must fit a

@@ -435,7 +435,7 @@ impl std::fmt::Display for Inspection {
 /// Reads the leading bytes that hold the header, the TOC and the manifest
 /// through `read_at(offset, len)`, which may return fewer bytes at the end of
 /// the data: two or three small reads, whatever the archive's size (one
-/// [`PREFETCH`] read for archives of up to 64 terms and 8 groups).
+/// [`PREFETCH`] read for archives of up to about 300 chunks).
 pub fn read_head(
     mut read_at: impl FnMut(u64, u64) -> std::io::Result<Vec<u8>>,
     what: &str,
