@@ -13,11 +13,13 @@
 //! ```
 
 pub mod archive;
+pub mod bench;
 pub mod capture;
 pub mod encode;
 pub mod eval;
 pub mod fsio;
 pub mod model;
+pub mod png;
 pub mod raycast;
 pub mod render;
 pub mod serve;

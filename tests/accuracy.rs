@@ -3,8 +3,8 @@
 //! are written.
 
 use crate::util;
+use lfm::bench::accuracy::{AccuracyOptions, run};
 use lfm::capture::Capture;
-use lfm::eval::accuracy::{AccuracyOptions, run};
 
 #[test]
 fn quick_accuracy_report_is_complete_and_in_range() {

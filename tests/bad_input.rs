@@ -4,6 +4,7 @@
 
 use crate::formats::cube_files;
 use crate::util::{self, write};
+use lfm::capture::Photo;
 use lfm::capture::{Capture, CaptureError, LinearImage, Mesh, colmap, nerf};
 use proptest::prelude::*;
 use std::path::{Path, PathBuf};

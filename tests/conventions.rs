@@ -4,6 +4,7 @@
 
 use crate::util::{self, write};
 use glam::{DMat3, DVec2, DVec3};
+use lfm::capture::Photo;
 use lfm::capture::{Camera, Capture, colmap, nerf};
 use std::fmt::Write as _;
 use std::path::Path;

@@ -75,7 +75,7 @@ fn tiny_capture_encodes_finite_and_deterministic() {
         a.model == b.model,
         "the same capture gave a different model"
     );
-    let report = lfm::eval::report(&cap, &a, &opts).unwrap();
+    let report = lfm::bench::report(&cap, &a, &opts).unwrap();
     assert_eq!(report.terms.len(), 3);
     for r in &report.terms {
         assert!(
@@ -257,7 +257,7 @@ fn reduced_demo_meets_the_papers_claims() {
         ..Default::default()
     };
     let enc = encode(&cap, &uniform).unwrap();
-    let rep = lfm::eval::report(&cap, &enc, &uniform).unwrap();
+    let rep = lfm::bench::report(&cap, &enc, &uniform).unwrap();
     let k3 = &rep.terms[2];
     assert!(
         k3.image_psnr_db > rep.raw_image_psnr_db - 1.5,
@@ -271,7 +271,7 @@ fn reduced_demo_meets_the_papers_claims() {
         ..uniform.clone()
     };
     let enc_b = encode(&cap, &brightness).unwrap();
-    let rep_b = lfm::eval::report(&cap, &enc_b, &brightness).unwrap();
+    let rep_b = lfm::bench::report(&cap, &enc_b, &brightness).unwrap();
     for k in [1, 2] {
         let (u, b) = (&rep.terms[k], &rep_b.terms[k]);
         assert!(
@@ -323,7 +323,7 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
             assert!(t.surface.iter().chain(&t.view).all(|&x| x >= 0.0));
         }
     }
-    let rep = lfm::eval::report(&cap, &enc, &opts).unwrap();
+    let rep = lfm::bench::report(&cap, &enc, &opts).unwrap();
     assert_eq!(rep.terms.len(), 1);
     assert_eq!(rep.terms[0].k, 2);
     assert!(rep.terms[0].image_psnr_db > 15.0, "{:?}", rep.terms[0]);

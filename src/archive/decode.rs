@@ -664,7 +664,7 @@ impl Assembler {
                 self.toc = toc;
             }
             Event::Manifest(m) => {
-                if crate::model::ColourSpace::from_name(&m.colour_space).is_none() {
+                if colour_space_from_name(&m.colour_space).is_none() {
                     return Err(ArchiveError::corrupt(
                         "manifest chunk",
                         format!("unknown colour space {:?}", m.colour_space),
@@ -702,7 +702,7 @@ impl Assembler {
                 g.colour = self
                     .manifest
                     .as_ref()
-                    .and_then(|m| crate::model::ColourSpace::from_name(&m.colour_space))
+                    .and_then(|m| colour_space_from_name(&m.colour_space))
                     .unwrap_or_default();
                 self.geometry = Some(g);
             }

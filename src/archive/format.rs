@@ -27,6 +27,23 @@ pub const MAX_SIZE_CLASS: u32 = 1024;
 /// Largest view-map resolution.
 pub const MAX_VIEW_RES: u32 = 1024;
 
+/// The manifest's name of a colour space (spec: *Manifest chunk*).
+pub fn colour_space_name(c: crate::model::ColourSpace) -> &'static str {
+    match c {
+        crate::model::ColourSpace::YCrCb => "linear-ycrcb-bt601",
+        crate::model::ColourSpace::Rgb => "linear-rgb",
+    }
+}
+
+/// The colour space a manifest names; `None` for a name this reader does not know.
+pub fn colour_space_from_name(s: &str) -> Option<crate::model::ColourSpace> {
+    match s {
+        "linear-ycrcb-bt601" => Some(crate::model::ColourSpace::YCrCb),
+        "linear-rgb" => Some(crate::model::ColourSpace::Rgb),
+        _ => None,
+    }
+}
+
 /// Chunk kinds.
 pub const KIND_MANIFEST: u16 = 1;
 /// Geometry chunk.

@@ -188,7 +188,7 @@ fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
     Manifest {
         generator: format!("lfm {}", env!("CARGO_PKG_VERSION")),
         partition: g.partition,
-        colour_space: g.colour.name().into(),
+        colour_space: colour_space_name(g.colour).into(),
         view_res: g.view_res,
         size_classes: g.size_classes.clone(),
         terms: terms as u32,

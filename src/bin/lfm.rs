@@ -270,7 +270,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             let enc = lfm::encode::encode(&capture, &opts)?;
             warn_partial(&out, enc.seen_area_share);
-            let report = lfm::eval::report(&capture, &enc, &opts)?;
+            let report = lfm::bench::report(&capture, &enc, &opts)?;
             println!("{report}\n");
             let archive = out.join("demo.lfm");
             write_archive(&archive, &capture, &enc.model, "uniform")?;
@@ -361,12 +361,12 @@ fn run(cli: Cli) -> Result<()> {
                 progress: true,
                 ..Default::default()
             };
-            let a = lfm::eval::accuracy::AccuracyOptions {
+            let a = lfm::bench::accuracy::AccuracyOptions {
                 quick,
                 k_max: terms_max,
                 psnr_target,
             };
-            let (acc, images) = lfm::eval::accuracy::run(&cap, &base, &a)?;
+            let (acc, images) = lfm::bench::accuracy::run(&cap, &base, &a)?;
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("{}: cannot create", out.display()))?;
             lfm::fsio::write_atomic(&out.join("report.md"), acc.markdown().as_bytes())?;
@@ -392,12 +392,12 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(dir) = &a.renders {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("{}: cannot create", dir.display()))?;
-                for (name, png) in lfm::eval::render_test_views(&capture, &enc)? {
+                for (name, png) in lfm::bench::render_test_views(&capture, &enc)? {
                     lfm::fsio::write_atomic(&dir.join(name), &png)?;
                 }
             }
             if a.report || a.json {
-                emit(a.json, &lfm::eval::report(&capture, &enc, &opts)?)?;
+                emit(a.json, &lfm::bench::report(&capture, &enc, &opts)?)?;
             }
             Ok(())
         }

@@ -3,6 +3,7 @@
 //! is the foreground mask.
 
 use super::{CaptureError, Result};
+use crate::model::srgb_to_linear;
 use ::image::{DynamicImage, ImageReader};
 use std::path::Path;
 
@@ -113,40 +114,4 @@ impl LinearImage {
 
 fn srgb8_table() -> [f32; 256] {
     std::array::from_fn(|i| srgb_to_linear(i as f32 / 255.0))
-}
-
-/// sRGB transfer function, encoded value in [0, 1] to linear.
-pub fn srgb_to_linear(v: f32) -> f32 {
-    if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// Inverse of [`srgb_to_linear`]; clamps to [0, 1] first.
-pub fn linear_to_srgb(v: f32) -> f32 {
-    let v = v.clamp(0.0, 1.0);
-    if v <= 0.003_130_8 {
-        v * 12.92
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// Encodes 8-bit RGBA as PNG bytes (deterministic: same pixels, same bytes).
-pub fn write_png_rgba8(
-    width: u32,
-    height: u32,
-    rgba: &[u8],
-) -> Result<Vec<u8>, ::image::ImageError> {
-    use ::image::ImageEncoder;
-    let mut out = Vec::new();
-    ::image::codecs::png::PngEncoder::new(&mut out).write_image(
-        rgba,
-        width,
-        height,
-        ::image::ExtendedColorType::Rgba8,
-    )?;
-    Ok(out)
 }

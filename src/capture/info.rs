@@ -1,5 +1,6 @@
 //! A capture's summary, as `lfm capture info` prints it.
 
+use super::Photo;
 use super::{CameraFormat, Capture};
 use serde::Serialize;
 

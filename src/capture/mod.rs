@@ -13,8 +13,10 @@ mod obj;
 mod ply;
 mod topology;
 
-pub use camera::Camera;
-pub use image::{LinearImage, linear_to_srgb, srgb_to_linear, write_png_rgba8};
+pub use crate::model::Camera;
+pub use crate::model::{linear_to_srgb, srgb_to_linear};
+pub use camera::Photo;
+pub use image::LinearImage;
 pub use info::CaptureInfo;
 pub use mesh::{Aabb, Mesh, area_weighted_normals};
 pub use obj::write_obj;
@@ -159,7 +161,7 @@ pub enum CameraFormat {
 
 /// A capture: the mesh, and the train and test cameras with their photos.
 ///
-/// Images are not held in memory; [`Camera::load_image`] decodes one on demand.
+/// Images are not held in memory; [`Photo::load_image`] decodes one on demand.
 #[derive(Debug, Clone)]
 pub struct Capture {
     /// The capture's folder.

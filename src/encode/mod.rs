@@ -12,6 +12,7 @@ pub mod partition;
 pub mod views;
 pub mod visibility;
 
+use crate::capture::Photo;
 use crate::capture::{Capture, CaptureError};
 use crate::model::{
     Element, ElementMaps, Geometry, LightField, Model, Partition, Term, rgb_to_ycrcb,

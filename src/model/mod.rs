@@ -5,6 +5,9 @@
 //! Colour is linear YCrCb (BT.601 weights on linear RGB): channel 0 is Y,
 //! 1 is Cr, 2 is Cb. Chroma usually carries half the terms of luma.
 
+mod camera;
+
+pub use camera::Camera;
 use glam::Vec3;
 
 /// How the surface light field is split into independently factored parts.
@@ -26,25 +29,6 @@ pub enum ColourSpace {
     /// Linear R, G, B: for non-negative factorisations (NMF), whose factors
     /// must stay non-negative and so cannot mix channels.
     Rgb,
-}
-
-impl ColourSpace {
-    /// The manifest's name for it.
-    pub fn name(self) -> &'static str {
-        match self {
-            ColourSpace::YCrCb => "linear-ycrcb-bt601",
-            ColourSpace::Rgb => "linear-rgb",
-        }
-    }
-
-    /// Parses a manifest name.
-    pub fn from_name(s: &str) -> Option<ColourSpace> {
-        match s {
-            "linear-ycrcb-bt601" => Some(ColourSpace::YCrCb),
-            "linear-rgb" => Some(ColourSpace::Rgb),
-            _ => None,
-        }
-    }
 }
 
 /// One partition element: an edge's bi-triangle (or a vertex's ring).
@@ -299,6 +283,25 @@ pub fn ycrcb_to_rgb(c: [f32; 3]) -> [f32; 3] {
     let b = c[0] + c[2] * (0.886 / 0.5);
     let g = (c[0] - 0.299 * r - 0.114 * b) / 0.587;
     [r, g, b]
+}
+
+/// sRGB transfer function, encoded value in [0, 1] to linear.
+pub fn srgb_to_linear(v: f32) -> f32 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Inverse of [`srgb_to_linear`]; clamps to [0, 1] first.
+pub fn linear_to_srgb(v: f32) -> f32 {
+    let v = v.clamp(0.0, 1.0);
+    if v <= 0.003_130_8 {
+        v * 12.92
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 #[cfg(test)]

@@ -3,8 +3,7 @@
 //! field at the pixel's texel position and at the eye direction expressed in
 //! that element's frame (computed per vertex and interpolated, as a GPU does).
 
-use crate::capture::Camera;
-use crate::model::{Geometry, LightField, texel_taps, view_coords};
+use crate::model::{Camera, Geometry, LightField, texel_taps, view_coords};
 use crate::raycast::Bvh;
 use glam::Vec3;
 use rayon::prelude::*;

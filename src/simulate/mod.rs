@@ -230,7 +230,7 @@ pub fn simulate(
                 bar.inc(1);
             }
             let t = Instant::now();
-            let png = capture::write_png_rgba8(cam.width, cam.height, &rgba)
+            let png = crate::png::write_png_rgba8(cam.width, cam.height, &rgba)
                 .map_err(|e| out_err(format!("PNG encoding failed: {e}")))?;
             write_atomic(&cam.image_path, &png)?;
             write_ns.fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);

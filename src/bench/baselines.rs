@@ -4,6 +4,7 @@
 //! al. 2001: the k photos nearest in angle that see the point, blended with
 //! ULR's angular weights; its bytes are the photos' own).
 
+use crate::capture::Photo;
 use crate::capture::{Camera, Capture, CaptureError};
 use crate::model::{Geometry, texel_taps};
 use crate::raycast::Bvh;

@@ -1,7 +1,7 @@
 //! PNG plots of the accuracy bench: image PSNR against bytes (rate–distortion,
 //! one curve per variant, baselines as points) and against encode time.
 
-use super::accuracy::{Accuracy, Row};
+use super::{Accuracy, Row};
 use plotters::prelude::*;
 
 const SIZE: (u32, u32) = (900, 600);
@@ -107,7 +107,7 @@ fn plot(
         .chunks(3)
         .flat_map(|p| [p[0], p[1], p[2], 255])
         .collect();
-    crate::capture::write_png_rgba8(SIZE.0, SIZE.1, &rgba).map_err(|e| e.to_string())
+    crate::png::write_png_rgba8(SIZE.0, SIZE.1, &rgba).map_err(|e| e.to_string())
 }
 
 /// Rate–distortion: image PSNR against bytes.

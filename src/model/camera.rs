@@ -1,0 +1,171 @@
+//! A calibrated pinhole camera, stored in one convention whatever file it
+//! came from: what the capture readers produce and every renderer consumes.
+//! Reading the photo behind a camera is the capture module's business
+//! (`capture::Photo`).
+
+use glam::{DMat3, DMat4, DVec2, DVec3, DVec4};
+use std::path::PathBuf;
+
+/// A pinhole camera and the photo it took.
+///
+/// Extrinsics are world-to-camera in the computer-vision convention (camera
+/// looks down +Z, +X right, +Y down, as COLMAP and OpenCV use); pixel
+/// coordinates are continuous, with pixel `(i, j)` covering `[i, i+1) × [j, j+1)`,
+/// so the centre of the top-left pixel is `(0.5, 0.5)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Camera {
+    /// Short name (the photo's file stem or its COLMAP name).
+    pub name: String,
+    /// The photo.
+    pub image_path: PathBuf,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Focal length along x, in pixels.
+    pub fx: f64,
+    /// Focal length along y, in pixels.
+    pub fy: f64,
+    /// Principal point x, in pixels.
+    pub cx: f64,
+    /// Principal point y, in pixels.
+    pub cy: f64,
+    /// World-to-camera rotation.
+    pub rotation: DMat3,
+    /// World-to-camera translation: `x_cam = rotation · x_world + translation`.
+    pub translation: DVec3,
+}
+
+/// NeRF cameras look down −Z with +Y up; ours look down +Z with +Y down.
+const FLIP_YZ: DMat3 = DMat3::from_cols(
+    DVec3::new(1.0, 0.0, 0.0),
+    DVec3::new(0.0, -1.0, 0.0),
+    DVec3::new(0.0, 0.0, -1.0),
+);
+
+impl Camera {
+    /// The camera's centre in world space.
+    pub fn center(&self) -> DVec3 {
+        -(self.rotation.transpose() * self.translation)
+    }
+
+    /// World point to camera space.
+    pub fn to_camera(&self, p: DVec3) -> DVec3 {
+        self.rotation * p + self.translation
+    }
+
+    /// Projects a world point to continuous pixel coordinates; `None` behind the camera.
+    pub fn project(&self, p: DVec3) -> Option<DVec2> {
+        let c = self.to_camera(p);
+        if c.z <= 1e-12 {
+            return None;
+        }
+        Some(DVec2::new(
+            self.fx * c.x / c.z + self.cx,
+            self.fy * c.y / c.z + self.cy,
+        ))
+    }
+
+    /// Whether continuous pixel coordinates fall inside the image.
+    pub fn in_image(&self, px: DVec2) -> bool {
+        px.x >= 0.0 && px.y >= 0.0 && px.x < self.width as f64 && px.y < self.height as f64
+    }
+
+    /// The unit world-space direction of the ray through continuous pixel coordinates.
+    pub fn ray_dir(&self, px: f64, py: f64) -> DVec3 {
+        let d = DVec3::new((px - self.cx) / self.fx, (py - self.cy) / self.fy, 1.0);
+        (self.rotation.transpose() * d).normalize()
+    }
+
+    /// Builds a camera from a NeRF/Blender camera-to-world matrix.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_nerf_c2w(
+        name: String,
+        image_path: PathBuf,
+        c2w: DMat4,
+        width: u32,
+        height: u32,
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+    ) -> Camera {
+        let r_c2w = DMat3::from_mat4(c2w);
+        let center = c2w.w_axis.truncate();
+        // x_cam(nerf) = R^T (x - c); ours = FLIP · x_cam(nerf).
+        let rotation = FLIP_YZ * r_c2w.transpose();
+        let translation = -(rotation * center);
+        Camera {
+            name,
+            image_path,
+            width,
+            height,
+            fx,
+            fy,
+            cx,
+            cy,
+            rotation,
+            translation,
+        }
+    }
+
+    /// The NeRF/Blender camera-to-world matrix of this camera.
+    pub fn nerf_c2w(&self) -> DMat4 {
+        let r_c2w = (FLIP_YZ * self.rotation).transpose();
+        let c = self.center();
+        DMat4::from_cols(
+            r_c2w.x_axis.extend(0.0),
+            r_c2w.y_axis.extend(0.0),
+            r_c2w.z_axis.extend(0.0),
+            DVec4::new(c.x, c.y, c.z, 1.0),
+        )
+    }
+
+    /// A camera at `eye` looking at `target`, `up` giving the image's upward
+    /// direction (any vector not parallel to the view direction), with a
+    /// horizontal field of view and a centred principal point.
+    #[allow(clippy::too_many_arguments)]
+    pub fn look_at(
+        name: String,
+        image_path: PathBuf,
+        eye: DVec3,
+        target: DVec3,
+        up: DVec3,
+        fov_x: f64,
+        width: u32,
+        height: u32,
+    ) -> Camera {
+        let forward = (target - eye).normalize();
+        let mut right = forward.cross(up);
+        if right.length_squared() < 1e-12 {
+            // Looking along `up`: any perpendicular will do, chosen stably.
+            let alt = if forward.x.abs() < 0.9 {
+                DVec3::X
+            } else {
+                DVec3::Y
+            };
+            right = forward.cross(alt);
+        }
+        let right = right.normalize();
+        let down = forward.cross(right);
+        let rotation = DMat3::from_cols(right, down, forward).transpose();
+        let fx = 0.5 * width as f64 / (0.5 * fov_x).tan();
+        Camera {
+            name,
+            image_path,
+            width,
+            height,
+            fx,
+            fy: fx,
+            cx: 0.5 * width as f64,
+            cy: 0.5 * height as f64,
+            rotation,
+            translation: -(rotation * eye),
+        }
+    }
+
+    /// Horizontal field of view in radians.
+    pub fn fov_x(&self) -> f64 {
+        2.0 * (0.5 * self.width as f64 / self.fx).atan()
+    }
+}
