@@ -248,7 +248,7 @@ fn round6(v: f32) -> f64 {
 
 /// The decoded contents a fixture's JSON records.
 fn contents(a: &Assembler) -> Value {
-    let h = a.header.unwrap();
+    let h = a.header().copied().unwrap();
     let model = a.model().unwrap();
     let g = &model.geometry;
     json!({
@@ -256,7 +256,7 @@ fn contents(a: &Assembler) -> Value {
         "terms": h.terms,
         "groups": h.groups,
         "file_len": h.file_len,
-        "chunks": a.toc.iter().map(|e| json!([e.kind, e.term, e.group, e.raw_len])).collect::<Vec<_>>(),
+        "chunks": a.toc().iter().map(|e| json!([e.kind, e.term, e.group, e.raw_len])).collect::<Vec<_>>(),
         "partition": format!("{:?}", g.partition).to_lowercase(),
         "vertices": g.positions.len(),
         "triangles": g.triangles,
@@ -377,7 +377,7 @@ fn writer_is_deterministic_and_reproduces_the_fixtures() {
         let golden = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
         let (old, _) = read_bytes(&golden, None);
         let (new, _) = read_bytes(&write_with(&model, &info_v1_0()), None);
-        assert_eq!(old.header.unwrap().minor, 0);
+        assert_eq!(old.header().copied().unwrap().minor, 0);
         assert!(old.into_model() == new.into_model(), "{name}");
     }
 }
@@ -623,8 +623,8 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     // Up to 300 chunks, one 16 KiB read holds header, TOC and manifest.
     let bytes = write_bytes(&wide_model(8, 37));
     let (a, status) = read_bytes(&bytes, None);
-    assert_eq!((status.stopped, a.toc.len()), (None, 2 + 37 * 8));
-    assert!(a.toc[0].end() <= 16 * 1024, "{}", a.toc[0].end());
+    assert_eq!((status.stopped, a.toc().len()), (None, 2 + 37 * 8));
+    assert!(a.toc()[0].end() <= 16 * 1024, "{}", a.toc()[0].end());
     let mut reads = 0;
     let head = archive::read_head(
         |at, n| {
@@ -635,12 +635,12 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     )
     .unwrap();
     assert_eq!(reads, 1);
-    assert!(head.len() as u64 >= a.toc[0].end());
+    assert!(head.len() as u64 >= a.toc()[0].end());
     // 64 terms × 8 groups: the TOC alone is 48 × 514 = 24,672 bytes, past
     // 16 KiB (1.0's text claimed otherwise); the reader reads on, once.
     let bytes = write_bytes(&wide_model(8, 64));
     let (a, _) = read_bytes(&bytes, None);
-    assert_eq!(64 + 48 * a.toc.len(), 64 + 24_672);
+    assert_eq!(64 + 48 * a.toc().len(), 64 + 24_672);
     let mut reads = 0;
     let head = archive::read_head(
         |at, n| {
@@ -651,7 +651,7 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     )
     .unwrap();
     assert!(
-        reads <= 3 && head.len() as u64 >= a.toc[0].end(),
+        reads <= 3 && head.len() as u64 >= a.toc()[0].end(),
         "{reads} reads"
     );
 }

@@ -344,7 +344,10 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
     lfm::archive::write_to(&mut cur, &enc.model, &Default::default()).unwrap();
     let (asm, status) = lfm::archive::read_bytes(cur.get_ref(), None);
     assert_eq!(status.stopped, None);
-    assert_eq!(asm.manifest.as_ref().unwrap().colour_space, "linear-rgb");
+    assert_eq!(
+        asm.manifest().cloned().as_ref().unwrap().colour_space,
+        "linear-rgb"
+    );
     assert_eq!(
         asm.into_model().unwrap().geometry.colour,
         lfm::model::ColourSpace::Rgb

@@ -114,7 +114,7 @@ async fn health_index_listing_and_manifest() {
     assert_eq!(r.status, StatusCode::OK);
     let j = r.json();
     let (asm, _) = archive::read_bytes(&fixture(FIXTURE), None);
-    let want = serde_json::to_value(asm.manifest.unwrap()).unwrap();
+    let want = serde_json::to_value(asm.manifest().cloned().unwrap()).unwrap();
     assert_eq!(j["manifest"], want);
     assert_eq!(j["terms"][0]["prefix_bytes"], 2035);
     assert_eq!(j["terms"][2]["prefix_bytes"], 2878);
@@ -460,7 +460,7 @@ async fn stream_route_sends_a_valid_prefix() {
         assert_eq!(r.header("x-lfm-terms"), terms.to_string());
         let (asm, status) = archive::read_bytes(&r.body, None);
         assert_eq!(status.complete_terms, terms, "{q}");
-        assert!(asm.header.is_some());
+        assert!(asm.header().copied().is_some());
     }
     for q in ["?terms=abc", "?rate=10", "?terms=-1"] {
         assert_json_error(
@@ -535,7 +535,7 @@ fn throttled_stream_decodes_term_one_before_term_two_arrives() {
         while let Some(ev) = dec.next_event().unwrap() {
             let term = matches!(ev, archive::Event::Term(_));
             asm.apply(ev).unwrap();
-            if term && asm.complete_terms > at_term.len() {
+            if term && asm.complete_terms() > at_term.len() {
                 at_term.push(received);
             }
         }

@@ -157,12 +157,13 @@ fn non_finite_geometry_in_an_archive_is_refused() {
     // the decoder (and so validate and every tool) refuses it, by name.
     let mut bytes = write_bytes(&one_triangle(0.25));
     let (asm, _) = archive::read_bytes(&bytes, None);
-    let geo = asm.toc[1];
+    let geo = asm.toc()[1];
     assert_eq!(geo.codec, 1, "the geometry is zstd-compressed");
     let raw = zstd::decode_all(&bytes[geo.offset as usize..geo.end() as usize]).unwrap();
     let mut raw = raw.clone();
     // Counts (6 × u32), one size class, then positions: vertex 1 at 28 + 12.
     raw[40..44].copy_from_slice(&f32::NAN.to_le_bytes());
+    let mut placed = raw.clone();
     bytes = reseal_with_chunk(&bytes, 1, &raw);
     let v = archive::validate(&bytes);
     assert_eq!(v.outcome(), Outcome::Invalid);
@@ -173,14 +174,31 @@ fn non_finite_geometry_in_an_archive_is_refused() {
         "{:?}",
         v.violations
     );
+    // The stored atlas place must repeat the layout rules: x = 7 is refused.
+    placed[40..44].copy_from_slice(&1f32.to_le_bytes());
+    // Counts, class, positions, normals, corners, class byte + padding,
+    // elements and slots: the place (page, x, y, rank) starts at byte 140.
+    placed[144..148].copy_from_slice(&7u32.to_le_bytes());
+    let v = archive::validate(&reseal_with_chunk(
+        &write_bytes(&one_triangle(0.25)),
+        1,
+        &placed,
+    ));
+    assert!(
+        v.violations
+            .iter()
+            .any(|m| m.contains("triangle 0: atlas place")),
+        "{:?}",
+        v.violations
+    );
 }
 
 /// Replaces chunk `i` by `raw` stored uncompressed, shifting later chunks and
 /// recomputing every checksum.
 pub fn reseal_with_chunk(bytes: &[u8], i: usize, raw: &[u8]) -> Vec<u8> {
     let (asm, _) = archive::read_bytes(bytes, None);
-    let mut h = asm.header.unwrap();
-    let mut toc = asm.toc.clone();
+    let mut h = asm.header().copied().unwrap();
+    let mut toc = asm.toc().to_vec();
     let mut body = Vec::new();
     let mut offset = h.body_start();
     for (k, e) in toc.iter_mut().enumerate() {
@@ -324,7 +342,7 @@ fn manifest_consistency_rules_are_checked() {
     let edit = |name: &str, f: &dyn Fn(&mut serde_json::Value)| {
         let bytes = std::fs::read(fixtures.join(name)).unwrap();
         let (asm, _) = archive::read_bytes(&bytes, None);
-        let m = asm.toc[0];
+        let m = asm.toc()[0];
         let raw = zstd::decode_all(&bytes[m.offset as usize..m.end() as usize])
             .unwrap_or_else(|_| bytes[m.offset as usize..m.end() as usize].to_vec());
         let mut json: serde_json::Value = serde_json::from_slice(&raw).unwrap();

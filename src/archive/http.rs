@@ -4,8 +4,9 @@
 //! through the push decoder. Servers that ignore `Range` (200 with the whole
 //! file) still work; only more bytes travel.
 
-use super::decode::{Assembler, Status, read_stream};
+use super::assemble::{Assembler, Status};
 use super::format::prefix_end;
+use super::read::read_stream;
 use super::validate::{Inspection, inspect_bytes, read_head};
 use super::{ArchiveError, Result};
 use std::io::Read;

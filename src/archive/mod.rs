@@ -7,18 +7,21 @@
 //! and each term's chunks come out as they complete; [`read_file`] and the
 //! later HTTP and GPU readers are thin wrappers over it.
 
+mod assemble;
 mod decode;
 pub mod format;
 pub mod http;
 mod layout;
+mod parse;
+mod read;
 mod validate;
 mod writer;
 
-pub use decode::{
-    Assembler, Decoder, Event, Status, TermChunk, read_bytes, read_file, read_stream,
-};
+pub use assemble::{Assembler, Status};
+pub use decode::{AtlasPlace, Decoder, Event, GeometryChunk, TermChunk, ViewPlace};
 pub use format::{Header, TocEntry};
 pub use layout::{GroupLayout, Layout};
+pub use read::{read_bytes, read_file, read_stream};
 pub use validate::{
     Inspection, Outcome, Validation, inspect_bytes, read_head, validate, validate_bytes,
 };

@@ -1,7 +1,8 @@
 //! `lfm validate` (every MUST of the spec, one line per violation) and
 //! `lfm inspect` (header, manifest summary, chunk table, bytes per term).
 
-use super::decode::{Assembler, Decoder, Event};
+use super::assemble::Assembler;
+use super::decode::{Decoder, Event};
 use super::format::*;
 use super::{Manifest, Result};
 use serde::Serialize;
@@ -158,9 +159,9 @@ pub fn validate(bytes: &[u8]) -> Validation {
             }
         }
     }
-    r.complete_terms = a.complete_terms;
+    r.complete_terms = a.complete_terms();
     let complete = len == h.file_len;
-    if let (Some(m), Some(model)) = (&a.manifest, a.model()) {
+    if let (Some(m), Some(model)) = (a.manifest(), a.model()) {
         v.extend(manifest_violations(&h, m, &model, complete));
     }
     r
@@ -327,7 +328,7 @@ pub fn inspect_bytes(bytes: &[u8], verify: bool) -> Result<Inspection> {
             Some("corrupt table of contents: checksum mismatch".to_string()),
         )
     } else if verify {
-        let (_, status) = super::decode::read_bytes(bytes, None);
+        let (_, status) = super::read::read_bytes(bytes, None);
         (status.complete_terms, status.stopped)
     } else {
         let n = terms

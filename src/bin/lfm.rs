@@ -552,7 +552,7 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
     } else {
         lfm::archive::read_file(Path::new(archive), terms)?
     };
-    if asm.header.is_none() {
+    if asm.header().is_none() {
         anyhow::bail!("{archive}: {}", status.stopped.unwrap_or_default());
     }
     if let Some(why) = &status.stopped {
@@ -562,13 +562,13 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
         );
     }
     let k = status.complete_terms;
-    let prefix: Vec<u64> = match &asm.header {
+    let prefix: Vec<u64> = match asm.header() {
         Some(h) => (1..=k)
-            .map(|t| lfm::archive::format::prefix_end(h, &asm.toc, Some(t)))
+            .map(|t| lfm::archive::format::prefix_end(h, asm.toc(), Some(t)))
             .collect(),
         None => Vec::new(),
     };
-    let manifest = asm.manifest.clone();
+    let manifest = asm.manifest().cloned();
     let model = asm
         .into_model()
         .with_context(|| format!("{archive}: no geometry in the readable part"))?;
