@@ -143,7 +143,11 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         view_res: geom.view_res,
         triangles: geom.triangles.len(),
         elements: geom.elements.len(),
-        highlight_elements: enc.class.iter().filter(|&&c| c == 1).count(),
+        highlight_elements: enc
+            .class
+            .iter()
+            .filter(|&&c| c == crate::encode::ElementClass::HighlightOrShadow)
+            .count(),
         split: format!(
             "highlight/shadow = the {:.0}% of elements whose mean Y (over their views' valid texels) lies farthest from the median",
             100.0 * crate::encode::HIGHLIGHT_SHARE

@@ -1,0 +1,268 @@
+//! One element at a time: its YCrCb matrices assembled from the samples,
+//! factored, and the approximation error of every report row measured; and
+//! the brightness classes of the paper's non-uniform rule.
+
+use super::*;
+
+/// One element's factoring: its maps, the PSNR rule's term count, the
+/// error per report row, and the thread time it took.
+pub(super) struct FactoredElement {
+    pub(super) maps: ElementMaps,
+    pub(super) psnr_terms: usize,
+    pub(super) errors: Vec<RowError>,
+    /// Thread seconds for the whole element (the error rows included).
+    pub(super) seconds: f64,
+    /// Thread seconds a model truncated at each row needs: assembly plus its terms.
+    pub(super) row_seconds: Vec<f64>,
+}
+
+pub(super) fn factor_element(
+    e: usize,
+    el: &Element,
+    raw: &RawField,
+    class: ElementClass,
+    opts: &Options,
+    row_k: &[usize],
+) -> Result<FactoredElement> {
+    let started = Instant::now();
+    let kmax = row_k.iter().copied().max().unwrap_or(1);
+    let n2 = (opts.view_res * opts.view_res) as usize;
+    let rows = el.rows as usize;
+    let mut mats = [
+        vec![0f32; rows * n2],
+        vec![0f32; rows * n2],
+        vec![0f32; rows * n2],
+    ];
+    let mut valid = vec![false; rows * n2];
+    // Each (triangle, camera) sample set decoded once to f32, and each cell's
+    // blend resolved to those sets, so the inner loop runs over texels.
+    for (slot, &t) in el.triangles.iter().enumerate() {
+        let t = t as usize;
+        let off = el.texel_offsets[slot] as usize;
+        let list = &raw.samples[t];
+        let texels = texel_count(raw_tps(raw, t, opts)) as usize;
+        let decoded: Vec<Vec<[f32; 3]>> = list
+            .iter()
+            .map(|s| s.colour.iter().map(|c| c.map(f16::to_f32)).collect())
+            .collect();
+        let weights: Vec<f32> = (0..texels).map(|i| raw.weight(e, t, i)).collect();
+        let mut acc = vec![[0f32; 3]; texels];
+        let mut wsum = vec![0f32; texels];
+        for c in 0..n2 {
+            acc.iter_mut().for_each(|a| *a = [0.0; 3]);
+            wsum.iter_mut().for_each(|w| *w = 0.0);
+            for &(cam, w) in &raw.blends[e][c] {
+                let Ok(k) = list.binary_search_by_key(&cam, |s| s.camera) else {
+                    continue;
+                };
+                let (valid_k, col) = (&list[k].valid, &decoded[k]);
+                for i in 0..texels {
+                    if valid_k[i] {
+                        for ch in 0..3 {
+                            acc[i][ch] += w * col[i][ch];
+                        }
+                        wsum[i] += w;
+                    }
+                }
+            }
+            for i in 0..texels {
+                let (v, ok) = if wsum[i] > 1e-6 {
+                    (acc[i].map(|x| x / wsum[i]), true)
+                } else {
+                    (raw.fallback[t][i], false)
+                };
+                let weighted = v.map(|x| x * weights[i]);
+                let ycc = if opts.factoring == Factoring::Nmf {
+                    weighted
+                } else {
+                    rgb_to_ycrcb(weighted)
+                };
+                let idx = (off + i) * n2 + c;
+                for ch in 0..3 {
+                    mats[ch][idx] = ycc[ch];
+                }
+                valid[idx] = ok;
+            }
+        }
+    }
+    let originals = mats.clone();
+    let assembly = started.elapsed().as_secs_f64();
+    // Terms needed: the most any report row (or the rule) asks for.
+    let need_y = match opts.rule {
+        TermsRule::Uniform => kmax,
+        TermsRule::Brightness => kmax + 1,
+        TermsRule::Psnr(_) => opts.max_terms,
+    };
+    let target = match opts.rule {
+        TermsRule::Psnr(db) => Some(10f64.powf(-db / 10.0) * (rows * n2) as f64),
+        _ => None,
+    };
+    let [my, mcr, mcb] = &mut mats;
+    let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| -> Result<Factors> {
+        Ok(match opts.factoring {
+            Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
+            Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.power.seed),
+            Factoring::Svd => {
+                let mut f = factor::exact_svd(m, rows, n2, k)
+                    .map_err(|why| EncodeError::Input(format!("element {e}: {why}")))?;
+                // The same early stop as power iteration's, applied afterwards.
+                if let Some(i) = f.residual.iter().position(|&r| stop(r)) {
+                    f.truncate(i + 1);
+                }
+                f
+            }
+        })
+    };
+    let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t))?;
+    let psnr_terms = fy.sigma.len().max(1);
+    let need_c = match (opts.factoring, opts.rule) {
+        (Factoring::Nmf, _) => need_y,
+        (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
+        _ => need_y.div_ceil(2),
+    };
+    let fcr = run(mcr, need_c, &|_| false)?;
+    let fcb = run(mcb, need_c, &|_| false)?;
+    let factors = [fy, fcr, fcb];
+    let row_seconds: Vec<f64> = row_k
+        .iter()
+        .map(|&k| {
+            let want = opts.terms_for(k, class, psnr_terms);
+            assembly
+                + (0..3)
+                    .map(|ch| {
+                        factors[ch]
+                            .seconds
+                            .iter()
+                            .take(want[ch].max(1))
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+        })
+        .collect();
+
+    // Approximation error per report row, in linear RGB over valid entries.
+    let mut resid = originals;
+    let mut applied = [0usize; 3];
+    let mut errors = Vec::with_capacity(row_k.len());
+    for &k in row_k {
+        let want = opts.terms_for(k, class, psnr_terms);
+        for ch in 0..3 {
+            let f = &factors[ch];
+            while applied[ch] < want[ch].min(f.sigma.len()) {
+                let (u, v) = (&f.surface[applied[ch]], &f.view[applied[ch]]);
+                for (r, row) in resid[ch].chunks_mut(n2).enumerate() {
+                    for (x, &vc) in row.iter_mut().zip(v) {
+                        *x -= u[r] * vc;
+                    }
+                }
+                applied[ch] += 1;
+            }
+        }
+        let (mut sse, mut cnt) = (0f64, 0u64);
+        for idx in 0..rows * n2 {
+            if valid[idx] {
+                let r = [resid[0][idx], resid[1][idx], resid[2][idx]];
+                let rgb = if opts.factoring == Factoring::Nmf {
+                    r
+                } else {
+                    ycrcb_to_rgb(r)
+                };
+                sse += rgb.iter().map(|&d| (d as f64) * (d as f64)).sum::<f64>();
+                cnt += 3;
+            }
+        }
+        let mut r = RowError::default();
+        if class == ElementClass::HighlightOrShadow {
+            r.sse_highlight = sse;
+            r.n_highlight = cnt;
+        } else {
+            r.sse_normal = sse;
+            r.n_normal = cnt;
+        }
+        errors.push(r);
+    }
+
+    // The model keeps the rule's terms at K = opts.terms.
+    let keep = opts.terms_for(opts.terms, class, psnr_terms);
+    let mut maps = ElementMaps::default();
+    for (ch, f) in factors.into_iter().enumerate() {
+        maps.channels[ch] = f
+            .surface
+            .into_iter()
+            .zip(f.view)
+            .take(keep[ch])
+            .map(|(surface, view)| Term { surface, view })
+            .collect();
+    }
+    Ok(FactoredElement {
+        maps,
+        psnr_terms,
+        errors,
+        seconds: started.elapsed().as_secs_f64(),
+        row_seconds,
+    })
+}
+
+pub(super) fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {
+    opts.size_classes[raw.triangle_class[t] as usize]
+}
+
+/// Splits elements by how far their mean Y lies from the median: the top
+/// [`HIGHLIGHT_SHARE`] are highlight/shadow (+1), the bottom share least
+/// deviating (−1). Elements no view sees (mean Y NaN) are left out of the
+/// median and the ranking and stay normal: a 0 there would lie far from the
+/// median and take highlight terms from elements that have a highlight.
+pub(crate) fn classify(mean_y: &[f32]) -> Vec<ElementClass> {
+    let mut ys: Vec<f32> = mean_y.iter().copied().filter(|y| y.is_finite()).collect();
+    ys.sort_by(f32::total_cmp);
+    let median = if ys.is_empty() { 0.0 } else { ys[ys.len() / 2] };
+    let dev: Vec<f32> = mean_y.iter().map(|y| (y - median).abs()).collect();
+    let mut order: Vec<usize> = (0..dev.len()).filter(|&e| dev[e].is_finite()).collect();
+    order.sort_by(|&a, &b| dev[b].total_cmp(&dev[a]).then(a.cmp(&b)));
+    let share = ((order.len() as f64) * HIGHLIGHT_SHARE).round() as usize;
+    let mut class = vec![ElementClass::Normal; dev.len()];
+    for &e in order.iter().take(share) {
+        class[e] = ElementClass::HighlightOrShadow;
+    }
+    for &e in order.iter().rev().take(share) {
+        if class[e] == ElementClass::Normal {
+            class[e] = ElementClass::LeastDeviating;
+        }
+    }
+    class
+}
+
+#[cfg(test)]
+mod tests {
+    use super::classify;
+    use crate::encode::ElementClass;
+
+    #[test]
+    pub(super) fn unseen_elements_are_not_ranked_as_highlights() {
+        // Eight seen elements, one brighter (a highlight), and four that no
+        // camera sees. Read as Y = 0, those four would lie farther from the
+        // median than the highlight and take the top quarter.
+        let mut y = vec![0.30, 0.31, 0.29, 0.32, 0.30, 0.28, 0.31, 0.45];
+        y.extend([f32::NAN; 4]);
+        let class = classify(&y);
+        assert_eq!(
+            class[7],
+            ElementClass::HighlightOrShadow,
+            "the highlight: {class:?}"
+        );
+        assert!(
+            class[8..].iter().all(|&c| c == ElementClass::Normal),
+            "unseen: {class:?}"
+        );
+        // A quarter of the eight seen elements: two highlights, two fewer.
+        let count = |k| class.iter().filter(|&&c| c == k).count();
+        assert_eq!(count(ElementClass::HighlightOrShadow), 2);
+        assert_eq!(count(ElementClass::LeastDeviating), 2);
+        // The old reading (unseen as 0) does rank them first: the test can fail.
+        let zeros: Vec<f32> = y
+            .iter()
+            .map(|v| if v.is_nan() { 0.0 } else { *v })
+            .collect();
+        assert_ne!(classify(&zeros)[7], ElementClass::HighlightOrShadow);
+    }
+}

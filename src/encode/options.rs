@@ -1,0 +1,165 @@
+//! Encoder settings: the options, the terms rules, the factorings, and the
+//! constants whose reasons they state.
+
+use super::*;
+
+/// How many terms each element gets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TermsRule {
+    /// K terms for Y everywhere.
+    Uniform,
+    /// The paper's rule: more terms where the bi-triangle's average Y marks a
+    /// highlight or a shadow (see [`HIGHLIGHT_SHARE`]), fewer where it is most
+    /// ordinary, K on average.
+    Brightness,
+    /// Add terms until the Y residual meets this PSNR (dB), up to `max_terms`.
+    Psnr(f64),
+}
+
+/// How element matrices are factored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Factoring {
+    /// Power iteration with deflation (the paper's choice, after Camahort).
+    Power,
+    /// The exact truncated SVD: the reference, much slower on large matrices.
+    Svd,
+    /// Non-negative matrix factorisation (Lee–Seung multiplicative updates)
+    /// of the R, G and B matrices, uniform terms (as in the paper).
+    Nmf,
+}
+
+/// The share of elements, by deviation of their mean Y from the median, that
+/// count as highlight/shadow (and the same share, least deviating, that gets
+/// a term fewer under the brightness rule). A quarter keeps the mean K exact
+/// and matches the paper's two-group split in spirit: the groups are chosen
+/// from the data's own brightness distribution, not a fixed level.
+pub const HIGHLIGHT_SHARE: f64 = 0.25;
+
+/// Encoder settings; `Default` gives the values the README states.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Edge (paper) or vertex (Chen et al.) partition.
+    pub partition: Partition,
+    /// K above this: full-visible (paper: 0.9).
+    pub k_full: f32,
+    /// K above this (and up to `k_full`): part-visible (paper: 0.3).
+    pub k_part: f32,
+    /// View maps are `view_res × view_res` (16: beat 8 by about 1.5 dB on
+    /// glossy data, while 32 quadruples view-map bytes).
+    pub view_res: u32,
+    /// K: uniform terms, or the mean under the brightness rule; also the
+    /// largest K the report shows.
+    pub terms: usize,
+    /// How K varies per element.
+    pub rule: TermsRule,
+    /// Cap for the PSNR rule.
+    pub max_terms: usize,
+    /// Eq. 5 threshold: a part-visible view whose valid texels the current
+    /// views mispredict by more than this mean absolute linear difference is
+    /// added. 0.02 is about five 8-bit levels in mid-tones: above photo noise
+    /// and quantisation, below the change a highlight makes.
+    pub part_threshold: f32,
+    /// Texels per pixel along a triangle's longest side in its sharpest view.
+    pub texel_density: f32,
+    /// Available texels-per-side classes, increasing.
+    pub size_classes: Vec<u32>,
+    /// Power iteration or the exact SVD.
+    pub factoring: Factoring,
+    /// Power iteration.
+    pub power: PowerOptions,
+    /// Progress bars on stderr.
+    pub progress: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            partition: Partition::Edge,
+            k_full: 0.9,
+            k_part: 0.3,
+            view_res: 16,
+            terms: 4,
+            rule: TermsRule::Uniform,
+            max_terms: 8,
+            part_threshold: 0.02,
+            // Half a texel per pixel: bilinear sampling already averages
+            // neighbouring pixels, and the matrix rows stay near the view
+            // grid's 256 columns, where factoring compresses best.
+            texel_density: 0.5,
+            size_classes: vec![2, 4, 8, 16, 32],
+            factoring: Factoring::Power,
+            power: PowerOptions::default(),
+            progress: false,
+        }
+    }
+}
+
+impl Options {
+    pub(super) fn check(&self) -> Result<()> {
+        let bad = |m: &str| Err(EncodeError::Options(m.to_string()));
+        if !(0.0..1.0).contains(&self.k_part) || !(self.k_part..=1.0).contains(&self.k_full) {
+            return bad("visibility thresholds need 0 <= k_part < 1 and k_part <= k_full <= 1");
+        }
+        if !(2..=128).contains(&self.view_res) {
+            return bad("view resolution must be in 2..=128");
+        }
+        if self.terms == 0 || self.terms > 64 || self.max_terms == 0 || self.max_terms > 64 {
+            return bad("terms must be in 1..=64");
+        }
+        if self.size_classes.is_empty()
+            || self.size_classes.windows(2).any(|w| w[0] >= w[1])
+            || self.size_classes[0] == 0
+        {
+            return bad("size classes must be positive and increasing");
+        }
+        if !(self.texel_density > 0.0 && self.texel_density.is_finite()) {
+            return bad("texel density must be positive");
+        }
+        if self.factoring == Factoring::Nmf && self.rule != TermsRule::Uniform {
+            return bad("NMF takes uniform terms (its factors are not ordered by energy)");
+        }
+        if let TermsRule::Psnr(db) = self.rule {
+            if !(db.is_finite() && db > 0.0) {
+                return bad("the PSNR target must be a positive number of dB");
+            }
+        }
+        Ok(())
+    }
+
+    /// Terms [Y, Cr, Cb] for an element of `class` under `rule` with mean `k`.
+    pub fn terms_for(&self, k: usize, class: ElementClass, psnr_terms: usize) -> [usize; 3] {
+        let y = match self.rule {
+            TermsRule::Uniform => k,
+            TermsRule::Brightness => match class {
+                ElementClass::HighlightOrShadow => k + 1,
+                ElementClass::LeastDeviating => k.saturating_sub(1).max(1),
+                ElementClass::Normal => k,
+            },
+            TermsRule::Psnr(_) => psnr_terms,
+        };
+        // NMF factors R, G and B alike; YCrCb chroma gets half the terms.
+        if self.factoring == Factoring::Nmf {
+            return [y, y, y];
+        }
+        let c = y.div_ceil(2);
+        [y, c, c]
+    }
+}
+
+/// Where an element's mean Y lies among all elements' (the paper's
+/// brightness split, see [`HIGHLIGHT_SHARE`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ElementClass {
+    /// Among the share farthest from the median: a highlight or a shadow,
+    /// a term more under the brightness rule.
+    HighlightOrShadow,
+    /// Neither (also every element that no view sees).
+    Normal,
+    /// Among the share nearest the median: a term fewer under the brightness rule.
+    LeastDeviating,
+}
+
+/// Below this share of the surface seen, `lfm encode` warns: a capture
+/// around an object misses little more than its underside, so seeing less
+/// than half of it points at wrong masks or a misregistered mesh.
+pub const SEEN_SHARE_WARNING: f64 = 0.5;

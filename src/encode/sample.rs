@@ -1,0 +1,236 @@
+//! Visibility and surface resampling: every training photo sampled onto
+//! every texel (paper §3.1, Eq. 3), shared by encoder variants.
+
+use super::*;
+
+/// The photos sampled onto the surface: the part of encoding that does not
+/// depend on the partition, the view grid, the terms or the factoring, so
+/// variants of those can share it.
+pub struct Sampled {
+    /// The share of the mesh's area that at least one training photo sees
+    /// (a visible texel with foreground alpha, K above the part-visible threshold).
+    pub seen_area_share: f64,
+    /// Each triangle's size class.
+    pub triangle_class: Vec<u8>,
+    /// Each triangle's texels per side.
+    pub texels_per_side: Vec<u32>,
+    pub(super) size_classes: Vec<u32>,
+    pub(super) texel_density: f32,
+    pub(super) k_part: f32,
+    pub(super) samples: Arc<Vec<Vec<ViewSample>>>,
+    pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
+    /// Triangle × photo sample sets kept.
+    pub view_samples: usize,
+    /// Size classes and texel points.
+    pub setup: Duration,
+    /// ID/depth buffers, K and texel sampling.
+    pub visibility: Duration,
+}
+
+impl Sampled {
+    /// Per texel of triangle `t`, the median over its valid samples of each
+    /// channel (linear RGB; black where no photo saw it): a view-independent texture.
+    pub fn texel_median(&self, t: usize) -> Vec<[f32; 3]> {
+        let list = &self.samples[t];
+        let n = texel_count(self.texels_per_side[t]) as usize;
+        (0..n)
+            .map(|i| {
+                let mut out = [0f32; 3];
+                for (ch, o) in out.iter_mut().enumerate() {
+                    let mut v: Vec<f32> = list
+                        .iter()
+                        .filter(|s| s.valid[i])
+                        .map(|s| s.colour[i][ch].to_f32())
+                        .collect();
+                    if !v.is_empty() {
+                        v.sort_by(f32::total_cmp);
+                        *o = v[v.len() / 2];
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+}
+
+/// Visibility and surface resampling: every training photo sampled onto every texel.
+pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
+    opts.check()?;
+    let cams = &capture.train;
+    if cams.is_empty() {
+        return Err(EncodeError::Input(format!(
+            "{}: the capture has no training camera",
+            capture.root.display()
+        )));
+    }
+    if cams.len() > u32::MAX as usize / 2 {
+        return Err(EncodeError::Input("too many cameras".into()));
+    }
+    let t0 = Instant::now();
+    let mesh = &capture.mesh;
+    let n_tris = mesh.triangles.len();
+    let face_normals: Vec<Vec3> = (0..n_tris)
+        .map(|t| {
+            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+            (b - a).cross(c - a).normalize_or_zero()
+        })
+        .collect();
+
+    // Size classes from each triangle's longest projected side in any photo that it faces.
+    let mut longest = vec![0f64; n_tris];
+    for cam in cams {
+        let c = cam.center();
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let corners = tri.map(|v| mesh.positions[v as usize].as_dvec3());
+            let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+            if face_normals[t].as_dvec3().dot(c - centroid) <= 0.0 {
+                continue;
+            }
+            let Some(p) = corners
+                .iter()
+                .map(|&x| cam.project(x))
+                .collect::<Option<Vec<_>>>()
+            else {
+                continue;
+            };
+            if !p.iter().any(|q| cam.in_image(*q)) {
+                continue;
+            }
+            let side = (0..3)
+                .map(|k| (p[k] - p[(k + 1) % 3]).length())
+                .fold(0.0, f64::max);
+            longest[t] = longest[t].max(side);
+        }
+    }
+    let classes = &opts.size_classes;
+    let triangle_class: Vec<u8> = longest
+        .iter()
+        .map(|&l| {
+            let want = (l * opts.texel_density as f64).ceil() as u32;
+            classes
+                .iter()
+                .position(|&s| s >= want)
+                .unwrap_or(classes.len() - 1) as u8
+        })
+        .collect();
+    let tps: Vec<u32> = triangle_class
+        .iter()
+        .map(|&c| classes[c as usize])
+        .collect();
+    let texel_points: Vec<Vec<Vec3>> = (0..n_tris)
+        .map(|t| {
+            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+            texel_barycentrics(tps[t])
+                .iter()
+                .map(|w| a * w[0] + b * w[1] + c * w[2])
+                .collect()
+        })
+        .collect();
+    let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+    let setup = t0.elapsed();
+
+    // Visibility and surface resampling, one photo at a time per thread.
+    let t1 = Instant::now();
+    let bar = progress(opts.progress, cams.len() as u64, "visibility");
+    let per_camera: Vec<Result<Vec<(u32, ViewSample)>>> = cams
+        .par_iter()
+        .enumerate()
+        .map(|(ci, cam)| {
+            let img = cam.load_image()?;
+            let buf = DepthBuffer::render(cam, &bvh);
+            let mut out = Vec::new();
+            for t in 0..n_tris {
+                if let Some(s) = visibility::sample_triangle(
+                    cam,
+                    ci as u32,
+                    &img,
+                    &buf,
+                    face_normals[t],
+                    &texel_points[t],
+                ) {
+                    if s.k > opts.k_part {
+                        out.push((t as u32, s));
+                    }
+                }
+            }
+            bar.inc(1);
+            Ok(out)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut samples: Vec<Vec<ViewSample>> = (0..n_tris).map(|_| Vec::new()).collect();
+    let mut view_samples = 0;
+    for r in per_camera {
+        for (t, s) in r? {
+            samples[t as usize].push(s);
+            view_samples += 1;
+        }
+    }
+    // The share of the surface (by area) that some training photo sees:
+    // none means the masks are empty or the mesh sits elsewhere than the
+    // photos show it, and an encode would store an archive of nothing.
+    let area: Vec<f64> = mesh
+        .triangles
+        .iter()
+        .map(|tri| {
+            let [a, b, c] = tri.map(|v| mesh.positions[v as usize].as_dvec3());
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .collect();
+    let total_area: f64 = area.iter().sum();
+    let seen_area: f64 = (0..n_tris)
+        .filter(|&t| !samples[t].is_empty())
+        .map(|t| area[t])
+        .fold(0.0, |a, b| a + b);
+    let seen_area_share = if total_area > 0.0 {
+        seen_area / total_area
+    } else {
+        0.0
+    };
+    if view_samples == 0 || seen_area_share == 0.0 {
+        return Err(EncodeError::Input(format!(
+            "{}: no training photo shows the mesh (no triangle is visible with a foreground \
+             alpha in any of {} photos): check that the alpha masks are not empty and that \
+             the mesh is registered with the cameras (`lfm capture info` reports the coverage)",
+            capture.root.display(),
+            cams.len()
+        )));
+    }
+    let fallback: Vec<Vec<[f32; 3]>> = samples
+        .iter()
+        .enumerate()
+        .map(|(t, list)| {
+            let n = texel_count(tps[t]) as usize;
+            (0..n)
+                .map(|i| {
+                    let (mut acc, mut cnt) = ([0f32; 3], 0f32);
+                    for s in list.iter().filter(|s| s.valid[i]) {
+                        for ch in 0..3 {
+                            acc[ch] += s.colour[i][ch].to_f32();
+                        }
+                        cnt += 1.0;
+                    }
+                    if cnt > 0.0 {
+                        acc.map(|v| v / cnt)
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let visibility_time = t1.elapsed();
+    Ok(Sampled {
+        seen_area_share,
+        triangle_class,
+        texels_per_side: tps,
+        size_classes: classes.clone(),
+        texel_density: opts.texel_density,
+        k_part: opts.k_part,
+        samples: Arc::new(samples),
+        fallback: Arc::new(fallback),
+        view_samples,
+        setup,
+        visibility: visibility_time,
+    })
+}
