@@ -110,11 +110,6 @@ impl Library {
         })
     }
 
-    /// The folder served.
-    pub fn root(&self) -> &Path {
-        &self.root
-    }
-
     /// Opens archive `name` (without `.lfm`). A plain file whose inode,
     /// length and time match the cache costs one `lstat`: the handle and the
     /// head are shared with earlier requests (bodies use positioned reads).

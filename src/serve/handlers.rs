@@ -1,0 +1,268 @@
+//! The handlers: listing, manifest, progressive stream, raw file with
+//! ranges and validators, index and health.
+
+use super::*;
+
+pub(super) async fn index() -> Html<&'static str> {
+    Html(include_str!("../../web/index.html"))
+}
+
+pub(super) async fn healthz() -> axum::Json<serde_json::Value> {
+    axum::Json(serde_json::json!({"status": "ok"}))
+}
+
+/// Runs blocking filesystem work off the async threads.
+pub(super) async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> ApiResult<T> + Send + 'static,
+) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(ApiError::internal)?
+}
+
+pub(super) async fn list(State(st): State<AppState>) -> ApiResult<Response> {
+    let lib = Arc::clone(&st.library);
+    let metas = blocking(move || lib.list()).await?;
+    let items: Vec<serde_json::Value> = metas
+        .iter()
+        .map(|m| {
+            serde_json::json!({
+                "name": m.name,
+                "bytes": m.len,
+                "terms": m.header.terms,
+                "triangles": m.manifest.as_ref().map(|x| x.capture.triangles),
+                "etag": m.etag,
+                "url": format!("/archives/{}.lfm", m.name),
+                "stream": format!("/api/archives/{}/stream", m.name),
+            })
+        })
+        .collect();
+    let mut res = axum::Json(serde_json::json!({ "archives": items })).into_response();
+    res.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(res)
+}
+
+pub(super) async fn open(st: &AppState, name: String) -> ApiResult<library::Opened> {
+    let lib = Arc::clone(&st.library);
+    blocking(move || lib.open(&name)).await
+}
+
+pub(super) async fn manifest(
+    State(st): State<AppState>,
+    UrlPath(name): UrlPath<String>,
+) -> ApiResult<Response> {
+    let o = open(&st, name.clone()).await?;
+    let m = &o.meta;
+    let terms: Vec<serde_json::Value> = (1..=m.header.terms as usize)
+        .map(|k| serde_json::json!({"term": k, "prefix_bytes": m.prefix_end(k)}))
+        .collect();
+    let body = serde_json::json!({
+        "name": m.name,
+        "bytes": m.len,
+        "etag": m.etag,
+        "version": format!("{}.{}", m.header.major, m.header.minor),
+        "terms": terms,
+        "groups": m.header.groups,
+        "chunks": m.toc.len(),
+        "manifest": m.manifest,
+    });
+    let mut res = axum::Json(body).into_response();
+    add_validators(res.headers_mut(), m)?;
+    Ok(res)
+}
+
+pub(super) fn add_validators(h: &mut HeaderMap, m: &Meta) -> ApiResult<()> {
+    let etag: ETag = m.etag.parse().map_err(ApiError::internal)?;
+    h.typed_insert(etag);
+    h.typed_insert(LastModified::from(m.modified));
+    Ok(())
+}
+
+/// `?terms=K&rate=BYTES_PER_SEC`.
+#[derive(Debug, serde::Deserialize)]
+pub(super) struct StreamQuery {
+    terms: Option<usize>,
+    rate: Option<u64>,
+}
+
+pub(super) async fn stream(
+    State(st): State<AppState>,
+    UrlPath(name): UrlPath<String>,
+    Query(q): Query<StreamQuery>,
+) -> ApiResult<Response> {
+    if let Some(r) = q.rate
+        && r < MIN_RATE
+    {
+        return Err(ApiError::bad_request(format!(
+            "rate must be at least {MIN_RATE} bytes per second"
+        )));
+    }
+    let o = open(&st, name).await?;
+    let m = Arc::clone(&o.meta);
+    let stored = m.header.terms as usize;
+    let k = q.terms.unwrap_or(stored).min(stored);
+    let end = m.prefix_end(k);
+    // Frames end at the TOC's end and at every chunk's end.
+    let mut breaks: Vec<u64> = vec![m.header.body_start()];
+    breaks.extend(m.toc.iter().map(|e| e.end()).filter(|&e| e < end));
+    let b = body::body(
+        o.file,
+        vec![Segment::File { start: 0, len: end }],
+        q.rate,
+        breaks,
+    );
+    let mut res = Response::new(b);
+    let h = res.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ARCHIVE_TYPE));
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(end));
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    h.insert("x-lfm-terms", HeaderValue::from(k));
+    // Proxies must not buffer a stream whose point is to arrive piece by piece.
+    h.insert("x-accel-buffering", HeaderValue::from_static("no"));
+    add_validators(h, &m)?;
+    Ok(res)
+}
+
+pub(super) async fn raw(
+    State(st): State<AppState>,
+    method: Method,
+    headers: HeaderMap,
+    UrlPath(file): UrlPath<String>,
+) -> ApiResult<Response> {
+    let Some(name) = file.strip_suffix(".lfm") else {
+        return Err(ApiError::not_found(format!("no archive file {file:?}")));
+    };
+    let lib = Arc::clone(&st.library);
+    let (name, hdrs) = (name.to_string(), headers.clone());
+    let is_head = method == Method::HEAD;
+    // Open, decide and, for a small range, read in one trip to the blocking
+    // pool: per-request overhead is what limits small-range throughput.
+    let (o, plan, small) = blocking(move || {
+        let o = lib.open(&name)?;
+        let etag: ETag = o.meta.etag.parse().map_err(ApiError::internal)?;
+        let plan = ranges::plan(&hdrs, &etag, o.meta.modified, o.meta.len);
+        let small = match &plan {
+            Plan::Partial(r) if !is_head && r.end() - r.start() < body::PIECE => Some(
+                body::read_exact_at(&o.file, *r.start(), r.end() - r.start() + 1)
+                    .map_err(ApiError::internal)?,
+            ),
+            _ => None,
+        };
+        Ok((o, plan, small))
+    })
+    .await?;
+    let m = Arc::clone(&o.meta);
+    let file = o.file;
+    let reply = RawReply::new(&plan, &m);
+    let body = if let Some(b) = small {
+        axum::body::Body::from(b)
+    } else if is_head || reply.segments.is_empty() {
+        axum::body::Body::empty()
+    } else {
+        body::body(file, reply.segments, None, vec![])
+    };
+    let mut res = Response::new(body);
+    *res.status_mut() = reply.status;
+    let h = res.headers_mut();
+    h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
+    add_validators(h, &m)?;
+    if let Some(c) = &reply.content_type {
+        h.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_str(c).map_err(ApiError::internal)?,
+        );
+    }
+    if let Some(n) = reply.content_length {
+        h.insert(header::CONTENT_LENGTH, HeaderValue::from(n));
+    }
+    if let Some(r) = &reply.content_range {
+        h.insert(
+            header::CONTENT_RANGE,
+            HeaderValue::from_str(r).map_err(ApiError::internal)?,
+        );
+    }
+    Ok(res)
+}
+
+/// What a raw-file request is answered with, decided from its range plan:
+/// the status, the body's segments (file ranges and multipart framing) and
+/// the headers that depend on the plan.
+pub(super) struct RawReply {
+    status: StatusCode,
+    segments: Vec<Segment>,
+    content_length: Option<u64>,
+    content_type: Option<String>,
+    content_range: Option<String>,
+}
+
+impl RawReply {
+    fn new(plan: &Plan, m: &Meta) -> RawReply {
+        let file = |start: u64, len: u64| Segment::File { start, len };
+        let reply =
+            |status, segments, content_length, content_type: Option<String>, content_range| {
+                RawReply {
+                    status,
+                    segments,
+                    content_length,
+                    content_type,
+                    content_range,
+                }
+            };
+        match plan {
+            Plan::NotModified => reply(StatusCode::NOT_MODIFIED, vec![], None, None, None),
+            Plan::Unsatisfiable => reply(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                vec![],
+                Some(0),
+                None,
+                Some(format!("bytes */{}", m.len)),
+            ),
+            Plan::Full => reply(
+                StatusCode::OK,
+                vec![file(0, m.len)],
+                Some(m.len),
+                Some(ARCHIVE_TYPE.to_string()),
+                None,
+            ),
+            Plan::Partial(r) => reply(
+                StatusCode::PARTIAL_CONTENT,
+                vec![file(*r.start(), r.end() - r.start() + 1)],
+                Some(r.end() - r.start() + 1),
+                Some(ARCHIVE_TYPE.to_string()),
+                Some(format!("bytes {}-{}/{}", r.start(), r.end(), m.len)),
+            ),
+            Plan::Multi(rs) => {
+                let boundary = format!("lfm-{}", m.etag.trim_matches('"'));
+                let mut segs = Vec::new();
+                for r in rs {
+                    let part = format!(
+                        "\r\n--{boundary}\r\nContent-Type: {ARCHIVE_TYPE}\r\nContent-Range: bytes {}-{}/{}\r\n\r\n",
+                        r.start(),
+                        r.end(),
+                        m.len
+                    );
+                    segs.push(Segment::Bytes(Bytes::from(part)));
+                    segs.push(file(*r.start(), r.end() - r.start() + 1));
+                }
+                segs.push(Segment::Bytes(Bytes::from(format!(
+                    "\r\n--{boundary}--\r\n"
+                ))));
+                let len = segs
+                    .iter()
+                    .map(|s| match s {
+                        Segment::Bytes(b) => b.len() as u64,
+                        Segment::File { len, .. } => *len,
+                    })
+                    .sum();
+                reply(
+                    StatusCode::PARTIAL_CONTENT,
+                    segs,
+                    Some(len),
+                    Some(format!("multipart/byteranges; boundary={boundary}")),
+                    None,
+                )
+            }
+        }
+    }
+}
