@@ -5,7 +5,7 @@
 //! [`write`] streams a [`Model`] to a file atomically. [`Decoder`] is the one
 //! push decoder: bytes go in, in any slicing, and the manifest, the geometry
 //! and each term's chunks come out as they complete; [`read_file`] and the
-//! later HTTP and GPU readers are thin wrappers over it.
+//! HTTP range reader ([`http`]) and the clients are thin wrappers over it.
 
 mod assemble;
 mod decode;

@@ -1,4 +1,5 @@
-//! `lfm`: simulate, inspect and (in later stages) encode surface light fields.
+//! `lfm`: simulate, read, encode, inspect, validate, evaluate and serve
+//! surface light fields. Argument parsing and wiring only.
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -133,9 +134,9 @@ struct EncodeOptions {
     /// uniform, brightness (the paper's rule) or psnr=DB (stop when the luma residual meets DB).
     #[arg(long, default_value = "uniform")]
     terms_rule: String,
-    /// edge (the paper) or vertex (Chen et al.'s rings).
-    #[arg(long, default_value = "edge")]
-    partition: String,
+    /// How the light field is split.
+    #[arg(long, value_enum, default_value_t = PartitionArg::Edge)]
+    partition: PartitionArg,
     /// View maps are N x N.
     #[arg(long, default_value_t = 16)]
     view_res: u32,
@@ -151,10 +152,27 @@ struct EncodeOptions {
     /// Texels per pixel along a triangle's longest side in its sharpest view.
     #[arg(long, default_value_t = 0.5)]
     texel_density: f32,
-    /// power (power iteration, the paper's), svd (exact truncated SVD, the slow reference)
-    /// or nmf (Lee-Seung on R, G, B; uniform terms; one report row).
-    #[arg(long, default_value = "power")]
-    factor: String,
+    /// How element matrices are factored.
+    #[arg(long, value_enum, default_value_t = FactorArg::Power)]
+    factor: FactorArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PartitionArg {
+    /// The paper's: one element per edge (its bi-triangle).
+    Edge,
+    /// Chen et al.'s: one element per vertex (its ring).
+    Vertex,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FactorArg {
+    /// Power iteration with deflation (the paper's).
+    Power,
+    /// The exact truncated SVD (the slow reference).
+    Svd,
+    /// Lee-Seung NMF on R, G, B (uniform terms; one report row).
+    Nmf,
 }
 
 impl EncodeOptions {
@@ -168,16 +186,14 @@ impl EncodeOptions {
                 _ => anyhow::bail!("--terms-rule {s:?}: expected uniform, brightness or psnr=DB"),
             },
         };
-        let partition = match self.partition.as_str() {
-            "edge" => lfm::model::Partition::Edge,
-            "vertex" => lfm::model::Partition::Vertex,
-            p => anyhow::bail!("--partition {p:?}: expected edge or vertex"),
+        let partition = match self.partition {
+            PartitionArg::Edge => lfm::model::Partition::Edge,
+            PartitionArg::Vertex => lfm::model::Partition::Vertex,
         };
-        let factoring = match self.factor.as_str() {
-            "power" => lfm::encode::Factoring::Power,
-            "svd" => lfm::encode::Factoring::Svd,
-            "nmf" => lfm::encode::Factoring::Nmf,
-            f => anyhow::bail!("--factor {f:?}: expected power, svd or nmf"),
+        let factoring = match self.factor {
+            FactorArg::Power => lfm::encode::Factoring::Power,
+            FactorArg::Svd => lfm::encode::Factoring::Svd,
+            FactorArg::Nmf => lfm::encode::Factoring::Nmf,
         };
         Ok(lfm::encode::Options {
             partition,

@@ -16,6 +16,9 @@ pub(super) struct FactoredElement {
     pub(super) row_seconds: Vec<f64>,
 }
 
+/// Assembles element `e`'s YCrCb (or RGB, for NMF) matrices from the
+/// samples, factors them with the rule's terms, and measures the
+/// approximation error of every report row.
 pub(super) fn factor_element(
     e: usize,
     el: &Element,

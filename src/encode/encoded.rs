@@ -42,7 +42,7 @@ pub struct Encoded {
     pub raw: RawField,
     /// Per element, its brightness class.
     pub class: Vec<ElementClass>,
-    /// Per element, the Y terms the PSNR rule chose (0 for other rules).
+    /// Per element, the Y terms factored (the PSNR rule's choice under that rule).
     pub psnr_terms: Vec<usize>,
     /// Report rows K = 1..=terms: per-element term counts.
     pub row_terms: Vec<Vec<[usize; 3]>>,

@@ -99,6 +99,21 @@ fn positive_view(u: &mut [f64], v: &mut [f64]) {
     }
 }
 
+/// Knuth's MMIX linear congruential generator: fixed pseudo-random starts,
+/// so that the same matrix always gives the same terms.
+struct Lcg(u64);
+
+impl Lcg {
+    /// The next 53 high bits.
+    fn next_53(&mut self) -> u64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        self.0 >> 11
+    }
+}
+
 fn energy(a: &[f32]) -> f64 {
     a.iter().map(|&x| (x as f64) * (x as f64)).sum()
 }
@@ -122,17 +137,14 @@ pub fn power_iteration(
     if rows == 0 || cols == 0 {
         return out;
     }
-    let mut rng = opts.seed;
+    let mut rng = Lcg(opts.seed);
     let mut u = vec![0f64; rows];
     let mut v = vec![0f64; cols];
     for k in 0..max_terms {
         let started = std::time::Instant::now();
         // A fixed pseudo-random start: the same matrix always gives the same terms.
         for x in v.iter_mut() {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            *x = 0.5 + ((rng >> 11) as f64 / (1u64 << 53) as f64);
+            *x = 0.5 + (rng.next_53() as f64 / (1u64 << 53) as f64);
         }
         normalise(&mut v);
         let mut sigma = 0.0;
@@ -357,13 +369,8 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
     // SVD-based start (NNDSVDa) was tried: it converges to a worse local
     // minimum on light-field matrices (0.05 dB approximation PSNR at K = 2 on
     // the demo, for the same time).
-    let mut rng = seed;
-    let mut next = || {
-        rng = rng
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        0.5 + (rng >> 11) as f32 / (1u64 << 53) as f32
-    };
+    let mut rng = Lcg(seed);
+    let mut next = || 0.5 + rng.next_53() as f32 / (1u64 << 53) as f32;
     let s = (mean / k as f32).sqrt().max(1e-12);
     let mut w: Vec<f32> = (0..rows * k).map(|_| s * next()).collect();
     let mut h: Vec<f32> = (0..k * cols).map(|_| s * next()).collect();

@@ -63,7 +63,7 @@ pub struct Options {
     pub texel_density: f32,
     /// Available texels-per-side classes, increasing.
     pub size_classes: Vec<u32>,
-    /// Power iteration or the exact SVD.
+    /// Power iteration, the exact SVD, or NMF.
     pub factoring: Factoring,
     /// Power iteration.
     pub power: PowerOptions,

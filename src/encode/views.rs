@@ -264,8 +264,16 @@ mod tests {
         );
         let b = s.blend([1.0, 1.0]);
         assert_eq!(b, vec![(10, 1.0)]);
-        let b = s.blend([0.9, 0.0]); // projects between 9 and 10's param? no: param 0.45 -> between 7/8 and 9
+        // (0.9, 0.0) projects onto the line at (0.45, 0.45): three quarters of
+        // the way from the duplicates at (0.3, 0.3) to view 9 at (0.5, 0.5).
+        let b = s.blend([0.9, 0.0]);
         assert!((sum(&b) - 1.0).abs() < 1e-6);
+        assert!(
+            (w2(&b, 9) - 0.75).abs() < 1e-6
+                && (w2(&b, 7) - 0.125).abs() < 1e-6
+                && (w2(&b, 8) - 0.125).abs() < 1e-6,
+            "{b:?}"
+        );
         // NaN positions are refused, not inserted.
         assert!(!s.add(11, [f64::NAN, 0.0]));
     }

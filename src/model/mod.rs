@@ -1,9 +1,11 @@
-//! The light field model every stage after encoding shares: geometry (mesh,
-//! partition elements with their local frames, texel grids per size class)
-//! and, per element, K surface maps and K view maps per colour channel.
+//! The light field model every stage after encoding shares: cameras,
+//! geometry (mesh, partition elements with their local frames, texel grids
+//! per size class) and, per element, K surface maps and K view maps per
+//! colour channel, with the lattice and colour maths the renderers use.
 //!
-//! Colour is linear YCrCb (BT.601 weights on linear RGB): channel 0 is Y,
-//! 1 is Cr, 2 is Cb. Chroma usually carries half the terms of luma.
+//! Channels are linear YCrCb (BT.601 weights on linear RGB: 0 is Y, 1 Cr,
+//! 2 Cb; chroma usually carries half the terms of luma) or, for NMF, linear
+//! R, G, B ([`ColourSpace`]).
 
 mod camera;
 
@@ -46,7 +48,7 @@ pub struct Element {
     pub centre: Vec3,
 }
 
-/// Geometry shared by the encoder, the renderers and (later) the archive.
+/// Geometry shared by the encoder, the archive and the renderers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Geometry {
     /// Vertex positions.
