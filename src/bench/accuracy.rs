@@ -4,7 +4,7 @@
 //! scored (PSNR, SSIM), beside two baselines (view-independent texture, ULR).
 
 use super::baselines::{Lumigraph, render_texture};
-use super::{Accuracy, Row};
+use super::{Accuracy, BenchError, Result, Row, png};
 use crate::capture::Capture;
 use crate::capture::Photo;
 use crate::encode::{self, Encoded, Factoring, Options, TermsRule};
@@ -111,7 +111,7 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
 /// The model as the variant stores it. The 8-bit variant goes through the
 /// archive writer and decoder; if that fails the row would silently measure
 /// the unquantised model, so it is an error instead.
-fn quantised(model: &Model, q: Quantise) -> encode::Result<Model> {
+fn quantised(model: &Model, q: Quantise) -> Result<Model> {
     match q {
         Quantise::None => Ok(model.clone()),
         Quantise::F16 => {
@@ -128,9 +128,7 @@ fn quantised(model: &Model, q: Quantise) -> encode::Result<Model> {
             Ok(m)
         }
         Quantise::Archive8 => {
-            let fail = |why: String| {
-                encode::EncodeError::Report(format!("8-bit archive round trip: {why}"))
-            };
+            let fail = BenchError::RoundTrip;
             let mut cur = std::io::Cursor::new(Vec::new());
             crate::archive::write_to(&mut cur, model, &Default::default())
                 .map_err(|e| fail(format!("writing: {e}")))?;
@@ -149,7 +147,7 @@ pub fn run(
     capture: &Capture,
     base: &Options,
     a: &AccuracyOptions,
-) -> encode::Result<(Accuracy, Vec<NamedFile>)> {
+) -> Result<(Accuracy, Vec<NamedFile>)> {
     let mut base = base.clone();
     base.terms = if a.quick { a.k_max.min(2) } else { a.k_max };
     let test: Vec<&crate::capture::Camera> = capture
@@ -290,22 +288,19 @@ pub fn run(
         let mut sheet: Vec<(String, Vec<Option<[f32; 3]>>)> =
             vec![("ground truth".into(), gt.clone())];
         sheet.extend(images);
-        let png_err = |name: &str, e: &dyn std::fmt::Display| {
-            encode::EncodeError::Report(format!("{name}: cannot encode the PNG: {e}"))
-        };
         files.push((
             "contact.png".into(),
-            contact_sheet(w, h, &sheet, &gt).map_err(|e| png_err("contact.png", &e))?,
+            png("contact.png", contact_sheet(w, h, &sheet, &gt))?,
         ));
         let mut f5 = vec![("ground truth".into(), gt.clone())];
         f5.extend(fig5);
         files.push((
             "fig5.png".into(),
-            contact_sheet(w, h, &f5, &gt).map_err(|e| png_err("fig5.png", &e))?,
+            png("fig5.png", contact_sheet(w, h, &f5, &gt))?,
         ));
         files.push((
             "ground_truth.png".into(),
-            rendered_png(w, h, &gt).map_err(|e| png_err("ground_truth.png", &e))?,
+            png("ground_truth.png", rendered_png(w, h, &gt))?,
         ));
     }
     let acc = Accuracy {
@@ -319,10 +314,11 @@ pub fn run(
         ("rate_distortion.png", super::plots::rate_distortion(&acc)),
         ("psnr_vs_encode_time.png", super::plots::encode_time(&acc)),
     ] {
-        let png = plot.map_err(|e| {
-            encode::EncodeError::Report(format!("{name}: cannot draw the plot: {e}"))
+        let bytes = plot.map_err(|why| BenchError::Plot {
+            name: name.to_string(),
+            why,
         })?;
-        files.push((name.to_string(), png));
+        files.push((name.to_string(), bytes));
     }
     Ok((acc, files))
 }

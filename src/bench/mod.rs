@@ -10,6 +10,42 @@ mod results;
 
 pub use results::{Accuracy, Row};
 
+/// What can stop a report or the bench.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BenchError {
+    /// Encoding a variant failed.
+    #[error(transparent)]
+    Encode(#[from] crate::encode::EncodeError),
+    /// A photo could not be read.
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    /// An image could not be encoded as PNG.
+    #[error("{name}: cannot encode the PNG: {source}")]
+    Image {
+        /// The file it was for.
+        name: String,
+        /// The encoder's reason.
+        #[source]
+        source: image::ImageError,
+    },
+    /// A plot could not be drawn.
+    #[error("{name}: cannot draw the plot: {why}")]
+    Plot {
+        /// The file it was for.
+        name: String,
+        /// The plotting library's reason.
+        why: String,
+    },
+    /// The 8-bit variant's model did not survive the archive round trip
+    /// (measuring the unquantised model instead would be silent and wrong).
+    #[error("8-bit archive round trip: {0}")]
+    RoundTrip(String),
+}
+
+/// Result alias of this module.
+pub type Result<T, E = BenchError> = std::result::Result<T, E>;
+
 use crate::capture::Photo;
 use crate::capture::{Capture, CaptureError};
 use crate::encode::{Encoded, Options, TermsRule};
@@ -92,7 +128,7 @@ pub struct Report {
 
 /// Renders the capture's test views from every report row and from the
 /// unfactored field, and assembles the report.
-pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report, CaptureError> {
+pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report> {
     let t0 = Instant::now();
     let geom = &enc.model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
@@ -233,10 +269,7 @@ impl std::fmt::Display for Report {
 
 /// Renders the test views from the unfactored field and from the model at
 /// K = 1..=rows into `(name, png bytes)` pairs: `r_000_raw.png`, `r_000_k1.png`, ….
-pub fn render_test_views(
-    capture: &Capture,
-    enc: &Encoded,
-) -> Result<Vec<(String, Vec<u8>)>, image::ImageError> {
+pub fn render_test_views(capture: &Capture, enc: &Encoded) -> Result<Vec<(String, Vec<u8>)>> {
     let geom = &enc.model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
     let mut out = Vec::new();
@@ -244,7 +277,10 @@ pub fn render_test_views(
         let gb = GBuffer::new(geom, &bvh, cam);
         out.push((
             format!("{}_raw.png", cam.name),
-            rendered_png(cam.width, cam.height, &gb.shade(geom, &enc.raw))?,
+            png(
+                &format!("{}_raw.png", cam.name),
+                rendered_png(cam.width, cam.height, &gb.shade(geom, &enc.raw)),
+            )?,
         ));
         for (k, terms) in enc.row_terms.iter().enumerate() {
             let field = Truncated {
@@ -254,9 +290,23 @@ pub fn render_test_views(
             let img = gb.shade(geom, &field);
             out.push((
                 format!("{}_k{}.png", cam.name, k + 1),
-                rendered_png(cam.width, cam.height, &img)?,
+                png(
+                    &format!("{}_k{}.png", cam.name, k + 1),
+                    rendered_png(cam.width, cam.height, &img),
+                )?,
             ));
         }
     }
     Ok(out)
+}
+
+/// Names a PNG encoding failure.
+pub(crate) fn png(
+    name: &str,
+    r: std::result::Result<Vec<u8>, image::ImageError>,
+) -> Result<Vec<u8>> {
+    r.map_err(|source| BenchError::Image {
+        name: name.to_string(),
+        source,
+    })
 }

@@ -59,10 +59,6 @@ pub enum EncodeError {
     /// The capture cannot be encoded (e.g. no training camera).
     #[error("{0}")]
     Input(String),
-    /// A report or bench step failed (an image or plot that cannot be
-    /// encoded, a model that does not survive the archive round trip).
-    #[error("{0}")]
-    Report(String),
 }
 
 fn progress(on: bool, len: u64, what: &str) -> indicatif::ProgressBar {
