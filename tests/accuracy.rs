@@ -43,9 +43,12 @@ fn quick_accuracy_report_is_complete_and_in_range() {
             r.image_psnr_db.is_finite() && (5.0..80.0).contains(&r.image_psnr_db),
             "{r:?}"
         );
-        assert!((-1.0..=1.0).contains(&r.ssim), "{r:?}");
+        // SSIM of a render this close to its photo (PSNR above 5 dB and
+        // well below 80) lies well inside (0, 1): a sign or window bug, or
+        // a constant, lands outside.
+        assert!(r.ssim > 0.3 && r.ssim < 0.9999, "{r:?}");
         assert!(
-            r.bytes > 0 && r.compression_ratio > 0.0 && r.render_ms_per_frame >= 0.0,
+            r.bytes > 0 && r.compression_ratio > 0.0 && r.render_ms_per_frame > 0.0,
             "{r:?}"
         );
         if r.k > 0 {
@@ -63,10 +66,18 @@ fn quick_accuracy_report_is_complete_and_in_range() {
             .find(|r| r.variant == v && r.k == k)
             .unwrap()
     };
+    // The 8-bit row measures the model read back from an archive, not the
+    // float one (a silent fallback would give exactly the same figure).
+    let (f, q) = (get("edge-uniform", 2), get("edge-uniform-8bit", 2));
     assert!(
-        (get("edge-uniform", 2).image_psnr_db - get("edge-uniform-8bit", 2).image_psnr_db).abs()
-            < 0.5
+        (f.image_psnr_db - q.image_psnr_db).abs() < 0.5,
+        "{f:?} {q:?}"
     );
+    assert_ne!(
+        f.image_psnr_db, q.image_psnr_db,
+        "the 8-bit row is the float model"
+    );
+
     let md = acc.markdown();
     assert!(
         md.contains("Table 1") && md.contains("| edge-uniform | 2 |"),

@@ -204,6 +204,53 @@ fn open_and_non_manifold_meshes_encode() {
         )
         .unwrap();
         assert_finite(&enc);
+        // The fin (triangle 48) and the sliver (49): the fin's elements and
+        // the sliver's shared ones get terms (the sliver alone is edge-on to
+        // every camera, so an element of it alone has no view and no terms),
+        // and where they show the factored field matches the unfactored one
+        // closely (diffuse only: rank one is nearly exact; 30 dB is about 3%).
+        let g = &enc.model.geometry;
+        for t in [48usize, 49] {
+            for &e in g.triangle_elements[t].iter().filter(|&&e| {
+                e != u32::MAX && (t == 48 || g.elements[e as usize].triangles.len() > 1)
+            }) {
+                assert!(
+                    !enc.model.maps[e as usize].channels[0].is_empty(),
+                    "{partition:?}: element {e} of triangle {t} has no terms"
+                );
+            }
+        }
+        let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+        let terms: Vec<[usize; 3]> = enc
+            .model
+            .maps
+            .iter()
+            .map(|m| m.channels.clone().map(|c| c.len()))
+            .collect();
+        let field = lfm::model::Truncated {
+            model: &enc.model,
+            terms: &terms,
+        };
+        let (mut sse, mut n) = (0f64, 0usize);
+        for cam in cap.test.iter().chain(&cap.train) {
+            let gb = lfm::render::GBuffer::new(g, &bvh, cam);
+            for f in gb.fragments.iter().filter(|f| f.triangle >= 48) {
+                let a = lfm::render::shade_fragment(g, &field, f);
+                let b = lfm::render::shade_fragment(g, &enc.raw, f);
+                sse += (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum::<f64>();
+                n += 3;
+            }
+        }
+        assert!(
+            n > 30,
+            "{partition:?}: the fin and the sliver cover only {} pixels",
+            n / 3
+        );
+        let psnr = 10.0 * (n as f64 / sse).log10();
+        assert!(
+            psnr > 30.0,
+            "{partition:?}: fin and sliver at {psnr:.1} dB of the unfactored field"
+        );
     }
 }
 

@@ -14,15 +14,29 @@ fn tables_sum_to_one_and_vanish_on_far_edges() {
     for p in [Partition::Edge, Partition::Vertex] {
         for s in CLASSES {
             let bary = texel_barycentrics(s);
-            for (w, b) in weight_table(p, s).iter().zip(&bary) {
+            let table = weight_table(p, s);
+            assert_eq!(table.len(), bary.len());
+            for (w, b) in table.iter().zip(&bary) {
                 let sum: f64 = w.iter().map(|&x| x as f64).sum();
                 assert!((sum - 1.0).abs() < 1e-6, "{p:?} s={s}: {w:?}");
                 assert!(w.iter().all(|x| x.is_finite() && *x >= 0.0));
-                if p == Partition::Edge && b[0] == 0.0 {
-                    // On side (1, 2): the other two sides' weights are zero.
-                    assert_eq!((w[0], w[2]), (0.0, 0.0), "s={s} {b:?}");
-                    assert!((w[1] - 1.0).abs() < 1e-6);
+            }
+            // The diagonal texels (i + j = s − 1) sit on side (1, 2), found by
+            // index rather than by an exact b0 == 0 test that rounding can
+            // dodge: there the other two sides' edge weights vanish.
+            if p == Partition::Edge {
+                let mut on_side = 0;
+                for j in 0..s {
+                    let i = s - 1 - j;
+                    let w = table[lfm::model::texel_index(s, i, j) as usize];
+                    assert!(
+                        w[0].abs() < 1e-6 && w[2].abs() < 1e-6,
+                        "s={s} ({i}, {j}): {w:?}"
+                    );
+                    assert!((w[1] - 1.0).abs() < 1e-6, "s={s} ({i}, {j}): {w:?}");
+                    on_side += 1;
                 }
+                assert_eq!(on_side, s);
             }
         }
     }
