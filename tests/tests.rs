@@ -17,3 +17,4 @@ mod simulator;
 mod spec_example;
 mod topology;
 mod trust;
+mod visibility;
