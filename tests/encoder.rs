@@ -400,3 +400,53 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
         lfm::model::ColourSpace::Rgb
     );
 }
+
+/// Eq. 5: a part-visible view is added when the full-visible views
+/// mispredict it. On the same torus and cameras, a glossy material (whose
+/// highlights move with the view) gets more part-visible views added than a
+/// diffuse one (which the full-visible views predict); a threshold of zero
+/// adds every view it can, an infinite one none.
+#[test]
+fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
+    let dir = util::tmp();
+    let encode_with = |effects: &str, sub: &str, threshold: f32| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        let cap = Capture::open(&util::simulate_into(
+            &d,
+            &util::torus_scene(effects, 64, 64, 40, 1),
+        ))
+        .unwrap();
+        encode(
+            &cap,
+            &Options {
+                terms: 1,
+                part_threshold: threshold,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let glossy = encode_with(r#""diffuse", "glossy""#, "g", 0.02);
+    let diffuse = encode_with(r#""diffuse""#, "d", 0.02);
+    assert!(glossy.part_views_tried > 0);
+    assert_eq!(
+        glossy.part_views_tried, diffuse.part_views_tried,
+        "same geometry, same views"
+    );
+    assert!(
+        glossy.part_views_added > 2 * diffuse.part_views_added.max(1),
+        "glossy {} vs diffuse {} of {} tried",
+        glossy.part_views_added,
+        diffuse.part_views_added,
+        glossy.part_views_tried
+    );
+    eprintln!(
+        "eq5: glossy {} diffuse {} of {} tried",
+        glossy.part_views_added, diffuse.part_views_added, glossy.part_views_tried
+    );
+    let none = encode_with(r#""diffuse", "glossy""#, "n", f32::INFINITY);
+    assert_eq!(none.part_views_added, 0);
+    let all = encode_with(r#""diffuse", "glossy""#, "a", 0.0);
+    assert!(all.part_views_added > glossy.part_views_added);
+}
