@@ -11,6 +11,7 @@ mod conventions;
 mod encoder;
 mod factoring;
 mod formats;
+mod golden;
 mod partition;
 mod serve;
 mod simulator;
