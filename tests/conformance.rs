@@ -413,6 +413,41 @@ fn the_strip_fixture_has_two_pages_an_empty_slot_and_an_element_without_triangle
     }
 }
 
+/// The fixture JSON is the decoder's own output (a change detector); this
+/// checks every 1.1 fixture's decoded maps against the model it was written
+/// from instead, an independent source, within the quantisation bound.
+#[test]
+fn every_fixture_decodes_to_its_source_model_within_quantisation_error() {
+    for (name, model, _) in known_fixtures() {
+        let bytes = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        let back = read_bytes(&bytes, None).0.into_model().unwrap();
+        assert!(back.geometry == model.geometry, "{name}: geometry");
+        for (e, (m, b)) in model.maps.iter().zip(&back.maps).enumerate() {
+            for ch in 0..3 {
+                assert_eq!(
+                    m.channels[ch].len(),
+                    b.channels[ch].len(),
+                    "{name} e{e} c{ch}"
+                );
+                for (t, u) in m.channels[ch].iter().zip(&b.channels[ch]) {
+                    // Error ≤ range / 510 per value; ranges here are below 2.
+                    for (x, y) in t
+                        .surface
+                        .iter()
+                        .zip(&u.surface)
+                        .chain(t.view.iter().zip(&u.view))
+                    {
+                        assert!(
+                            (x - y).abs() <= 2.0 / 510.0 + 1e-6,
+                            "{name} e{e} c{ch}: {x} vs {y}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn decoded_maps_are_within_quantisation_error() {
     let model = tetra_model(Partition::Edge);

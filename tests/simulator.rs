@@ -169,8 +169,31 @@ fn demo_scene_matches_its_brief() {
     );
     let edges = mesh.edge_table();
     assert_eq!((edges.boundary_count(), edges.non_manifold_count()), (0, 0));
-    assert_eq!((scene.cameras.train, scene.cameras.test), (200, 20));
-    assert_eq!((scene.cameras.width, scene.cameras.height), (512, 512));
+    // The brief is the README's ("200 train and 20 test views at 512×512"),
+    // read from it so that the two cannot drift apart.
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let brief = readme
+        .split_once("the demo capture (")
+        .and_then(|(_, rest)| rest.split_once(" of a "))
+        .map(|(b, _)| b.to_string())
+        .expect("the README describes the demo capture");
+    let nums: Vec<u32> = brief
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|w| !w.is_empty())
+        .map(|w| w.parse().unwrap())
+        .collect();
+    assert_eq!(nums.len(), 4, "{brief:?}");
+    assert_eq!(
+        (scene.cameras.train, scene.cameras.test),
+        (nums[0], nums[1]),
+        "{brief:?}"
+    );
+    assert_eq!(
+        (scene.cameras.width, scene.cameras.height),
+        (nums[2], nums[3]),
+        "{brief:?}"
+    );
     // Concave: some vertices lie well inside the sphere through the outermost one.
     let r_max = mesh
         .positions
