@@ -16,7 +16,7 @@ fn tables_sum_to_one_and_vanish_on_far_edges() {
             let bary = texel_barycentrics(s);
             let table = weight_table(p, s);
             assert_eq!(table.len(), bary.len());
-            for (w, b) in table.iter().zip(&bary) {
+            for w in &table {
                 let sum: f64 = w.iter().map(|&x| x as f64).sum();
                 assert!((sum - 1.0).abs() < 1e-6, "{p:?} s={s}: {w:?}");
                 assert!(w.iter().all(|x| x.is_finite() && *x >= 0.0));

@@ -22,10 +22,8 @@ pub fn is_url(s: &str) -> bool {
 pub struct Remote {
     agent: ureq::Agent,
     url: String,
-    /// Body bytes received so far.
-    pub fetched: u64,
-    /// Complete length, once a response has told it.
-    pub len: Option<u64>,
+    fetched: u64,
+    len: Option<u64>,
 }
 
 impl Remote {
@@ -43,6 +41,16 @@ impl Remote {
             fetched: 0,
             len: None,
         }
+    }
+
+    /// Body bytes received so far.
+    pub fn fetched(&self) -> u64 {
+        self.fetched
+    }
+
+    /// The complete length, once a response has told it.
+    pub fn total_len(&self) -> Option<u64> {
+        self.len
     }
 
     fn err(&self, why: impl Into<String>) -> ArchiveError {

@@ -47,7 +47,7 @@ fn put_f32(b: &mut Vec<u8>, v: f32) {
 }
 
 /// The number of terms stored: the most any element has in any channel.
-pub fn term_count(model: &Model) -> usize {
+pub(crate) fn term_count(model: &Model) -> usize {
     model
         .maps
         .iter()

@@ -119,7 +119,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let t2 = Instant::now();
     let n = opts.view_res;
     let bar = progress(opts.progress, elements.len() as u64, "view resampling");
-    let resampled: Vec<(Vec<Blend>, f32, usize, usize)> = elements
+    let resampled: Vec<view_resample::ResampledViews> = elements
         .par_iter()
         .map(|el| {
             let r = resample_views(el, samples, cams, opts);
@@ -128,10 +128,10 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         })
         .collect();
     bar.finish_and_clear();
-    let part_tried = resampled.iter().map(|r| r.2).sum();
-    let part_added = resampled.iter().map(|r| r.3).sum();
-    let mean_y: Vec<f32> = resampled.iter().map(|r| r.1).collect();
-    let blends: Vec<Vec<Blend>> = resampled.into_iter().map(|r| r.0).collect();
+    let part_tried = resampled.iter().map(|r| r.part_tried).sum();
+    let part_added = resampled.iter().map(|r| r.part_added).sum();
+    let mean_y: Vec<f32> = resampled.iter().map(|r| r.mean_y).collect();
+    let blends: Vec<Vec<Blend>> = resampled.into_iter().map(|r| r.blends).collect();
     let class = classify(&mean_y);
     let view_resampling = t2.elapsed();
 

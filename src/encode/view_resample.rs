@@ -4,6 +4,16 @@
 
 use super::*;
 
+/// An element's view resampling: per view cell its blend, the element's
+/// mean Y over its chosen views' valid texels (NaN when none sees it), and
+/// the part-visible views tried and added by Eq. 5.
+pub(super) struct ResampledViews {
+    pub(super) blends: Vec<Blend>,
+    pub(super) mean_y: f32,
+    pub(super) part_tried: usize,
+    pub(super) part_added: usize,
+}
+
 /// One view of an element: its camera, projected position, best K, and
 /// whether it is full-visible to any of the element's triangles.
 pub(super) struct ElementView {
@@ -22,7 +32,7 @@ pub(super) fn resample_views(
     samples: &[Vec<ViewSample>],
     cams: &[crate::capture::Camera],
     opts: &Options,
-) -> (Vec<Blend>, f32, usize, usize) {
+) -> ResampledViews {
     let [fx, fy, fz] = el.frame;
     let mut views: Vec<ElementView> = Vec::new();
     for &t in &el.triangles {
@@ -102,7 +112,12 @@ pub(super) fn resample_views(
     } else {
         f32::NAN
     };
-    (blends, mean, tried, added)
+    ResampledViews {
+        blends,
+        mean_y: mean,
+        part_tried: tried,
+        part_added: added,
+    }
 }
 
 /// Eq. 5: mean absolute difference between a view's valid texels and their
