@@ -1,10 +1,28 @@
 //! lfm: edge-based non-uniform light field mapping.
 //!
 //! The crate is laid out one module per pipeline stage, and data only flows
-//! forward: [`capture`] reads meshes, cameras and photos; [`simulate`] renders
-//! a synthetic capture with exactly the effects a scene file names;
-//! [`encode`] turns a capture into a [`model::Model`]; [`render`] is the CPU
-//! reference renderer; [`eval`] measures error figures and reports.
+//! forward (the README's *Layout* has the map): [`capture`] reads meshes,
+//! cameras and photos; [`simulate`] renders a synthetic capture with exactly
+//! the effects a scene file names; [`encode`] turns a capture into a
+//! [`model::Model`]; [`archive`] writes, reads, validates and fetches the
+//! progressive archive; [`render`] is the CPU reference renderer; [`eval`]
+//! measures a model's error against photos; [`mod@bench`] is the encoder's report
+//! and the accuracy bench; [`serve`] is `lfm-serve`.
+//!
+//! The public API, for the clients and downstream tools:
+//! - reading: [`capture::Capture::open`], [`capture::Photo`], [`capture::CaptureInfo`];
+//! - the model: [`model::Model`], [`model::Geometry`], [`model::Camera`],
+//!   [`model::Truncated`] and the lattice helpers the renderers share;
+//! - encoding: [`encode::encode`] with [`encode::Options`], or
+//!   [`encode::sample`] then [`encode::encode_sampled`] to share sampling;
+//!   the stage modules (`factor`, `partition`, `views`, `visibility`) stay
+//!   public for tests and benchmarks of each stage;
+//! - the archive: [`archive::write`], [`archive::Decoder`] (push) with
+//!   [`archive::Assembler`], [`archive::read_file`] / [`archive::read_bytes`],
+//!   [`archive::validate`], [`archive::inspect_bytes`], [`archive::http`];
+//! - rendering: [`render::render`], [`render::GBuffer`], [`render::overview_camera`];
+//! - figures: [`eval::eval_model`], [`bench::report`], [`bench::accuracy::run`];
+//! - serving: [`serve::run`], [`serve::router`].
 //!
 //! ```no_run
 //! let capture = lfm::capture::Capture::open("demo".as_ref())?;

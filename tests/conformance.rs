@@ -661,13 +661,10 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     assert_eq!((status.stopped, a.toc().len()), (None, 2 + 37 * 8));
     assert!(a.toc()[0].end() <= 16 * 1024, "{}", a.toc()[0].end());
     let mut reads = 0;
-    let head = archive::read_head(
-        |at, n| {
-            reads += 1;
-            Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
-        },
-        "memory",
-    )
+    let head = archive::read_head(|at, n| {
+        reads += 1;
+        Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+    })
     .unwrap();
     assert_eq!(reads, 1);
     assert!(head.len() as u64 >= a.toc()[0].end());
@@ -677,13 +674,10 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     let (a, _) = read_bytes(&bytes, None);
     assert_eq!(64 + 48 * a.toc().len(), 64 + 24_672);
     let mut reads = 0;
-    let head = archive::read_head(
-        |at, n| {
-            reads += 1;
-            Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
-        },
-        "memory",
-    )
+    let head = archive::read_head(|at, n| {
+        reads += 1;
+        Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+    })
     .unwrap();
     assert!(
         reads <= 3 && head.len() as u64 >= a.toc()[0].end(),

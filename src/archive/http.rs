@@ -131,11 +131,7 @@ impl Remote {
 
     /// The header, TOC and manifest (see [`read_head`]).
     pub fn head(&mut self) -> Result<Vec<u8>> {
-        let url = self.url.clone();
-        read_head(
-            |at, n| self.read_at(at, n).map_err(std::io::Error::other),
-            &url,
-        )
+        read_head(|at, n| self.read_at(at, n))
     }
 
     /// The whole file.

@@ -2,7 +2,7 @@
 //! contents, a manifest, the geometry, then term chunks in term-major order,
 //! one per triangle-size group, each compressed on its own and checksummed.
 //!
-//! [`write`] streams a [`Model`] to a file atomically. [`Decoder`] is the one
+//! [`write()`] streams a [`Model`](crate::model::Model) to a file atomically. [`Decoder`] is the one
 //! push decoder: bytes go in, in any slicing, and the manifest, the geometry
 //! and each term's chunks come out as they complete; [`read_file`] and the
 //! HTTP range reader ([`http`]) and the clients are thin wrappers over it.

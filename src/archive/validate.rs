@@ -437,19 +437,14 @@ impl std::fmt::Display for Inspection {
 /// through `read_at(offset, len)`, which may return fewer bytes at the end of
 /// the data: two or three small reads, whatever the archive's size (one
 /// [`PREFETCH`] read for archives of up to about 300 chunks).
-pub fn read_head(
-    mut read_at: impl FnMut(u64, u64) -> std::io::Result<Vec<u8>>,
-    what: &str,
-) -> Result<Vec<u8>> {
-    let io = |source| super::ArchiveError::Io {
-        path: what.into(),
-        source,
-    };
-    let mut bytes = read_at(0, PREFETCH as u64).map_err(io)?;
+/// Its errors are the reader's own (a file's `Io` with its path, a URL's
+/// `Http`) or the header's.
+pub fn read_head(mut read_at: impl FnMut(u64, u64) -> Result<Vec<u8>>) -> Result<Vec<u8>> {
+    let mut bytes = read_at(0, PREFETCH as u64)?;
     let mut extend = |bytes: &mut Vec<u8>, to: u64| -> Result<()> {
         let have = bytes.len() as u64;
         if to > have {
-            let more = read_at(have, to - have).map_err(io)?;
+            let more = read_at(have, to - have)?;
             bytes.extend_from_slice(&more);
         }
         Ok(())

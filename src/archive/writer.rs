@@ -88,6 +88,15 @@ pub fn check_writable(model: &Model) -> std::result::Result<(), String> {
     {
         return Err(format!("size class {s} outside 1..={MAX_SIZE_CLASS}"));
     }
+    let (terms, groups) = (term_count(model), g.size_classes.len());
+    if terms > u16::MAX as usize
+        || groups > u16::MAX as usize
+        || 2 + terms * groups > MAX_CHUNKS as usize
+    {
+        return Err(format!(
+            "{terms} terms × {groups} size groups: more chunks than an archive holds ({MAX_CHUNKS})"
+        ));
+    }
     if !(1..=MAX_VIEW_RES).contains(&g.view_res) {
         return Err(format!(
             "view resolution {} outside 1..={MAX_VIEW_RES}",
@@ -110,11 +119,6 @@ pub fn write_to<W: Write + Seek>(
     let terms = term_count(model);
     let groups = g.size_classes.len();
     let n_chunks = 2 + terms * groups;
-    if n_chunks > MAX_CHUNKS as usize || terms > u16::MAX as usize || groups > u16::MAX as usize {
-        return Err(std::io::Error::other(
-            "too many terms or size groups for one archive",
-        ));
-    }
     let start = (HEADER_LEN + TOC_ENTRY_LEN * n_chunks) as u64;
     w.seek(SeekFrom::Start(0))?;
     w.write_all(&vec![0u8; start as usize])?;

@@ -200,9 +200,13 @@ impl Library {
 
 fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, ApiError> {
     let len = md.len();
-    let head = read_head(|at, n| read_at(file, at, n), name).map_err(|e| {
-        ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
-    })?;
+    let head = read_head(|at, n| {
+        read_at(file, at, n).map_err(|source| crate::archive::ArchiveError::Io {
+            path: name.into(),
+            source,
+        })
+    })
+    .map_err(|e| ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}")))?;
     let insp = inspect_bytes(&head, false).map_err(|e| {
         ApiError::unprocessable(format!("{name:?} is not a readable lfm archive: {e}"))
     })?;
