@@ -392,14 +392,15 @@ fn the_strip_fixture_has_two_pages_an_empty_slot_and_an_element_without_triangle
     let layout = archive::Layout::new(g);
     assert_eq!(layout.groups[1].pages, 2, "{:?}", layout.groups[1]);
     // Rank 5 opens page 1 at its origin.
-    assert_eq!(layout.places[7], [1, 0, 0, 5]);
+    let p = layout.places[7];
+    assert_eq!([p.page, p.x, p.y, p.rank], [1, 0, 0, 5]);
     assert_eq!(g.triangle_elements[0][0], u32::MAX);
     let empty = g
         .elements
         .iter()
         .position(|e| e.triangles.is_empty())
         .unwrap();
-    assert_eq!(layout.views[empty][0], 0);
+    assert_eq!(layout.views[empty].group, 0);
     assert_eq!(m.maps[empty].channels[0].len(), 2);
     // The page-1 triangle's values came back (not zeros from a misplaced page).
     let model = strip_model();

@@ -85,10 +85,7 @@ impl Assembler {
                 let layout = super::layout::Layout::new(&g);
                 // The stored places repeat what the layout rules give (spec:
                 // *Atlas*, *View groups*); a reader that trusts them must find them so.
-                if let Some(t) = (0..places.len()).find(|&t| {
-                    let p = places[t];
-                    [p.page, p.x, p.y, p.rank] != layout.places[t]
-                }) {
+                if let Some(t) = (0..places.len()).find(|&t| places[t] != layout.places[t]) {
                     return Err(ArchiveError::corrupt(
                         "geometry chunk",
                         format!(
@@ -97,12 +94,13 @@ impl Assembler {
                         ),
                     ));
                 }
-                if let Some(e) = (0..views.len()).find(|&e| views[e].group != layout.views[e][0]) {
+                if let Some(e) = (0..views.len()).find(|&e| views[e].group != layout.views[e].group)
+                {
                     return Err(ArchiveError::corrupt(
                         "geometry chunk",
                         format!(
                             "element {e}: view group {}, but its largest triangle's class is {}",
-                            views[e].group, layout.views[e][0]
+                            views[e].group, layout.views[e].group
                         ),
                     ));
                 }

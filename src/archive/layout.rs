@@ -1,6 +1,7 @@
 //! Where each triangle's surface patches sit in its group's atlas, and which
 //! group stores each element's view maps (spec: *Atlas*, *View groups*).
 
+use super::decode::{AtlasPlace, ViewPlace};
 use crate::model::Geometry;
 
 /// Largest atlas page side, in texels: a safe texture size on every GPU.
@@ -61,10 +62,10 @@ impl GroupLayout {
 pub struct Layout {
     /// One per size class.
     pub groups: Vec<GroupLayout>,
-    /// Per triangle: (page, x, y, rank) in its group.
-    pub places: Vec<[u32; 4]>,
-    /// Per element: (view group, view rank).
-    pub views: Vec<[u32; 2]>,
+    /// Per triangle: its place in its group's atlas.
+    pub places: Vec<AtlasPlace>,
+    /// Per element: where its view maps are stored.
+    pub views: Vec<ViewPlace>,
 }
 
 impl Layout {
@@ -84,7 +85,10 @@ impl Layout {
                 .map(|&t| g.triangle_class[t as usize] as usize)
                 .max()
                 .unwrap_or(0);
-            views.push([group as u32, elems[group].len() as u32]);
+            views.push(ViewPlace {
+                group: group as u32,
+                rank: elems[group].len() as u32,
+            });
             elems[group].push(e as u32);
         }
         let groups: Vec<GroupLayout> = tris
@@ -93,11 +97,24 @@ impl Layout {
             .enumerate()
             .map(|(c, (t, e))| GroupLayout::new(g.size_classes[c], t, e))
             .collect();
-        let mut places = vec![[0u32; 4]; g.triangles.len()];
+        let mut places = vec![
+            AtlasPlace {
+                page: 0,
+                x: 0,
+                y: 0,
+                rank: 0
+            };
+            g.triangles.len()
+        ];
         for grp in &groups {
             for (rank, &t) in grp.triangles.iter().enumerate() {
                 let (p, x, y) = grp.place(rank as u32);
-                places[t as usize] = [p, x, y, rank as u32];
+                places[t as usize] = AtlasPlace {
+                    page: p,
+                    x,
+                    y,
+                    rank: rank as u32,
+                };
             }
         }
         Layout {

@@ -248,7 +248,9 @@ fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
         t.iter().for_each(|&v| put_u32(&mut b, v));
     }
     for p in &layout.places {
-        p.iter().for_each(|&v| put_u32(&mut b, v));
+        [p.page, p.x, p.y, p.rank]
+            .iter()
+            .for_each(|&v| put_u32(&mut b, v));
     }
     for (e, el) in g.elements.iter().enumerate() {
         put_u32(&mut b, el.triangles.len() as u32);
@@ -258,8 +260,8 @@ fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
                 put_f32(&mut b, c);
             }
         }
-        put_u32(&mut b, layout.views[e][0]);
-        put_u32(&mut b, layout.views[e][1]);
+        put_u32(&mut b, layout.views[e].group);
+        put_u32(&mut b, layout.views[e].rank);
         el.triangles.iter().for_each(|&t| put_u32(&mut b, t));
         el.texel_offsets.iter().for_each(|&o| put_u32(&mut b, o));
     }

@@ -69,9 +69,17 @@ fn stamp(md: &std::fs::Metadata) -> Stamp {
     }
 }
 
-/// A cache entry: the resolved path, its file version, the head read from
-/// it and an open handle to it.
-type Cached = (PathBuf, Stamp, Arc<Meta>, Arc<File>);
+/// A cache entry.
+struct Cached {
+    /// The resolved path.
+    real: PathBuf,
+    /// The file version it was read at.
+    stamp: Stamp,
+    /// The head read from it.
+    meta: Arc<Meta>,
+    /// An open handle to it.
+    file: Arc<File>,
+}
 
 /// The served folder.
 pub struct Library {
@@ -150,7 +158,12 @@ impl Library {
         let file = Arc::new(file);
         self.lock().insert(
             name.to_string(),
-            (real, st, Arc::clone(&meta), Arc::clone(&file)),
+            Cached {
+                real,
+                stamp: st,
+                meta: Arc::clone(&meta),
+                file: Arc::clone(&file),
+            },
         );
         Ok(Opened { file, meta })
     }
@@ -158,10 +171,10 @@ impl Library {
     /// The cached handle and head of `name` if they are of this file version.
     fn cached(&self, name: &str, real: &Path, st: Stamp) -> Option<Opened> {
         let cache = self.lock();
-        let (p, s, m, f) = cache.get(name)?;
-        (*s == st && p == real).then(|| Opened {
-            file: Arc::clone(f),
-            meta: Arc::clone(m),
+        let c = cache.get(name)?;
+        (c.stamp == st && c.real == real).then(|| Opened {
+            file: Arc::clone(&c.file),
+            meta: Arc::clone(&c.meta),
         })
     }
 
