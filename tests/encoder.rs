@@ -221,12 +221,7 @@ fn open_and_non_manifold_meshes_encode() {
             }
         }
         let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
-        let terms: Vec<[usize; 3]> = enc
-            .model
-            .maps
-            .iter()
-            .map(|m| m.channels.clone().map(|c| c.len()))
-            .collect();
+        let terms = enc.model.term_counts();
         let field = lfm::model::Truncated {
             model: &enc.model,
             terms: &terms,

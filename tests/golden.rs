@@ -28,12 +28,7 @@ fn a_small_capture_renders_as_its_golden_image() {
     .unwrap();
     let g = &enc.model.geometry;
     let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
-    let terms: Vec<[usize; 3]> = enc
-        .model
-        .maps
-        .iter()
-        .map(|m| m.channels.clone().map(|c| c.len()))
-        .collect();
+    let terms = enc.model.term_counts();
     let field = lfm::model::Truncated {
         model: &enc.model,
         terms: &terms,

@@ -188,11 +188,7 @@ fn the_worked_example_pixel_matches_the_spec_and_the_renderer() {
         "{:?}",
         f.b
     );
-    let terms: Vec<[usize; 3]> = model
-        .maps
-        .iter()
-        .map(|m| m.channels.clone().map(|c| c.len()))
-        .collect();
+    let terms = model.term_counts();
     let field = lfm::model::Truncated {
         model: &model,
         terms: &terms,

@@ -132,6 +132,15 @@ impl Model {
         (f, q)
     }
 
+    /// Terms each element has per channel: what [`Truncated`] needs to
+    /// render the whole model.
+    pub fn term_counts(&self) -> Vec<[usize; 3]> {
+        self.maps
+            .iter()
+            .map(|m| [0, 1, 2].map(|c| m.channels[c].len()))
+            .collect()
+    }
+
     /// Scans every map value; the first non-finite one, as (element, channel, term).
     pub fn first_non_finite(&self) -> Option<(usize, usize, usize)> {
         for (e, m) in self.maps.iter().enumerate() {
