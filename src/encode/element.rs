@@ -2,7 +2,14 @@
 //! factored, and the approximation error of every report row measured; and
 //! the brightness classes of the paper's non-uniform rule.
 
-use super::*;
+use super::factor::{self, Factors, power_iteration};
+use super::{
+    ElementClass, EncodeError, Factoring, HIGHLIGHT_SHARE, Options, RawField, Result, RowError,
+    TermsRule,
+};
+use crate::model::{Element, ElementMaps, Term, rgb_to_ycrcb, texel_count, ycrcb_to_rgb};
+use half::f16;
+use std::time::Instant;
 
 /// One element's factoring: its maps, the PSNR rule's term count, the
 /// error per report row, and the thread time it took.

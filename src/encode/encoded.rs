@@ -1,7 +1,9 @@
 //! What an encode produces: the model, the unfactored field, per-element
 //! classes and term counts, the report rows' bookkeeping, stage times.
 
-use super::*;
+use super::{ElementClass, RawField};
+use crate::model::Model;
+use std::time::Duration;
 
 /// Wall time per stage.
 #[derive(Debug, Clone, Default)]

@@ -27,21 +27,12 @@ pub use raw::RawField;
 pub use sample::{Sampled, sample};
 use view_resample::resample_views;
 
-use crate::capture::Photo;
 use crate::capture::{Capture, CaptureError};
-use crate::model::{
-    Element, ElementMaps, Geometry, LightField, Model, Partition, Term, rgb_to_ycrcb,
-    texel_barycentrics, texel_count, view_taps, ycrcb_to_rgb,
-};
-use crate::raycast::Bvh;
-use factor::{Factors, PowerOptions, power_iteration};
-use glam::Vec3;
-use half::f16;
+use crate::model::{Geometry, Model};
 use rayon::prelude::*;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
-use views::{Blend, ViewSet};
-use visibility::{DepthBuffer, ViewSample};
+use std::time::Instant;
+use views::Blend;
 
 /// Result alias of this module.
 pub type Result<T, E = EncodeError> = std::result::Result<T, E>;

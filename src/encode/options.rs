@@ -1,7 +1,9 @@
 //! Encoder settings: the options, the terms rules, the factorings, and the
 //! constants whose reasons they state.
 
-use super::*;
+use super::factor::PowerOptions;
+use super::{EncodeError, Result};
+use crate::model::Partition;
 
 /// How many terms each element gets.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,10 @@
 //! The unfactored resampled light field, rendered as the bound that
 //! factoring approaches.
 
-use super::*;
+use super::views::Blend;
+use super::visibility::ViewSample;
+use crate::model::{LightField, view_taps};
+use std::sync::Arc;
 
 /// The unfactored field: each element's cell blends over its views, read
 /// straight from the texel samples.

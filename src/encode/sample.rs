@@ -1,7 +1,15 @@
 //! Visibility and surface resampling: every training photo sampled onto
 //! every texel (paper §3.1, Eq. 3), shared by encoder variants.
 
-use super::*;
+use super::visibility::{self, DepthBuffer, ViewSample};
+use super::{EncodeError, Options, Result, progress};
+use crate::capture::{Capture, Photo};
+use crate::model::{texel_barycentrics, texel_count};
+use crate::raycast::Bvh;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// The photos sampled onto the surface: the part of encoding that does not
 /// depend on the partition, the view grid, the terms or the factoring, so

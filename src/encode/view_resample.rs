@@ -2,7 +2,11 @@
 //! full-visible views, then part-visible ones that Eq. 5 finds carry
 //! something new, blended onto the regular view grid.
 
-use super::*;
+use super::Options;
+use super::views::{Blend, ViewSet};
+use super::visibility::ViewSample;
+use crate::model::{Element, rgb_to_ycrcb};
+use half::f16;
 
 /// An element's view resampling: per view cell its blend, the element's
 /// mean Y over its chosen views' valid texels (NaN when none sees it), and

@@ -1,7 +1,9 @@
 //! The server's errors: what stops it (`ServeError`) and what a request is
 //! answered with when it fails (`ApiError`, JSON without paths or internals).
 
-use super::*;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use std::path::PathBuf;
 
 /// Errors starting or running the server.
 #[derive(Debug, thiserror::Error)]

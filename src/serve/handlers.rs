@@ -1,7 +1,18 @@
 //! The handlers: listing, manifest, progressive stream, raw file with
 //! ranges and validators, index and health.
 
-use super::*;
+use super::body::{self, Segment};
+use super::error::{ApiError, ApiResult};
+use super::library::{self, Meta};
+use super::ranges::{self, Plan};
+use super::router::AppState;
+use super::{ARCHIVE_TYPE, MIN_RATE};
+use axum::extract::{Path as UrlPath, Query, State};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
+use axum::response::{Html, IntoResponse, Response};
+use bytes::Bytes;
+use headers::{ETag, HeaderMapExt, LastModified};
+use std::sync::Arc;
 
 pub(super) async fn index() -> Html<&'static str> {
     Html(include_str!("../../web/index.html"))

@@ -2,7 +2,7 @@
 //! cache of each archive's head keyed by the file's identity, so a replaced
 //! archive is seen at once and an unchanged one is parsed once.
 
-use super::ApiError;
+use super::error::ApiError;
 use crate::archive::{Header, Manifest, TocEntry, inspect_bytes, read_head};
 use std::collections::HashMap;
 use std::fs::File;

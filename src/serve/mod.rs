@@ -17,31 +17,12 @@ pub mod ranges;
 mod router;
 mod runtime;
 
-pub use error::{ApiError, ServeError};
-use error::{ApiResult, json_error};
-use handlers::*;
-pub use router::{AppState, app, router};
+pub use error::ServeError;
+pub use router::{app, router};
 pub use runtime::{init_tracing, run, serve};
 
-use library::{Library, Meta};
-
-use axum::Router;
-use axum::extract::{Path as UrlPath, Query, State};
-use axum::http::{HeaderMap, HeaderValue, Method, Request, StatusCode, header};
-use axum::response::{Html, IntoResponse, Response};
-use axum::routing::get;
-use body::Segment;
-use bytes::Bytes;
-use headers::{ETag, HeaderMapExt, LastModified};
-use ranges::Plan;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::PathBuf;
 use std::time::Duration;
-use tower_http::request_id::{
-    MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
-};
-use tower_http::trace::TraceLayer;
 
 /// Media type of archives.
 pub const ARCHIVE_TYPE: &str = "application/vnd.lfm";

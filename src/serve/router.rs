@@ -1,7 +1,21 @@
 //! The router: routes, layers (request ids, tracing, timeouts, JSON error
 //! bodies) and the handlers' shared state.
 
-use super::*;
+use super::Config;
+use super::error::{ApiError, ServeError, json_error};
+use super::handlers::{healthz, index, list, manifest, raw, stream};
+use super::library::Library;
+use axum::Router;
+use axum::http::{HeaderValue, Request, StatusCode, header};
+use axum::response::Response;
+use axum::routing::get;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use tower_http::request_id::{
+    MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
+};
+use tower_http::trace::TraceLayer;
 
 /// Shared state of the handlers.
 #[derive(Clone)]

@@ -1,6 +1,8 @@
 //! Running the server: tracing, binding, graceful shutdown on SIGTERM or Ctrl-C.
 
-use super::*;
+use super::error::ServeError;
+use super::router::router;
+use super::{Config, conn};
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`).
 pub fn init_tracing() {
