@@ -123,6 +123,8 @@ fn an_empty_archive_validates_and_every_tool_handles_it() {
     // One K = 0 row: the background against the photo's foreground.
     assert_eq!(ev["terms"].as_array().unwrap().len(), 1);
     assert_eq!(ev["terms"][0]["k"], 0);
+    // Its bytes are the geometry's prefix: the whole file, which has no terms.
+    assert_eq!(ev["terms"][0]["bytes"].as_u64(), Some(bytes.len() as u64));
 }
 
 #[test]

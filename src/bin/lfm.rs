@@ -578,9 +578,13 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
         );
     }
     let k = status.complete_terms;
-    let prefix: Vec<u64> = match asm.header() {
-        Some(h) => (1..=k)
-            .map(|t| lfm::archive::format::prefix_end(h, asm.toc(), Some(t)))
+    // Without a complete term, one K = 0 row: the geometry alone renders as
+    // background, which is still a figure for a geometry-only prefix.
+    let ks: Vec<usize> = if k == 0 { vec![0] } else { (1..=k).collect() };
+    let rows: Vec<(usize, u64)> = match asm.header() {
+        Some(h) => ks
+            .iter()
+            .map(|&t| (t, lfm::archive::format::prefix_end(h, asm.toc(), Some(t))))
             .collect(),
         None => Vec::new(),
     };
@@ -588,7 +592,7 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
     let model = asm
         .into_model()
         .with_context(|| format!("{archive}: no geometry in the readable part"))?;
-    let report = lfm::eval::eval_model(&capture, &model, &prefix, manifest.as_ref())?;
+    let report = lfm::eval::eval_model(&capture, &model, &rows, manifest.as_ref())?;
     emit(json, &report)?;
     Ok(())
 }

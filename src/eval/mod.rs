@@ -170,25 +170,19 @@ pub struct EvalReport {
     pub test_views: usize,
 }
 
-/// Image PSNR of the capture's test views for K = 1..=model's terms, with
-/// the prefix bytes each K needs (`prefix_bytes[k-1]`).
+/// Image PSNR of the capture's test views for each row (K, the prefix bytes
+/// that K needs). K = 0 renders the geometry alone, as background.
 pub fn eval_model(
     capture: &Capture,
     model: &crate::model::Model,
-    prefix_bytes: &[u64],
+    rows: &[(usize, u64)],
     manifest: Option<&crate::archive::Manifest>,
 ) -> Result<EvalReport, CaptureError> {
     let geom = &model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
-    // Without a complete term the model still renders (as background):
-    // one row, K = 0, so that a geometry-only prefix has a figure too.
-    let ks: Vec<usize> = if prefix_bytes.is_empty() {
-        vec![0]
-    } else {
-        (1..=prefix_bytes.len()).collect()
-    };
+    let ks: Vec<usize> = rows.iter().map(|r| r.0).collect();
     let kmax = ks.len();
-    let rows: Vec<Vec<[usize; 3]>> = ks
+    let terms_per_row: Vec<Vec<[usize; 3]>> = ks
         .iter()
         .map(|&k| vec![[k; 3]; geom.elements.len()])
         .collect();
@@ -196,7 +190,7 @@ pub fn eval_model(
     for cam in &capture.test {
         let photo = cam.load_image()?;
         let gb = GBuffer::new(geom, &bvh, cam);
-        for (k, terms) in rows.iter().enumerate() {
+        for (k, terms) in terms_per_row.iter().enumerate() {
             image_sse(
                 &gb.shade(geom, &Truncated { model, terms }),
                 &photo,
@@ -204,7 +198,7 @@ pub fn eval_model(
             );
         }
     }
-    let bytes_total = prefix_bytes.last().copied().unwrap_or(0);
+    let bytes_total = rows.last().map_or(0, |r| r.1);
     let ratio = |n: u64| {
         if bytes_total > 0 {
             n as f64 / bytes_total as f64
@@ -218,7 +212,7 @@ pub fn eval_model(
             .map(|k| EvalRow {
                 k: ks[k],
                 image_psnr_db: sse[k].psnr(),
-                bytes: prefix_bytes.get(k).copied().unwrap_or(0),
+                bytes: rows[k].1,
             })
             .collect(),
         bytes_total,
