@@ -12,6 +12,7 @@ mod encoder;
 mod factoring;
 mod formats;
 mod golden;
+mod loader;
 mod partition;
 mod serve;
 mod simulator;

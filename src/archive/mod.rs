@@ -12,6 +12,7 @@ mod decode;
 pub mod format;
 pub mod http;
 mod layout;
+pub mod loader;
 mod parse;
 mod read;
 mod validate;

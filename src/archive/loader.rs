@@ -1,0 +1,201 @@
+//! The progressive loader the clients share: any byte source (a file read
+//! in pieces, an HTTP host by ranges) through the push decoder on a thread of
+//! its own, the decoder's events sent as they complete, with a mark after
+//! each complete term. The head comes first (one small read), then one read
+//! per term, so a client that stops at term k has fetched only what k terms
+//! need. A read that fails is retried from the first byte not yet received
+//! (the decoder keeps what it has), a few times, before the loader gives up;
+//! whatever was sent before stays valid.
+
+use super::decode::{Decoder, Event};
+use super::format::{KIND_TERM, TocEntry};
+use super::validate::read_head;
+use super::{ArchiveError, Result};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+
+/// Where archive bytes come from.
+pub trait Source: Send {
+    /// Bytes `offset..offset + len`, fewer at the end of the data.
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>>;
+}
+
+/// A local file, read by positioned reads.
+pub struct FileSource {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl FileSource {
+    /// Opens `path`.
+    pub fn open(path: &Path) -> Result<FileSource> {
+        let file = std::fs::File::open(path).map_err(|source| ArchiveError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(FileSource {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+}
+
+impl Source for FileSource {
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>> {
+        use std::io::{Read, Seek, SeekFrom};
+        let io = |source| ArchiveError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file.seek(SeekFrom::Start(offset)).map_err(io)?;
+        let mut out = Vec::new();
+        (&mut self.file)
+            .take(len)
+            .read_to_end(&mut out)
+            .map_err(io)?;
+        Ok(out)
+    }
+}
+
+impl Source for super::http::Remote {
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>> {
+        super::http::Remote::read_at(self, offset, len)
+    }
+}
+
+/// What the loader sends.
+#[derive(Debug)]
+pub enum Progress {
+    /// A decoder event (TOC, manifest, geometry, a term chunk, a skipped chunk).
+    Event(Event),
+    /// Every group of term `k` has been sent; `bytes` received so far.
+    TermComplete {
+        /// The term, 1-based.
+        k: usize,
+        /// Bytes received from the source.
+        bytes: u64,
+    },
+    /// A read failed and was retried from byte `from`.
+    Resumed {
+        /// Where the retry started.
+        from: u64,
+        /// What failed.
+        why: String,
+    },
+    /// Loading stopped on an error; what was sent before stays valid.
+    Failed(String),
+    /// Everything asked for has been sent.
+    Done {
+        /// Bytes received from the source.
+        bytes: u64,
+    },
+}
+
+/// Retries of one read before the loader gives up.
+pub const RETRIES: u32 = 3;
+
+/// Loads up to `max_terms` terms (all with `None`) from `source` on a new
+/// thread; the receiver gets [`Progress`] in order and ends after `Done` or
+/// `Failed` (or early, if the receiver is dropped).
+pub fn spawn(
+    mut source: impl Source + 'static,
+    max_terms: Option<usize>,
+) -> mpsc::Receiver<Progress> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let last = match load(&mut source, max_terms, &tx) {
+            Ok(bytes) => Progress::Done { bytes },
+            Err(e) => Progress::Failed(e.to_string()),
+        };
+        let _ = tx.send(last);
+    });
+    rx
+}
+
+/// The loader's body: returns the bytes received.
+pub fn load(
+    source: &mut dyn Source,
+    max_terms: Option<usize>,
+    tx: &mpsc::Sender<Progress>,
+) -> Result<u64> {
+    let head = read_head(|at, n| source.read_at(at, n))?;
+    let mut d = Decoder::new();
+    let mut fed = head.len() as u64;
+    d.push(&head);
+    // Drains the decoder; false once the receiver is gone or the end is reached.
+    let drain = |d: &mut Decoder, fed: u64| -> Result<bool> {
+        while let Some(ev) = d.next_event()? {
+            let end = matches!(ev, Event::End);
+            let term = match &ev {
+                Event::Term(t) => Some((t.term as usize, t.group as usize)),
+                _ => None,
+            };
+            if end {
+                return Ok(false);
+            }
+            if tx.send(Progress::Event(ev)).is_err() {
+                return Ok(false);
+            }
+            let groups = d.header().map_or(0, |h| h.groups as usize);
+            if let Some((k, g)) = term
+                && g + 1 == groups
+                && tx.send(Progress::TermComplete { k, bytes: fed }).is_err()
+            {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    };
+    if !drain(&mut d, fed)? {
+        return Ok(fed);
+    }
+    let (Some(h), toc) = (d.header().copied(), d.toc().to_vec()) else {
+        return Err(ArchiveError::corrupt("header", "no header in the head"));
+    };
+    let want = max_terms.unwrap_or(h.terms as usize).min(h.terms as usize);
+    // One read per term: through its last chunk (and any chunk of an
+    // unknown kind before the next term).
+    let mut ends: Vec<u64> = (1..=want).map(|k| term_end(&toc, k)).collect();
+    if want == 0 || max_terms.is_none() {
+        ends.push(h.file_len);
+    }
+    for end in ends {
+        let mut tries = 0;
+        while fed < end {
+            match source.read_at(fed, end - fed) {
+                Ok(b) if b.is_empty() => {
+                    return Err(ArchiveError::Truncated {
+                        what: "archive".into(),
+                        have: fed,
+                        need: end,
+                    });
+                }
+                Ok(b) => {
+                    fed += b.len() as u64;
+                    d.push(&b);
+                    if !drain(&mut d, fed)? {
+                        return Ok(fed);
+                    }
+                }
+                Err(e) if tries < RETRIES => {
+                    tries += 1;
+                    let _ = tx.send(Progress::Resumed {
+                        from: fed,
+                        why: e.to_string(),
+                    });
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    Ok(fed)
+}
+
+/// Where term `k`'s last chunk ends.
+fn term_end(toc: &[TocEntry], k: usize) -> u64 {
+    toc.iter()
+        .filter(|e| e.kind == KIND_TERM && e.term as usize == k)
+        .map(TocEntry::end)
+        .max()
+        .unwrap_or(0)
+}

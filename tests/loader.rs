@@ -1,0 +1,155 @@
+//! The progressive loader: a file, an HTTP host by ranges and a source that
+//! fails mid-way all deliver the same events as the whole-buffer decoder,
+//! term by term, fetching only what the asked-for terms need; failures are
+//! resumed from the first byte not received, and a corrupt chunk ends the
+//! load after the terms before it.
+
+use lfm::archive::loader::{self, FileSource, Progress, RETRIES, Source};
+use lfm::archive::{self, ArchiveError, Assembler};
+use std::path::Path;
+
+fn fixture(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("format-spec/fixtures")
+        .join(name)
+}
+
+/// Drains a loader into an assembler: (assembler, terms completed in order,
+/// resumes, the last message).
+fn collect(
+    rx: std::sync::mpsc::Receiver<Progress>,
+) -> (Assembler, Vec<(usize, u64)>, usize, Progress) {
+    let mut a = Assembler::default();
+    let (mut terms, mut resumes) = (Vec::new(), 0);
+    for p in rx.iter() {
+        match p {
+            Progress::Event(ev) => a.apply(ev).unwrap(),
+            Progress::TermComplete { k, bytes } => {
+                assert_eq!(
+                    a.complete_terms(),
+                    k,
+                    "TermComplete after the assembler saw term {k}"
+                );
+                terms.push((k, bytes));
+            }
+            Progress::Resumed { .. } => resumes += 1,
+            last @ (Progress::Done { .. } | Progress::Failed(_)) => {
+                return (a, terms, resumes, last);
+            }
+        }
+    }
+    panic!("the loader ended without Done or Failed");
+}
+
+#[test]
+fn a_file_loads_term_by_term_to_the_same_model() {
+    let path = fixture("strip-pages-v1.1.lfm");
+    let bytes = std::fs::read(&path).unwrap();
+    let (a, terms, resumes, last) = collect(loader::spawn(FileSource::open(&path).unwrap(), None));
+    assert!(
+        matches!(last, Progress::Done { bytes: b } if b == bytes.len() as u64),
+        "{last:?}"
+    );
+    assert_eq!(resumes, 0);
+    assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1, 2]);
+    assert!(terms[0].1 < terms[1].1);
+    let (want, _) = archive::read_bytes(&bytes, None);
+    assert!(a.into_model() == want.into_model());
+}
+
+#[test]
+fn over_http_only_the_asked_for_terms_are_fetched() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
+    std::fs::write(dir.path().join("strip.lfm"), &bytes).unwrap();
+    let (base, stop) = crate::serve::spawn_server(dir.path());
+    let url = format!("{base}/archives/strip.lfm");
+    let (a, terms, _, last) = collect(loader::spawn(archive::http::Remote::new(&url), Some(1)));
+    let Progress::Done { bytes: fetched } = last else {
+        panic!("{last:?}")
+    };
+    let (full, _) = archive::read_bytes(&bytes, None);
+    let term1_end = archive::format::prefix_end(full.header().unwrap(), full.toc(), Some(1));
+    // The head (one 16 KiB read), then one range through term 1's last chunk.
+    assert_eq!(fetched, term1_end.max(16 * 1024));
+    assert!(fetched < bytes.len() as u64);
+    assert_eq!(terms, vec![(1, fetched)]);
+    let (want, _) = archive::read_bytes(&bytes, Some(1));
+    assert!(a.into_model() == want.into_model());
+    let _ = stop.send(());
+}
+
+/// An archive in memory whose reads fail, `failures_left` times, when they
+/// reach past `at`: a connection that drops mid-transfer.
+struct Flaky {
+    bytes: Vec<u8>,
+    at: u64,
+    failures_left: u32,
+}
+
+impl Source for Flaky {
+    fn read_at(&mut self, offset: u64, len: u64) -> lfm::archive::Result<Vec<u8>> {
+        let end = (offset + len).min(self.bytes.len() as u64);
+        if self.failures_left > 0 && offset < self.at && end > self.at {
+            self.failures_left -= 1;
+            return Err(ArchiveError::Http {
+                url: "memory".into(),
+                why: format!("connection reset after byte {}", self.at),
+            });
+        }
+        Ok(self.bytes[offset as usize..end as usize].to_vec())
+    }
+}
+
+#[test]
+fn a_dropped_connection_is_resumed_and_a_lasting_one_ends_after_the_good_terms() {
+    let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
+    let (full, _) = archive::read_bytes(&bytes, None);
+    let term1_end = archive::format::prefix_end(full.header().unwrap(), full.toc(), Some(1));
+    // Fails once inside term 2: resumed, same model.
+    let flaky = Flaky {
+        bytes: bytes.clone(),
+        at: term1_end + 100,
+        failures_left: 1,
+    };
+    let (a, terms, resumes, last) = collect(loader::spawn(flaky, None));
+    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert_eq!((resumes, terms.len()), (1, 2));
+    assert!(a.into_model() == full.into_model());
+    // Fails every time: RETRIES resumes, then Failed, with term 1 delivered.
+    let dead = Flaky {
+        bytes: bytes.clone(),
+        at: term1_end + 100,
+        failures_left: u32::MAX,
+    };
+    let (a, terms, resumes, last) = collect(loader::spawn(dead, None));
+    assert!(
+        matches!(&last, Progress::Failed(w) if w.contains("connection reset")),
+        "{last:?}"
+    );
+    assert_eq!(resumes, RETRIES as usize);
+    assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1]);
+    assert_eq!(a.complete_terms(), 1);
+}
+
+#[test]
+fn a_corrupt_term_ends_the_load_after_the_terms_before_it() {
+    let mut bytes = std::fs::read(fixture("tetra-edge-v1.1.lfm")).unwrap();
+    let (full, _) = archive::read_bytes(&bytes, None);
+    let t2 = *full
+        .toc()
+        .iter()
+        .find(|e| e.kind == 3 && e.term == 2)
+        .unwrap();
+    bytes[(t2.offset + t2.stored_len / 2) as usize] ^= 0x40;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.lfm");
+    std::fs::write(&path, &bytes).unwrap();
+    let (a, terms, _, last) = collect(loader::spawn(FileSource::open(&path).unwrap(), None));
+    assert!(
+        matches!(&last, Progress::Failed(w) if w.contains(&t2.name())),
+        "{last:?}"
+    );
+    assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1]);
+    assert_eq!(a.complete_terms(), 1);
+}
