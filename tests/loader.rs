@@ -153,3 +153,64 @@ fn a_corrupt_term_ends_the_load_after_the_terms_before_it() {
     assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1]);
     assert_eq!(a.complete_terms(), 1);
 }
+
+/// A stream that sends the first `cut` bytes of `bytes` under a
+/// Content-Length of all of them, then drops the connection.
+fn dropping_stream(bytes: Vec<u8>, cut: usize) -> String {
+    use std::io::{Read, Write};
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!(
+        "http://{}/api/archives/strip/stream",
+        l.local_addr().unwrap()
+    );
+    std::thread::spawn(move || {
+        if let Ok((mut c, _)) = l.accept() {
+            let mut req = [0u8; 4096];
+            let _ = c.read(&mut req);
+            let head = format!(
+                "HTTP/1.1 200 OK\r\nContent-Type: application/vnd.lfm\r\nContent-Length: {}\r\n\r\n",
+                bytes.len()
+            );
+            let _ = c.write_all(head.as_bytes());
+            let _ = c.write_all(&bytes[..cut]);
+            // Dropped here, mid-body.
+        }
+    });
+    url
+}
+
+#[test]
+fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
+    std::fs::write(dir.path().join("strip.lfm"), &bytes).unwrap();
+    let (base, stop) = crate::serve::spawn_server(dir.path());
+    let file_url = format!("{base}/archives/strip.lfm");
+    let (want, _) = archive::read_bytes(&bytes, None);
+    let term1_end = archive::format::prefix_end(want.header().unwrap(), want.toc(), Some(1));
+    // The real stream route, throttled: every term, the same model.
+    let src = loader::StreamSource::new(
+        &format!("{base}/api/archives/strip/stream?rate=400000"),
+        &file_url,
+    );
+    let (a, terms, resumes, last) = collect(loader::spawn(src, None));
+    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert_eq!((terms.len(), resumes), (2, 0));
+    assert!(a.into_model() == want.into_model());
+    // A stream that drops inside term 2: resumed once, by a range request
+    // from the first byte missing, to the same model.
+    let src = loader::StreamSource::new(
+        &dropping_stream(bytes.clone(), term1_end as usize + 5000),
+        &file_url,
+    );
+    let (a, terms, resumes, last) = collect(loader::spawn(src, None));
+    assert!(
+        matches!(last, Progress::Done { bytes: b } if b == bytes.len() as u64),
+        "{last:?}"
+    );
+    assert_eq!(resumes, 1);
+    assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1, 2]);
+    let (want, _) = archive::read_bytes(&bytes, None);
+    assert!(a.into_model() == want.into_model());
+    let _ = stop.send(());
+}

@@ -63,6 +63,70 @@ impl Source for super::http::Remote {
     }
 }
 
+/// `lfm-serve`'s progressive stream (`/api/archives/NAME/stream?…`), read
+/// front to back as it arrives; when it breaks (or when the loader asks for
+/// bytes out of order), reads fall back to byte ranges of the archive file,
+/// so a server that drops the stream is resumed from the first byte missing.
+pub struct StreamSource {
+    stream_url: String,
+    stream: Option<Box<dyn std::io::Read + Send>>,
+    /// Offset of the stream's next byte; `None` once it has broken.
+    pos: Option<u64>,
+    ranges: super::http::Remote,
+}
+
+impl StreamSource {
+    /// Reads `stream_url`, falling back to ranges of `file_url`.
+    pub fn new(stream_url: &str, file_url: &str) -> StreamSource {
+        StreamSource {
+            stream_url: stream_url.to_string(),
+            stream: None,
+            pos: Some(0),
+            ranges: super::http::Remote::new(file_url),
+        }
+    }
+}
+
+impl Source for StreamSource {
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>> {
+        if self.pos != Some(offset) {
+            return self.ranges.read_at(offset, len);
+        }
+        if self.stream.is_none() {
+            let (start, body) = super::http::Remote::new(&self.stream_url).range(0, None)?;
+            if start != 0 {
+                self.pos = None;
+                return self.ranges.read_at(offset, len);
+            }
+            self.stream = Some(body);
+        }
+        let Some(stream) = self.stream.as_mut() else {
+            return self.ranges.read_at(offset, len);
+        };
+        let mut out = Vec::new();
+        match std::io::Read::read_to_end(&mut std::io::Read::take(stream, len), &mut out) {
+            Ok(_) => {
+                self.pos = Some(offset + out.len() as u64);
+                if (out.len() as u64) < len {
+                    // The stream ended (it stops after the terms it was asked
+                    // for): the rest comes by ranges.
+                    self.pos = None;
+                    self.stream = None;
+                }
+                Ok(out)
+            }
+            Err(e) => {
+                self.pos = None;
+                self.stream = None;
+                Err(ArchiveError::Http {
+                    url: self.stream_url.clone(),
+                    why: format!("stream broke at byte {offset}+: {e}"),
+                })
+            }
+        }
+    }
+}
+
 /// What the loader sends.
 #[derive(Debug)]
 pub enum Progress {
