@@ -57,12 +57,24 @@ fn a_file_loads_term_by_term_to_the_same_model() {
     assert!(a.into_model() == want.into_model());
 }
 
-#[test]
-fn over_http_only_the_asked_for_terms_are_fetched() {
+/// lfm-serve on a folder holding the strip fixture as `strip.lfm`: the
+/// folder (kept alive), the bytes, the base URL and the stop sender.
+fn serve_strip() -> (
+    tempfile::TempDir,
+    Vec<u8>,
+    String,
+    tokio::sync::oneshot::Sender<()>,
+) {
     let dir = tempfile::tempdir().unwrap();
     let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
     std::fs::write(dir.path().join("strip.lfm"), &bytes).unwrap();
     let (base, stop) = crate::serve::spawn_server(dir.path());
+    (dir, bytes, base, stop)
+}
+
+#[test]
+fn over_http_only_the_asked_for_terms_are_fetched() {
+    let (_dir, bytes, base, stop) = serve_strip();
     let url = format!("{base}/archives/strip.lfm");
     let (a, terms, _, last) = collect(loader::spawn(archive::http::Remote::new(&url), Some(1)));
     let Progress::Done { bytes: fetched } = last else {
@@ -181,10 +193,7 @@ fn dropping_stream(bytes: Vec<u8>, cut: usize) -> String {
 
 #[test]
 fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
-    let dir = tempfile::tempdir().unwrap();
-    let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
-    std::fs::write(dir.path().join("strip.lfm"), &bytes).unwrap();
-    let (base, stop) = crate::serve::spawn_server(dir.path());
+    let (_dir, bytes, base, stop) = serve_strip();
     let file_url = format!("{base}/archives/strip.lfm");
     let (want, _) = archive::read_bytes(&bytes, None);
     let term1_end = archive::format::prefix_end(want.header().unwrap(), want.toc(), Some(1));

@@ -212,49 +212,9 @@ impl Decoder {
                     }
                     expect = e.end();
                 }
-                if toc.len() < 2 || toc[0].kind != KIND_MANIFEST || toc[1].kind != KIND_GEOMETRY {
-                    return Err(ArchiveError::corrupt(
-                        "table of contents",
-                        "the first two chunks must be the manifest and the geometry",
-                    ));
-                }
-                // Term chunks in (term, group) order, T × G of them, and no
-                // second manifest or geometry: the assembler counts on it.
-                let groups = h.groups as usize;
-                let mut pos = 0usize;
-                for (i, e) in toc.iter().enumerate().skip(2) {
-                    match e.kind {
-                        KIND_MANIFEST | KIND_GEOMETRY => {
-                            return Err(ArchiveError::corrupt(
-                                "table of contents",
-                                format!("entry {i}: a second manifest or geometry chunk"),
-                            ));
-                        }
-                        KIND_TERM => {
-                            let want = (pos / groups.max(1) + 1, pos % groups.max(1));
-                            if groups == 0 || (e.term as usize, e.group as usize) != want {
-                                return Err(ArchiveError::corrupt(
-                                    "table of contents",
-                                    format!(
-                                        "entry {i} is term {} group {}, expected term {} group {}",
-                                        e.term, e.group, want.0, want.1
-                                    ),
-                                ));
-                            }
-                            pos += 1;
-                        }
-                        _ => {}
-                    }
-                }
-                if pos != h.terms as usize * groups {
-                    return Err(ArchiveError::corrupt(
-                        "table of contents",
-                        format!(
-                            "{pos} term chunks, the header declares {} terms × {groups} groups",
-                            h.terms
-                        ),
-                    ));
-                }
+                // The assembler counts on the spec's chunk order.
+                chunk_order(&h, &toc)
+                    .map_err(|why| ArchiveError::corrupt("table of contents", why))?;
                 self.toc = toc.clone();
                 self.state = State::Chunks(0);
                 Ok(Some(Event::Toc(h, toc)))

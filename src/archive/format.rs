@@ -255,12 +255,48 @@ pub fn prefix_end(h: &Header, toc: &[TocEntry], max_terms: Option<usize>) -> u64
     }
 }
 
-/// Checks a TOC against the header and the spec's ordering rules; returns
-/// one message per violation (empty when all hold).
+/// The spec's chunk order, the first rule broken: manifest, geometry, then
+/// T × G term chunks in (term, group) order, no second manifest or
+/// geometry (chunks of unknown kinds may sit anywhere after the geometry).
+/// The decoder refuses a TOC that breaks it; `validate` reports it.
+pub fn chunk_order(h: &Header, toc: &[TocEntry]) -> std::result::Result<(), String> {
+    if toc.len() < 2 || toc[0].kind != KIND_MANIFEST || toc[1].kind != KIND_GEOMETRY {
+        return Err("the first two chunks must be the manifest and the geometry".into());
+    }
+    let groups = h.groups as usize;
+    let mut pos = 0usize;
+    for (i, e) in toc.iter().enumerate().skip(2) {
+        match e.kind {
+            KIND_MANIFEST | KIND_GEOMETRY => {
+                return Err(format!("entry {i}: a second manifest or geometry chunk"));
+            }
+            KIND_TERM => {
+                let want = (pos / groups.max(1) + 1, pos % groups.max(1));
+                if groups == 0 || (e.term as usize, e.group as usize) != want {
+                    return Err(format!(
+                        "entry {i} is term {} group {}, expected term {} group {}",
+                        e.term, e.group, want.0, want.1
+                    ));
+                }
+                pos += 1;
+            }
+            _ => {}
+        }
+    }
+    if pos != h.terms as usize * groups {
+        return Err(format!(
+            "{pos} term chunks, but the header declares {} terms × {groups} groups",
+            h.terms
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a TOC against the header and the spec's rules; returns one
+/// message per violation (empty when all hold).
 pub fn toc_violations(h: &Header, toc: &[TocEntry]) -> Vec<String> {
     let mut v = Vec::new();
     let mut expect_off = h.body_start();
-    let mut term_pos = 0usize;
     for (i, e) in toc.iter().enumerate() {
         let name = format!("TOC entry {i} ({})", e.name());
         if e.offset != expect_off {
@@ -288,27 +324,8 @@ pub fn toc_violations(h: &Header, toc: &[TocEntry]) -> Vec<String> {
                 e.raw_len
             ));
         }
-        match (i, e.kind) {
-            (0, KIND_MANIFEST) | (1, KIND_GEOMETRY) if e.term != 0 || e.group != 0 => {
-                v.push(format!("{name}: term and group must be 0"));
-            }
-            (0, KIND_MANIFEST) | (1, KIND_GEOMETRY) => {}
-            (0, _) => v.push(format!("{name}: the first chunk must be the manifest")),
-            (1, _) => v.push(format!("{name}: the second chunk must be the geometry")),
-            (_, KIND_TERM) => {
-                let want_term = term_pos / h.groups.max(1) as usize + 1;
-                let want_group = term_pos % h.groups.max(1) as usize;
-                if (e.term as usize, e.group as usize) != (want_term, want_group) {
-                    v.push(format!(
-                        "{name}: expected term {want_term} group {want_group}"
-                    ));
-                }
-                term_pos += 1;
-            }
-            (_, KIND_MANIFEST | KIND_GEOMETRY) => {
-                v.push(format!("{name}: a second manifest or geometry chunk"))
-            }
-            _ => {}
+        if e.kind != KIND_TERM && (e.term != 0 || e.group != 0) {
+            v.push(format!("{name}: term and group must be 0"));
         }
     }
     if expect_off != h.file_len {
@@ -317,11 +334,8 @@ pub fn toc_violations(h: &Header, toc: &[TocEntry]) -> Vec<String> {
             h.file_len
         ));
     }
-    if term_pos != h.terms as usize * h.groups as usize {
-        v.push(format!(
-            "{term_pos} term chunks, but the header declares {} terms × {} groups",
-            h.terms, h.groups
-        ));
+    if let Err(why) = chunk_order(h, toc) {
+        v.push(format!("table of contents: {why}"));
     }
     v
 }

@@ -161,8 +161,10 @@ pub fn validate(bytes: &[u8]) -> Validation {
     }
     r.complete_terms = a.complete_terms();
     let complete = len == h.file_len;
-    if let (Some(m), Some(model)) = (a.manifest(), a.model()) {
-        v.extend(manifest_violations(&h, m, &model, complete));
+    // The manifest is small; the model is taken, not copied.
+    let manifest = a.manifest().cloned();
+    if let (Some(m), Some(model)) = (manifest, a.into_model()) {
+        v.extend(manifest_violations(&h, &m, &model, complete));
     }
     r
 }
