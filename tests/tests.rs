@@ -12,6 +12,8 @@ mod encoder;
 mod factoring;
 mod formats;
 mod golden;
+#[cfg(feature = "gpu")]
+mod gpu;
 mod loader;
 mod partition;
 mod serve;

@@ -1,0 +1,197 @@
+// The surface light field of the paper's Eq. 8, drawn the paper's way: a
+// depth pre-pass over every triangle, then one additive pass per (size
+// group, term) into a float target holding the YCrCb (or RGB) sum, with
+// depth compare Equal so each pixel gets exactly its visible triangle.
+//
+// The interpolation rules are the format spec's *Rendering* section, the
+// same as the CPU reference renderer (src/render/cpu.rs, src/model/mod.rs):
+// texel taps clamped to the triangle's half of its square with the
+// hypotenuse step-back, view taps clamped at the map's border, the eye
+// direction computed per vertex in each element's frame and interpolated.
+//
+// Keep the structs in sync with src/render/gpu/layout.rs.
+
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    eye: vec4<f32>,
+    background: vec4<f32>,
+    // Layers each page holds (one per term slot): layer = page * layers + term.
+    layers: u32,
+    // View maps are view_res × view_res.
+    view_res: u32,
+    // View atlas: cells per row and per page.
+    view_cols: u32,
+    view_per_page: u32,
+    // 0: YCrCb, 1: RGB.
+    colour: u32,
+    // 0: float output (linear, alpha = coverage); 1: display (background filled).
+    mode: u32,
+    // Terms drawn; 0 shows the background only.
+    terms: u32,
+    _pad: u32,
+}
+
+struct Group {
+    // Texels per side; squares per page row; squares per page.
+    s: u32,
+    cols: u32,
+    per_page: u32,
+    _pad: u32,
+}
+
+struct Triangle {
+    v: array<u32, 3>,
+    // Per slot, the element (NONE for none, or for one repeating an earlier slot).
+    e: array<u32, 3>,
+    // Index of the triangle's first square in its group's atlas (3 per triangle).
+    square: u32,
+    _pad: u32,
+}
+
+struct Element {
+    x: vec4<f32>,
+    y: vec4<f32>,
+}
+
+const NONE: u32 = 0xffffffffu;
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+// The model: written once, at the geometry (buffers) and per term (view maps).
+@group(1) @binding(0) var<storage, read> positions: array<vec4<f32>>;
+@group(1) @binding(1) var<storage, read> triangles: array<Triangle>;
+@group(1) @binding(2) var<storage, read> elements: array<Element>;
+@group(1) @binding(3) var view_maps: texture_2d_array<f32>;
+
+// One size group.
+@group(2) @binding(0) var<uniform> group: Group;
+@group(2) @binding(1) var surface_maps: texture_2d_array<f32>;
+
+struct Varyings {
+    @builtin(position) @invariant clip: vec4<f32>,
+    @location(0) @interpolate(flat) triangle: u32,
+    @location(1) @interpolate(flat) term: u32,
+    // Barycentrics (b1, b2), perspective-correct like a ray hit's.
+    @location(2) b: vec2<f32>,
+    @location(3) view0: vec2<f32>,
+    @location(4) view1: vec2<f32>,
+    @location(5) view2: vec2<f32>,
+}
+
+// View-map coordinates of unit direction d in element e's frame (Eq. 4).
+fn view_coords(e: u32, d: vec3<f32>) -> vec2<f32> {
+    if e == NONE {
+        return vec2<f32>(0.0);
+    }
+    let el = elements[e];
+    return vec2<f32>((dot(d, el.x.xyz) + 1.0) * 0.5, (dot(d, el.y.xyz) + 1.0) * 0.5);
+}
+
+// Triangles are drawn unindexed, three vertices each, in group order; the
+// instance index is the term.
+@vertex
+fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -> Varyings {
+    let t = vi / 3u;
+    let c = vi % 3u;
+    let tri = triangles[t];
+    let p = positions[tri.v[c]].xyz;
+    var out: Varyings;
+    out.clip = frame.clip_from_world * vec4<f32>(p, 1.0);
+    out.triangle = t;
+    out.term = term;
+    out.b = vec2<f32>(select(0.0, 1.0, c == 1u), select(0.0, 1.0, c == 2u));
+    // The eye direction at this vertex, zero when the eye sits on it.
+    let to_eye = frame.eye.xyz - p;
+    let len = length(to_eye);
+    let d = select(vec3<f32>(0.0), to_eye / len, len > 0.0);
+    out.view0 = view_coords(tri.e[0], d);
+    out.view1 = view_coords(tri.e[1], d);
+    out.view2 = view_coords(tri.e[2], d);
+    return out;
+}
+
+// The pre-pass marks covered pixels (alpha 1) and lays down depth.
+@fragment
+fn fs_depth() -> @location(0) vec4<f32> {
+    return vec4<f32>(0.0, 0.0, 0.0, 1.0);
+}
+
+// Texel (i, j) of a triangle with s texels per side, stepped back onto the
+// triangle's half of its square (i + j <= s - 1), as the spec states.
+fn step_back(ij: vec2<u32>, s: u32) -> vec2<u32> {
+    var i = min(ij.x, s - 1u);
+    var j = min(ij.y, s - 1u);
+    loop {
+        if i + j <= s - 1u {
+            break;
+        }
+        if i >= j {
+            i -= 1u;
+        } else {
+            j -= 1u;
+        }
+    }
+    return vec2<u32>(i, j);
+}
+
+fn view_value(e: u32, uv: vec2<f32>, term: u32) -> vec3<f32> {
+    let n = frame.view_res;
+    let nf = f32(n);
+    let fx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
+    let fy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
+    let i0 = u32(floor(fx));
+    let j0 = u32(floor(fy));
+    let i1 = min(i0 + 1u, n - 1u);
+    let j1 = min(j0 + 1u, n - 1u);
+    let ax = fx - f32(i0);
+    let ay = fy - f32(j0);
+    let page = e / frame.view_per_page;
+    let r = e % frame.view_per_page;
+    let o = vec2<u32>((r % frame.view_cols) * n, (r / frame.view_cols) * n);
+    let layer = page * frame.layers + term;
+    let v00 = textureLoad(view_maps, o + vec2<u32>(i0, j0), layer, 0).xyz;
+    let v10 = textureLoad(view_maps, o + vec2<u32>(i1, j0), layer, 0).xyz;
+    let v01 = textureLoad(view_maps, o + vec2<u32>(i0, j1), layer, 0).xyz;
+    let v11 = textureLoad(view_maps, o + vec2<u32>(i1, j1), layer, 0).xyz;
+    return (1.0 - ax) * (1.0 - ay) * v00 + ax * (1.0 - ay) * v10 + (1.0 - ax) * ay * v01 + ax * ay * v11;
+}
+
+// One term's contribution, summed over the triangle's three elements.
+@fragment
+fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
+    var tri = triangles[in.triangle];
+    let s = group.s;
+    let sf = f32(s);
+    let x = clamp(in.b.x * sf - 0.5, 0.0, sf - 1.0);
+    let y = clamp(in.b.y * sf - 0.5, 0.0, sf - 1.0);
+    let i0 = u32(floor(x));
+    let j0 = u32(floor(y));
+    let fx = x - f32(i0);
+    let fy = y - f32(j0);
+    let t00 = step_back(vec2<u32>(i0, j0), s);
+    let t10 = step_back(vec2<u32>(i0 + 1u, j0), s);
+    let t01 = step_back(vec2<u32>(i0, j0 + 1u), s);
+    let t11 = step_back(vec2<u32>(i0 + 1u, j0 + 1u), s);
+    let w00 = (1.0 - fx) * (1.0 - fy);
+    let w10 = fx * (1.0 - fy);
+    let w01 = (1.0 - fx) * fy;
+    let w11 = fx * fy;
+    var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
+    var sum = vec3<f32>(0.0);
+    for (var k = 0u; k < 3u; k++) {
+        let e = tri.e[k];
+        if e == NONE {
+            continue;
+        }
+        let q = tri.square + k;
+        let page = q / group.per_page;
+        let r = q % group.per_page;
+        let o = vec2<u32>((r % group.cols) * s, (r / group.cols) * s);
+        let layer = page * frame.layers + in.term;
+        let surf = w00 * textureLoad(surface_maps, o + t00, layer, 0).xyz
+            + w10 * textureLoad(surface_maps, o + t10, layer, 0).xyz
+            + w01 * textureLoad(surface_maps, o + t01, layer, 0).xyz
+            + w11 * textureLoad(surface_maps, o + t11, layer, 0).xyz;
+        sum += surf * view_value(e, views[k], in.term);
+    }
+    return vec4<f32>(sum, 0.0);
+}

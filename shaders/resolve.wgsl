@@ -1,0 +1,57 @@
+// The last pass: the accumulated YCrCb (or RGB) sum to linear RGB. A float
+// target gets linear RGB with alpha = coverage (for `lfm render`, which
+// encodes sRGB and compares with photos exactly as `lfm eval` does); a
+// display target (an sRGB view) gets clamped linear RGB over the
+// background, and the hardware encodes sRGB.
+//
+// Keep Frame in sync with light_field.wgsl and src/render/gpu/layout.rs.
+
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    eye: vec4<f32>,
+    background: vec4<f32>,
+    layers: u32,
+    view_res: u32,
+    view_cols: u32,
+    view_per_page: u32,
+    colour: u32,
+    mode: u32,
+    terms: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(1) @binding(0) var accumulated: texture_2d<f32>;
+
+@vertex
+fn vs_fullscreen(@builtin(vertex_index) vi: u32) -> @builtin(position) vec4<f32> {
+    // One triangle covering the viewport.
+    let x = f32((vi << 1u) & 2u) * 2.0 - 1.0;
+    let y = f32(vi & 2u) * 2.0 - 1.0;
+    return vec4<f32>(x, y, 0.0, 1.0);
+}
+
+// BT.601 weights, the inverse of the encoder's transform (model::ycrcb_to_rgb).
+fn ycrcb_to_rgb(c: vec3<f32>) -> vec3<f32> {
+    let r = c.x + c.y * (0.701 / 0.5);
+    let b = c.x + c.z * (0.886 / 0.5);
+    let g = (c.x - 0.299 * r - 0.114 * b) / 0.587;
+    return vec3<f32>(r, g, b);
+}
+
+@fragment
+fn fs_resolve(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
+    let a = textureLoad(accumulated, vec2<u32>(pos.xy), 0);
+    // With no terms the sum is zero: black in a float target (as the CPU
+    // renders K = 0), the background on a display, until term 1 arrives.
+    let covered = a.w > 0.5;
+    var rgb = a.xyz;
+    if frame.colour == 0u {
+        rgb = ycrcb_to_rgb(rgb);
+    }
+    if frame.mode == 0u {
+        return select(vec4<f32>(0.0), vec4<f32>(rgb, 1.0), covered);
+    }
+    let lit = covered && frame.terms > 0u;
+    return select(frame.background, vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0), lit);
+}

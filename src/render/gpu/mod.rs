@@ -1,0 +1,159 @@
+//! The GPU renderer of the paper's §4 on wgpu: the decoded model's maps in
+//! texture arrays (one per size group, one for the view maps), a depth
+//! pre-pass, then one additive draw per (group, term) of Eq. 8 into a float
+//! target, resolved to linear RGB; the interpolation rules are the spec's,
+//! the same as the CPU reference renderer's.
+//!
+//! No window or UI code lives here: the viewer and `lfm render` bring a
+//! texture view. [`Headless`] is the offscreen path the tests and
+//! `lfm render` use.
+
+pub mod context;
+pub mod layout;
+pub mod model;
+pub mod pipelines;
+pub mod readback;
+pub mod renderer;
+pub mod shaders;
+pub mod upload;
+
+pub use context::Context;
+pub use model::GpuModel;
+pub use renderer::{Output, Renderer};
+pub use upload::{GeometryData, TermUpload, pack_term};
+
+use crate::model::{Camera, Model};
+
+/// Why the GPU renderer cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// No usable adapter, or one lacking what the renderer needs.
+    #[error("GPU not usable: {0}")]
+    Unsupported(String),
+    /// The model does not fit this device's limits.
+    #[error("the model does not fit this GPU: {0}")]
+    TooLarge(String),
+    /// A device call failed.
+    #[error("GPU error: {0}")]
+    Device(String),
+    /// An upload that does not match the model.
+    #[error("GPU model: {0}")]
+    Model(String),
+}
+
+/// The bounding sphere (centre, radius) of a geometry's vertices; the unit
+/// sphere at the origin for an empty or non-finite one.
+pub fn bounds(g: &crate::model::Geometry) -> (glam::DVec3, f64) {
+    let (mut lo, mut hi) = (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY);
+    for p in &g.positions {
+        lo = lo.min(p.as_dvec3());
+        hi = hi.max(p.as_dvec3());
+    }
+    if lo.is_finite() && hi.is_finite() && (hi - lo).is_finite() {
+        (0.5 * (lo + hi), (0.5 * (hi - lo).length()).max(1e-6))
+    } else {
+        (glam::DVec3::ZERO, 1.0)
+    }
+}
+
+/// Offscreen rendering to linear RGB: a context, a float-output renderer
+/// and the current model.
+pub struct Headless {
+    /// The device.
+    pub ctx: Context,
+    renderer: Renderer,
+    model: Option<GpuModel>,
+    bounds: (glam::DVec3, f64),
+}
+
+impl Headless {
+    /// A headless renderer on the default adapter.
+    pub fn new() -> Result<Headless, GpuError> {
+        let ctx = Context::headless()?;
+        let renderer = Renderer::new(&ctx.device, readback::FLOAT_TARGET, Output::Float);
+        Ok(Headless {
+            ctx,
+            renderer,
+            model: None,
+            bounds: (glam::DVec3::ZERO, 1.0),
+        })
+    }
+
+    /// Allocates a model with room for `layers` terms (no terms uploaded).
+    pub fn set_geometry(
+        &mut self,
+        data: &GeometryData,
+        bounds: (glam::DVec3, f64),
+    ) -> Result<(), GpuError> {
+        self.model = Some(GpuModel::new(
+            &self.ctx.device,
+            self.renderer.layouts(),
+            data,
+        )?);
+        self.bounds = bounds;
+        Ok(())
+    }
+
+    /// Uploads a packed term slot.
+    pub fn upload(&mut self, up: &TermUpload) -> Result<(), GpuError> {
+        let model = self
+            .model
+            .as_mut()
+            .ok_or_else(|| GpuError::Model("a term before the geometry".into()))?;
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        model.apply(&mut enc, up)?;
+        self.ctx.queue.submit([enc.finish()]);
+        self.ctx
+            .take_error()
+            .map_or(Ok(()), |e| Err(GpuError::Device(e)))
+    }
+
+    /// Uploads a whole decoded model (every term it holds).
+    pub fn load(&mut self, model: &Model) -> Result<(), GpuError> {
+        let layers = model
+            .maps
+            .iter()
+            .flat_map(|m| m.channels.iter().map(Vec::len))
+            .max()
+            .unwrap_or(0) as u32;
+        let limits = self.ctx.device.limits();
+        let data = GeometryData::new(&model.geometry, layers, &limits)?;
+        self.set_geometry(&data, bounds(&model.geometry))?;
+        for slot in 0..layers as usize {
+            let up = pack_term(&self.ctx.device, &data.layout, model, slot)?;
+            self.upload(&up)?;
+        }
+        Ok(())
+    }
+
+    /// The model, once set.
+    pub fn model(&self) -> Option<&GpuModel> {
+        self.model.as_ref()
+    }
+
+    /// Renders `cam` with the first `terms` terms: linear RGB per pixel,
+    /// `None` where no surface is (as the CPU renderer returns).
+    pub fn render(
+        &mut self,
+        cam: &Camera,
+        terms: usize,
+    ) -> Result<Vec<Option<[f32; 3]>>, GpuError> {
+        let target = readback::FloatTarget::new(&self.ctx.device, cam.width, cam.height);
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        self.renderer.render(
+            &self.ctx.device,
+            &self.ctx.queue,
+            &mut enc,
+            self.model.as_ref(),
+            cam,
+            self.bounds,
+            terms,
+            &target.view,
+        );
+        let img = target.read(&self.ctx.device, &self.ctx.queue, enc)?;
+        match self.ctx.take_error() {
+            Some(e) => Err(GpuError::Device(e)),
+            None => Ok(img),
+        }
+    }
+}

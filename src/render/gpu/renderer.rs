@@ -1,0 +1,292 @@
+//! The renderer: draws a [`GpuModel`] from a camera into a given texture
+//! view, so the window and `lfm render` share every line of it.
+//!
+//! One frame: a render pass clearing the accumulation target and depth,
+//! the depth pre-pass over all triangles, then the paper's texture-sorted
+//! loop: for each size group (its surface maps bound once), for each term,
+//! one draw adding that term of Eq. 8 (instance index = term). A second pass
+//! resolves the sum to linear RGB into the output view.
+
+use super::layout::FrameUniform;
+use super::model::GpuModel;
+use super::pipelines::{DEPTH, Layouts, Pipelines};
+use crate::model::Camera;
+use glam::{DMat4, DVec4};
+use wgpu::util::DeviceExt;
+
+/// What the output view receives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Output {
+    /// A float target: linear RGB, alpha = coverage (0 where no surface).
+    Float,
+    /// A display (an sRGB view): clamped linear RGB over this linear
+    /// background colour; the background alone until a term is drawn.
+    Display([f32; 4]),
+}
+
+/// Size-dependent targets.
+struct Targets {
+    size: (u32, u32),
+    accumulation: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    resolve_bind: wgpu::BindGroup,
+}
+
+/// Pipelines and targets; the model is passed per frame.
+pub struct Renderer {
+    layouts: Layouts,
+    pipelines: Pipelines,
+    accumulation: wgpu::TextureFormat,
+    frame: wgpu::Buffer,
+    frame_bind: wgpu::BindGroup,
+    targets: Option<Targets>,
+    output: Output,
+}
+
+/// The accumulation format: RGBA32F where the device can blend it (exact
+/// sums, as the CPU's f32), else RGBA16F.
+pub fn accumulation_format(device: &wgpu::Device) -> wgpu::TextureFormat {
+    if device
+        .features()
+        .contains(wgpu::Features::FLOAT32_BLENDABLE)
+    {
+        wgpu::TextureFormat::Rgba32Float
+    } else {
+        wgpu::TextureFormat::Rgba16Float
+    }
+}
+
+/// World to clip space for a pinhole camera (+x right, +y down, +z forward,
+/// pixel centres at half-integers): clip x, y follow the pixel grid, depth
+/// maps [near, far] to [0, 1].
+pub fn clip_from_world(cam: &Camera, near: f64, far: f64) -> DMat4 {
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let a = far / (far - near);
+    let b = -far * near / (far - near);
+    // Rows act on camera-space (x, y, z, 1).
+    let proj = DMat4::from_cols(
+        DVec4::new(2.0 * cam.fx / w, 0.0, 0.0, 0.0),
+        DVec4::new(0.0, -2.0 * cam.fy / h, 0.0, 0.0),
+        DVec4::new(2.0 * cam.cx / w - 1.0, 1.0 - 2.0 * cam.cy / h, a, 1.0),
+        DVec4::new(0.0, 0.0, b, 0.0),
+    );
+    let r = cam.rotation;
+    let t = cam.translation;
+    let view = DMat4::from_cols(
+        r.x_axis.extend(0.0),
+        r.y_axis.extend(0.0),
+        r.z_axis.extend(0.0),
+        t.extend(1.0),
+    );
+    proj * view
+}
+
+/// Near and far planes that enclose a bounding sphere seen from `eye`.
+pub fn depth_range(eye: glam::DVec3, centre: glam::DVec3, radius: f64) -> (f64, f64) {
+    let d = (eye - centre).length();
+    let far = (d + radius) * 1.01 + 1e-6;
+    let near = ((d - radius) * 0.99).max(far * 1e-5);
+    (near, far)
+}
+
+impl Renderer {
+    /// A renderer writing `output` into views of format `format`.
+    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat, output: Output) -> Renderer {
+        let layouts = Layouts::new(device);
+        let accumulation = accumulation_format(device);
+        let pipelines = Pipelines::new(device, &layouts, accumulation, format);
+        let frame = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("lfm frame"),
+            contents: bytemuck::bytes_of(&FrameUniform::zeroed()),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let frame_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("lfm frame"),
+            layout: &layouts.frame,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: frame.as_entire_binding(),
+            }],
+        });
+        Renderer {
+            layouts,
+            pipelines,
+            accumulation,
+            frame,
+            frame_bind,
+            targets: None,
+            output,
+        }
+    }
+
+    /// The bind-group layouts a [`GpuModel`] must be built with.
+    pub fn layouts(&self) -> &Layouts {
+        &self.layouts
+    }
+
+    /// The accumulation target's format.
+    pub fn accumulation(&self) -> wgpu::TextureFormat {
+        self.accumulation
+    }
+
+    /// Sets the display background.
+    pub fn set_output(&mut self, output: Output) {
+        self.output = output;
+    }
+
+    fn targets(&mut self, device: &wgpu::Device, size: (u32, u32)) -> &Targets {
+        let size = (size.0.max(1), size.1.max(1));
+        if self.targets.as_ref().is_none_or(|t| t.size != size) {
+            let tex = |label: &str, format: wgpu::TextureFormat| {
+                device
+                    .create_texture(&wgpu::TextureDescriptor {
+                        label: Some(label),
+                        size: wgpu::Extent3d {
+                            width: size.0,
+                            height: size.1,
+                            depth_or_array_layers: 1,
+                        },
+                        mip_level_count: 1,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format,
+                        usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                            | wgpu::TextureUsages::TEXTURE_BINDING,
+                        view_formats: &[],
+                    })
+                    .create_view(&Default::default())
+            };
+            let accumulation = tex("lfm accumulation", self.accumulation);
+            let depth = tex("lfm depth", DEPTH);
+            let resolve_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("lfm resolve"),
+                layout: &self.layouts.resolve,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&accumulation),
+                }],
+            });
+            self.targets = Some(Targets {
+                size,
+                accumulation,
+                depth,
+                resolve_bind,
+            });
+        }
+        self.targets.as_ref().expect("just set")
+    }
+
+    /// Records a frame of `model` seen by `cam` with its first `terms` terms
+    /// (at most those uploaded) into `view`, which must be `cam.width ×
+    /// cam.height`. `bounds` is the model's bounding sphere (centre,
+    /// radius), for the depth range.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        model: Option<&GpuModel>,
+        cam: &Camera,
+        bounds: (glam::DVec3, f64),
+        terms: usize,
+        view: &wgpu::TextureView,
+    ) {
+        let terms = model.map_or(0, |m| terms.min(m.terms_ready()));
+        let eye = cam.center();
+        let (near, far) = depth_range(eye, bounds.0, bounds.1);
+        let l = model.map(|m| m.layout());
+        let (mode, background) = match self.output {
+            Output::Float => (0, [0.0; 4]),
+            Output::Display(bg) => (1, bg),
+        };
+        let uniform = FrameUniform {
+            clip_from_world: clip_from_world(cam, near, far).as_mat4().to_cols_array_2d(),
+            eye: eye.as_vec3().extend(1.0).to_array(),
+            background,
+            layers: l.map_or(1, |l| l.layers),
+            view_res: l.map_or(1, |l| l.view_res),
+            view_cols: l.map_or(1, |l| l.view_cols),
+            view_per_page: l.map_or(1, |l| l.view_cols * l.view_rows),
+            colour: model.map_or(0, |m| m.colour()),
+            mode,
+            terms: terms as u32,
+            _pad: 0,
+        };
+        queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
+        let frame_bind = self.frame_bind.clone();
+        let depth_pipe = self.pipelines.depth.clone();
+        let term_pipe = self.pipelines.term.clone();
+        let resolve_pipe = self.pipelines.resolve.clone();
+        let targets = self.targets(device, (cam.width, cam.height));
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("lfm light field"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &targets.accumulation,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            if let Some(m) = model {
+                pass.set_bind_group(0, &frame_bind, &[]);
+                pass.set_bind_group(1, m.model_bind(), &[]);
+                let groups = &m.layout().groups;
+                pass.set_pipeline(&depth_pipe);
+                for (g, grp) in groups.iter().enumerate() {
+                    if grp.count > 0 {
+                        pass.set_bind_group(2, m.group_bind(g), &[]);
+                        pass.draw(3 * grp.start..3 * (grp.start + grp.count), 0..1);
+                    }
+                }
+                pass.set_pipeline(&term_pipe);
+                for (g, grp) in groups.iter().enumerate() {
+                    if grp.count == 0 {
+                        continue;
+                    }
+                    pass.set_bind_group(2, m.group_bind(g), &[]);
+                    for k in 0..terms as u32 {
+                        pass.draw(3 * grp.start..3 * (grp.start + grp.count), k..k + 1);
+                    }
+                }
+            }
+        }
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("lfm resolve"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&resolve_pipe);
+        pass.set_bind_group(0, &frame_bind, &[]);
+        pass.set_bind_group(1, &targets.resolve_bind, &[]);
+        pass.draw(0..3, 0..1);
+    }
+}
+
+use bytemuck::Zeroable;

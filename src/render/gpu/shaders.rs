@@ -1,0 +1,10 @@
+//! The WGSL sources (`shaders/*.wgsl`), embedded at build time.
+
+/// Depth pre-pass and the additive per-(group, term) passes of Eq. 8.
+pub const LIGHT_FIELD: &str = include_str!("../../../shaders/light_field.wgsl");
+
+/// The accumulated sum to linear RGB, for float and display targets.
+pub const RESOLVE: &str = include_str!("../../../shaders/resolve.wgsl");
+
+/// Every shader, by file name (the naga test validates each).
+pub const ALL: &[(&str, &str)] = &[("light_field.wgsl", LIGHT_FIELD), ("resolve.wgsl", RESOLVE)];

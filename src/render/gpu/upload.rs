@@ -1,0 +1,227 @@
+//! Packing the decoded model into the GPU layout, off the render thread.
+//!
+//! A term's maps are written straight into a staging buffer mapped at
+//! creation (`MAP_WRITE | COPY_SRC`) by whichever thread decodes; the
+//! render thread only records the buffer-to-texture copies between frames
+//! ([`super::GpuModel::apply`]). Each term slot is packed and uploaded
+//! once: a few large copies per term (one per page), never one call per
+//! element. The buffer is dropped after the copies are submitted.
+
+use super::GpuError;
+use super::layout::{ElementGpu, GpuLayout, NONE};
+use crate::model::{Geometry, Model, texel_index};
+
+/// Bytes per texel (RGBA32F).
+pub const TEXEL_BYTES: u32 = 16;
+
+/// Where one page's layer lies in a staging buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PageCopy {
+    /// `None`: the view maps; `Some(g)`: size group `g`'s surface maps.
+    pub group: Option<usize>,
+    /// Array layer.
+    pub layer: u32,
+    /// Offset in the buffer.
+    pub offset: u64,
+    /// Row pitch (a multiple of 256).
+    pub bytes_per_row: u32,
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+}
+
+/// One term slot, packed and ready to copy.
+#[derive(Debug)]
+pub struct TermUpload {
+    /// The term slot (0-based).
+    pub slot: u32,
+    /// The staging buffer, unmapped.
+    pub buffer: wgpu::Buffer,
+    /// The copies out of it.
+    pub copies: Vec<PageCopy>,
+}
+
+/// The geometry's buffers' contents.
+#[derive(Debug, Clone)]
+pub struct GeometryData {
+    /// The layout they follow.
+    pub layout: GpuLayout,
+    /// Vertex positions (w = 1).
+    pub positions: Vec<[f32; 4]>,
+    /// Triangles in draw order.
+    pub triangles: Vec<super::layout::TriangleGpu>,
+    /// Element frames.
+    pub elements: Vec<ElementGpu>,
+    /// 0: YCrCb, 1: RGB.
+    pub colour: u32,
+}
+
+impl GeometryData {
+    /// The buffers' contents for `g`, with room for `layers` terms.
+    pub fn new(g: &Geometry, layers: u32, limits: &wgpu::Limits) -> Result<GeometryData, GpuError> {
+        let layout = GpuLayout::new(g, layers, limits)?;
+        let triangles = layout.triangles(g);
+        Ok(GeometryData {
+            positions: g.positions.iter().map(|p| [p.x, p.y, p.z, 1.0]).collect(),
+            elements: g
+                .elements
+                .iter()
+                .map(|e| ElementGpu {
+                    x: e.frame[0].extend(0.0).to_array(),
+                    y: e.frame[1].extend(0.0).to_array(),
+                })
+                .collect(),
+            triangles,
+            layout,
+            colour: match g.colour {
+                crate::model::ColourSpace::YCrCb => 0,
+                crate::model::ColourSpace::Rgb => 1,
+            },
+        })
+    }
+}
+
+fn pitch(width: u32) -> u32 {
+    (width * TEXEL_BYTES).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+}
+
+/// The copies term slot `slot` needs and the buffer size they take.
+fn plan(layout: &GpuLayout, slot: u32) -> (Vec<PageCopy>, u64) {
+    let mut copies = Vec::new();
+    let mut offset = 0u64;
+    let (vw, vh) = layout.view_size();
+    for page in 0..layout.view_pages {
+        copies.push(PageCopy {
+            group: None,
+            layer: page * layout.layers + slot,
+            offset,
+            bytes_per_row: pitch(vw),
+            width: vw,
+            height: vh,
+        });
+        offset += pitch(vw) as u64 * vh as u64;
+    }
+    for (gi, g) in layout.groups.iter().enumerate() {
+        if g.count == 0 {
+            continue;
+        }
+        for page in 0..g.pages {
+            copies.push(PageCopy {
+                group: Some(gi),
+                layer: page * layout.layers + slot,
+                offset,
+                bytes_per_row: pitch(g.width()),
+                width: g.width(),
+                height: g.height(),
+            });
+            offset += pitch(g.width()) as u64 * g.height() as u64;
+        }
+    }
+    (copies, offset)
+}
+
+/// Writes term slot `slot` of `model` (each element's `slot`-th term per
+/// channel, zero where a channel has fewer) into `out`, laid as `copies`.
+fn pack(layout: &GpuLayout, model: &Model, slot: usize, copies: &[PageCopy], out: &mut [u8]) {
+    let g = &model.geometry;
+    let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, v: [f32; 3]| {
+        let at = (copy.offset
+            + y as u64 * copy.bytes_per_row as u64
+            + x as u64 * TEXEL_BYTES as u64) as usize;
+        for (c, value) in v.iter().enumerate() {
+            out[at + 4 * c..at + 4 * c + 4].copy_from_slice(&value.to_le_bytes());
+        }
+    };
+    let first_page = |group: Option<usize>| {
+        copies
+            .iter()
+            .position(|c| c.group == group)
+            .expect("the plan has every page")
+    };
+    let n = layout.view_res;
+    let view0 = first_page(None);
+    for (e, maps) in model.maps.iter().enumerate() {
+        let (page, ox, oy) = layout.view_cell(e as u32);
+        let copy = &copies[view0 + page as usize];
+        let terms = maps.channels.each_ref().map(|c| c.get(slot));
+        if terms.iter().all(Option::is_none) {
+            continue;
+        }
+        for j in 0..n {
+            for i in 0..n {
+                let k = (j * n + i) as usize;
+                let v = terms.map(|t| t.and_then(|t| t.view.get(k).copied()).unwrap_or(0.0));
+                put(out, copy, ox + i, oy + j, v);
+            }
+        }
+    }
+    for (gi, grp) in layout.groups.iter().enumerate() {
+        if grp.count == 0 {
+            continue;
+        }
+        let page0 = first_page(Some(gi));
+        let s = grp.s;
+        for rank in 0..grp.count {
+            let t = layout.order[(grp.start + rank) as usize] as usize;
+            for k in 0..3 {
+                let e = g.triangle_elements[t][k];
+                if e == NONE {
+                    continue;
+                }
+                let el = &g.elements[e as usize];
+                let Some(&off) = el.texel_offsets.get(g.triangle_slots[t][k] as usize) else {
+                    continue;
+                };
+                let terms = model.maps[e as usize]
+                    .channels
+                    .each_ref()
+                    .map(|c| c.get(slot));
+                if terms.iter().all(Option::is_none) {
+                    continue;
+                }
+                let (page, ox, oy) = grp.square(3 * rank + k as u32);
+                let copy = &copies[page0 + page as usize];
+                for j in 0..s {
+                    for i in 0..s - j {
+                        let at = off as usize + texel_index(s, i, j) as usize;
+                        let v = terms
+                            .map(|t| t.and_then(|t| t.surface.get(at).copied()).unwrap_or(0.0));
+                        put(out, copy, ox + i, oy + j, v);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Packs term slot `slot` of `model` into a new staging buffer on `device`
+/// (any thread).
+pub fn pack_term(
+    device: &wgpu::Device,
+    layout: &GpuLayout,
+    model: &Model,
+    slot: usize,
+) -> Result<TermUpload, GpuError> {
+    let (copies, size) = plan(layout, slot as u32);
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("lfm term staging"),
+        size: size.max(wgpu::COPY_BUFFER_ALIGNMENT),
+        usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: true,
+    });
+    // Mapped memory may be write-combined: pack into ordinary memory, then
+    // copy it in with one write.
+    let mut bytes = vec![0u8; buffer.size() as usize];
+    pack(layout, model, slot, &copies, &mut bytes);
+    match buffer.slice(..).get_mapped_range_mut() {
+        Ok(mut view) => view.copy_from_slice(&bytes),
+        Err(e) => return Err(GpuError::Device(format!("mapping a staging buffer: {e}"))),
+    }
+    buffer.unmap();
+    Ok(TermUpload {
+        slot: slot as u32,
+        buffer,
+        copies,
+    })
+}
