@@ -214,6 +214,16 @@ impl Assembler {
         Ok(())
     }
 
+    /// The geometry, once read (its colour space set by the manifest).
+    pub fn geometry(&self) -> Option<&Geometry> {
+        self.geometry.as_ref()
+    }
+
+    /// Each element's complete terms so far, indexed like the geometry's elements.
+    pub fn maps(&self) -> &[ElementMaps] {
+        &self.maps
+    }
+
     /// The model with the complete terms so far (`None` before the geometry).
     pub fn model(&self) -> Option<Model> {
         Some(Model {

@@ -20,6 +20,101 @@ pub trait Source: Send {
     fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>>;
 }
 
+impl Source for Box<dyn Source> {
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>> {
+        (**self).read_at(offset, len)
+    }
+}
+
+/// A source read no faster than `rate` bytes per second (a slow link, for
+/// watching a client refine; the stream route throttles on the server instead).
+pub struct Throttled<S> {
+    inner: S,
+    rate: u64,
+}
+
+impl<S: Source> Throttled<S> {
+    /// Wraps `inner` at `rate` bytes per second (0: unthrottled).
+    pub fn new(inner: S, rate: u64) -> Throttled<S> {
+        Throttled { inner, rate }
+    }
+}
+
+impl<S: Source> Source for Throttled<S> {
+    fn read_at(&mut self, offset: u64, len: u64) -> Result<Vec<u8>> {
+        if self.rate == 0 {
+            return self.inner.read_at(offset, len);
+        }
+        // Pieces of a tenth of a second each, so progress is seen as it goes.
+        let piece = (self.rate / 10).max(1);
+        let mut out = Vec::new();
+        while (out.len() as u64) < len {
+            let start = std::time::Instant::now();
+            let want = piece.min(len - out.len() as u64);
+            let b = self.inner.read_at(offset + out.len() as u64, want)?;
+            let n = b.len() as u64;
+            out.extend(b);
+            let due = std::time::Duration::from_secs_f64(n as f64 / self.rate as f64);
+            if let Some(rest) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(rest);
+            }
+            if n < want {
+                break;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The stream route of an `lfm-serve` archive URL
+/// (`…/archives/NAME.lfm` → `…/api/archives/NAME/stream`, with `rate=`
+/// bytes per second when given), or `None` for a URL of another shape.
+pub fn stream_url(file_url: &str, rate: Option<u64>) -> Option<String> {
+    let (base, file) = file_url.rsplit_once("/archives/")?;
+    let name = file.strip_suffix(".lfm")?;
+    if name.is_empty() || name.contains(['/', '?', '#']) {
+        return None;
+    }
+    let mut url = format!("{base}/api/archives/{name}/stream");
+    if let Some(r) = rate {
+        url.push_str(&format!("?rate={r}"));
+    }
+    Some(url)
+}
+
+/// Opens an archive given as a path or an http:// URL: a file read in
+/// pieces, HTTP ranges, or with `stream` the stream route (falling back to
+/// ranges). `rate` throttles to that many bytes per second (on the server
+/// for the stream, here otherwise).
+pub fn open(archive: &str, stream: bool, rate: Option<u64>) -> Result<Box<dyn Source>> {
+    let is_url = super::http::is_url(archive);
+    if stream {
+        if !is_url {
+            return Err(ArchiveError::Http {
+                url: archive.to_string(),
+                why: "--stream needs an lfm-serve URL (http://HOST/archives/NAME.lfm)".into(),
+            });
+        }
+        let Some(s) = stream_url(archive, rate) else {
+            return Err(ArchiveError::Http {
+                url: archive.to_string(),
+                why: "--stream needs an lfm-serve URL of the form http://HOST/archives/NAME.lfm"
+                    .into(),
+            });
+        };
+        return Ok(Box::new(StreamSource::new(&s, archive)));
+    }
+    let inner: Box<dyn Source> = if is_url {
+        Box::new(super::http::Remote::new(archive))
+    } else {
+        Box::new(FileSource::open(Path::new(archive))?)
+    };
+    Ok(match rate {
+        Some(r) => Box::new(Throttled::new(inner, r)),
+        None => inner,
+    })
+}
+
 /// A local file, read by positioned reads.
 pub struct FileSource {
     file: std::fs::File,

@@ -9,6 +9,7 @@
 //! `lfm render` use.
 
 pub mod context;
+pub mod feed;
 pub mod layout;
 pub mod model;
 pub mod pipelines;
@@ -120,7 +121,13 @@ impl Headless {
         let data = GeometryData::new(&model.geometry, layers, &limits)?;
         self.set_geometry(&data, bounds(&model.geometry))?;
         for slot in 0..layers as usize {
-            let up = pack_term(&self.ctx.device, &data.layout, model, slot)?;
+            let up = pack_term(
+                &self.ctx.device,
+                &data.layout,
+                &model.geometry,
+                &model.maps,
+                slot,
+            )?;
             self.upload(&up)?;
         }
         Ok(())

@@ -26,6 +26,7 @@ pub struct GpuModel {
     view_texture: wgpu::Texture,
     groups: Vec<GroupGpu>,
     uploaded: Vec<bool>,
+    uploads: usize,
     bytes: u64,
 }
 
@@ -178,12 +179,15 @@ impl GpuModel {
             view_texture,
             groups,
             uploaded: vec![false; l.layers as usize],
+            uploads: 0,
             bytes,
         }
     }
 
-    /// Records the copies of a packed term slot. A slot already uploaded is
-    /// refused: each is uploaded once.
+    /// Records the copies of a packed term slot. The feed packs each slot
+    /// once, when its term completes; it packs a slot again only for an
+    /// archive where an element's channel skips a term, whose later maps
+    /// then fill an earlier slot (see [`Self::uploads`]).
     pub fn apply(
         &mut self,
         encoder: &mut wgpu::CommandEncoder,
@@ -236,12 +240,19 @@ impl GpuModel {
             );
         }
         self.uploaded[slot] = true;
+        self.uploads += 1;
         Ok(())
     }
 
     /// Term slots uploaded from the first: the terms that can be drawn.
     pub fn terms_ready(&self) -> usize {
         self.uploaded.iter().take_while(|&&u| u).count()
+    }
+
+    /// Slot uploads recorded so far (one per term for an archive whose
+    /// channels never skip a term).
+    pub fn uploads(&self) -> usize {
+        self.uploads
     }
 
     /// Term slots allocated.

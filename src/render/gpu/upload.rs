@@ -9,7 +9,7 @@
 
 use super::GpuError;
 use super::layout::{ElementGpu, GpuLayout, NONE};
-use crate::model::{Geometry, Model, texel_index};
+use crate::model::{ElementMaps, Geometry, texel_index};
 
 /// Bytes per texel (RGBA32F).
 pub const TEXEL_BYTES: u32 = 16;
@@ -123,8 +123,14 @@ fn plan(layout: &GpuLayout, slot: u32) -> (Vec<PageCopy>, u64) {
 
 /// Writes term slot `slot` of `model` (each element's `slot`-th term per
 /// channel, zero where a channel has fewer) into `out`, laid as `copies`.
-fn pack(layout: &GpuLayout, model: &Model, slot: usize, copies: &[PageCopy], out: &mut [u8]) {
-    let g = &model.geometry;
+fn pack(
+    layout: &GpuLayout,
+    g: &Geometry,
+    maps: &[ElementMaps],
+    slot: usize,
+    copies: &[PageCopy],
+    out: &mut [u8],
+) {
     let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, v: [f32; 3]| {
         let at = (copy.offset
             + y as u64 * copy.bytes_per_row as u64
@@ -141,7 +147,7 @@ fn pack(layout: &GpuLayout, model: &Model, slot: usize, copies: &[PageCopy], out
     };
     let n = layout.view_res;
     let view0 = first_page(None);
-    for (e, maps) in model.maps.iter().enumerate() {
+    for (e, maps) in maps.iter().enumerate() {
         let (page, ox, oy) = layout.view_cell(e as u32);
         let copy = &copies[view0 + page as usize];
         let terms = maps.channels.each_ref().map(|c| c.get(slot));
@@ -173,10 +179,10 @@ fn pack(layout: &GpuLayout, model: &Model, slot: usize, copies: &[PageCopy], out
                 let Some(&off) = el.texel_offsets.get(g.triangle_slots[t][k] as usize) else {
                     continue;
                 };
-                let terms = model.maps[e as usize]
-                    .channels
-                    .each_ref()
-                    .map(|c| c.get(slot));
+                let Some(m) = maps.get(e as usize) else {
+                    continue;
+                };
+                let terms = m.channels.each_ref().map(|c| c.get(slot));
                 if terms.iter().all(Option::is_none) {
                     continue;
                 }
@@ -195,12 +201,13 @@ fn pack(layout: &GpuLayout, model: &Model, slot: usize, copies: &[PageCopy], out
     }
 }
 
-/// Packs term slot `slot` of `model` into a new staging buffer on `device`
-/// (any thread).
+/// Packs term slot `slot` of a model (its geometry and each element's
+/// terms) into a new staging buffer on `device` (any thread).
 pub fn pack_term(
     device: &wgpu::Device,
     layout: &GpuLayout,
-    model: &Model,
+    g: &Geometry,
+    maps: &[ElementMaps],
     slot: usize,
 ) -> Result<TermUpload, GpuError> {
     let (copies, size) = plan(layout, slot as u32);
@@ -213,7 +220,7 @@ pub fn pack_term(
     // Mapped memory may be write-combined: pack into ordinary memory, then
     // copy it in with one write.
     let mut bytes = vec![0u8; buffer.size() as usize];
-    pack(layout, model, slot, &copies, &mut bytes);
+    pack(layout, g, maps, slot, &copies, &mut bytes);
     match buffer.slice(..).get_mapped_range_mut() {
         Ok(mut view) => view.copy_from_slice(&bytes),
         Err(e) => return Err(GpuError::Device(format!("mapping a staging buffer: {e}"))),

@@ -8,6 +8,11 @@ use lfm::simulate::{self, DEMO_SCENE, Scene};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "gpu")]
+mod render_cmd;
+#[cfg(feature = "gpu")]
+mod view;
+
 #[derive(Parser)]
 #[command(
     name = "lfm",
@@ -69,6 +74,39 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render an archive on the GPU, offscreen: one PNG per camera (per
+    /// completed term with --every-term); with a capture, psnr.csv against
+    /// its test photos, computed as `lfm eval` does.
+    #[cfg(feature = "gpu")]
+    Render {
+        /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
+        archive: String,
+        /// A capture folder (its test views and photos) or a transforms.json.
+        #[arg(long)]
+        cameras: PathBuf,
+        /// Output folder.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Render with the first K terms (default: all).
+        #[arg(long)]
+        terms: Option<usize>,
+        /// Render every camera after each term as it arrives (NAME-kK.png).
+        #[arg(long)]
+        every_term: bool,
+        /// Image size WxH (default: each camera's own).
+        #[arg(long, value_parser = render_cmd::parse_size)]
+        size: Option<(u32, u32)>,
+        /// Read lfm-serve's progressive stream instead of byte ranges.
+        #[arg(long)]
+        stream: bool,
+        /// Bytes per second (the stream's rate=, or a throttle on ranges and files).
+        #[arg(long)]
+        rate: Option<u64>,
+    },
+    /// Open an archive in a window, refining as its terms arrive: drag to
+    /// orbit, wheel to zoom, R to reset the view, Esc to quit.
+    #[cfg(feature = "gpu")]
+    View(view::ViewArgs),
     /// Image PSNR of a capture's test views rendered from an archive's first K terms.
     Eval {
         /// The archive: a file or an http:// URL (only the bytes the terms need are fetched).
@@ -365,6 +403,28 @@ fn run(cli: Cli) -> Result<()> {
             terms,
             json,
         } => run_eval(&archive, &capture, terms, json),
+        #[cfg(feature = "gpu")]
+        Command::Render {
+            archive,
+            cameras,
+            out,
+            terms,
+            every_term,
+            size,
+            stream,
+            rate,
+        } => render_cmd::run(render_cmd::RenderArgs {
+            archive,
+            cameras,
+            out,
+            terms,
+            every_term,
+            size,
+            stream,
+            rate,
+        }),
+        #[cfg(feature = "gpu")]
+        Command::View(args) => view::run(args),
         Command::Bench(BenchCommand::Accuracy {
             capture,
             out,

@@ -1,0 +1,171 @@
+//! The progressive feed the clients share: the archive loader
+//! ([`crate::archive::loader`]: a file in pieces, HTTP ranges, or the stream
+//! route with range fallback) on one thread, and on another the assembler
+//! and the packing of each completed term into a staging buffer. The render
+//! thread receives [`Update`]s and only records copies between frames.
+
+use super::upload::{GeometryData, TermUpload, pack_term};
+use crate::archive::loader::{self, Progress, Source};
+use crate::archive::{Assembler, Event};
+use std::sync::mpsc;
+
+/// What the feed sends, in order.
+#[derive(Debug)]
+pub enum Update {
+    /// The header: terms and bytes the archive declares.
+    Head {
+        /// Terms declared.
+        terms: usize,
+        /// File length declared.
+        bytes: u64,
+    },
+    /// The geometry has arrived: allocate the model.
+    Geometry {
+        /// Buffers and layout.
+        data: Box<GeometryData>,
+        /// Bounding sphere (centre, radius).
+        bounds: (glam::DVec3, f64),
+        /// Bytes received so far.
+        bytes: u64,
+    },
+    /// Term `k` is complete; its slot (and any slot a later term filled in)
+    /// packed for upload.
+    Term {
+        /// The term, 1-based.
+        k: usize,
+        /// The packed slots.
+        uploads: Vec<TermUpload>,
+        /// Bytes received so far.
+        bytes: u64,
+    },
+    /// A read failed and was retried from `from`.
+    Resumed {
+        /// Where the retry started.
+        from: u64,
+        /// What failed.
+        why: String,
+    },
+    /// Loading stopped on an error; what was sent before stays valid.
+    Failed(String),
+    /// Everything asked for has arrived.
+    Done {
+        /// Bytes received.
+        bytes: u64,
+    },
+}
+
+/// Starts the feed: up to `max_terms` terms (all with `None`) from `source`,
+/// packed for `device` within `limits`. `wake` is called after each update
+/// is sent (a window's event-loop proxy, say).
+pub fn spawn(
+    source: impl Source + 'static,
+    max_terms: Option<usize>,
+    device: wgpu::Device,
+    limits: wgpu::Limits,
+    wake: impl Fn() + Send + 'static,
+) -> mpsc::Receiver<Update> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let progress = loader::spawn(source, max_terms);
+        let send = |u: Update| {
+            let ok = tx.send(u).is_ok();
+            wake();
+            ok
+        };
+        let mut asm = Assembler::default();
+        let mut layout = None;
+        // Terms per element and channel already packed.
+        let mut counts: Vec<[usize; 3]> = Vec::new();
+        let mut packed: Vec<bool> = Vec::new();
+        let mut received = 0u64;
+        for p in progress {
+            let ok = match p {
+                Progress::Event(ev) => {
+                    let head = match &ev {
+                        Event::Toc(h, _) => Some((h.terms as usize, h.file_len)),
+                        _ => None,
+                    };
+                    let geometry = matches!(ev, Event::Geometry(_));
+                    if let Err(e) = asm.apply(ev) {
+                        send(Update::Failed(e.to_string()));
+                        return;
+                    }
+                    if let Some((terms, bytes)) = head
+                        && !send(Update::Head { terms, bytes })
+                    {
+                        return;
+                    }
+                    if geometry && let Some(g) = asm.geometry() {
+                        let declared = asm.header().map_or(0, |h| h.terms as usize);
+                        let slots = max_terms.map_or(declared, |m| m.min(declared));
+                        match GeometryData::new(g, slots as u32, &limits) {
+                            Ok(data) => {
+                                counts = vec![[0; 3]; g.elements.len()];
+                                packed = vec![false; data.layout.layers as usize];
+                                layout = Some(data.layout.clone());
+                                let bounds = super::bounds(g);
+                                if !send(Update::Geometry {
+                                    data: Box::new(data),
+                                    bounds,
+                                    bytes: received,
+                                }) {
+                                    return;
+                                }
+                            }
+                            Err(e) => {
+                                send(Update::Failed(e.to_string()));
+                                return;
+                            }
+                        }
+                    }
+                    true
+                }
+                Progress::TermComplete { k, bytes } => {
+                    received = bytes;
+                    let (Some(l), Some(g)) = (layout.as_ref(), asm.geometry()) else {
+                        send(Update::Failed(format!("term {k} before the geometry")));
+                        return;
+                    };
+                    // Slots to pack: this term's, and any earlier slot a
+                    // later term filled in (an element whose channel skipped
+                    // a term has its next map in an earlier slot).
+                    let mut slots: Vec<usize> = Vec::new();
+                    if k >= 1 && k - 1 < packed.len() && !packed[k - 1] {
+                        slots.push(k - 1);
+                    }
+                    for (e, m) in asm.maps().iter().enumerate() {
+                        for c in 0..3 {
+                            let n = m.channels[c].len();
+                            for j in counts[e][c]..n {
+                                if j < packed.len() && !slots.contains(&j) {
+                                    slots.push(j);
+                                }
+                            }
+                            counts[e][c] = n;
+                        }
+                    }
+                    slots.sort_unstable();
+                    let mut uploads = Vec::with_capacity(slots.len());
+                    for j in slots {
+                        match pack_term(&device, l, g, asm.maps(), j) {
+                            Ok(u) => uploads.push(u),
+                            Err(e) => {
+                                send(Update::Failed(e.to_string()));
+                                return;
+                            }
+                        }
+                        packed[j] = true;
+                    }
+                    send(Update::Term { k, uploads, bytes })
+                }
+                Progress::Resumed { from, why } => send(Update::Resumed { from, why }),
+                Progress::Failed(why) => send(Update::Failed(why)),
+                Progress::Done { bytes } => send(Update::Done { bytes }),
+            };
+            if !ok {
+                return;
+            }
+        }
+    });
+    rx
+}
