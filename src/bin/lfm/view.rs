@@ -1,12 +1,525 @@
-//! `lfm view`: the window.
-use anyhow::Result;
+//! `lfm view`: a window (winit) on the shared GPU renderer, with an orbit
+//! camera and a heads-up display (egui). The archive arrives through the
+//! progressive feed on other threads; between frames the loop records at
+//! most one term's copies, so a frame never waits on decoding.
+
+use anyhow::{Context as _, Result};
+use lfm::model::Camera;
+use lfm::render::gpu::feed::{self, Update};
+use lfm::render::gpu::{Context, GpuModel, Output, Renderer};
+use std::sync::Arc;
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+use winit::application::ApplicationHandler;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
+use winit::keyboard::{Key, NamedKey};
+use winit::window::{Window, WindowId};
 
 #[derive(clap::Args)]
 pub struct ViewArgs {
-    /// The archive: a file or an http:// URL.
+    /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
     pub archive: String,
+    /// Read lfm-serve's progressive stream instead of byte ranges.
+    #[arg(long)]
+    pub stream: bool,
+    /// Bytes per second (the stream's rate=, or a throttle on ranges and files).
+    #[arg(long)]
+    pub rate: Option<u64>,
+    /// Window size WxH.
+    #[arg(long, value_parser = super::render_cmd::parse_size, default_value = "960x720")]
+    pub size: (u32, u32),
+    /// Close the window this many seconds after the last term arrived (for scripts).
+    #[arg(long)]
+    pub quit_after: Option<f64>,
 }
 
-pub fn run(_a: ViewArgs) -> Result<()> {
-    anyhow::bail!("not yet")
+/// Linear background colour: a dark grey that no lit surface is mistaken for.
+const BACKGROUND: [f32; 4] = [0.02, 0.025, 0.03, 1.0];
+
+/// An orbit camera of our own (40 lines, no dependency): yaw and pitch
+/// about the model's centre, distance in multiples of its radius.
+#[derive(Debug, Clone, Copy)]
+struct Orbit {
+    yaw: f64,
+    pitch: f64,
+    distance: f64,
+    /// World up: +Y, or +Z (U toggles), as captures differ.
+    z_up: bool,
+}
+
+impl Orbit {
+    fn reset(z_up: bool) -> Orbit {
+        Orbit {
+            yaw: 0.6,
+            pitch: 0.35,
+            distance: 2.8,
+            z_up,
+        }
+    }
+
+    fn camera(&self, bounds: (glam::DVec3, f64), (w, h): (u32, u32)) -> Camera {
+        let (c, r) = bounds;
+        let (sy, cy) = self.yaw.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        let (dir, up) = if self.z_up {
+            (glam::DVec3::new(cp * sy, -cp * cy, sp), glam::DVec3::Z)
+        } else {
+            (glam::DVec3::new(cp * sy, sp, cp * cy), glam::DVec3::Y)
+        };
+        // 45° across the narrower side.
+        let fov = 45f64.to_radians();
+        let fov_x = if w >= h {
+            2.0 * ((0.5 * fov).tan() * w as f64 / h.max(1) as f64).atan()
+        } else {
+            fov
+        };
+        Camera::look_at(
+            "view".into(),
+            Default::default(),
+            c + dir * (self.distance * r),
+            c,
+            up,
+            fov_x,
+            w.max(1),
+            h.max(1),
+        )
+    }
+}
+
+/// What the display shows about the load.
+#[derive(Default)]
+struct Status {
+    declared_terms: usize,
+    terms: usize,
+    bytes: u64,
+    total: u64,
+    error: Option<String>,
+    note: Option<String>,
+    done_at: Option<Instant>,
+    first_frame_with_terms: Option<Duration>,
+}
+
+struct Gpu {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    view_format: wgpu::TextureFormat,
+    ctx: Context,
+    renderer: Renderer,
+    model: Option<GpuModel>,
+    bounds: (glam::DVec3, f64),
+    egui_ctx: egui::Context,
+    egui_state: egui_winit::State,
+    egui_renderer: egui_wgpu::Renderer,
+}
+
+struct App {
+    args: ViewArgs,
+    proxy: EventLoopProxy<()>,
+    gpu: Option<Gpu>,
+    updates: Option<Receiver<Update>>,
+    status: Status,
+    orbit: Orbit,
+    dragging: Option<(f64, f64)>,
+    cursor: (f64, f64),
+    started: Instant,
+    last_frame: Option<Instant>,
+    frame_ms: f64,
+    failure: Option<anyhow::Error>,
+}
+
+impl App {
+    fn init(&mut self, el: &ActiveEventLoop) -> Result<()> {
+        let (w, h) = self.args.size;
+        let attrs = Window::default_attributes()
+            .with_title(format!("lfm view {}", self.args.archive))
+            .with_inner_size(winit::dpi::PhysicalSize::new(w, h));
+        let window = Arc::new(el.create_window(attrs).context("opening a window")?);
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(
+                Box::new(el.owned_display_handle()),
+            ));
+        let surface = instance
+            .create_surface(window.clone())
+            .context("creating the window's surface")?;
+        let ctx = Context::with_instance(instance, Some(&surface))?;
+        let size = window.inner_size();
+        let mut config = surface
+            .get_default_config(&ctx.adapter, size.width.max(1), size.height.max(1))
+            .context("the window's surface is not supported by this GPU")?;
+        // Draw through an sRGB view so the hardware encodes, whatever the surface offers.
+        let view_format = config.format.add_srgb_suffix();
+        config.view_formats = vec![view_format];
+        surface.configure(&ctx.device, &config);
+        let renderer = Renderer::new(&ctx.device, view_format, Output::Display(BACKGROUND));
+        let egui_ctx = egui::Context::default();
+        let egui_state = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(ctx.device.limits().max_texture_dimension_2d as usize),
+        );
+        let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, view_format, Default::default());
+        let source =
+            lfm::archive::loader::open(&self.args.archive, self.args.stream, self.args.rate)?;
+        let proxy = self.proxy.clone();
+        self.updates = Some(feed::spawn(
+            source,
+            None,
+            ctx.device.clone(),
+            ctx.device.limits(),
+            move || {
+                let _ = proxy.send_event(());
+            },
+        ));
+        println!("lfm view: {} on {}", self.args.archive, ctx.describe());
+        self.gpu = Some(Gpu {
+            window,
+            surface,
+            config,
+            view_format,
+            ctx,
+            renderer,
+            model: None,
+            bounds: (glam::DVec3::ZERO, 1.0),
+            egui_ctx,
+            egui_state,
+            egui_renderer,
+        });
+        Ok(())
+    }
+
+    /// Applies pending updates: everything but term uploads at once, and at
+    /// most one term's copies (recorded into `encoder`) per frame.
+    fn drain(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        let (Some(rx), Some(gpu)) = (self.updates.as_ref(), self.gpu.as_mut()) else {
+            return;
+        };
+        while let Ok(u) = rx.try_recv() {
+            match u {
+                Update::Head { terms, bytes } => {
+                    self.status.declared_terms = terms;
+                    self.status.total = bytes;
+                }
+                Update::Geometry {
+                    data,
+                    bounds,
+                    bytes,
+                } => {
+                    self.status.bytes = bytes;
+                    match GpuModel::new(&gpu.ctx.device, gpu.renderer.layouts(), &data) {
+                        Ok(m) => {
+                            gpu.model = Some(m);
+                            gpu.bounds = bounds;
+                        }
+                        Err(e) => self.status.error = Some(e.to_string()),
+                    }
+                }
+                Update::Term { k, uploads, bytes } => {
+                    if let Some(m) = gpu.model.as_mut() {
+                        for up in &uploads {
+                            if let Err(e) = m.apply(encoder, up) {
+                                self.status.error = Some(e.to_string());
+                            }
+                        }
+                    }
+                    self.status.terms = k;
+                    self.status.bytes = bytes;
+                    println!(
+                        "term {k}/{} at {:.2} s ({bytes} bytes)",
+                        self.status.declared_terms,
+                        self.started.elapsed().as_secs_f64()
+                    );
+                    // One term per frame: the next waits for the next frame.
+                    break;
+                }
+                Update::Resumed { from, why } => {
+                    self.status.note = Some(format!("resumed at byte {from} ({why})"));
+                }
+                Update::Failed(why) => {
+                    println!("error: {why}");
+                    self.status.error = Some(why);
+                    self.status.done_at.get_or_insert_with(Instant::now);
+                }
+                Update::Done { bytes } => {
+                    self.status.bytes = self.status.bytes.max(bytes);
+                    println!(
+                        "loaded: {} of {} terms, {bytes} bytes",
+                        self.status.terms, self.status.declared_terms
+                    );
+                    self.status.done_at.get_or_insert_with(Instant::now);
+                }
+            }
+        }
+    }
+
+    fn hud(&self, ui: &mut egui::Ui, gpu_bytes: u64, adapter: &str) {
+        let s = &self.status;
+        let mb = |b: u64| b as f64 / 1e6;
+        ui.label(egui::RichText::new(&self.args.archive).strong());
+        ui.label(format!("terms {} / {}", s.terms, s.declared_terms));
+        ui.label(format!(
+            "received {:.2} / {:.2} MB",
+            mb(s.bytes),
+            mb(s.total)
+        ));
+        ui.label(format!(
+            "frame {:.1} ms, {:.0} fps",
+            self.frame_ms,
+            1e3 / self.frame_ms.max(1e-3)
+        ));
+        ui.label(format!("GPU memory {:.1} MB", mb(gpu_bytes)));
+        ui.label(adapter);
+        if let Some(n) = &s.note {
+            ui.label(n);
+        }
+        if let Some(e) = &s.error {
+            ui.colored_label(egui::Color32::from_rgb(255, 110, 90), format!("error: {e}"));
+        }
+        ui.small("drag: orbit · wheel: zoom · R: reset · U: up axis · Esc: quit");
+    }
+
+    fn frame(&mut self) -> Result<()> {
+        let Some(gpu) = self.gpu.as_ref() else {
+            return Ok(());
+        };
+        let mut encoder = gpu.ctx.device.create_command_encoder(&Default::default());
+        self.drain(&mut encoder);
+        let Some(gpu) = self.gpu.as_mut() else {
+            return Ok(());
+        };
+        let frame = match gpu.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                gpu.surface.configure(&gpu.ctx.device, &gpu.config);
+                gpu.ctx.queue.submit([encoder.finish()]);
+                return Ok(());
+            }
+            _ => {
+                gpu.ctx.queue.submit([encoder.finish()]);
+                return Ok(());
+            }
+        };
+        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(gpu.view_format),
+            ..Default::default()
+        });
+        let size = (gpu.config.width, gpu.config.height);
+        let cam = self.orbit.camera(gpu.bounds, size);
+        gpu.renderer.render(
+            &gpu.ctx.device,
+            &gpu.ctx.queue,
+            &mut encoder,
+            gpu.model.as_ref(),
+            &cam,
+            gpu.bounds,
+            usize::MAX,
+            &view,
+        );
+        if self.status.terms > 0 && self.status.first_frame_with_terms.is_none() {
+            self.status.first_frame_with_terms = Some(self.started.elapsed());
+        }
+        // The display.
+        let gpu_bytes =
+            gpu.model.as_ref().map_or(0, |m| m.gpu_bytes()) + size.0 as u64 * size.1 as u64 * 24;
+        let adapter = gpu.ctx.describe();
+        let input = gpu.egui_state.take_egui_input(&gpu.window);
+        let egui_ctx = gpu.egui_ctx.clone();
+        let mut out = egui_ctx.run_ui(input, |ui| {
+            egui::Area::new(egui::Id::unique("hud"))
+                .fixed_pos(egui::pos2(8.0, 8.0))
+                .show(ui.ctx(), |ui| {
+                    egui::Frame::popup(ui.style()).show(ui, |ui| self.hud(ui, gpu_bytes, &adapter));
+                });
+        });
+        let gpu = self.gpu.as_mut().expect("checked above");
+        gpu.egui_state
+            .handle_platform_output(&gpu.window, out.platform_output);
+        let jobs = gpu.egui_ctx.tessellate(out.shapes, out.pixels_per_point);
+        let screen = egui_wgpu::ScreenDescriptor {
+            size_in_pixels: [size.0, size.1],
+            pixels_per_point: out.pixels_per_point,
+        };
+        // Every delta of every texture (egui 0.38 lists several per texture).
+        let mut textures = std::mem::take(&mut out.textures_delta);
+        for (id, deltas) in &textures.set {
+            for delta in deltas {
+                gpu.egui_renderer
+                    .update_texture(&gpu.ctx.device, &gpu.ctx.queue, *id, delta);
+            }
+        }
+        let extra = gpu.egui_renderer.update_buffers(
+            &gpu.ctx.device,
+            &gpu.ctx.queue,
+            &mut encoder,
+            &jobs,
+            &screen,
+        );
+        {
+            let pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("lfm display"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Load,
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            gpu.egui_renderer
+                .render(&mut pass.forget_lifetime(), &jobs, &screen);
+        }
+        for id in &textures.free {
+            gpu.egui_renderer.free_texture(id);
+        }
+        // Applied above; egui checks that deltas were handled.
+        textures.clear();
+        gpu.ctx
+            .queue
+            .submit(extra.into_iter().chain([encoder.finish()]));
+        gpu.window.pre_present_notify();
+        gpu.ctx.queue.present(frame);
+        if let Some(e) = gpu.ctx.take_error() {
+            self.status.error = Some(e);
+        }
+        let now = Instant::now();
+        if let Some(last) = self.last_frame {
+            let ms = (now - last).as_secs_f64() * 1e3;
+            // Smoothed, so the display is readable.
+            self.frame_ms = if self.frame_ms == 0.0 {
+                ms
+            } else {
+                0.9 * self.frame_ms + 0.1 * ms
+            };
+        }
+        self.last_frame = Some(now);
+        Ok(())
+    }
+}
+
+impl ApplicationHandler<()> for App {
+    fn resumed(&mut self, el: &ActiveEventLoop) {
+        if self.gpu.is_none()
+            && let Err(e) = self.init(el)
+        {
+            self.failure = Some(e);
+            el.exit();
+        }
+    }
+
+    fn user_event(&mut self, _el: &ActiveEventLoop, _: ()) {
+        if let Some(g) = &self.gpu {
+            g.window.request_redraw();
+        }
+    }
+
+    fn window_event(&mut self, el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let Some(gpu) = self.gpu.as_mut() else {
+            return;
+        };
+        let used = gpu.egui_state.on_window_event(&gpu.window, &event).consumed;
+        match event {
+            WindowEvent::CloseRequested => el.exit(),
+            WindowEvent::Resized(s) => {
+                gpu.config.width = s.width.max(1);
+                gpu.config.height = s.height.max(1);
+                gpu.surface.configure(&gpu.ctx.device, &gpu.config);
+                gpu.window.request_redraw();
+            }
+            WindowEvent::RedrawRequested => {
+                if let Err(e) = self.frame() {
+                    self.failure = Some(e);
+                    el.exit();
+                    return;
+                }
+                if let (Some(q), Some(done)) = (self.args.quit_after, self.status.done_at)
+                    && done.elapsed().as_secs_f64() >= q
+                {
+                    el.exit();
+                }
+                // Continuous frames: the display's frame time is a live figure.
+                if let Some(g) = &self.gpu {
+                    g.window.request_redraw();
+                }
+            }
+            WindowEvent::KeyboardInput { event, .. }
+                if !used && event.state == ElementState::Pressed =>
+            {
+                match event.logical_key {
+                    Key::Named(NamedKey::Escape) => el.exit(),
+                    Key::Character(c) if c.eq_ignore_ascii_case("r") => {
+                        self.orbit = Orbit::reset(self.orbit.z_up)
+                    }
+                    Key::Character(c) if c.eq_ignore_ascii_case("u") => {
+                        self.orbit = Orbit::reset(!self.orbit.z_up)
+                    }
+                    _ => {}
+                }
+            }
+            WindowEvent::MouseInput {
+                state,
+                button: MouseButton::Left,
+                ..
+            } => {
+                self.dragging = (state == ElementState::Pressed && !used).then_some(self.cursor);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                self.cursor = (position.x, position.y);
+                if let Some((x0, y0)) = self.dragging {
+                    let h = gpu.config.height.max(1) as f64;
+                    self.orbit.yaw -= 3.0 * (position.x - x0) / h;
+                    self.orbit.pitch =
+                        (self.orbit.pitch + 3.0 * (position.y - y0) / h).clamp(-1.55, 1.55);
+                    self.dragging = Some(self.cursor);
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } if !used => {
+                let lines = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y as f64,
+                    MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
+                };
+                self.orbit.distance = (self.orbit.distance * 0.9f64.powf(lines)).clamp(1.05, 50.0);
+            }
+            _ => {}
+        }
+    }
+}
+
+pub fn run(args: ViewArgs) -> Result<()> {
+    let event_loop = EventLoop::<()>::with_user_event()
+        .build()
+        .context("starting the window system (is DISPLAY set? under CI use xvfb-run)")?;
+    event_loop.set_control_flow(ControlFlow::Wait);
+    let mut app = App {
+        proxy: event_loop.create_proxy(),
+        args,
+        gpu: None,
+        updates: None,
+        status: Status::default(),
+        orbit: Orbit::reset(false),
+        dragging: None,
+        cursor: (0.0, 0.0),
+        started: Instant::now(),
+        last_frame: None,
+        frame_ms: 0.0,
+        failure: None,
+    };
+    event_loop.run_app(&mut app).context("running the window")?;
+    if let Some(e) = app.failure {
+        return Err(e);
+    }
+    if let Some(t) = app.status.first_frame_with_terms {
+        println!("first frame with a term at {:.2} s", t.as_secs_f64());
+    }
+    Ok(())
 }
