@@ -5,6 +5,7 @@ use crate::util;
 use lfm::capture::Capture;
 use lfm::encode::{Options, encode};
 use lfm::render::gpu::Headless;
+use std::path::{Path, PathBuf};
 
 /// PSNR (dB) between two renders, on 8-bit sRGB as the PNGs hold them;
 /// an empty pixel is black, as in `lfm eval`.
@@ -86,4 +87,513 @@ fn gpu_matches_cpu_on_a_small_capture() {
             assert!(p >= 45.0, "{} K={k}: {p:.2} dB", cam.name);
         }
     }
+}
+
+fn lfm_cmd(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args(args)
+        .output()
+        .expect("lfm runs")
+}
+
+/// A small simulated capture in `dir/out` and its 3-term archive `dir/torus.lfm`.
+fn torus_archive(dir: &Path) -> (PathBuf, PathBuf) {
+    let cap = util::simulate_into(
+        dir,
+        &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 64, 56, 24, 3),
+    );
+    let archive = dir.join("torus.lfm");
+    let out = lfm_cmd(&[
+        "encode",
+        cap.to_str().unwrap(),
+        "-o",
+        archive.to_str().unwrap(),
+        "--terms",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (cap, archive)
+}
+
+/// The demo archive the README's first command writes (`demo/demo.lfm`),
+/// when it has been run; CI runs it first and sets LFM_REQUIRE_DEMO.
+fn demo_archive() -> Option<(PathBuf, PathBuf)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("demo");
+    let archive = dir.join("demo.lfm");
+    if archive.is_file() {
+        Some((dir, archive))
+    } else if std::env::var_os("LFM_REQUIRE_DEMO").is_some() {
+        panic!(
+            "{} is missing and LFM_REQUIRE_DEMO is set",
+            archive.display()
+        );
+    } else {
+        eprintln!(
+            "note: {} not found (run `cargo run --release -- demo`); skipping",
+            archive.display()
+        );
+        None
+    }
+}
+
+/// GPU against CPU for every K on the first `views` test views; the worst PSNR.
+fn parity(model: &lfm::model::Model, cams: &[lfm::model::Camera], views: usize) -> f64 {
+    let g = &model.geometry;
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let mut gpu = Headless::new().unwrap();
+    gpu.load(model).unwrap();
+    let kmax = model.term_counts().iter().map(|t| t[0]).max().unwrap_or(0);
+    assert!(kmax >= 1);
+    let mut worst = f64::INFINITY;
+    for cam in cams.iter().take(views) {
+        let gb = lfm::render::GBuffer::new(g, &bvh, cam);
+        for k in 1..=kmax {
+            let terms = vec![[k; 3]; g.elements.len()];
+            let cpu = gb.shade(
+                g,
+                &lfm::model::Truncated {
+                    model,
+                    terms: &terms,
+                },
+            );
+            let p = render_psnr(&gpu.render(cam, k).unwrap(), &cpu);
+            eprintln!("{} K={k}: {p:.2} dB", cam.name);
+            worst = worst.min(p);
+        }
+    }
+    worst
+}
+
+#[test]
+fn gpu_matches_cpu_on_the_teapot_at_every_term_count() {
+    let Some(dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let enc = encode(&cap, &Options::default()).unwrap();
+    let worst = parity(&enc.model, &cap.test, 4);
+    // Worst seen on lavapipe: see the issue note (printed above with --nocapture).
+    assert!(worst >= 45.0, "worst {worst:.2} dB");
+}
+
+#[test]
+fn gpu_matches_cpu_on_the_demo_at_every_term_count() {
+    let Some((dir, archive)) = demo_archive() else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let (asm, status) = lfm::archive::read_file(&archive, None).unwrap();
+    assert!(status.stopped.is_none(), "{status:?}");
+    let model = asm.into_model().unwrap();
+    let worst = parity(&model, &cap.test, 3);
+    assert!(worst >= 45.0, "worst {worst:.2} dB");
+}
+
+fn psnr_csv(path: &Path) -> Vec<(usize, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[1].parse().unwrap())
+        })
+        .collect()
+}
+
+fn eval_rows(archive: &Path, capture: &Path) -> Vec<(usize, f64)> {
+    let out = lfm_cmd(&[
+        "eval",
+        archive.to_str().unwrap(),
+        capture.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["terms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["k"].as_u64().unwrap() as usize,
+                r["image_psnr_db"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn lfm_render_psnr_csv_agrees_with_lfm_eval() {
+    let dir = util::tmp();
+    let (cap, archive) = torus_archive(dir.path());
+    let out_dir = dir.path().join("render");
+    let out = lfm_cmd(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--cameras",
+        cap.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--every-term",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got = psnr_csv(&out_dir.join("psnr.csv"));
+    let want = eval_rows(&archive, &cap);
+    assert_eq!(got.len(), 3);
+    assert_eq!(
+        got.iter().map(|r| r.0).collect::<Vec<_>>(),
+        want.iter().map(|r| r.0).collect::<Vec<_>>()
+    );
+    for (g, w) in got.iter().zip(&want) {
+        assert!(
+            (g.1 - w.1).abs() <= 0.05,
+            "K={}: render {:.4} dB, eval {:.4} dB",
+            g.0,
+            g.1,
+            w.1
+        );
+    }
+    // One PNG per camera and term, of the camera's size, not empty.
+    for k in 1..=3 {
+        let img = image::open(out_dir.join(format!("r_000-k{k}.png")))
+            .unwrap()
+            .to_rgba8();
+        assert_eq!(img.dimensions(), (64, 56));
+        assert!(img.pixels().filter(|p| p[3] == 255).count() > 200);
+    }
+    // --terms K writes NAME.png; --size rescales (and drops psnr.csv).
+    let out2 = dir.path().join("render2");
+    let out = lfm_cmd(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--cameras",
+        cap.join("transforms_test.json").to_str().unwrap(),
+        "-o",
+        out2.to_str().unwrap(),
+        "--terms",
+        "2",
+        "--size",
+        "128x112",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(out2.join("r_000.png")).unwrap().to_rgba8();
+    assert_eq!(img.dimensions(), (128, 112));
+    assert!(!out2.join("psnr.csv").exists());
+}
+
+#[test]
+fn lfm_render_psnr_csv_agrees_with_lfm_eval_on_the_demo() {
+    let Some((dir, archive)) = demo_archive() else {
+        return;
+    };
+    let tmp = util::tmp();
+    let out = lfm_cmd(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--cameras",
+        dir.to_str().unwrap(),
+        "-o",
+        tmp.path().to_str().unwrap(),
+        "--every-term",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got = psnr_csv(&tmp.path().join("psnr.csv"));
+    let want = eval_rows(&archive, &dir);
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert!(
+            (g.1 - w.1).abs() <= 0.05,
+            "K={}: render {:.4} dB, eval {:.4} dB",
+            g.0,
+            g.1,
+            w.1
+        );
+    }
+}
+
+/// PSNR between two 8-bit PNGs' colour (alpha 0 counting as black).
+fn png_psnr(a: &Path, b: &Path) -> f64 {
+    let (a, b) = (
+        image::open(a).unwrap().to_rgba8(),
+        image::open(b).unwrap().to_rgba8(),
+    );
+    assert_eq!(a.dimensions(), b.dimensions());
+    let (mut sse, mut n) = (0f64, 0u64);
+    for (x, y) in a.pixels().zip(b.pixels()) {
+        for c in 0..3 {
+            let v = |p: &image::Rgba<u8>| if p[3] == 0 { 0.0 } else { p[c] as f64 / 255.0 };
+            sse += (v(x) - v(y)).powi(2);
+            n += 1;
+        }
+    }
+    lfm::eval::psnr(sse, n)
+}
+
+#[test]
+fn a_throttled_stream_refines_term_by_term_like_prefix_files() {
+    let dir = util::tmp();
+    let (cap, archive) = torus_archive(dir.path());
+    let bytes = std::fs::read(&archive).unwrap();
+    let serve_dir = dir.path().join("served");
+    std::fs::create_dir_all(&serve_dir).unwrap();
+    std::fs::write(serve_dir.join("torus.lfm"), &bytes).unwrap();
+    let (base, stop) = crate::serve::spawn_server(&serve_dir);
+    let url = format!("{base}/archives/torus.lfm");
+    let out_dir = dir.path().join("stream");
+    // About two seconds for the whole archive, on a real socket.
+    let rate = (bytes.len() / 2).max(1000).to_string();
+    let out = lfm_cmd(&[
+        "render",
+        &url,
+        "--stream",
+        "--rate",
+        &rate,
+        "--cameras",
+        cap.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--every-term",
+    ]);
+    let _ = stop.send(());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = String::from_utf8_lossy(&out.stdout);
+    // "term k/3: B of N bytes at T s; ..."
+    let lines: Vec<(usize, u64, u64, f64)> = log
+        .lines()
+        .filter_map(|l| {
+            let (k, rest) = l.strip_prefix("term ")?.split_once('/')?;
+            let w: Vec<&str> = rest.split_whitespace().collect();
+            Some((
+                k.parse().ok()?,
+                w[1].parse().ok()?,
+                w[3].parse().ok()?,
+                w[6].parse().ok()?,
+            ))
+        })
+        .collect();
+    assert_eq!(
+        lines.iter().map(|l| l.0).collect::<Vec<_>>(),
+        vec![1, 2, 3],
+        "{log}"
+    );
+    // Term 1 was rendered before the stream ended: fewer bytes, earlier.
+    assert!(lines[0].1 < lines[0].2, "{log}");
+    assert!(lines[0].3 + 0.3 < lines[2].3, "{log}");
+    let (h, toc) = {
+        let (a, _) = lfm::archive::read_bytes(&bytes, None);
+        (*a.header().unwrap(), a.toc().to_vec())
+    };
+    for k in 1..=3usize {
+        let end = lfm::archive::format::prefix_end(&h, &toc, Some(k)) as usize;
+        let prefix = dir.path().join(format!("prefix-{k}.lfm"));
+        std::fs::write(&prefix, &bytes[..end]).unwrap();
+        let pdir = dir.path().join(format!("prefix-{k}"));
+        let out = lfm_cmd(&[
+            "render",
+            prefix.to_str().unwrap(),
+            "--cameras",
+            cap.to_str().unwrap(),
+            "-o",
+            pdir.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        for cam in ["r_000", "r_001", "r_002"] {
+            let p = png_psnr(
+                &out_dir.join(format!("{cam}-k{k}.png")),
+                &pdir.join(format!("{cam}.png")),
+            );
+            assert!(
+                p >= 45.0,
+                "{cam} K={k}: {p:.2} dB against the {k}-term prefix"
+            );
+        }
+    }
+}
+
+/// Feeds a source through the GPU client's path and renders the overview
+/// after each term; the terms rendered and the failure, if any.
+fn feed_and_render(
+    src: impl lfm::archive::loader::Source + 'static,
+) -> (Vec<usize>, Option<String>, Vec<Vec<Option<[f32; 3]>>>) {
+    use lfm::render::gpu::feed::{self, Update};
+    let mut gpu = Headless::new().unwrap();
+    let limits = gpu.ctx.device.limits();
+    let rx = feed::spawn(src, None, gpu.ctx.device.clone(), limits, || {});
+    let (mut terms, mut failed, mut images) = (Vec::new(), None, Vec::new());
+    let mut cam = None;
+    for u in rx {
+        match u {
+            Update::Geometry { data, bounds, .. } => {
+                if let Err(e) = gpu.set_geometry(&data, bounds) {
+                    failed = Some(e.to_string());
+                    break;
+                }
+                // A view from +z at 2.5 radii, as overview_camera frames it.
+                let (c, r) = bounds;
+                cam = Some(lfm::model::Camera::look_at(
+                    "t".into(),
+                    Default::default(),
+                    c + glam::DVec3::Z * 2.5 * r,
+                    c,
+                    glam::DVec3::Y,
+                    1.0,
+                    40,
+                    30,
+                ));
+                images.push(gpu.render(cam.as_ref().unwrap(), 0).unwrap());
+            }
+            Update::Term { k, uploads, .. } => {
+                for up in &uploads {
+                    gpu.upload(up).unwrap();
+                }
+                terms.push(k);
+                images.push(gpu.render(cam.as_ref().unwrap(), k).unwrap());
+            }
+            Update::Failed(e) => failed = Some(e),
+            _ => {}
+        }
+    }
+    (terms, failed, images)
+}
+
+#[test]
+fn faults_keep_the_good_terms_and_say_what_broke() {
+    let dir = util::tmp();
+    let (cap, archive) = torus_archive(dir.path());
+    let bytes = std::fs::read(&archive).unwrap();
+    let (a, _) = lfm::archive::read_bytes(&bytes, None);
+    let (h, toc) = (*a.header().unwrap(), a.toc().to_vec());
+    let term1_end = lfm::archive::format::prefix_end(&h, &toc, Some(1)) as usize;
+    let (full_terms, full_err, full) =
+        feed_and_render(lfm::archive::loader::FileSource::open(&archive).unwrap());
+    assert_eq!((full_terms.clone(), full_err), (vec![1, 2, 3], None));
+
+    // A stream cut inside term 2, resumed by ranges: the same renders.
+    let serve_dir = dir.path().join("served");
+    std::fs::create_dir_all(&serve_dir).unwrap();
+    std::fs::write(serve_dir.join("torus.lfm"), &bytes).unwrap();
+    let (base, stop) = crate::serve::spawn_server(&serve_dir);
+    let src = lfm::archive::loader::StreamSource::new(
+        &crate::loader::dropping_stream(bytes.clone(), term1_end + 700),
+        &format!("{base}/archives/torus.lfm"),
+    );
+    let (terms, err, imgs) = feed_and_render(src);
+    let _ = stop.send(());
+    assert_eq!((terms, err), (vec![1, 2, 3], None));
+    for (a, b) in imgs.iter().zip(&full) {
+        assert!(render_psnr(a, b) >= 60.0);
+    }
+
+    // A bit flipped in term 2: term 1 rendered, the error names the chunk.
+    let chunk = toc
+        .iter()
+        .find(|e| e.kind == lfm::archive::format::KIND_TERM && e.offset as usize >= term1_end)
+        .unwrap();
+    let mut bad = bytes.clone();
+    bad[chunk.offset as usize + chunk.stored_len as usize / 2] ^= 0x10;
+    let bad_path = dir.path().join("flipped.lfm");
+    std::fs::write(&bad_path, &bad).unwrap();
+    let (terms, err, imgs) =
+        feed_and_render(lfm::archive::loader::FileSource::open(&bad_path).unwrap());
+    assert_eq!(terms, vec![1]);
+    let err = err.expect("the flip is reported");
+    assert!(err.contains("term 2"), "{err}");
+    assert!(render_psnr(&imgs[1], &full[1]) >= 60.0);
+    // And the CLI: term 1's renders written, exit non-zero, the chunk named.
+    let out_dir = dir.path().join("flipped");
+    let out = lfm_cmd(&[
+        "render",
+        bad_path.to_str().unwrap(),
+        "--cameras",
+        cap.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--every-term",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("term 2"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out_dir.join("r_000-k1.png").is_file() && !out_dir.join("r_000-k2.png").exists());
+}
+
+#[test]
+fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures");
+    let mut n = 0;
+    for e in std::fs::read_dir(&fixtures).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "lfm") {
+            let bytes = std::fs::read(&p).unwrap();
+            let (a, _) = lfm::archive::read_bytes(&bytes, None);
+            let declared = a.header().unwrap().terms as usize;
+            let (terms, err, imgs) =
+                feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+            assert_eq!((terms.len(), err), (declared, None), "{}", p.display());
+            assert_eq!(imgs.len(), declared + 1);
+            n += 1;
+        }
+    }
+    assert!(n >= 5);
+    // The crafted inputs the fuzzers once crashed on, and an archive with
+    // no triangles and no terms: each renders or is refused, no panic.
+    let crashes = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-crashes");
+    for e in std::fs::read_dir(&crashes).unwrap() {
+        let p = e.unwrap().path();
+        let _ = feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+    }
+    let empty = lfm::model::Model {
+        geometry: lfm::model::Geometry {
+            positions: vec![],
+            normals: vec![],
+            triangles: vec![],
+            partition: lfm::model::Partition::Edge,
+            elements: vec![],
+            triangle_elements: vec![],
+            triangle_slots: vec![],
+            size_classes: vec![4],
+            triangle_class: vec![],
+            view_res: 8,
+            colour: Default::default(),
+        },
+        maps: vec![],
+    };
+    let dir = util::tmp();
+    let path = dir.path().join("empty.lfm");
+    lfm::archive::write(&path, &empty, &Default::default()).unwrap();
+    let (terms, err, imgs) =
+        feed_and_render(lfm::archive::loader::FileSource::open(&path).unwrap());
+    assert_eq!((terms.len(), err), (0, None));
+    assert!(imgs[0].iter().all(Option::is_none));
 }

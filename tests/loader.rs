@@ -168,7 +168,7 @@ fn a_corrupt_term_ends_the_load_after_the_terms_before_it() {
 
 /// A stream that sends the first `cut` bytes of `bytes` under a
 /// Content-Length of all of them, then drops the connection.
-fn dropping_stream(bytes: Vec<u8>, cut: usize) -> String {
+pub fn dropping_stream(bytes: Vec<u8>, cut: usize) -> String {
     use std::io::{Read, Write};
     let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let url = format!(

@@ -322,6 +322,9 @@ pub fn load(
         let mut tries = 0;
         while fed < end {
             match source.read_at(fed, end - fed) {
+                // The data ends at a chunk boundary: a valid prefix (spec:
+                // *Validation*), which ends the load with the terms it holds.
+                Ok(b) if b.is_empty() && d.position() == fed => return Ok(fed),
                 Ok(b) if b.is_empty() => {
                     return Err(ArchiveError::Truncated {
                         what: "archive".into(),
