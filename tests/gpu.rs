@@ -176,7 +176,7 @@ fn gpu_matches_cpu_on_the_teapot_at_every_term_count() {
     let cap = Capture::open(&dir).unwrap();
     let enc = encode(&cap, &Options::default()).unwrap();
     let worst = parity(&enc.model, &cap.test, 4);
-    // Worst seen on lavapipe: see the issue note (printed above with --nocapture).
+    eprintln!("teapot: worst {worst:.2} dB");
     assert!(worst >= 45.0, "worst {worst:.2} dB");
 }
 
@@ -190,6 +190,7 @@ fn gpu_matches_cpu_on_the_demo_at_every_term_count() {
     assert!(status.stopped.is_none(), "{status:?}");
     let model = asm.into_model().unwrap();
     let worst = parity(&model, &cap.test, 3);
+    eprintln!("demo: worst {worst:.2} dB");
     assert!(worst >= 45.0, "worst {worst:.2} dB");
 }
 
@@ -596,4 +597,129 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
         feed_and_render(lfm::archive::loader::FileSource::open(&path).unwrap());
     assert_eq!((terms.len(), err), (0, None));
     assert!(imgs[0].iter().all(Option::is_none));
+}
+
+fn tool(name: &str) -> Option<PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join(name))
+            .find(|p| p.is_file())
+    })
+}
+
+/// The window for real: Xvfb, `lfm view` on the demo archive (a small
+/// torus when the demo has not been run), a screenshot of the screen after
+/// the last term, with the object lit and the display drawn.
+#[test]
+fn the_window_shows_the_object_and_the_display_under_xvfb() {
+    let (Some(xvfb), Some(import)) = (tool("Xvfb"), tool("import")) else {
+        if std::env::var_os("LFM_REQUIRE_XVFB").is_some() {
+            panic!("Xvfb or ImageMagick's import is missing and LFM_REQUIRE_XVFB is set");
+        }
+        eprintln!("note: Xvfb or import not found; skipping the window test");
+        return;
+    };
+    let dir = util::tmp();
+    let archive = match demo_archive() {
+        Some((_, a)) => a,
+        None => torus_archive(dir.path()).1,
+    };
+    let display = format!(":{}", 70 + std::process::id() % 200);
+    let mut x = std::process::Command::new(xvfb)
+        .args([&display, "-screen", "0", "800x600x24", "-nolisten", "tcp"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let socket = PathBuf::from(format!("/tmp/.X11-unix/X{}", &display[1..]));
+    for _ in 0..100 {
+        if socket.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let runtime = dir.path().join("xdg");
+    std::fs::create_dir_all(&runtime).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
+    }
+    let mut view = std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args([
+            "view",
+            archive.to_str().unwrap(),
+            "--size",
+            "640x480",
+            "--quit-after",
+            "4",
+        ])
+        .env("DISPLAY", &display)
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = view.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::BufReader::new(stdout)) {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut log = String::new();
+    while let Ok(line) = rx.recv_timeout(std::time::Duration::from_secs(120)) {
+        log.push_str(&line);
+        log.push('\n');
+        if line.starts_with("loaded:") {
+            break;
+        }
+    }
+    // A few frames after the last term.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let shot = dir.path().join("shot.png");
+    let took = std::process::Command::new(import)
+        .args([
+            "-display",
+            &display,
+            "-window",
+            "root",
+            shot.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    let status = view.wait().unwrap();
+    let _ = x.kill();
+    let _ = x.wait();
+    assert!(took.success(), "the screenshot failed; {log}");
+    assert!(status.success(), "lfm view exited with {status}; {log}");
+    assert!(log.contains("loaded:") && log.contains("term 1/"), "{log}");
+    let img = image::open(&shot).unwrap().to_rgb8();
+    // The background is linear (0.02, 0.025, 0.03): about (39, 44, 48) in sRGB.
+    let bg = |p: &image::Rgb<u8>| {
+        p[0].abs_diff(39) <= 3 && p[1].abs_diff(44) <= 3 && p[2].abs_diff(48) <= 3
+    };
+    let (mut lit, mut n) = (0, 0);
+    for y in 200..280 {
+        for x in 280..360 {
+            n += 1;
+            if !bg(img.get_pixel(x, y)) {
+                lit += 1;
+            }
+        }
+    }
+    assert!(
+        lit * 10 >= n * 8,
+        "only {lit} of {n} pixels at the centre are not background"
+    );
+    // The display: light text in the top-left panel.
+    let text = (10..120)
+        .flat_map(|y| (10..250).map(move |x| (x, y)))
+        .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c > 150))
+        .count();
+    assert!(
+        text > 100,
+        "no display text in the top-left corner ({text} light pixels)"
+    );
 }

@@ -16,6 +16,15 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy}
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
+/// Prints a progress line; a closed stdout (the reader went away) is not
+/// worth stopping the window for.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 #[derive(clap::Args)]
 pub struct ViewArgs {
     /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
@@ -175,7 +184,7 @@ impl App {
                 let _ = proxy.send_event(());
             },
         ));
-        println!("lfm view: {} on {}", self.args.archive, ctx.describe());
+        say!("lfm view: {} on {}", self.args.archive, ctx.describe());
         self.gpu = Some(Gpu {
             window,
             surface,
@@ -228,7 +237,7 @@ impl App {
                     }
                     self.status.terms = k;
                     self.status.bytes = bytes;
-                    println!(
+                    say!(
                         "term {k}/{} at {:.2} s ({bytes} bytes)",
                         self.status.declared_terms,
                         self.started.elapsed().as_secs_f64()
@@ -240,15 +249,16 @@ impl App {
                     self.status.note = Some(format!("resumed at byte {from} ({why})"));
                 }
                 Update::Failed(why) => {
-                    println!("error: {why}");
+                    say!("error: {why}");
                     self.status.error = Some(why);
                     self.status.done_at.get_or_insert_with(Instant::now);
                 }
                 Update::Done { bytes } => {
                     self.status.bytes = self.status.bytes.max(bytes);
-                    println!(
+                    say!(
                         "loaded: {} of {} terms, {bytes} bytes",
-                        self.status.terms, self.status.declared_terms
+                        self.status.terms,
+                        self.status.declared_terms
                     );
                     self.status.done_at.get_or_insert_with(Instant::now);
                 }
@@ -519,7 +529,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
         return Err(e);
     }
     if let Some(t) = app.status.first_frame_with_terms {
-        println!("first frame with a term at {:.2} s", t.as_secs_f64());
+        say!("first frame with a term at {:.2} s", t.as_secs_f64());
     }
     Ok(())
 }
