@@ -440,11 +440,12 @@ fn a_throttled_stream_refines_term_by_term_like_prefix_files() {
     }
 }
 
+/// Terms rendered, the failure if any, and the renders (K = 0 first).
+type Fed = (Vec<usize>, Option<String>, Vec<Vec<Option<[f32; 3]>>>);
+
 /// Feeds a source through the GPU client's path and renders the overview
 /// after each term; the terms rendered and the failure, if any.
-fn feed_and_render(
-    src: impl lfm::archive::loader::Source + 'static,
-) -> (Vec<usize>, Option<String>, Vec<Vec<Option<[f32; 3]>>>) {
+fn feed_and_render(src: impl lfm::archive::loader::Source + 'static) -> Fed {
     use lfm::render::gpu::feed::{self, Update};
     let mut gpu = Headless::new().unwrap();
     let limits = gpu.ctx.device.limits();

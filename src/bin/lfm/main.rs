@@ -9,6 +9,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[cfg(feature = "gpu")]
+mod bench_render;
+#[cfg(feature = "gpu")]
 mod render_cmd;
 #[cfg(feature = "gpu")]
 mod view;
@@ -141,6 +143,23 @@ enum BenchCommand {
         /// Target of the psnr=DB variant.
         #[arg(long, default_value_t = 45.0)]
         psnr_target: f64,
+    },
+    /// GPU frames per second per size and K beside the CPU reference
+    /// renderer, and first byte to first frame and last term over a
+    /// throttled read (a table; figures, not a test).
+    #[cfg(feature = "gpu")]
+    Render {
+        /// The archive file.
+        archive: PathBuf,
+        /// Square image sides.
+        #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+        sizes: Vec<u32>,
+        /// Frames timed per row.
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        /// Bytes per second of the throttled read.
+        #[arg(long, default_value_t = 4_000_000)]
+        rate: u64,
     },
 }
 
@@ -425,6 +444,13 @@ fn run(cli: Cli) -> Result<()> {
         }),
         #[cfg(feature = "gpu")]
         Command::View(args) => view::run(args),
+        #[cfg(feature = "gpu")]
+        Command::Bench(BenchCommand::Render {
+            archive,
+            sizes,
+            frames,
+            rate,
+        }) => bench_render::run(&archive, &sizes, frames, rate),
         Command::Bench(BenchCommand::Accuracy {
             capture,
             out,
@@ -614,6 +640,7 @@ fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
     rt.block_on(lfm::serve::run(config, |url| {
         println!("serving {} at {url}  (Ctrl-C stops)", dir.display());
         println!("  {url}api/archives   {url}archives/demo.lfm   {url}api/archives/demo/stream?terms=2&rate=2000000");
+        println!("  open it in the viewer: lfm view {url}archives/demo.lfm   (or add --stream --rate 2000000)");
     }))
     .context("serving the demo folder (--addr picks another address, --no-serve skips serving)")?;
     Ok(())

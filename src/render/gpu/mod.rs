@@ -138,6 +138,38 @@ impl Headless {
         self.model.as_ref()
     }
 
+    /// Mean seconds per frame of `n` frames of `cam` at `terms` terms, each
+    /// recorded, submitted and waited for (no readback): what a window pays
+    /// per frame, less presenting.
+    pub fn frame_seconds(&mut self, cam: &Camera, terms: usize, n: usize) -> Result<f64, GpuError> {
+        let target = readback::FloatTarget::new(&self.ctx.device, cam.width, cam.height);
+        let mut run = |count: usize| -> Result<f64, GpuError> {
+            let start = std::time::Instant::now();
+            for _ in 0..count {
+                let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+                self.renderer.render(
+                    &self.ctx.device,
+                    &self.ctx.queue,
+                    &mut enc,
+                    self.model.as_ref(),
+                    cam,
+                    self.bounds,
+                    terms,
+                    &target.view,
+                );
+                self.ctx.queue.submit([enc.finish()]);
+                self.ctx
+                    .device
+                    .poll(wgpu::PollType::wait_indefinitely())
+                    .map_err(|e| GpuError::Device(format!("waiting for a frame: {e}")))?;
+            }
+            Ok(start.elapsed().as_secs_f64() / count.max(1) as f64)
+        };
+        // One frame first: pipelines compile and targets appear on first use.
+        run(1)?;
+        run(n)
+    }
+
     /// Renders `cam` with the first `terms` terms: linear RGB per pixel,
     /// `None` where no surface is (as the CPU renderer returns).
     pub fn render(
