@@ -40,20 +40,19 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
     println!("| size | K | GPU ms/frame | GPU fps | CPU ms/frame | GPU / CPU |");
     println!("|---:|---:|---:|---:|---:|---:|");
     for &side in sizes {
-        let cam = lfm::render::overview_camera(g, side, side);
-        let cam = lfm::model::Camera {
-            // Closer than the overview: the object fills most of the frame, as in a viewer.
-            ..lfm::model::Camera::look_at(
-                "bench".into(),
-                Default::default(),
-                cam.center() * 0.8 + glam::DVec3::from(lfm::render::gpu::bounds(g).0) * 0.2,
-                lfm::render::gpu::bounds(g).0,
-                glam::DVec3::Y,
-                60f64.to_radians(),
-                side,
-                side,
-            )
-        };
+        // Closer than the overview camera: the object fills most of the
+        // frame, as in a viewer.
+        let (centre, radius) = lfm::render::gpu::bounds(g);
+        let cam = lfm::model::Camera::look_at(
+            "bench".into(),
+            Default::default(),
+            centre + glam::DVec3::Z * (2.0 * radius),
+            centre,
+            glam::DVec3::Y,
+            60f64.to_radians(),
+            side,
+            side,
+        );
         for k in 1..=kmax.max(1) {
             let gpu_s = gpu.frame_seconds(&cam, k, frames)?;
             let t = Instant::now();
