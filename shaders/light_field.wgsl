@@ -28,7 +28,9 @@ struct Frame {
     mode: u32,
     // Terms drawn; 0 shows the background only.
     terms: u32,
-    _pad: u32,
+    // Terms one draw adds, from its instance index on (1: the paper's one
+    // pass per term; more: the same sum with the taps computed once).
+    batch: u32,
 }
 
 struct Group {
@@ -133,29 +135,7 @@ fn step_back(ij: vec2<u32>, s: u32) -> vec2<u32> {
     return vec2<u32>(i, j);
 }
 
-fn view_value(e: u32, uv: vec2<f32>, term: u32) -> vec3<f32> {
-    let n = frame.view_res;
-    let nf = f32(n);
-    let fx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
-    let fy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
-    let i0 = u32(floor(fx));
-    let j0 = u32(floor(fy));
-    let i1 = min(i0 + 1u, n - 1u);
-    let j1 = min(j0 + 1u, n - 1u);
-    let ax = fx - f32(i0);
-    let ay = fy - f32(j0);
-    let page = e / frame.view_per_page;
-    let r = e % frame.view_per_page;
-    let o = vec2<u32>((r % frame.view_cols) * n, (r / frame.view_cols) * n);
-    let layer = page * frame.layers + term;
-    let v00 = textureLoad(view_maps, o + vec2<u32>(i0, j0), layer, 0).xyz;
-    let v10 = textureLoad(view_maps, o + vec2<u32>(i1, j0), layer, 0).xyz;
-    let v01 = textureLoad(view_maps, o + vec2<u32>(i0, j1), layer, 0).xyz;
-    let v11 = textureLoad(view_maps, o + vec2<u32>(i1, j1), layer, 0).xyz;
-    return (1.0 - ax) * (1.0 - ay) * v00 + ax * (1.0 - ay) * v10 + (1.0 - ax) * ay * v01 + ax * ay * v11;
-}
-
-// One term's contribution, summed over the triangle's three elements.
+// Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.
 @fragment
 fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
     var tri = triangles[in.triangle];
@@ -176,22 +156,46 @@ fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
     let w01 = (1.0 - fx) * fy;
     let w11 = fx * fy;
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
+    let last = min(in.term + max(frame.batch, 1u), frame.terms);
+    let n = frame.view_res;
+    let nf = f32(n);
     var sum = vec3<f32>(0.0);
     for (var k = 0u; k < 3u; k++) {
         let e = tri.e[k];
         if e == NONE {
             continue;
         }
+        // The slot's square in the surface atlas.
         let q = tri.square + k;
         let page = q / group.per_page;
         let r = q % group.per_page;
         let o = vec2<u32>((r % group.cols) * s, (r / group.cols) * s);
-        let layer = page * frame.layers + in.term;
-        let surf = w00 * textureLoad(surface_maps, o + t00, layer, 0).xyz
-            + w10 * textureLoad(surface_maps, o + t10, layer, 0).xyz
-            + w01 * textureLoad(surface_maps, o + t01, layer, 0).xyz
-            + w11 * textureLoad(surface_maps, o + t11, layer, 0).xyz;
-        sum += surf * view_value(e, views[k], in.term);
+        // The element's view-map taps, clamped at the border.
+        let uv = views[k];
+        let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
+        let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
+        let vi0 = u32(floor(vx));
+        let vj0 = u32(floor(vy));
+        let vi1 = min(vi0 + 1u, n - 1u);
+        let vj1 = min(vj0 + 1u, n - 1u);
+        let ax = vx - f32(vi0);
+        let ay = vy - f32(vj0);
+        let vpage = e / frame.view_per_page;
+        let vr = e % frame.view_per_page;
+        let vo = vec2<u32>((vr % frame.view_cols) * n, (vr / frame.view_cols) * n);
+        for (var t = in.term; t < last; t++) {
+            let layer = page * frame.layers + t;
+            let surf = w00 * textureLoad(surface_maps, o + t00, layer, 0).xyz
+                + w10 * textureLoad(surface_maps, o + t10, layer, 0).xyz
+                + w01 * textureLoad(surface_maps, o + t01, layer, 0).xyz
+                + w11 * textureLoad(surface_maps, o + t11, layer, 0).xyz;
+            let vl = vpage * frame.layers + t;
+            let view = (1.0 - ax) * (1.0 - ay) * textureLoad(view_maps, vo + vec2<u32>(vi0, vj0), vl, 0).xyz
+                + ax * (1.0 - ay) * textureLoad(view_maps, vo + vec2<u32>(vi1, vj0), vl, 0).xyz
+                + (1.0 - ax) * ay * textureLoad(view_maps, vo + vec2<u32>(vi0, vj1), vl, 0).xyz
+                + ax * ay * textureLoad(view_maps, vo + vec2<u32>(vi1, vj1), vl, 0).xyz;
+            sum += surf * view;
+        }
     }
     return vec4<f32>(sum, 0.0);
 }

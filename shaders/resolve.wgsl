@@ -17,7 +17,7 @@ struct Frame {
     colour: u32,
     mode: u32,
     terms: u32,
-    _pad: u32,
+    batch: u32,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;

@@ -69,22 +69,26 @@ fn gpu_matches_cpu_on_a_small_capture() {
     let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
     let mut gpu = Headless::new().unwrap();
     gpu.load(model).unwrap();
-    for cam in &cap.test {
-        for k in 1..=3 {
-            let terms = vec![[k; 3]; g.elements.len()];
-            let cpu = lfm::render::render(
-                g,
-                &bvh,
-                &lfm::model::Truncated {
+    // Both ways of drawing: every term of a group in one draw (the
+    // default), and the paper's one additive pass per term.
+    for batch in [u32::MAX, 1] {
+        gpu.set_terms_per_draw(batch);
+        for cam in &cap.test {
+            for k in 1..=3 {
+                let terms = vec![[k; 3]; g.elements.len()];
+                let field = lfm::model::Truncated {
                     model,
                     terms: &terms,
-                },
-                cam,
-            );
-            let got = gpu.render(cam, k).unwrap();
-            let p = render_psnr(&got, &cpu);
-            eprintln!("{} K={k}: {p:.2} dB", cam.name);
-            assert!(p >= 45.0, "{} K={k}: {p:.2} dB", cam.name);
+                };
+                let cpu = lfm::render::render(g, &bvh, &field, cam);
+                let p = render_psnr(&gpu.render(cam, k).unwrap(), &cpu);
+                eprintln!("{} K={k}, {batch} terms per draw: {p:.2} dB", cam.name);
+                assert!(
+                    p >= 45.0,
+                    "{} K={k}, {batch} terms per draw: {p:.2} dB",
+                    cam.name
+                );
+            }
         }
     }
 }

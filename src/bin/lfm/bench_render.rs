@@ -37,8 +37,10 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
         gpu.model().map_or(0, |m| m.gpu_bytes()) as f64 / 1e6
     );
     println!();
-    println!("| size | K | GPU ms/frame | GPU fps | CPU ms/frame | GPU / CPU |");
-    println!("|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| size | K | GPU ms/frame | GPU fps | one pass per term, ms | CPU ms/frame | GPU / CPU |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
     for &side in sizes {
         // Closer than the overview camera: the object fills most of the
         // frame, as in a viewer.
@@ -54,7 +56,12 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
             side,
         );
         for k in 1..=kmax.max(1) {
+            // The default (every term of a group in one draw), then the
+            // paper's one additive pass per term.
             let gpu_s = gpu.frame_seconds(&cam, k, frames)?;
+            gpu.set_terms_per_draw(1);
+            let multi_s = gpu.frame_seconds(&cam, k, frames)?;
+            gpu.set_terms_per_draw(lfm::render::gpu::renderer::DEFAULT_BATCH);
             let t = Instant::now();
             let terms = vec![[k; 3]; g.elements.len()];
             let _ = lfm::render::render(
@@ -68,9 +75,10 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
             );
             let cpu_s = t.elapsed().as_secs_f64();
             println!(
-                "| {side}² | {k} | {:.1} | {:.1} | {:.0} | {:.1}× |",
+                "| {side}² | {k} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1}× |",
                 gpu_s * 1e3,
                 1.0 / gpu_s,
+                multi_s * 1e3,
                 cpu_s * 1e3,
                 cpu_s / gpu_s
             );

@@ -235,8 +235,8 @@ pub struct FrameUniform {
     pub mode: u32,
     /// Terms drawn.
     pub terms: u32,
-    /// Padding.
-    pub _pad: u32,
+    /// Terms one draw adds (1: one pass per term).
+    pub batch: u32,
 }
 
 /// One size group's uniform (`Group` in the shader).

@@ -95,6 +95,11 @@ impl Headless {
         Ok(())
     }
 
+    /// Terms per draw (see [`Renderer::set_terms_per_draw`]).
+    pub fn set_terms_per_draw(&mut self, batch: u32) {
+        self.renderer.set_terms_per_draw(batch);
+    }
+
     /// Uploads a packed term slot.
     pub fn upload(&mut self, up: &TermUpload) -> Result<(), GpuError> {
         let model = self

@@ -4,8 +4,11 @@
 //! One frame: a render pass clearing the accumulation target and depth,
 //! the depth pre-pass over all triangles, then the paper's texture-sorted
 //! loop: for each size group (its surface maps bound once), for each term,
-//! one draw adding that term of Eq. 8 (instance index = term). A second pass
-//! resolves the sum to linear RGB into the output view.
+//! Eq. 8's term added into the float target with depth compare Equal. A
+//! draw adds `batch` terms from its instance index on: 1 is the paper's one
+//! pass per term; by default one draw per group adds them all, computing
+//! each fragment's taps once (measured by `lfm bench render`). A second
+//! pass resolves the sum to linear RGB into the output view.
 
 use super::layout::FrameUniform;
 use super::model::GpuModel;
@@ -41,7 +44,14 @@ pub struct Renderer {
     frame_bind: wgpu::BindGroup,
     targets: Option<Targets>,
     output: Output,
+    batch: u32,
 }
+
+/// Terms per draw unless set: every term of a group in one draw. The
+/// group-sorted order stays (each group's maps bound once); within a draw
+/// the fragment loops over the terms, computing its taps once. One pass per
+/// term, the paper's loop for GPUs without loops, is `set_terms_per_draw(1)`.
+pub const DEFAULT_BATCH: u32 = u32::MAX;
 
 /// The accumulation format: RGBA32F where the device can blend it (exact
 /// sums, as the CPU's f32), else RGBA16F.
@@ -116,6 +126,7 @@ impl Renderer {
             frame_bind,
             targets: None,
             output,
+            batch: DEFAULT_BATCH,
         }
     }
 
@@ -127,6 +138,13 @@ impl Renderer {
     /// The accumulation target's format.
     pub fn accumulation(&self) -> wgpu::TextureFormat {
         self.accumulation
+    }
+
+    /// Terms one draw adds: 1 is the paper's loop (one additive pass per
+    /// group and term); more computes each fragment's taps once for that
+    /// many terms (the same sum, fewer passes).
+    pub fn set_terms_per_draw(&mut self, batch: u32) {
+        self.batch = batch.max(1);
     }
 
     /// Sets the display background.
@@ -211,9 +229,10 @@ impl Renderer {
             colour: model.map_or(0, |m| m.colour()),
             mode,
             terms: terms as u32,
-            _pad: 0,
+            batch: self.batch,
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
+        let batch = self.batch.max(1) as usize;
         let frame_bind = self.frame_bind.clone();
         let depth_pipe = self.pipelines.depth.clone();
         let term_pipe = self.pipelines.term.clone();
@@ -260,7 +279,8 @@ impl Renderer {
                         continue;
                     }
                     pass.set_bind_group(2, m.group_bind(g), &[]);
-                    for k in 0..terms as u32 {
+                    for k in (0..terms).step_by(batch) {
+                        let k = k as u32;
                         pass.draw(3 * grp.start..3 * (grp.start + grp.count), k..k + 1);
                     }
                 }
