@@ -45,14 +45,19 @@ struct Triangle {
     v: array<u32, 3>,
     // Per slot, the element (NONE for none, or for one repeating an earlier slot).
     e: array<u32, 3>,
-    // Index of the triangle's first square in its group's atlas (3 per triangle).
-    square: u32,
-    _pad: u32,
+    // Per slot, its square's top-left texel (x | y << 16) and page: computed
+    // on the CPU, so no fragment divides (software rasterisers divide lane
+    // by lane).
+    origin: array<u32, 3>,
+    page: array<u32, 3>,
+    _pad: array<u32, 4>,
 }
 
 struct Element {
     x: vec4<f32>,
     y: vec4<f32>,
+    // View cell: top-left x, y, page.
+    cell: vec4<u32>,
 }
 
 const NONE: u32 = 0xffffffffu;
@@ -166,10 +171,8 @@ fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
             continue;
         }
         // The slot's square in the surface atlas.
-        let q = tri.square + k;
-        let page = q / group.per_page;
-        let r = q % group.per_page;
-        let o = vec2<u32>((r % group.cols) * s, (r / group.cols) * s);
+        let page = tri.page[k];
+        let o = vec2<u32>(tri.origin[k] & 0xffffu, tri.origin[k] >> 16u);
         // The element's view-map taps, clamped at the border.
         let uv = views[k];
         let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
@@ -180,9 +183,9 @@ fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
         let vj1 = min(vj0 + 1u, n - 1u);
         let ax = vx - f32(vi0);
         let ay = vy - f32(vj0);
-        let vpage = e / frame.view_per_page;
-        let vr = e % frame.view_per_page;
-        let vo = vec2<u32>((vr % frame.view_cols) * n, (vr / frame.view_cols) * n);
+        let cell = elements[e].cell;
+        let vpage = cell.z;
+        let vo = cell.xy;
         for (var t = in.term; t < last; t++) {
             let layer = page * frame.layers + t;
             let surf = w00 * textureLoad(surface_maps, o + t00, layer, 0).xyz

@@ -55,7 +55,8 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
             side,
             side,
         );
-        for k in 1..=kmax.max(1) {
+        // K = 0: the pre-pass and the resolve alone, the fixed cost of a frame.
+        for k in 0..=kmax {
             // The default (every term of a group in one draw), then the
             // paper's one additive pass per term.
             let gpu_s = gpu.frame_seconds(&cam, k, frames)?;

@@ -184,6 +184,22 @@ impl GpuLayout {
         16 * b
     }
 
+    /// The per-element records.
+    pub fn elements(&self, g: &Geometry) -> Vec<ElementGpu> {
+        g.elements
+            .iter()
+            .enumerate()
+            .map(|(i, el)| {
+                let (page, x, y) = self.view_cell(i as u32);
+                ElementGpu {
+                    x: el.frame[0].extend(0.0).to_array(),
+                    y: el.frame[1].extend(0.0).to_array(),
+                    cell: [x, y, page, 0],
+                }
+            })
+            .collect()
+    }
+
     /// The per-triangle records, in draw order.
     pub fn triangles(&self, g: &Geometry) -> Vec<TriangleGpu> {
         let mut out = Vec::with_capacity(self.order.len());
@@ -192,18 +208,23 @@ impl GpuLayout {
                 let t = self.order[(grp.start + rank) as usize] as usize;
                 let te = g.triangle_elements[t];
                 let mut e = [NONE; 3];
+                let (mut origin, mut page) = ([0u32; 3], [0u32; 3]);
                 for k in 0..3 {
                     // A slot repeating an earlier slot's element (degenerate
                     // triangles) adds nothing, as in the CPU renderer.
                     if te[k] != NONE && !(0..k).any(|j| te[j] == te[k]) {
                         e[k] = te[k];
                     }
+                    let (p, x, y) = grp.square(3 * rank + k as u32);
+                    origin[k] = x | (y << 16);
+                    page[k] = p;
                 }
                 out.push(TriangleGpu {
                     v: g.triangles[t],
                     e,
-                    square: 3 * rank,
-                    _pad: 0,
+                    origin,
+                    page,
+                    _pad: [0; 4],
                 });
             }
         }
@@ -253,7 +274,9 @@ pub struct GroupUniform {
     pub _pad: u32,
 }
 
-/// One triangle (`Triangle` in the shader).
+/// One triangle (`Triangle` in the shader). Where its squares and its
+/// elements' view cells sit is computed here once, so the fragment shader
+/// does no integer division (which software rasterisers run lane by lane).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct TriangleGpu {
@@ -261,13 +284,16 @@ pub struct TriangleGpu {
     pub v: [u32; 3],
     /// Element per slot, or [`NONE`].
     pub e: [u32; 3],
-    /// Index of its first square in the group's atlas.
-    pub square: u32,
+    /// Per slot, its square's top-left texel: x | y << 16.
+    pub origin: [u32; 3],
+    /// Per slot, its square's page.
+    pub page: [u32; 3],
     /// Padding.
-    pub _pad: u32,
+    pub _pad: [u32; 4],
 }
 
-/// One element's frame (`Element` in the shader): x and y axes.
+/// One element (`Element` in the shader): its frame's x and y axes and
+/// where its view maps sit.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct ElementGpu {
@@ -275,9 +301,11 @@ pub struct ElementGpu {
     pub x: [f32; 4],
     /// Frame y (w unused).
     pub y: [f32; 4],
+    /// View cell: top-left x, y, page, unused.
+    pub cell: [u32; 4],
 }
 
 const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 const _: () = assert!(std::mem::size_of::<GroupUniform>() == 16);
-const _: () = assert!(std::mem::size_of::<TriangleGpu>() == 32);
-const _: () = assert!(std::mem::size_of::<ElementGpu>() == 32);
+const _: () = assert!(std::mem::size_of::<TriangleGpu>() == 64);
+const _: () = assert!(std::mem::size_of::<ElementGpu>() == 48);

@@ -64,14 +64,7 @@ impl GeometryData {
         let triangles = layout.triangles(g);
         Ok(GeometryData {
             positions: g.positions.iter().map(|p| [p.x, p.y, p.z, 1.0]).collect(),
-            elements: g
-                .elements
-                .iter()
-                .map(|e| ElementGpu {
-                    x: e.frame[0].extend(0.0).to_array(),
-                    y: e.frame[1].extend(0.0).to_array(),
-                })
-                .collect(),
+            elements: layout.elements(g),
             triangles,
             layout,
             colour: match g.colour {
