@@ -19,9 +19,8 @@ struct Frame {
     layers: u32,
     // View maps are view_res × view_res.
     view_res: u32,
-    // View atlas: cells per row and per page.
-    view_cols: u32,
-    view_per_page: u32,
+    // 1 / the view atlas's width and height, in texels.
+    view_texel: vec2<f32>,
     // 0: YCrCb, 1: RGB.
     colour: u32,
     // 0: float output (linear, alpha = coverage); 1: display (background filled).
@@ -34,11 +33,11 @@ struct Frame {
 }
 
 struct Group {
-    // Texels per side; squares per page row; squares per page.
+    // Texels per side.
     s: u32,
-    cols: u32,
-    per_page: u32,
     _pad: u32,
+    // 1 / the atlas's width and height, in texels.
+    texel: vec2<f32>,
 }
 
 struct Triangle {
@@ -68,6 +67,11 @@ const NONE: u32 = 0xffffffffu;
 @group(1) @binding(1) var<storage, read> triangles: array<Triangle>;
 @group(1) @binding(2) var<storage, read> elements: array<Element>;
 @group(1) @binding(3) var view_maps: texture_2d_array<f32>;
+// Bilinear, clamp to edge. Each surface square's unused half holds the
+// texels the spec's step-back would read, and every coordinate is clamped
+// to its square's or cell's texel centres first, so the filter's four taps
+// are exactly the spec's (src/render/gpu/upload.rs fills the squares).
+@group(1) @binding(4) var maps_sampler: sampler;
 
 // One size group.
 @group(2) @binding(0) var<uniform> group: Group;
@@ -122,48 +126,17 @@ fn fs_depth() -> @location(0) vec4<f32> {
     return vec4<f32>(0.0, 0.0, 0.0, 1.0);
 }
 
-// Texel (i, j) of a triangle with s texels per side, stepped back onto the
-// triangle's half of its square (i + j <= s - 1), as the spec states.
-fn step_back(ij: vec2<u32>, s: u32) -> vec2<u32> {
-    var i = min(ij.x, s - 1u);
-    var j = min(ij.y, s - 1u);
-    loop {
-        if i + j <= s - 1u {
-            break;
-        }
-        if i >= j {
-            i -= 1u;
-        } else {
-            j -= 1u;
-        }
-    }
-    return vec2<u32>(i, j);
-}
-
 // Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.
 @fragment
 fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
     var tri = triangles[in.triangle];
-    let s = group.s;
-    let sf = f32(s);
+    let sf = f32(group.s);
+    // Texel-centre coordinates within the square, clamped to its texels.
     let x = clamp(in.b.x * sf - 0.5, 0.0, sf - 1.0);
     let y = clamp(in.b.y * sf - 0.5, 0.0, sf - 1.0);
-    let i0 = u32(floor(x));
-    let j0 = u32(floor(y));
-    let fx = x - f32(i0);
-    let fy = y - f32(j0);
-    let t00 = step_back(vec2<u32>(i0, j0), s);
-    let t10 = step_back(vec2<u32>(i0 + 1u, j0), s);
-    let t01 = step_back(vec2<u32>(i0, j0 + 1u), s);
-    let t11 = step_back(vec2<u32>(i0 + 1u, j0 + 1u), s);
-    let w00 = (1.0 - fx) * (1.0 - fy);
-    let w10 = fx * (1.0 - fy);
-    let w01 = (1.0 - fx) * fy;
-    let w11 = fx * fy;
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
     let last = min(in.term + max(frame.batch, 1u), frame.terms);
-    let n = frame.view_res;
-    let nf = f32(n);
+    let nf = f32(frame.view_res);
     var sum = vec3<f32>(0.0);
     for (var k = 0u; k < 3u; k++) {
         let e = tri.e[k];
@@ -172,31 +145,17 @@ fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
         }
         // The slot's square in the surface atlas.
         let page = tri.page[k];
-        let o = vec2<u32>(tri.origin[k] & 0xffffu, tri.origin[k] >> 16u);
-        // The element's view-map taps, clamped at the border.
+        let o = vec2<f32>(f32(tri.origin[k] & 0xffffu), f32(tri.origin[k] >> 16u));
+        let suv = (o + vec2<f32>(x, y) + 0.5) * group.texel;
+        // The element's view cell, its coordinates clamped at the border.
         let uv = views[k];
         let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
         let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
-        let vi0 = u32(floor(vx));
-        let vj0 = u32(floor(vy));
-        let vi1 = min(vi0 + 1u, n - 1u);
-        let vj1 = min(vj0 + 1u, n - 1u);
-        let ax = vx - f32(vi0);
-        let ay = vy - f32(vj0);
         let cell = elements[e].cell;
-        let vpage = cell.z;
-        let vo = cell.xy;
+        let vuv = (vec2<f32>(cell.xy) + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
         for (var t = in.term; t < last; t++) {
-            let layer = page * frame.layers + t;
-            let surf = w00 * textureLoad(surface_maps, o + t00, layer, 0).xyz
-                + w10 * textureLoad(surface_maps, o + t10, layer, 0).xyz
-                + w01 * textureLoad(surface_maps, o + t01, layer, 0).xyz
-                + w11 * textureLoad(surface_maps, o + t11, layer, 0).xyz;
-            let vl = vpage * frame.layers + t;
-            let view = (1.0 - ax) * (1.0 - ay) * textureLoad(view_maps, vo + vec2<u32>(vi0, vj0), vl, 0).xyz
-                + ax * (1.0 - ay) * textureLoad(view_maps, vo + vec2<u32>(vi1, vj0), vl, 0).xyz
-                + (1.0 - ax) * ay * textureLoad(view_maps, vo + vec2<u32>(vi0, vj1), vl, 0).xyz
-                + ax * ay * textureLoad(view_maps, vo + vec2<u32>(vi1, vj1), vl, 0).xyz;
+            let surf = textureSampleLevel(surface_maps, maps_sampler, suv, page * frame.layers + t, 0.0).xyz;
+            let view = textureSampleLevel(view_maps, maps_sampler, vuv, cell.z * frame.layers + t, 0.0).xyz;
             sum += surf * view;
         }
     }

@@ -70,8 +70,15 @@ fn gpu_matches_cpu_on_a_small_capture() {
     let mut gpu = Headless::new().unwrap();
     gpu.load(model).unwrap();
     // Both ways of drawing: every term of a group in one draw (the
-    // default), and the paper's one additive pass per term.
-    for batch in [u32::MAX, 1] {
+    // default), and the paper's one additive pass per term; and the
+    // fallback of a device that neither blends nor filters float32 (RGBA16F
+    // maps and sums).
+    let ctx = lfm::render::gpu::Context::headless_with(lfm::render::gpu::wgpu::Features::empty())
+        .unwrap();
+    let mut f16 = Headless::with_context(ctx).unwrap();
+    f16.load(model).unwrap();
+    for (mode, batch) in [("f32", u32::MAX), ("f32", 1), ("f16", u32::MAX)] {
+        let gpu = if mode == "f16" { &mut f16 } else { &mut gpu };
         gpu.set_terms_per_draw(batch);
         for cam in &cap.test {
             for k in 1..=3 {
@@ -82,10 +89,13 @@ fn gpu_matches_cpu_on_a_small_capture() {
                 };
                 let cpu = lfm::render::render(g, &bvh, &field, cam);
                 let p = render_psnr(&gpu.render(cam, k).unwrap(), &cpu);
-                eprintln!("{} K={k}, {batch} terms per draw: {p:.2} dB", cam.name);
+                eprintln!(
+                    "{} K={k}, {mode}, {batch} terms per draw: {p:.2} dB",
+                    cam.name
+                );
                 assert!(
                     p >= 45.0,
-                    "{} K={k}, {batch} terms per draw: {p:.2} dB",
+                    "{} K={k}, {mode}, {batch} per draw: {p:.2} dB",
                     cam.name
                 );
             }

@@ -38,14 +38,30 @@ fn check(adapter: &wgpu::Adapter) -> Result<(), GpuError> {
 impl Context {
     /// A context with no surface (for `lfm render` and tests).
     pub fn headless() -> Result<Context, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
-        Self::with_instance(instance, None)
+        Self::headless_with(wgpu::Features::all())
+    }
+
+    /// A headless context using at most the optional features in `allow`
+    /// (tests use it to run the fallbacks a device without float32
+    /// blending or filtering takes).
+    pub fn headless_with(allow: wgpu::Features) -> Result<Context, GpuError> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        Self::open(instance, None, allow)
     }
 
     /// A context on `instance` whose adapter can present to `surface`.
     pub fn with_instance(
         instance: wgpu::Instance,
         surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Context, GpuError> {
+        Self::open(instance, surface, wgpu::Features::all())
+    }
+
+    fn open(
+        instance: wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+        allow: wgpu::Features,
     ) -> Result<Context, GpuError> {
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
@@ -60,11 +76,15 @@ impl Context {
         })?;
         check(&adapter)?;
         let mut features = wgpu::Features::empty();
-        if adapter
-            .features()
-            .contains(wgpu::Features::FLOAT32_BLENDABLE)
-        {
-            features |= wgpu::Features::FLOAT32_BLENDABLE;
+        // Exact f32 sums and f32 maps where the device blends and filters
+        // them; the renderer falls back to f16 otherwise.
+        for f in [
+            wgpu::Features::FLOAT32_BLENDABLE,
+            wgpu::Features::FLOAT32_FILTERABLE,
+        ] {
+            if adapter.features().contains(f) && allow.contains(f) {
+                features |= f;
+            }
         }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("lfm"),

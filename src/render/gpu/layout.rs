@@ -174,7 +174,7 @@ impl GpuLayout {
         )
     }
 
-    /// Bytes of the textures this layout allocates (16 per texel).
+    /// Bytes of the textures this layout allocates at RGBA32F (16 per texel).
     pub fn texture_bytes(&self) -> u64 {
         let (vw, vh) = self.view_size();
         let mut b = vw as u64 * vh as u64 * array_layers(self.view_pages, self.layers) as u64;
@@ -246,10 +246,8 @@ pub struct FrameUniform {
     pub layers: u32,
     /// View map side.
     pub view_res: u32,
-    /// View cells per page row.
-    pub view_cols: u32,
-    /// View cells per page.
-    pub view_per_page: u32,
+    /// 1 / the view atlas's width and height.
+    pub view_texel: [f32; 2],
     /// 0: YCrCb, 1: RGB.
     pub colour: u32,
     /// 0: float target (alpha = coverage), 1: display.
@@ -266,12 +264,10 @@ pub struct FrameUniform {
 pub struct GroupUniform {
     /// Texels per side.
     pub s: u32,
-    /// Squares per page row.
-    pub cols: u32,
-    /// Squares per page.
-    pub per_page: u32,
     /// Padding.
     pub _pad: u32,
+    /// 1 / the atlas's width and height.
+    pub texel: [f32; 2],
 }
 
 /// One triangle (`Triangle` in the shader). Where its squares and its

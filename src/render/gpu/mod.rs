@@ -22,6 +22,8 @@ pub use context::Context;
 pub use model::GpuModel;
 pub use renderer::{Output, Renderer};
 pub use upload::{GeometryData, TermUpload, pack_term};
+/// The wgpu this renderer is built on, for callers that pass its types.
+pub use wgpu;
 
 use crate::model::{Camera, Model};
 
@@ -70,7 +72,11 @@ pub struct Headless {
 impl Headless {
     /// A headless renderer on the default adapter.
     pub fn new() -> Result<Headless, GpuError> {
-        let ctx = Context::headless()?;
+        Self::with_context(Context::headless()?)
+    }
+
+    /// A headless renderer on a given context.
+    pub fn with_context(ctx: Context) -> Result<Headless, GpuError> {
         let renderer = Renderer::new(&ctx.device, readback::FLOAT_TARGET, Output::Float);
         Ok(Headless {
             ctx,

@@ -8,7 +8,19 @@ use super::upload::{GeometryData, TermUpload};
 use wgpu::util::DeviceExt;
 
 /// Format of the map textures.
-pub const MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+/// Format of the map textures: RGBA32F where the device filters it
+/// (float32-filterable), else RGBA16F (1e-3 relative, finer than the
+/// archive's 8-bit maps).
+pub fn map_format(device: &wgpu::Device) -> wgpu::TextureFormat {
+    if device
+        .features()
+        .contains(wgpu::Features::FLOAT32_FILTERABLE)
+    {
+        wgpu::TextureFormat::Rgba32Float
+    } else {
+        wgpu::TextureFormat::Rgba16Float
+    }
+}
 
 /// One size group's textures.
 #[derive(Debug)]
@@ -41,7 +53,7 @@ fn map_texture(device: &wgpu::Device, label: &str, w: u32, h: u32, layers: u32) 
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: MAP_FORMAT,
+        format: map_format(device),
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     })
@@ -101,6 +113,12 @@ impl GpuModel {
             vh,
             array_layers(l.view_pages, l.layers),
         );
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("lfm maps"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         let model_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("lfm model"),
             layout: &layouts.model,
@@ -120,6 +138,10 @@ impl GpuModel {
                 wgpu::BindGroupEntry {
                     binding: 3,
                     resource: wgpu::BindingResource::TextureView(&array_view(&view_texture)),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: wgpu::BindingResource::Sampler(&sampler),
                 },
             ],
         });
@@ -145,9 +167,8 @@ impl GpuModel {
                     label: Some("lfm size group"),
                     contents: bytemuck::bytes_of(&GroupUniform {
                         s: g.s,
-                        cols: g.cols,
-                        per_page: g.cols * g.rows,
                         _pad: 0,
+                        texel: [1.0 / w.max(1) as f32, 1.0 / h.max(1) as f32],
                     }),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
@@ -168,7 +189,7 @@ impl GpuModel {
                 GroupGpu { texture, bind }
             })
             .collect();
-        let bytes = l.texture_bytes()
+        let bytes = l.texture_bytes() / 16 * super::upload::texel_bytes(map_format(device)) as u64
             + (std::mem::size_of_val(data.positions.as_slice())
                 + std::mem::size_of_val(data.triangles.as_slice())
                 + std::mem::size_of_val(data.elements.as_slice())) as u64;

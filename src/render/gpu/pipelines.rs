@@ -42,13 +42,18 @@ fn storage(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-fn texture(binding: u32, dim: wgpu::TextureViewDimension) -> wgpu::BindGroupLayoutEntry {
+fn texture(
+    binding: u32,
+    dim: wgpu::TextureViewDimension,
+    filterable: bool,
+) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
         ty: wgpu::BindingType::Texture {
-            // Read with textureLoad only: RGBA32F need not be filterable.
-            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+            // The maps are sampled bilinearly; the accumulation target is
+            // read with textureLoad.
+            sample_type: wgpu::TextureSampleType::Float { filterable },
             view_dimension: dim,
             multisampled: false,
         },
@@ -73,16 +78,27 @@ impl Layouts {
             ),
             model: bgl(
                 "lfm model",
-                &[storage(0), storage(1), storage(2), texture(3, D::D2Array)],
+                &[
+                    storage(0),
+                    storage(1),
+                    storage(2),
+                    texture(3, D::D2Array, true),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 4,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                        count: None,
+                    },
+                ],
             ),
             group: bgl(
                 "lfm size group",
                 &[
                     uniform(0, wgpu::ShaderStages::FRAGMENT),
-                    texture(1, D::D2Array),
+                    texture(1, D::D2Array, true),
                 ],
             ),
-            resolve: bgl("lfm resolve", &[texture(0, D::D2)]),
+            resolve: bgl("lfm resolve", &[texture(0, D::D2, false)]),
         }
     }
 }

@@ -224,8 +224,10 @@ impl Renderer {
             background,
             layers: l.map_or(1, |l| l.layers),
             view_res: l.map_or(1, |l| l.view_res),
-            view_cols: l.map_or(1, |l| l.view_cols),
-            view_per_page: l.map_or(1, |l| l.view_cols * l.view_rows),
+            view_texel: l.map_or([1.0; 2], |l| {
+                let (w, h) = l.view_size();
+                [1.0 / w.max(1) as f32, 1.0 / h.max(1) as f32]
+            }),
             colour: model.map_or(0, |m| m.colour()),
             mode,
             terms: terms as u32,

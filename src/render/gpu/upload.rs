@@ -11,9 +11,6 @@ use super::GpuError;
 use super::layout::{ElementGpu, GpuLayout, NONE};
 use crate::model::{ElementMaps, Geometry, texel_index};
 
-/// Bytes per texel (RGBA32F).
-pub const TEXEL_BYTES: u32 = 16;
-
 /// Where one page's layer lies in a staging buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PageCopy {
@@ -75,12 +72,12 @@ impl GeometryData {
     }
 }
 
-fn pitch(width: u32) -> u32 {
-    (width * TEXEL_BYTES).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+fn pitch(width: u32, texel: u32) -> u32 {
+    (width * texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
 }
 
 /// The copies term slot `slot` needs and the buffer size they take.
-fn plan(layout: &GpuLayout, slot: u32) -> (Vec<PageCopy>, u64) {
+fn plan(layout: &GpuLayout, slot: u32, texel: u32) -> (Vec<PageCopy>, u64) {
     let mut copies = Vec::new();
     let mut offset = 0u64;
     let (vw, vh) = layout.view_size();
@@ -89,11 +86,11 @@ fn plan(layout: &GpuLayout, slot: u32) -> (Vec<PageCopy>, u64) {
             group: None,
             layer: page * layout.layers + slot,
             offset,
-            bytes_per_row: pitch(vw),
+            bytes_per_row: pitch(vw, texel),
             width: vw,
             height: vh,
         });
-        offset += pitch(vw) as u64 * vh as u64;
+        offset += pitch(vw, texel) as u64 * vh as u64;
     }
     for (gi, g) in layout.groups.iter().enumerate() {
         if g.count == 0 {
@@ -104,14 +101,34 @@ fn plan(layout: &GpuLayout, slot: u32) -> (Vec<PageCopy>, u64) {
                 group: Some(gi),
                 layer: page * layout.layers + slot,
                 offset,
-                bytes_per_row: pitch(g.width()),
+                bytes_per_row: pitch(g.width(), texel),
                 width: g.width(),
                 height: g.height(),
             });
-            offset += pitch(g.width()) as u64 * g.height() as u64;
+            offset += pitch(g.width(), texel) as u64 * g.height() as u64;
         }
     }
     (copies, offset)
+}
+
+/// Bytes per texel of a map format (RGBA32F or RGBA16F).
+pub fn texel_bytes(f: wgpu::TextureFormat) -> u32 {
+    if f == wgpu::TextureFormat::Rgba32Float {
+        16
+    } else {
+        8
+    }
+}
+
+/// Texel (i, j) of an `s`-texel triangle stepped back onto its half of the
+/// square (i + j ≤ s − 1), the larger index first: the spec's rule, as
+/// `model::texel_taps` applies it.
+pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
+    let (mut i, mut j) = (i.min(s - 1), j.min(s - 1));
+    while i + j > s - 1 {
+        if i >= j { i -= 1 } else { j -= 1 }
+    }
+    (i, j)
 }
 
 /// Writes term slot `slot` of `model` (each element's `slot`-th term per
@@ -122,14 +139,19 @@ fn pack(
     maps: &[ElementMaps],
     slot: usize,
     copies: &[PageCopy],
+    texel: u32,
     out: &mut [u8],
 ) {
     let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, v: [f32; 3]| {
-        let at = (copy.offset
-            + y as u64 * copy.bytes_per_row as u64
-            + x as u64 * TEXEL_BYTES as u64) as usize;
+        let at =
+            (copy.offset + y as u64 * copy.bytes_per_row as u64 + x as u64 * texel as u64) as usize;
         for (c, value) in v.iter().enumerate() {
-            out[at + 4 * c..at + 4 * c + 4].copy_from_slice(&value.to_le_bytes());
+            if texel == 16 {
+                out[at + 4 * c..at + 4 * c + 4].copy_from_slice(&value.to_le_bytes());
+            } else {
+                let h = half::f16::from_f32(*value).to_le_bytes();
+                out[at + 2 * c..at + 2 * c + 2].copy_from_slice(&h);
+            }
         }
     };
     let first_page = |group: Option<usize>| {
@@ -181,9 +203,13 @@ fn pack(
                 }
                 let (page, ox, oy) = grp.square(3 * rank + k as u32);
                 let copy = &copies[page0 + page as usize];
+                // The whole square: a texel past the hypotenuse holds the one
+                // the spec's step-back reads there, so bilinear sampling
+                // reproduces the spec's taps.
                 for j in 0..s {
-                    for i in 0..s - j {
-                        let at = off as usize + texel_index(s, i, j) as usize;
+                    for i in 0..s {
+                        let (si, sj) = step_back(s, i, j);
+                        let at = off as usize + texel_index(s, si, sj) as usize;
                         let v = terms
                             .map(|t| t.and_then(|t| t.surface.get(at).copied()).unwrap_or(0.0));
                         put(out, copy, ox + i, oy + j, v);
@@ -203,7 +229,8 @@ pub fn pack_term(
     maps: &[ElementMaps],
     slot: usize,
 ) -> Result<TermUpload, GpuError> {
-    let (copies, size) = plan(layout, slot as u32);
+    let texel = texel_bytes(super::model::map_format(device));
+    let (copies, size) = plan(layout, slot as u32, texel);
     let buffer = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("lfm term staging"),
         size: size.max(wgpu::COPY_BUFFER_ALIGNMENT),
@@ -213,7 +240,7 @@ pub fn pack_term(
     // Mapped memory may be write-combined: pack into ordinary memory, then
     // copy it in with one write.
     let mut bytes = vec![0u8; buffer.size() as usize];
-    pack(layout, g, maps, slot, &copies, &mut bytes);
+    pack(layout, g, maps, slot, &copies, texel, &mut bytes);
     match buffer.slice(..).get_mapped_range_mut() {
         Ok(mut view) => view.copy_from_slice(&bytes),
         Err(e) => return Err(GpuError::Device(format!("mapping a staging buffer: {e}"))),
