@@ -4,22 +4,9 @@
 // display target (an sRGB view) gets clamped linear RGB over the
 // background, and the hardware encodes sRGB.
 //
-// Keep Frame in sync with light_field.wgsl and src/render/gpu/layout.rs.
+// Frame (group 0) comes from frame.wgsl, prepended at build time.
 
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    eye: vec4<f32>,
-    background: vec4<f32>,
-    layers: u32,
-    view_res: u32,
-    view_texel: vec2<f32>,
-    colour: u32,
-    mode: u32,
-    terms: u32,
-    batch: u32,
-}
 
-@group(0) @binding(0) var<uniform> frame: Frame;
 @group(1) @binding(0) var accumulated: texture_2d<f32>;
 
 @vertex

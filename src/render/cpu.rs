@@ -125,25 +125,29 @@ pub fn render(
     GBuffer::new(geom, bvh, cam).shade(geom, field)
 }
 
+/// The sphere (centre, radius) around the bounding box of a geometry's
+/// vertices; the unit sphere at the origin for an empty model or non-finite
+/// bounds (from extreme coordinates).
+pub fn bounding_sphere(geom: &Geometry) -> (glam::DVec3, f64) {
+    let (mut lo, mut hi) = (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY);
+    for p in &geom.positions {
+        lo = lo.min(p.as_dvec3());
+        hi = hi.max(p.as_dvec3());
+    }
+    if lo.is_finite() && hi.is_finite() && (hi - lo).is_finite() {
+        (0.5 * (lo + hi), (0.5 * (hi - lo).length()).max(1e-6))
+    } else {
+        (glam::DVec3::ZERO, 1.0)
+    }
+}
+
 /// A camera that sees the whole model from outside its bounding box (on its
 /// +z side, 60° field of view): for previews, fuzzing and tests that need a
 /// view of an archive without a capture. An empty model gets a camera at
 /// the origin's +z side; non-finite bounds (from extreme coordinates) fall
 /// back to the same.
 pub fn overview_camera(geom: &Geometry, width: u32, height: u32) -> Camera {
-    let (mut lo, mut hi) = (
-        glam::DVec3::splat(f64::INFINITY),
-        glam::DVec3::splat(f64::NEG_INFINITY),
-    );
-    for p in &geom.positions {
-        lo = lo.min(p.as_dvec3());
-        hi = hi.max(p.as_dvec3());
-    }
-    let (centre, radius) = if lo.is_finite() && hi.is_finite() && (hi - lo).is_finite() {
-        (0.5 * (lo + hi), (0.5 * (hi - lo).length()).max(1e-6))
-    } else {
-        (glam::DVec3::ZERO, 1.0)
-    };
+    let (centre, radius) = bounding_sphere(geom);
     let eye = centre + glam::DVec3::Z * (2.5 * radius);
     Camera::look_at(
         "overview".into(),

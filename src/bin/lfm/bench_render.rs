@@ -44,7 +44,7 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
     for &side in sizes {
         // Closer than the overview camera: the object fills most of the
         // frame, as in a viewer.
-        let (centre, radius) = lfm::render::gpu::bounds(g);
+        let (centre, radius) = lfm::render::bounding_sphere(g);
         let cam = lfm::model::Camera::look_at(
             "bench".into(),
             Default::default(),

@@ -103,7 +103,7 @@ pub fn spawn(
                                 counts = vec![[0; 3]; g.elements.len()];
                                 packed = vec![false; data.layout.layers as usize];
                                 layout = Some(data.layout.clone());
-                                let bounds = super::bounds(g);
+                                let bounds = crate::render::bounding_sphere(g);
                                 if !send(Update::Geometry {
                                     data: Box::new(data),
                                     bounds,

@@ -44,21 +44,6 @@ pub enum GpuError {
     Model(String),
 }
 
-/// The bounding sphere (centre, radius) of a geometry's vertices; the unit
-/// sphere at the origin for an empty or non-finite one.
-pub fn bounds(g: &crate::model::Geometry) -> (glam::DVec3, f64) {
-    let (mut lo, mut hi) = (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY);
-    for p in &g.positions {
-        lo = lo.min(p.as_dvec3());
-        hi = hi.max(p.as_dvec3());
-    }
-    if lo.is_finite() && hi.is_finite() && (hi - lo).is_finite() {
-        (0.5 * (lo + hi), (0.5 * (hi - lo).length()).max(1e-6))
-    } else {
-        (glam::DVec3::ZERO, 1.0)
-    }
-}
-
 /// Offscreen rendering to linear RGB: a context, a float-output renderer
 /// and the current model.
 pub struct Headless {
@@ -67,6 +52,8 @@ pub struct Headless {
     renderer: Renderer,
     model: Option<GpuModel>,
     bounds: (glam::DVec3, f64),
+    /// The last output target, reused while the size stays.
+    target: Option<readback::FloatTarget>,
 }
 
 impl Headless {
@@ -83,6 +70,7 @@ impl Headless {
             renderer,
             model: None,
             bounds: (glam::DVec3::ZERO, 1.0),
+            target: None,
         })
     }
 
@@ -130,7 +118,7 @@ impl Headless {
             .unwrap_or(0) as u32;
         let limits = self.ctx.device.limits();
         let data = GeometryData::new(&model.geometry, layers, &limits)?;
-        self.set_geometry(&data, bounds(&model.geometry))?;
+        self.set_geometry(&data, crate::render::bounding_sphere(&model.geometry))?;
         for slot in 0..layers as usize {
             let up = pack_term(
                 &self.ctx.device,
@@ -149,25 +137,36 @@ impl Headless {
         self.model.as_ref()
     }
 
+    /// Records a frame of `cam` at `terms` terms into the output target
+    /// (made, or remade at a new size, here).
+    fn record(&mut self, cam: &Camera, terms: usize) -> wgpu::CommandEncoder {
+        let size = (cam.width.max(1), cam.height.max(1));
+        if self.target.as_ref().is_none_or(|t| t.size != size) {
+            self.target = Some(readback::FloatTarget::new(&self.ctx.device, size.0, size.1));
+        }
+        let target = self.target.as_ref().expect("just set");
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        self.renderer.render(
+            &self.ctx.device,
+            &self.ctx.queue,
+            &mut enc,
+            self.model.as_ref(),
+            cam,
+            self.bounds,
+            terms,
+            &target.view,
+        );
+        enc
+    }
+
     /// Mean seconds per frame of `n` frames of `cam` at `terms` terms, each
     /// recorded, submitted and waited for (no readback): what a window pays
     /// per frame, less presenting.
     pub fn frame_seconds(&mut self, cam: &Camera, terms: usize, n: usize) -> Result<f64, GpuError> {
-        let target = readback::FloatTarget::new(&self.ctx.device, cam.width, cam.height);
         let mut run = |count: usize| -> Result<f64, GpuError> {
             let start = std::time::Instant::now();
             for _ in 0..count {
-                let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-                self.renderer.render(
-                    &self.ctx.device,
-                    &self.ctx.queue,
-                    &mut enc,
-                    self.model.as_ref(),
-                    cam,
-                    self.bounds,
-                    terms,
-                    &target.view,
-                );
+                let enc = self.record(cam, terms);
                 self.ctx.queue.submit([enc.finish()]);
                 self.ctx
                     .device
@@ -188,18 +187,8 @@ impl Headless {
         cam: &Camera,
         terms: usize,
     ) -> Result<Vec<Option<[f32; 3]>>, GpuError> {
-        let target = readback::FloatTarget::new(&self.ctx.device, cam.width, cam.height);
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        self.renderer.render(
-            &self.ctx.device,
-            &self.ctx.queue,
-            &mut enc,
-            self.model.as_ref(),
-            cam,
-            self.bounds,
-            terms,
-            &target.view,
-        );
+        let enc = self.record(cam, terms);
+        let target = self.target.as_ref().expect("record sets it");
         let img = target.read(&self.ctx.device, &self.ctx.queue, enc)?;
         match self.ctx.take_error() {
             Some(e) => Err(GpuError::Device(e)),

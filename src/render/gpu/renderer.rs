@@ -152,7 +152,7 @@ impl Renderer {
         self.output = output;
     }
 
-    fn targets(&mut self, device: &wgpu::Device, size: (u32, u32)) -> &Targets {
+    fn ensure_targets(&mut self, device: &wgpu::Device, size: (u32, u32)) {
         let size = (size.0.max(1), size.1.max(1));
         if self.targets.as_ref().is_none_or(|t| t.size != size) {
             let tex = |label: &str, format: wgpu::TextureFormat| {
@@ -191,7 +191,6 @@ impl Renderer {
                 resolve_bind,
             });
         }
-        self.targets.as_ref().expect("just set")
     }
 
     /// Records a frame of `model` seen by `cam` with its first `terms` terms
@@ -235,11 +234,9 @@ impl Renderer {
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;
-        let frame_bind = self.frame_bind.clone();
-        let depth_pipe = self.pipelines.depth.clone();
-        let term_pipe = self.pipelines.term.clone();
-        let resolve_pipe = self.pipelines.resolve.clone();
-        let targets = self.targets(device, (cam.width, cam.height));
+        self.ensure_targets(device, (cam.width, cam.height));
+        let targets = self.targets.as_ref().expect("ensured above");
+        let (frame_bind, pipes) = (&self.frame_bind, &self.pipelines);
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("lfm light field"),
@@ -265,17 +262,17 @@ impl Renderer {
                 multiview_mask: None,
             });
             if let Some(m) = model {
-                pass.set_bind_group(0, &frame_bind, &[]);
+                pass.set_bind_group(0, frame_bind, &[]);
                 pass.set_bind_group(1, m.model_bind(), &[]);
                 let groups = &m.layout().groups;
-                pass.set_pipeline(&depth_pipe);
+                pass.set_pipeline(&pipes.depth);
                 for (g, grp) in groups.iter().enumerate() {
                     if grp.count > 0 {
                         pass.set_bind_group(2, m.group_bind(g), &[]);
                         pass.draw(3 * grp.start..3 * (grp.start + grp.count), 0..1);
                     }
                 }
-                pass.set_pipeline(&term_pipe);
+                pass.set_pipeline(&pipes.term);
                 for (g, grp) in groups.iter().enumerate() {
                     if grp.count == 0 {
                         continue;
@@ -304,8 +301,8 @@ impl Renderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&resolve_pipe);
-        pass.set_bind_group(0, &frame_bind, &[]);
+        pass.set_pipeline(&pipes.resolve);
+        pass.set_bind_group(0, frame_bind, &[]);
         pass.set_bind_group(1, &targets.resolve_bind, &[]);
         pass.draw(0..3, 0..1);
     }
