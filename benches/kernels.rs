@@ -10,7 +10,7 @@ use glam::{DVec3, Vec3};
 use lfm::capture::{Camera, LinearImage};
 use lfm::encode::factor::{PowerOptions, exact_svd, power_iteration};
 use lfm::encode::partition::weight_table;
-use lfm::encode::visibility::{DepthBuffer, sample_triangle};
+use lfm::encode::visibility::{DepthBuffer, SampleRule, sample_triangle};
 use lfm::model::{Partition, texel_barycentrics};
 use lfm::raycast::Bvh;
 use std::hint::black_box;
@@ -105,6 +105,7 @@ fn resampling(cr: &mut Criterion) {
                 &buf,
                 Vec3::Z,
                 black_box(&points),
+                SampleRule::Coverage,
             ))
         })
     });

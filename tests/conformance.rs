@@ -86,16 +86,6 @@ fn tetra_model(partition: Partition) -> Model {
     }
 }
 
-/// What the v1.0 fixtures were written with: a capture summary that does
-/// not match the geometry (1.1 made that a violation; 1.0 files stay valid).
-fn info_v1_0() -> WriteInfo {
-    WriteInfo {
-        terms_rule: "uniform".into(),
-        photo_bytes: 12_345,
-        ..Default::default()
-    }
-}
-
 /// A consistent capture summary: two 64×48 training photos, one test photo
 /// (the writer fills in triangles and vertices from the geometry).
 fn info() -> WriteInfo {
@@ -301,15 +291,92 @@ fn assert_close(got: &Value, want: &Value, path: &str) {
 
 /// The fixtures this suite knows how to make, and what they were written
 /// with. Fixtures are add-only: a missing one is written (set
-/// LFM_WRITE_FIXTURES=1), an existing one is never touched. The v1.0 ones
-/// were written by a 1.0 writer and can no longer be reproduced (the writer
-/// now writes 1.1); they stay to show that 1.0 files are still read.
+/// LFM_WRITE_FIXTURES=1), an existing one is never touched. The v1.x ones
+/// were written by 1.x writers and can no longer be reproduced (the writer
+/// now writes 2.0); they stay to show that 1.x files are still read.
 fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
     vec![
-        ("tetra-edge-v1.1", tetra_model(Partition::Edge), info()),
-        ("tetra-vertex-v1.1", tetra_model(Partition::Vertex), info()),
-        ("strip-pages-v1.1", strip_model(), info()),
+        (
+            "tetra-edge-v2.0",
+            disc_model(tetra_model(Partition::Edge)),
+            info(),
+        ),
+        (
+            "tetra-vertex-v2.0",
+            disc_model(tetra_model(Partition::Vertex)),
+            info(),
+        ),
+        ("strip-pages-v2.0", disc_model(strip_model()), info()),
     ]
+}
+
+/// The model as version 2 keeps it: each view map's cells outside the
+/// unit disc repeat the nearest disc cell of their row (the spec's rule,
+/// restated here rather than through the crate's helper).
+fn disc_model(mut model: Model) -> Model {
+    let n = model.geometry.view_res as i64;
+    let inside = |u: i64, v: i64| (2 * u + 1 - n).pow(2) + (2 * v + 1 - n).pow(2) <= n * n;
+    for m in &mut model.maps {
+        for ch in m.channels.iter_mut() {
+            for t in ch.iter_mut() {
+                let full = t.view.clone();
+                for v in 0..n {
+                    let row: Vec<i64> = (0..n).filter(|&u| inside(u, v)).collect();
+                    let (lo, hi) = (row[0], *row.last().unwrap());
+                    for u in 0..n {
+                        t.view[(v * n + u) as usize] = full[(v * n + u.clamp(lo, hi)) as usize];
+                    }
+                }
+            }
+        }
+    }
+    model
+}
+
+/// The v1.x fixtures still decode to the models they were written from.
+#[test]
+fn version_1_fixtures_still_decode_to_their_models() {
+    for (name, model) in [
+        ("tetra-edge-v1.0", tetra_model(Partition::Edge)),
+        ("tetra-vertex-v1.0", tetra_model(Partition::Vertex)),
+        ("tetra-edge-v1.1", tetra_model(Partition::Edge)),
+        ("tetra-vertex-v1.1", tetra_model(Partition::Vertex)),
+        ("strip-pages-v1.1", strip_model()),
+    ] {
+        let bytes = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        let (a, status) = read_bytes(&bytes, None);
+        assert_eq!(status.stopped, None, "{name}");
+        assert_eq!(a.header().copied().unwrap().major, 1, "{name}");
+        let back = a.into_model().unwrap();
+        assert!(back.geometry == model.geometry, "{name}: geometry");
+        assert_maps_close(name, &model, &back);
+    }
+}
+
+fn assert_maps_close(name: &str, model: &Model, back: &Model) {
+    for (e, (m, b)) in model.maps.iter().zip(&back.maps).enumerate() {
+        for ch in 0..3 {
+            assert_eq!(
+                m.channels[ch].len(),
+                b.channels[ch].len(),
+                "{name} e{e} c{ch}"
+            );
+            for (t, u) in m.channels[ch].iter().zip(&b.channels[ch]) {
+                // Error ≤ range / 510 per value; ranges here are below 2.
+                for (x, y) in t
+                    .surface
+                    .iter()
+                    .zip(&u.surface)
+                    .chain(t.view.iter().zip(&u.view))
+                {
+                    assert!(
+                        (x - y).abs() <= 2.0 / 510.0 + 1e-6,
+                        "{name} e{e} c{ch}: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
 }
 
 #[test]
@@ -368,23 +435,11 @@ fn writer_is_deterministic_and_reproduces_the_fixtures() {
             "{name}: the writer no longer reproduces the golden bytes"
         );
     }
-    // The 1.0 fixtures differ from today's output in the minor version and
-    // in the manifest's capture summary, nowhere else that a reader uses.
-    for (name, model) in [
-        ("tetra-edge-v1.0", tetra_model(Partition::Edge)),
-        ("tetra-vertex-v1.0", tetra_model(Partition::Vertex)),
-    ] {
-        let golden = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
-        let (old, _) = read_bytes(&golden, None);
-        let (new, _) = read_bytes(&write_with(&model, &info_v1_0()), None);
-        assert_eq!(old.header().copied().unwrap().minor, 0);
-        assert!(old.into_model() == new.into_model(), "{name}");
-    }
 }
 
 #[test]
 fn the_strip_fixture_has_two_pages_an_empty_slot_and_an_element_without_triangles() {
-    let bytes = std::fs::read(fixtures_dir().join("strip-pages-v1.1.lfm")).unwrap();
+    let bytes = std::fs::read(fixtures_dir().join("strip-pages-v2.0.lfm")).unwrap();
     let (a, status) = read_bytes(&bytes, None);
     assert_eq!(status.stopped, None);
     let m = a.into_model().unwrap();
@@ -451,7 +506,7 @@ fn every_fixture_decodes_to_its_source_model_within_quantisation_error() {
 
 #[test]
 fn decoded_maps_are_within_quantisation_error() {
-    let model = tetra_model(Partition::Edge);
+    let model = disc_model(tetra_model(Partition::Edge));
     let (a, _) = read_bytes(&write_bytes(&model), None);
     let back = a.into_model().unwrap();
     assert!(back.geometry == model.geometry);
@@ -591,12 +646,14 @@ fn versions_and_unknown_kinds_follow_the_spec() {
         let crc = crc32c_of(&b[..60]);
         b[60..64].copy_from_slice(&crc.to_le_bytes());
     };
+    // Today's writer writes 2.0.
+    assert_eq!((bytes[8], bytes[10]), (2, 0));
     // Unknown major: refused, saying which.
-    let mut v2 = bytes.clone();
-    v2[8] = 2;
-    rehash(&mut v2);
-    let (_, status) = read_bytes(&v2, None);
-    assert!(status.stopped.unwrap().contains("version 2."));
+    let mut v3 = bytes.clone();
+    v3[8] = 3;
+    rehash(&mut v3);
+    let (_, status) = read_bytes(&v3, None);
+    assert!(status.stopped.unwrap().contains("version 3."));
     // Newer minor: read as usual.
     let mut minor = bytes.clone();
     minor[10] = 7;

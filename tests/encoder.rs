@@ -417,6 +417,10 @@ fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
             &Options {
                 terms: 1,
                 part_threshold: threshold,
+                // The paper's thresholds, which leave Eq. 5 thousands of
+                // part-visible views to judge (the defaults leave a few dozen).
+                k_full: 0.9,
+                k_part: 0.3,
                 ..Default::default()
             },
         )

@@ -5,7 +5,7 @@
 
 use glam::{DVec3, Vec3};
 use lfm::capture::{Camera, LinearImage};
-use lfm::encode::visibility::{DepthBuffer, sample_triangle};
+use lfm::encode::visibility::{DepthBuffer, SampleRule, sample_triangle};
 use lfm::model::texel_barycentrics;
 use lfm::raycast::Bvh;
 
@@ -87,37 +87,105 @@ fn visible_shares_match_an_analytic_occluder() {
     // 32 texels a side: 528 area-uniform points, so K is the visible share
     // to within about one texel row (1/32 of the side).
     let bary = texel_barycentrics(32);
-    let mut checked = [0usize; 3];
-    for t in 0..grid {
-        let [a, b, c] = triangles[t].map(|v| positions[v as usize]);
-        let points: Vec<Vec3> = bary
-            .iter()
-            .map(|w| a * w[0] + b * w[1] + c * w[2])
-            .collect();
-        let normal = (b - a).cross(c - a).normalize();
-        let want = visible_share(cells[t].0, cells[t].1);
-        let got = sample_triangle(&cam, 0, &img, &buf, normal, &points).map_or(0.0, |s| s.k);
-        assert!(
-            (got - want).abs() < 0.08,
-            "triangle {t} (cell x0 {}, lower {}): K = {got}, visible share {want}",
-            cells[t].0,
-            cells[t].1
-        );
-        checked[if want == 0.0 {
-            0
-        } else if want == 1.0 {
-            2
-        } else {
-            1
-        }] += 1;
+    for rule in [SampleRule::Strict, SampleRule::Coverage] {
+        let mut checked = [0usize; 3];
+        for t in 0..grid {
+            let [a, b, c] = triangles[t].map(|v| positions[v as usize]);
+            let points: Vec<Vec3> = bary
+                .iter()
+                .map(|w| a * w[0] + b * w[1] + c * w[2])
+                .collect();
+            let normal = (b - a).cross(c - a).normalize();
+            let want = visible_share(cells[t].0, cells[t].1);
+            let got =
+                sample_triangle(&cam, 0, &img, &buf, normal, &points, rule).map_or(0.0, |s| s.k);
+            assert!(
+                (got - want).abs() < 0.08,
+                "{rule:?}: triangle {t} (cell x0 {}, lower {}): K = {got}, visible share {want}",
+                cells[t].0,
+                cells[t].1
+            );
+            checked[if want == 0.0 {
+                0
+            } else if want == 1.0 {
+                2
+            } else {
+                1
+            }] += 1;
+        }
+        // Hidden, cut and fully visible triangles were all there.
+        assert_eq!(checked, [64, 16, 48], "{checked:?}");
     }
-    // Hidden, cut and fully visible triangles were all there.
-    assert_eq!(checked, [64, 16, 48], "{checked:?}");
     // A triangle facing away is not sampled at all.
     let [a, b, c] = triangles[grid - 1].map(|v| positions[v as usize]);
     let points: Vec<Vec3> = bary
         .iter()
         .map(|w| a * w[0] + b * w[1] + c * w[2])
         .collect();
-    assert!(sample_triangle(&cam, 0, &img, &buf, -Vec3::Z, &points).is_none());
+    for rule in [SampleRule::Strict, SampleRule::Coverage] {
+        assert!(sample_triangle(&cam, 0, &img, &buf, -Vec3::Z, &points, rule).is_none());
+    }
+}
+
+/// At a silhouette the coverage rule reads the object's own colour from
+/// partly covered pixels (weighting taps by the photo's alpha), where the
+/// strict rule drops every texel whose bilinear taps touch the background.
+#[test]
+fn coverage_rule_keeps_silhouette_texels_with_the_object_colour() {
+    let positions = vec![
+        Vec3::new(-1.0, -1.0, 0.0),
+        Vec3::new(1.0, -1.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(-1.0, 1.0, 0.0),
+    ];
+    let triangles = vec![[0, 1, 2], [0, 2, 3]];
+    let cam = Camera::look_at(
+        "top".into(),
+        Default::default(),
+        DVec3::new(0.0, 0.0, 10.0),
+        DVec3::ZERO,
+        DVec3::Y,
+        2.0 * (1.3f64 / 10.0).atan(),
+        640,
+        640,
+    );
+    let bvh = Bvh::new(&positions, &triangles);
+    let buf = DepthBuffer::render(&cam, &bvh);
+    // The object is 0.8 grey with alpha 1 where the ray-cast sees it; the
+    // background is white with alpha 0 (a mask), so any background colour
+    // that leaks into a sample shows.
+    let pixels = (0..640 * 640)
+        .map(|k| {
+            if buf.id(k % 640, k / 640) == u32::MAX {
+                [1.0, 1.0, 1.0, 0.0]
+            } else {
+                [0.8, 0.8, 0.8, 1.0]
+            }
+        })
+        .collect();
+    let img = LinearImage {
+        width: 640,
+        height: 640,
+        pixels,
+        has_alpha: true,
+    };
+    // Points within half a pixel (1/246 of a unit) of the plate's edge x = 1.
+    let px = 2.6 / 640.0;
+    let points: Vec<Vec3> = (0..4)
+        .map(|k| Vec3::new(1.0 - (0.1 + 0.1 * k as f32) * px, 0.013, 0.0))
+        .collect();
+    let strict = sample_triangle(&cam, 0, &img, &buf, Vec3::Z, &points, SampleRule::Strict);
+    assert!(
+        strict.is_none(),
+        "strict rule kept {:?}",
+        strict.map(|s| s.valid)
+    );
+    let cover = sample_triangle(&cam, 0, &img, &buf, Vec3::Z, &points, SampleRule::Coverage)
+        .expect("coverage rule sees the silhouette texels");
+    assert!(cover.valid.iter().all(|&v| v), "{:?}", cover.valid);
+    for c in &cover.colour {
+        for ch in c {
+            assert!((ch.to_f32() - 0.8).abs() < 2e-3, "{c:?}");
+        }
+    }
 }

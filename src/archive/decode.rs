@@ -310,8 +310,16 @@ impl Decoder {
                         "a term chunk before the geometry",
                     ));
                 }
-                let t = parse_term(raw, e, &self.classes, self.view_res, &self.group_sizes)
-                    .map_err(|why| ArchiveError::corrupt(e.name(), why))?;
+                let disc = self.header.as_ref().is_some_and(|h| h.major >= 2);
+                let t = parse_term(
+                    raw,
+                    e,
+                    &self.classes,
+                    self.view_res,
+                    disc,
+                    &self.group_sizes,
+                )
+                .map_err(|why| ArchiveError::corrupt(e.name(), why))?;
                 Ok(Event::Term(Box::new(t)))
             }
             k => Ok(Event::Skipped(k)),

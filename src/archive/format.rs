@@ -1,14 +1,16 @@
-//! Format constants and fixed-size records of archive v1
-//! (`format-spec/v1/spec.md`), with their byte encodings.
+//! Format constants and fixed-size records of the archive
+//! (`format-spec/v2/spec.md`; version 1 is read too), with their byte encodings.
 
 use super::{ArchiveError, Result};
 
 /// `\x89LFM\r\n\x1a\n`: the high byte and the line endings catch text-mode transfers.
 pub const MAGIC: [u8; 8] = [0x89, b'L', b'F', b'M', 0x0D, 0x0A, 0x1A, 0x0A];
-/// Major version written and read.
-pub const MAJOR: u16 = 1;
-/// Minor version written: 1.1 adds consistency rules, no new bytes.
-pub const MINOR: u16 = 1;
+/// Major version written: 2 stores only view-map cells inside the unit disc.
+pub const MAJOR: u16 = 2;
+/// Minor version written.
+pub const MINOR: u16 = 0;
+/// Oldest major version read (1.x files stay readable).
+pub const MIN_MAJOR: u16 = 1;
 /// Header size.
 pub const HEADER_LEN: usize = 64;
 /// TOC entry size.
@@ -114,7 +116,7 @@ impl Header {
             return Err(ArchiveError::BadMagic);
         }
         let major = u16_at(b, 8);
-        if major != MAJOR {
+        if !(MIN_MAJOR..=MAJOR).contains(&major) {
             return Err(ArchiveError::UnsupportedVersion {
                 major,
                 minor: u16_at(b, 10),

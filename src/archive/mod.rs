@@ -1,4 +1,4 @@
-//! The progressive archive (`format-spec/v1/spec.md`): a header, a table of
+//! The progressive archive (`format-spec/v2/spec.md`; 1.x read too): a header, a table of
 //! contents, a manifest, the geometry, then term chunks in term-major order,
 //! one per triangle-size group, each compressed on its own and checksummed.
 //!
@@ -41,7 +41,7 @@ pub enum ArchiveError {
     #[error("not an lfm archive (bad magic bytes)")]
     BadMagic,
     /// A major version this reader does not know.
-    #[error("unsupported archive version {major}.{minor} (this reader handles 1.x)")]
+    #[error("unsupported archive version {major}.{minor} (this reader handles 1.x and 2.x)")]
     UnsupportedVersion {
         /// Major version found.
         major: u16,

@@ -3,7 +3,9 @@
 
 use super::decode::{AtlasPlace, GeometryChunk, TermChunk, ViewPlace};
 use super::format::*;
-use crate::model::{Element, Geometry, Partition, texel_count};
+use crate::model::{
+    Element, Geometry, Partition, disc_cells, disc_sources, expand_disc, texel_count,
+};
 use glam::Vec3;
 
 /// A bounds-checked little-endian reader over a chunk.
@@ -222,6 +224,7 @@ pub(super) fn parse_term(
     e: &TocEntry,
     classes: &[u32],
     view_res: u32,
+    disc: bool,
     sizes: &[(usize, usize)],
 ) -> std::result::Result<TermChunk, String> {
     let group = e.group as usize;
@@ -283,7 +286,18 @@ pub(super) fn parse_term(
     // Padding brings the offset within the chunk to a multiple of 4 (the
     // atlas before it can have an odd length when s is odd).
     c.bytes((4 - c.pos % 4) % 4)?;
-    let n2 = (view_res * view_res) as usize;
+    // Version 2 stores a map's disc cells only; the rest repeat their
+    // nearest disc cell.
+    let sources = if disc {
+        disc_sources(view_res)
+    } else {
+        (0..view_res * view_res).collect()
+    };
+    let n2 = if disc {
+        disc_cells(view_res).len()
+    } else {
+        (view_res * view_res) as usize
+    };
     let vbytes = c.bytes(n_e * 3 * n2)?;
     let mut views = Vec::with_capacity(n_e);
     for (k, &mask) in presence.iter().enumerate() {
@@ -294,7 +308,8 @@ pub(super) fn parse_term(
                 return Err(format!("view map {k}: non-finite quantisation parameters"));
             }
             let q = &vbytes[(k * 3 + ch) * n2..(k * 3 + ch + 1) * n2];
-            *m = q.iter().map(|&b| bias + scale * b as f32 / 255.0).collect();
+            let stored: Vec<f32> = q.iter().map(|&b| bias + scale * b as f32 / 255.0).collect();
+            *m = expand_disc(&sources, &stored);
         }
         views.push((mask, maps));
     }

@@ -348,7 +348,9 @@ fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8
     }
     b.extend_from_slice(&atlas);
     b.extend_from_slice(&params);
-    let n2 = (g.view_res * g.view_res) as usize;
+    // Version 2: only the disc cells of each view map.
+    let disc = crate::model::disc_cells(g.view_res);
+    let n2 = disc.len();
     let mut presence = Vec::with_capacity(grp.elements.len());
     let mut views = Vec::with_capacity(grp.elements.len() * 3 * n2);
     let mut vparams = Vec::with_capacity(grp.elements.len() * 3 * 8);
@@ -358,7 +360,10 @@ fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8
             match model.maps[e as usize].channels[ch].get(k) {
                 Some(term) => {
                     mask |= 1 << ch;
-                    let (q, scale, bias) = quantise(term.view.iter().copied());
+                    let (q, scale, bias) = quantise(
+                        disc.iter()
+                            .map(|&c| term.view.get(c as usize).copied().unwrap_or(0.0)),
+                    );
                     views.extend_from_slice(&q);
                     put_f32(&mut vparams, scale);
                     put_f32(&mut vparams, bias);

@@ -7,7 +7,10 @@ use super::{
     ElementClass, EncodeError, Factoring, HIGHLIGHT_SHARE, Options, RawField, Result, RowError,
     TermsRule,
 };
-use crate::model::{Element, ElementMaps, Term, rgb_to_ycrcb, texel_count, ycrcb_to_rgb};
+use crate::model::{
+    Element, ElementMaps, Term, disc_cells, disc_sources, expand_disc, rgb_to_ycrcb, texel_count,
+    ycrcb_to_rgb,
+};
 use half::f16;
 use std::time::Instant;
 
@@ -36,7 +39,9 @@ pub(super) fn factor_element(
 ) -> Result<FactoredElement> {
     let started = Instant::now();
     let kmax = row_k.iter().copied().max().unwrap_or(1);
-    let n2 = (opts.view_res * opts.view_res) as usize;
+    // Columns: the view map's disc cells, the ones an archive stores.
+    let disc = disc_cells(opts.view_res);
+    let n2 = disc.len();
     let rows = el.rows as usize;
     let mut mats = [
         vec![0f32; rows * n2],
@@ -58,16 +63,16 @@ pub(super) fn factor_element(
         let weights: Vec<f32> = (0..texels).map(|i| raw.weight(e, t, i)).collect();
         let mut acc = vec![[0f32; 3]; texels];
         let mut wsum = vec![0f32; texels];
-        for c in 0..n2 {
+        for (c, &cell) in disc.iter().enumerate() {
             acc.iter_mut().for_each(|a| *a = [0.0; 3]);
             wsum.iter_mut().for_each(|w| *w = 0.0);
-            for &(cam, w) in &raw.blends[e][c] {
+            for &(cam, w) in &raw.blends[e][cell as usize] {
                 let Ok(k) = list.binary_search_by_key(&cam, |s| s.camera) else {
                     continue;
                 };
-                let (valid_k, col) = (&list[k].valid, &decoded[k]);
+                let (sk, col) = (&list[k], &decoded[k]);
                 for i in 0..texels {
-                    if valid_k[i] {
+                    if sk.usable(i) {
                         for ch in 0..3 {
                             acc[i][ch] += w * col[i][ch];
                         }
@@ -192,8 +197,10 @@ pub(super) fn factor_element(
         errors.push(r);
     }
 
-    // The model keeps the rule's terms at K = opts.terms.
+    // The model keeps the rule's terms at K = opts.terms, view maps
+    // expanded to the full grid as a reader expands them.
     let keep = opts.terms_for(opts.terms, class, psnr_terms);
+    let sources = disc_sources(opts.view_res);
     let mut maps = ElementMaps::default();
     for (ch, f) in factors.into_iter().enumerate() {
         maps.channels[ch] = f
@@ -201,7 +208,10 @@ pub(super) fn factor_element(
             .into_iter()
             .zip(f.view)
             .take(keep[ch])
-            .map(|(surface, view)| Term { surface, view })
+            .map(|(surface, view)| Term {
+                surface,
+                view: expand_disc(&sources, &view),
+            })
             .collect();
     }
     Ok(FactoredElement {

@@ -21,7 +21,7 @@ pub mod visibility;
 use element::{FactoredElement, classify, factor_element};
 pub use encoded::{Encoded, RowError, Timings};
 pub use options::{
-    ElementClass, Factoring, HIGHLIGHT_SHARE, Options, SEEN_SHARE_WARNING, TermsRule,
+    ElementClass, Factoring, HIGHLIGHT_SHARE, Options, SEEN_SHARE_WARNING, TermsRule, TexelRule,
 };
 pub use raw::RawField;
 pub use sample::{Sampled, sample};
@@ -80,10 +80,14 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     opts.check()?;
     if opts.size_classes != sampled.size_classes
         || opts.texel_density != sampled.texel_density
+        || opts.texel_rule != sampled.texel_rule
         || opts.k_part != sampled.k_part
+        || opts.sampling != sampled.sampling
+        || opts.fill != sampled.fill
     {
         return Err(EncodeError::Options(
-            "size classes, texel density and k_part must match the sampling's".into(),
+            "size classes, texel density, k_part and the sample rule must match the sampling's"
+                .into(),
         ));
     }
     let t_el = Instant::now();

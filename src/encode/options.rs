@@ -2,6 +2,7 @@
 //! constants whose reasons they state.
 
 use super::factor::PowerOptions;
+use super::visibility::SampleRule;
 use super::{EncodeError, Result};
 use crate::model::Partition;
 
@@ -16,6 +17,19 @@ pub enum TermsRule {
     Brightness,
     /// Add terms until the Y residual meets this PSNR (dB), up to `max_terms`.
     Psnr(f64),
+}
+
+/// How a triangle's texels per side follow from its projected size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TexelRule {
+    /// Its longest side in the photo that shows it largest, rounded up
+    /// (v0.1's rule: sized for the closest view).
+    Sharpest,
+    /// The median over the photos that show it of its mean side, rounded:
+    /// sized for the typical view, which is what the renders are compared
+    /// against; the sharpest view alone oversizes triangles seen obliquely
+    /// or from one close camera.
+    Median,
 }
 
 /// How element matrices are factored.
@@ -42,9 +56,13 @@ pub const HIGHLIGHT_SHARE: f64 = 0.25;
 pub struct Options {
     /// Edge (paper) or vertex (Chen et al.) partition.
     pub partition: Partition,
-    /// K above this: full-visible (paper: 0.9).
+    /// K above this: full-visible (paper: 0.9; default 0.3: with the
+    /// coverage rule a view's valid texels are measurements wherever the
+    /// rest of the triangle is hidden, and the views that see a triangle
+    /// only in part are the grazing ones, which hold the view-dependent
+    /// colour near silhouettes that test views show; measured +0.2 dB).
     pub k_full: f32,
-    /// K above this (and up to `k_full`): part-visible (paper: 0.3).
+    /// K above this (and up to `k_full`): part-visible (paper: 0.3; default 0.1).
     pub k_part: f32,
     /// View maps are `view_res × view_res` (16: beat 8 by about 1.5 dB on
     /// glossy data, while 32 quadruples view-map bytes).
@@ -61,10 +79,17 @@ pub struct Options {
     /// added. 0.02 is about five 8-bit levels in mid-tones: above photo noise
     /// and quantisation, below the change a highlight makes.
     pub part_threshold: f32,
-    /// Texels per pixel along a triangle's longest side in its sharpest view.
+    /// Texels per pixel of a triangle's projected size, as `texel_rule` measures it.
     pub texel_density: f32,
+    /// Which projected size of a triangle sets its texels per side.
+    pub texel_rule: TexelRule,
     /// Available texels-per-side classes, increasing.
     pub size_classes: Vec<u32>,
+    /// Which photo samples of a texel are valid.
+    pub sampling: SampleRule,
+    /// Fill a view's invalid texels from the views valid there (see
+    /// `encode::sample`), rather than leaving them out of its cells' blends.
+    pub fill: bool,
     /// Power iteration, the exact SVD, or NMF.
     pub factoring: Factoring,
     /// Power iteration.
@@ -77,18 +102,27 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             partition: Partition::Edge,
-            k_full: 0.9,
-            k_part: 0.3,
+            k_full: 0.3,
+            k_part: 0.1,
             view_res: 16,
             terms: 4,
             rule: TermsRule::Uniform,
             max_terms: 8,
             part_threshold: 0.02,
-            // Half a texel per pixel: bilinear sampling already averages
-            // neighbouring pixels, and the matrix rows stay near the view
-            // grid's 256 columns, where factoring compresses best.
-            texel_density: 0.5,
-            size_classes: vec![2, 4, 8, 16, 32],
+            // A texel every 1.5 pixels of the typical view: the photo is
+            // sampled bilinearly and the render interpolates texels again,
+            // so detail finer than that is already gone (measured: doubling
+            // the density gains < 0.05 dB for 1.6x the bytes).
+            texel_density: 1.0 / 1.5,
+            texel_rule: TexelRule::Median,
+            // Every size from 2 to 16: rounding up to powers of two stores up
+            // to 4x the texels a triangle needs. Not 1: its only texel sits
+            // on an edge's midpoint, shared with the neighbour, and makes K
+            // all or nothing. Past 16 a triangle is big enough in the photos
+            // for the bilinear taps to stay smooth.
+            size_classes: (2..=16).collect(),
+            sampling: SampleRule::Coverage,
+            fill: false,
             factoring: Factoring::Power,
             power: PowerOptions::default(),
             progress: false,

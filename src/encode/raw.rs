@@ -40,7 +40,7 @@ impl RawField {
         for &(cam, w) in &self.blends[e][c] {
             if let Ok(k) = self.samples[t].binary_search_by_key(&cam, |s| s.camera) {
                 let s = &self.samples[t][k];
-                if s.valid[i] {
+                if s.usable(i) {
                     for ch in 0..3 {
                         acc[ch] += w * s.colour[i][ch].to_f32();
                     }

@@ -1,12 +1,15 @@
 //! Visibility and surface resampling: every training photo sampled onto
 //! every texel (paper §3.1, Eq. 3), shared by encoder variants.
 
-use super::visibility::{self, DepthBuffer, ViewSample};
-use super::{EncodeError, Options, Result, progress};
+use super::views::ViewSet;
+use super::visibility::{self, DepthBuffer, SampleRule, ViewSample};
+use super::{EncodeError, Options, Result, TexelRule, progress};
+use crate::capture::Camera;
 use crate::capture::{Capture, Photo};
 use crate::model::{texel_barycentrics, texel_count};
 use crate::raycast::Bvh;
 use glam::Vec3;
+use half::f16;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -24,7 +27,10 @@ pub struct Sampled {
     pub texels_per_side: Vec<u32>,
     pub(super) size_classes: Vec<u32>,
     pub(super) texel_density: f32,
+    pub(super) texel_rule: TexelRule,
     pub(super) k_part: f32,
+    pub(super) sampling: SampleRule,
+    pub(super) fill: bool,
     pub(super) samples: Arc<Vec<Vec<ViewSample>>>,
     pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
     /// Triangle × photo sample sets kept.
@@ -84,8 +90,10 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         })
         .collect();
 
-    // Size classes from each triangle's longest projected side in any photo that it faces.
+    // Size classes from each triangle's projected size in the photos that
+    // it faces and that show it.
     let mut longest = vec![0f64; n_tris];
+    let mut mean_sides: Vec<Vec<f32>> = vec![Vec::new(); n_tris];
     for cam in cams {
         let c = cam.center();
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -104,17 +112,23 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
             if !p.iter().any(|q| cam.in_image(*q)) {
                 continue;
             }
-            let side = (0..3)
-                .map(|k| (p[k] - p[(k + 1) % 3]).length())
-                .fold(0.0, f64::max);
-            longest[t] = longest[t].max(side);
+            let sides = [0, 1, 2].map(|k| (p[k] - p[(k + 1) % 3]).length());
+            longest[t] = longest[t].max(sides.iter().copied().fold(0.0, f64::max));
+            mean_sides[t].push(((sides[0] + sides[1] + sides[2]) / 3.0) as f32);
         }
     }
     let classes = &opts.size_classes;
-    let triangle_class: Vec<u8> = longest
-        .iter()
-        .map(|&l| {
-            let want = (l * opts.texel_density as f64).ceil() as u32;
+    let triangle_class: Vec<u8> = (0..n_tris)
+        .map(|t| {
+            let want = match opts.texel_rule {
+                TexelRule::Sharpest => (longest[t] * opts.texel_density as f64).ceil(),
+                TexelRule::Median => {
+                    let m = &mut mean_sides[t];
+                    m.sort_by(f32::total_cmp);
+                    let l = m.get(m.len() / 2).copied().unwrap_or(0.0) as f64;
+                    (l * opts.texel_density as f64).round()
+                }
+            } as u32;
             classes
                 .iter()
                 .position(|&s| s >= want)
@@ -155,6 +169,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
                     &buf,
                     face_normals[t],
                     &texel_points[t],
+                    opts.sampling,
                 ) {
                     if s.k > opts.k_part {
                         out.push((t as u32, s));
@@ -173,6 +188,12 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
             samples[t as usize].push(s);
             view_samples += 1;
         }
+    }
+    if opts.fill {
+        samples.par_iter_mut().enumerate().for_each(|(t, list)| {
+            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+            fill_invalid(list, cams, (a + b + c) / 3.0, b - a, face_normals[t]);
+        });
     }
     // The share of the surface (by area) that some training photo sees:
     // none means the masks are empty or the mesh sits elsewhere than the
@@ -234,11 +255,78 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         texels_per_side: tps,
         size_classes: classes.clone(),
         texel_density: opts.texel_density,
+        texel_rule: opts.texel_rule,
         k_part: opts.k_part,
+        sampling: opts.sampling,
+        fill: opts.fill,
         samples: Arc::new(samples),
         fallback: Arc::new(fallback),
         view_samples,
         setup,
         visibility: visibility_time,
     })
+}
+
+/// Fills each view's invalid texels of one triangle from the views that
+/// see that texel: per texel, the views valid there are Delaunay-triangulated
+/// by direction (in the triangle's tangent frame, as Eq. 4 does for an
+/// element) and the missing view is interpolated at its own direction. A
+/// view that sees most of a triangle but loses a few texels to an occluder
+/// or the silhouette then keeps its view-dependent colour there, instead of
+/// the cell blend dropping it for those texels alone. Texels that share a
+/// validity pattern share one triangulation.
+fn fill_invalid(list: &mut [ViewSample], cams: &[Camera], centre: Vec3, side: Vec3, normal: Vec3) {
+    let Some(texels) = list.first().map(|s| s.valid.len()) else {
+        return;
+    };
+    let tx = side.normalize_or_zero();
+    let ty = normal.cross(tx);
+    let pos: Vec<[f64; 2]> = list
+        .iter()
+        .map(|s| {
+            let d = (cams[s.camera as usize].center().as_vec3() - centre).normalize_or_zero();
+            [
+                ((d.dot(tx) + 1.0) * 0.5) as f64,
+                ((d.dot(ty) + 1.0) * 0.5) as f64,
+            ]
+        })
+        .collect();
+    let mut groups: std::collections::HashMap<Vec<bool>, Vec<usize>> = Default::default();
+    for i in 0..texels {
+        let pattern: Vec<bool> = list.iter().map(|s| s.valid[i]).collect();
+        if pattern.iter().any(|&v| v) && !pattern.iter().all(|&v| v) {
+            groups.entry(pattern).or_default().push(i);
+        }
+    }
+    if groups.is_empty() {
+        return;
+    }
+    for s in list.iter_mut() {
+        s.filled = vec![false; texels];
+    }
+    for (pattern, members) in groups {
+        let mut set = ViewSet::new();
+        for (k, &ok) in pattern.iter().enumerate() {
+            if ok {
+                set.add(k as u32, pos[k]);
+            }
+        }
+        for (j, &ok) in pattern.iter().enumerate() {
+            if ok {
+                continue;
+            }
+            let blend = set.blend(pos[j]);
+            for &i in &members {
+                let mut acc = [0f32; 3];
+                for &(k, w) in &blend {
+                    let c = list[k as usize].colour[i];
+                    for ch in 0..3 {
+                        acc[ch] += w * c[ch].to_f32();
+                    }
+                }
+                list[j].colour[i] = acc.map(f16::from_f32);
+                list[j].filled[i] = true;
+            }
+        }
+    }
 }

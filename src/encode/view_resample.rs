@@ -5,7 +5,7 @@
 use super::Options;
 use super::views::{Blend, ViewSet};
 use super::visibility::ViewSample;
-use crate::model::{Element, rgb_to_ycrcb};
+use crate::model::{Element, disc_cells, disc_sources, rgb_to_ycrcb};
 use half::f16;
 
 /// An element's view resampling: per view cell its blend, the element's
@@ -88,12 +88,19 @@ pub(super) fn resample_views(
             added += 1;
         }
     }
+    // The disc cells are the ones stored; every other cell repeats its
+    // nearest disc cell, as a reader fills it.
     let n = opts.view_res;
-    let blends = (0..n * n)
+    let disc: Vec<Blend> = disc_cells(n)
+        .into_iter()
         .map(|c| {
             let (i, j) = (c % n, c / n);
             set.blend([(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64])
         })
+        .collect();
+    let blends = disc_sources(n)
+        .into_iter()
+        .map(|k| disc[k as usize].clone())
         .collect();
     // Mean luminance over the chosen views' valid texels.
     let (mut sum, mut cnt) = (0f64, 0f64);

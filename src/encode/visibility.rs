@@ -67,6 +67,16 @@ pub struct ViewSample {
     pub colour: Vec<[f16; 3]>,
     /// Validity bit per texel.
     pub valid: Vec<bool>,
+    /// Per texel: not valid, but its colour interpolated from the views
+    /// that see it (see `encode::sample`); empty when nothing was filled.
+    pub filled: Vec<bool>,
+}
+
+impl ViewSample {
+    /// Whether texel `i` has a colour: measured or filled.
+    pub fn usable(&self, i: usize) -> bool {
+        self.valid[i] || self.filled.get(i).copied().unwrap_or(false)
+    }
 }
 
 /// Samples one triangle's texels (`points`, world space) in one photo.
@@ -78,6 +88,7 @@ pub fn sample_triangle(
     buf: &DepthBuffer,
     face_normal: Vec3,
     points: &[Vec3],
+    rule: SampleRule,
 ) -> Option<ViewSample> {
     let c = cam.center();
     let f = cam.fx.min(cam.fy);
@@ -95,9 +106,17 @@ pub fn sample_triangle(
         } else {
             any_in_front = true;
             cam.project(pd).and_then(|px| {
+                // The depth a pixel-centre buffer can be trusted to: the
+                // surface's depth change across a pixel, which grows with the slant.
                 let tan = ((1.0 - cos * cos).max(0.0).sqrt() / cos).min(8.0);
                 let tol = (dist / f) * (1.5 * tan + 1.0) + 1e-4 * dist;
-                sample_bilinear(img, buf, px.x, px.y, dist, tol)
+                match rule {
+                    SampleRule::Strict => sample_bilinear(img, buf, px.x, px.y, dist, tol),
+                    SampleRule::Coverage => {
+                        let tol = tol.max(DEPTH_TOLERANCE * dist);
+                        sample_coverage(img, buf, px.x, px.y, dist, tol)
+                    }
+                }
             })
         };
         match sample {
@@ -120,7 +139,81 @@ pub fn sample_triangle(
         k: n_valid as f32 / points.len().max(1) as f32,
         colour,
         valid,
+        filled: Vec::new(),
     })
+}
+
+/// Which photo samples of a texel count as valid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleRule {
+    /// All four bilinear taps see the texel's own surface and are fully
+    /// covered (alpha = 1): no silhouette pixel is ever used.
+    Strict,
+    /// The taps that see the texel's surface (depth within
+    /// [`DEPTH_TOLERANCE`] of its distance, or the strict rule's pixel
+    /// footprint where that is larger) or the background are weighted
+    /// by their alpha, and the sample is valid when the covered weight
+    /// exceeds [`MIN_COVERAGE`]: the colour is the alpha-weighted mean, so a
+    /// silhouette pixel gives the object's own (unpremultiplied) colour.
+    Coverage,
+}
+
+/// Relative depth tolerance of [`SampleRule::Coverage`]: 1 % of the
+/// distance, a few pixel footprints at a capture's usual field of view, so
+/// a slanted texel still matches its own surface while a surface in front
+/// of it (a different part of the object) does not.
+pub const DEPTH_TOLERANCE: f64 = 0.01;
+
+/// Covered share of a bilinear sample below which it is not used: a tap
+/// weight of 1e-3 is below 8-bit quantisation of the photo's alpha.
+pub const MIN_COVERAGE: f32 = 1e-3;
+
+/// Alpha-weighted bilinear colour (see [`SampleRule::Coverage`]).
+fn sample_coverage(
+    img: &LinearImage,
+    buf: &DepthBuffer,
+    px: f64,
+    py: f64,
+    dist: f64,
+    tol: f64,
+) -> Option<[f32; 3]> {
+    if px < 0.0 || py < 0.0 || px >= img.width as f64 || py >= img.height as f64 {
+        return None;
+    }
+    let x = (px - 0.5).max(0.0);
+    let y = (py - 0.5).max(0.0);
+    let (x0, y0) = (
+        (x.floor() as u32).min(img.width - 1),
+        (y.floor() as u32).min(img.height - 1),
+    );
+    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+    let (fx, fy) = (
+        (x - x0 as f64).min(1.0) as f32,
+        (y - y0 as f64).min(1.0) as f32,
+    );
+    let (mut out, mut cover, mut own) = ([0f32; 3], 0f32, false);
+    for (xx, yy, w) in [
+        (x0, y0, (1.0 - fx) * (1.0 - fy)),
+        (x1, y0, fx * (1.0 - fy)),
+        (x0, y1, (1.0 - fx) * fy),
+        (x1, y1, fx * fy),
+    ] {
+        let hit = buf.id(xx, yy) != u32::MAX;
+        let mine = hit && (buf.depth(xx, yy) as f64 - dist).abs() <= tol;
+        own |= mine;
+        // A tap on another surface (an occluder, or the far side) is left
+        // out; a background tap counts only through the photo's own alpha.
+        if (hit && !mine) || (!hit && !img.has_alpha) {
+            continue;
+        }
+        let p = img.get(xx, yy);
+        let a = if img.has_alpha { p[3] } else { 1.0 };
+        for k in 0..3 {
+            out[k] += w * a * p[k];
+        }
+        cover += w * a;
+    }
+    (own && cover > MIN_COVERAGE).then(|| out.map(|v| v / cover))
 }
 
 /// Bilinear colour at continuous pixel coordinates, if all four taps see

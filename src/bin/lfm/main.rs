@@ -197,21 +197,52 @@ struct EncodeOptions {
     /// View maps are N x N.
     #[arg(long, default_value_t = 16)]
     view_res: u32,
-    /// Full-visible threshold on K (visible / projected area).
-    #[arg(long, default_value_t = 0.9)]
-    k_full: f32,
-    /// Part-visible threshold on K.
-    #[arg(long, default_value_t = 0.3)]
-    k_part: f32,
+    /// Full-visible threshold on K (visible / projected area) [default: 0.3].
+    #[arg(long)]
+    k_full: Option<f32>,
+    /// Part-visible threshold on K [default: 0.1].
+    #[arg(long)]
+    k_part: Option<f32>,
     /// Eq. 5 threshold (mean absolute linear error) for adding a part-visible view.
     #[arg(long, default_value_t = 0.02)]
     part_threshold: f32,
-    /// Texels per pixel along a triangle's longest side in its sharpest view.
-    #[arg(long, default_value_t = 0.5)]
-    texel_density: f32,
+    /// Texels per pixel of a triangle's projected size as --texel-rule measures it
+    /// [default: 0.667, a texel every 1.5 pixels].
+    #[arg(long)]
+    texel_density: Option<f32>,
     /// How element matrices are factored.
     #[arg(long, value_enum, default_value_t = FactorArg::Power)]
     factor: FactorArg,
+    /// Which photo samples of a texel are valid.
+    #[arg(long, value_enum, default_value_t = SamplingArg::Coverage)]
+    sampling: SamplingArg,
+    /// Fill a view's invalid texels from the views valid there (per texel, by
+    /// Delaunay interpolation) instead of leaving them out of its cells' blends.
+    #[arg(long)]
+    fill: bool,
+    /// Which projected size sets a triangle's texels: sharpest (longest side in the
+    /// closest view, rounded up) or median (mean side in the median view, rounded).
+    #[arg(long, value_enum, default_value_t = TexelRuleArg::Median)]
+    texel_rule: TexelRuleArg,
+    /// Texels per side of each size class, increasing (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    size_classes: Option<Vec<u32>>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum TexelRuleArg {
+    /// Longest side in the sharpest view, rounded up (v0.1's rule).
+    Sharpest,
+    /// Mean side in the median view, rounded.
+    Median,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SamplingArg {
+    /// All four bilinear taps on the texel's surface and fully covered (v0.1's rule).
+    Strict,
+    /// Taps on the texel's surface or the background, weighted by the photo's alpha.
+    Coverage,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -252,16 +283,31 @@ impl EncodeOptions {
             FactorArg::Svd => lfm::encode::Factoring::Svd,
             FactorArg::Nmf => lfm::encode::Factoring::Nmf,
         };
+        let defaults = lfm::encode::Options::default();
+        let sampling = match self.sampling {
+            SamplingArg::Strict => lfm::encode::visibility::SampleRule::Strict,
+            SamplingArg::Coverage => lfm::encode::visibility::SampleRule::Coverage,
+        };
         Ok(lfm::encode::Options {
             partition,
             factoring,
-            k_full: self.k_full,
-            k_part: self.k_part,
+            sampling,
+            fill: self.fill,
+            texel_rule: match self.texel_rule {
+                TexelRuleArg::Sharpest => lfm::encode::TexelRule::Sharpest,
+                TexelRuleArg::Median => lfm::encode::TexelRule::Median,
+            },
+            size_classes: self
+                .size_classes
+                .clone()
+                .unwrap_or_else(|| defaults.size_classes.clone()),
+            k_full: self.k_full.unwrap_or(defaults.k_full),
+            k_part: self.k_part.unwrap_or(defaults.k_part),
             view_res: self.view_res,
             terms: self.terms,
             rule,
             part_threshold: self.part_threshold,
-            texel_density: self.texel_density,
+            texel_density: self.texel_density.unwrap_or(defaults.texel_density),
             progress: true,
             ..Default::default()
         })
