@@ -93,6 +93,31 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         out.push(v("edge-view8", &|o| o.view_res = 8, Quantise::None));
         out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
+        // The 2.0 encoder's levers, each switched back to 0.1 alone (each
+        // with its own sampling pass, charged to its encode time).
+        out.push(v(
+            "edge-strict-sampling",
+            &|o| o.sampling = crate::encode::visibility::SampleRule::Strict,
+            Quantise::None,
+        ));
+        out.push(v(
+            "edge-paper-k",
+            &|o| {
+                o.k_full = 0.9;
+                o.k_part = 0.3;
+            },
+            Quantise::None,
+        ));
+        out.push(v(
+            "edge-sharpest-texels",
+            &|o| {
+                o.texel_rule = crate::encode::TexelRule::Sharpest;
+                o.texel_density = 0.5;
+                o.size_classes = vec![2, 4, 8, 16, 32];
+            },
+            Quantise::None,
+        ));
+        out.push(v("edge-fill", &|o| o.fill = true, Quantise::None));
         // NMF terms are not nested: one encode per K.
         for k in 1..=base.terms {
             out.push(v(
@@ -169,10 +194,21 @@ pub fn run(
     let mut fig5: Vec<(String, Vec<Option<[f32; 3]>>)> = Vec::new();
     for var in variants(&base, a) {
         let t = Instant::now();
-        let enc: Encoded = encode::encode_sampled(capture, &sampled, &var.opts)?;
+        let o = &var.opts;
+        let shares_sampling = o.sampling == base.sampling
+            && o.fill == base.fill
+            && o.texel_rule == base.texel_rule
+            && o.texel_density == base.texel_density
+            && o.size_classes == base.size_classes
+            && o.k_part == base.k_part;
+        let (enc, own_sampling): (Encoded, f64) = if shares_sampling {
+            (encode::encode_sampled(capture, &sampled, o)?, sampling)
+        } else {
+            (encode::encode(capture, o)?, 0.0)
+        };
         // What encoding to this row's K alone costs: the whole encode less the
         // factoring time that only larger K needed.
-        let whole = sampling + t.elapsed().as_secs_f64();
+        let whole = own_sampling + t.elapsed().as_secs_f64();
         let full_factoring = enc.timings.factoring.as_secs_f64();
         let model = quantised(&enc.model, var.quantise)?;
         let geom = &model.geometry;
