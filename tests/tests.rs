@@ -10,6 +10,7 @@ mod conformance;
 mod conventions;
 mod encoder;
 mod factoring;
+mod fidelity;
 mod formats;
 mod golden;
 #[cfg(feature = "gpu")]

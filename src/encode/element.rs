@@ -2,6 +2,7 @@
 //! factored, and the approximation error of every report row measured; and
 //! the brightness classes of the paper's non-uniform rule.
 
+use super::codebook::Basis;
 use super::factor::{self, Factors, power_iteration};
 use super::{
     ElementClass, EncodeError, Factoring, HIGHLIGHT_SHARE, Options, RawField, Result, RowError,
@@ -24,6 +25,9 @@ pub(super) struct FactoredElement {
     pub(super) seconds: f64,
     /// Thread seconds a model truncated at each row needs: assembly plus its terms.
     pub(super) row_seconds: Vec<f64>,
+    /// With a view codebook: every term found, per channel (views over the
+    /// disc cells), for the codebook's refit.
+    pub(super) basis: Option<[Basis; 3]>,
 }
 
 /// Assembles element `e`'s YCrCb (or RGB, for NMF) matrices from the
@@ -128,15 +132,22 @@ pub(super) fn factor_element(
             }
         })
     };
-    let fy = run(my, need_y, &|res| target.is_some_and(|t| res <= t))?;
+    // A codebook's refit needs the matrix beyond the kept terms: two more
+    // luma terms and one more chroma term hold most of what is left.
+    let extra = if opts.codebook_sizes().iter().any(|&s| s > 0) {
+        2
+    } else {
+        0
+    };
+    let fy = run(my, need_y + extra, &|res| target.is_some_and(|t| res <= t))?;
     let psnr_terms = fy.sigma.len().max(1);
     let need_c = match (opts.factoring, opts.rule) {
         (Factoring::Nmf, _) => need_y,
         (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),
     };
-    let fcr = run(mcr, need_c, &|_| false)?;
-    let fcb = run(mcb, need_c, &|_| false)?;
+    let fcr = run(mcr, need_c + extra / 2, &|_| false)?;
+    let fcb = run(mcb, need_c + extra / 2, &|_| false)?;
     let factors = [fy, fcr, fcb];
     let row_seconds: Vec<f64> = row_k
         .iter()
@@ -201,6 +212,12 @@ pub(super) fn factor_element(
     // expanded to the full grid as a reader expands them.
     let keep = opts.terms_for(opts.terms, class, psnr_terms);
     let sources = disc_sources(opts.view_res);
+    let basis = (extra > 0).then(|| {
+        std::array::from_fn(|ch| Basis {
+            surface: factors[ch].surface.clone(),
+            view: factors[ch].view.clone(),
+        })
+    });
     let mut maps = ElementMaps::default();
     for (ch, f) in factors.into_iter().enumerate() {
         maps.channels[ch] = f
@@ -220,6 +237,7 @@ pub(super) fn factor_element(
         errors,
         seconds: started.elapsed().as_secs_f64(),
         row_seconds,
+        basis,
     })
 }
 

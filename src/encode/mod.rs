@@ -7,6 +7,7 @@
 //! iteration). This file chooses size classes and term counts and runs the
 //! stages in order, in parallel over cameras and then over elements.
 
+pub mod codebook;
 mod element;
 mod encoded;
 pub mod factor;
@@ -199,7 +200,35 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             acc.n_highlight += r.n_highlight;
         }
     }
-    let maps = factored.into_iter().map(|f| f.maps).collect();
+    let mut maps: Vec<crate::model::ElementMaps> = Vec::with_capacity(factored.len());
+    let mut bases = Vec::new();
+    for f in factored {
+        maps.push(f.maps);
+        if let Some(b) = f.basis {
+            bases.push(b);
+        }
+    }
+    if opts.codebook_sizes().iter().any(|&s| s > 0) && bases.len() == maps.len() {
+        let keep: Vec<[usize; 3]> = maps
+            .iter()
+            .map(|m| std::array::from_fn(|c| m.channels[c].len()))
+            .collect();
+        let (books, shared) =
+            codebook::share_views(&bases, &keep, opts.codebook_sizes(), 12, opts.power.seed);
+        let sources = crate::model::disc_sources(n);
+        for (m, sh) in maps.iter_mut().zip(&shared) {
+            for c in 0..3 {
+                for (k, t) in m.channels[c].iter_mut().enumerate() {
+                    if sh[c].word[k] == codebook::NOT_SHARED {
+                        continue;
+                    }
+                    t.surface = sh[c].surface[k].clone();
+                    let w = &books[k][c].words[sh[c].word[k] as usize];
+                    t.view = crate::model::expand_disc(&sources, w);
+                }
+            }
+        }
+    }
     let geometry = Geometry {
         positions: mesh.positions.clone(),
         normals: mesh.normals.clone(),

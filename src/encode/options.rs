@@ -90,6 +90,16 @@ pub struct Options {
     /// Fill a view's invalid texels from the views valid there (see
     /// `encode::sample`), rather than leaving them out of its cells' blends.
     pub fill: bool,
+    /// Codewords per term of the shared luma view maps (0: every element
+    /// keeps its own; see `encode::codebook`).
+    pub luma_codebook: usize,
+    /// Codewords per term and chroma channel of the shared chroma view maps
+    /// (0: every element keeps its own). 16 by default: a dielectric's
+    /// chroma changes with the view only where a white highlight
+    /// desaturates it, so its view maps take few shapes (measured: 16, 64
+    /// and 256 codewords within 0.02 dB on the teapot, the demo within
+    /// 0.04 dB of unshared at 76 % of the bytes).
+    pub chroma_codebook: usize,
     /// Power iteration, the exact SVD, or NMF.
     pub factoring: Factoring,
     /// Power iteration.
@@ -123,6 +133,8 @@ impl Default for Options {
             size_classes: (2..=16).collect(),
             sampling: SampleRule::Coverage,
             fill: false,
+            luma_codebook: 0,
+            chroma_codebook: 16,
             factoring: Factoring::Power,
             power: PowerOptions::default(),
             progress: false,
@@ -131,6 +143,19 @@ impl Default for Options {
 }
 
 impl Options {
+    /// Codewords per channel (Y, Cr, Cb); none under NMF, whose RGB terms
+    /// are not ordered and are not refitted.
+    pub(super) fn codebook_sizes(&self) -> [usize; 3] {
+        if self.factoring == Factoring::Nmf {
+            return [0; 3];
+        }
+        [
+            self.luma_codebook,
+            self.chroma_codebook,
+            self.chroma_codebook,
+        ]
+    }
+
     pub(super) fn check(&self) -> Result<()> {
         let bad = |m: &str| Err(EncodeError::Options(m.to_string()));
         if !(0.0..1.0).contains(&self.k_part) || !(self.k_part..=1.0).contains(&self.k_full) {

@@ -224,6 +224,12 @@ struct EncodeOptions {
     /// closest view, rounded up) or median (mean side in the median view, rounded).
     #[arg(long, value_enum, default_value_t = TexelRuleArg::Median)]
     texel_rule: TexelRuleArg,
+    /// Share luma view maps among elements: codewords per term (0: each element its own).
+    #[arg(long, default_value_t = 0)]
+    luma_codebook: usize,
+    /// Share chroma view maps among elements: codewords per term and channel (0: each its own).
+    #[arg(long, default_value_t = 16)]
+    chroma_codebook: usize,
     /// Texels per side of each size class, increasing (comma-separated).
     #[arg(long, value_delimiter = ',')]
     size_classes: Option<Vec<u32>>,
@@ -293,6 +299,8 @@ impl EncodeOptions {
             factoring,
             sampling,
             fill: self.fill,
+            luma_codebook: self.luma_codebook,
+            chroma_codebook: self.chroma_codebook,
             texel_rule: match self.texel_rule {
                 TexelRuleArg::Sharpest => lfm::encode::TexelRule::Sharpest,
                 TexelRuleArg::Median => lfm::encode::TexelRule::Median,

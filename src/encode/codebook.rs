@@ -1,0 +1,322 @@
+//! Shared view maps (a codebook per term and channel): after every element
+//! is factored on its own, the view maps of term k in channel c are
+//! clustered (spherical k-means) into a few codewords, each element's view
+//! map becomes its codeword, and its surface map is refitted to that
+//! codeword by least squares against the residual its earlier terms leave,
+//! so a later term corrects what an earlier codeword missed (the paper's
+//! and Chen et al.'s vector quantisation, with the refit done in each
+//! element's low-rank factor space rather than on its full matrix).
+
+use rayon::prelude::*;
+
+/// One element's factors in one channel: surface maps (σ included) and
+/// unit view maps over the disc cells, more terms than are kept, so that
+/// a refit sees the matrix beyond the kept terms too.
+pub(super) struct Basis {
+    pub(super) surface: Vec<Vec<f32>>,
+    pub(super) view: Vec<Vec<f32>>,
+}
+
+/// The shared view maps of one term and channel.
+pub struct Codebook {
+    /// Unit codewords over the disc cells.
+    pub words: Vec<Vec<f32>>,
+}
+
+/// Per element: the refitted surface maps and the codeword index of each
+/// kept term, per channel.
+pub(super) struct Shared {
+    pub(super) surface: Vec<Vec<f32>>,
+    pub(super) word: Vec<u32>,
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn normalise(v: &mut [f32]) -> bool {
+    let n = dot(v, v).sqrt();
+    if n > 0.0 && n.is_finite() {
+        v.iter_mut().for_each(|x| *x /= n);
+        true
+    } else {
+        false
+    }
+}
+
+/// The residual R = Σ_j s_j v_jᵀ − Σ_{i<k} u_i c_iᵀ of one element, kept
+/// as its factors.
+struct LowRank<'a> {
+    basis: &'a Basis,
+    fitted: &'a [Vec<f32>],
+    words: &'a [&'a [f32]],
+}
+
+impl LowRank<'_> {
+    /// Rᵀ(R v) without forming R.
+    fn normal(&self, v: &[f32]) -> Vec<f32> {
+        let rows = self.basis.surface.first().map_or(0, |s| s.len());
+        let mut rv = vec![0f32; rows];
+        for (s, b) in self.basis.surface.iter().zip(&self.basis.view) {
+            let w = dot(b, v);
+            rv.iter_mut().zip(s).for_each(|(r, x)| *r += w * x);
+        }
+        for (u, c) in self.fitted.iter().zip(self.words) {
+            let w = dot(c, v);
+            rv.iter_mut().zip(u).for_each(|(r, x)| *r -= w * x);
+        }
+        self.transpose(&rv)
+    }
+
+    /// Rᵀ r.
+    fn transpose(&self, r: &[f32]) -> Vec<f32> {
+        let cols = self.basis.view.first().map_or(0, |v| v.len());
+        let mut out = vec![0f32; cols];
+        for (s, b) in self.basis.surface.iter().zip(&self.basis.view) {
+            let w = dot(s, r);
+            out.iter_mut().zip(b).for_each(|(o, x)| *o += w * x);
+        }
+        for (u, c) in self.fitted.iter().zip(self.words) {
+            let w = dot(u, r);
+            out.iter_mut().zip(*c).for_each(|(o, x)| *o -= w * x);
+        }
+        out
+    }
+
+    /// R c: the least-squares surface map for a unit view map c.
+    fn apply(&self, c: &[f32]) -> Vec<f32> {
+        let rows = self.basis.surface.first().map_or(0, |s| s.len());
+        let mut out = vec![0f32; rows];
+        for (s, b) in self.basis.surface.iter().zip(&self.basis.view) {
+            let w = dot(b, c);
+            out.iter_mut().zip(s).for_each(|(o, x)| *o += w * x);
+        }
+        for (u, w0) in self.fitted.iter().zip(self.words) {
+            let w = dot(w0, c);
+            out.iter_mut().zip(u).for_each(|(o, x)| *o -= w * x);
+        }
+        out
+    }
+
+    /// The residual's leading right singular vector, by power iteration
+    /// from `start`.
+    fn leading(&self, start: &[f32]) -> Vec<f32> {
+        let mut v = start.to_vec();
+        if !normalise(&mut v) {
+            return v;
+        }
+        for _ in 0..30 {
+            let mut w = self.normal(&v);
+            if !normalise(&mut w) {
+                break;
+            }
+            let moved = v
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            v = w;
+            if moved < 1e-4 {
+                break;
+            }
+        }
+        v
+    }
+}
+
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Spherical k-means of unit vectors: `size` unit codewords (k-means++
+/// seeding from a fixed seed) and each vector's codeword.
+fn cluster(
+    vectors: &[Vec<f32>],
+    size: usize,
+    iterations: usize,
+    seed: u64,
+) -> (Vec<Vec<f32>>, Vec<u32>) {
+    let n = vectors.len();
+    let size = size.min(n).max(1);
+    if n == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    let mut rng = Rng(seed);
+    let mut words: Vec<Vec<f32>> = vec![vectors[(rng.next() * n as f64) as usize % n].clone()];
+    // Distance to the nearest chosen word: 1 − cos.
+    let mut near: Vec<f32> = vectors.iter().map(|v| 1.0 - dot(v, &words[0])).collect();
+    while words.len() < size {
+        let total: f64 = near.iter().map(|&d| d.max(0.0) as f64).sum();
+        let pick = if total > 0.0 {
+            let mut t = rng.next() * total;
+            let mut i = 0;
+            while i + 1 < n {
+                t -= near[i].max(0.0) as f64;
+                if t <= 0.0 {
+                    break;
+                }
+                i += 1;
+            }
+            i
+        } else {
+            break;
+        };
+        let w = vectors[pick].clone();
+        near.iter_mut()
+            .zip(vectors)
+            .for_each(|(d, v)| *d = d.min(1.0 - dot(v, &w)));
+        words.push(w);
+    }
+    let mut assign = vec![0u32; n];
+    for _ in 0..iterations {
+        assign = vectors
+            .par_iter()
+            .map(|v| {
+                let mut best = (f32::NEG_INFINITY, 0u32);
+                for (k, w) in words.iter().enumerate() {
+                    let d = dot(v, w);
+                    if d > best.0 {
+                        best = (d, k as u32);
+                    }
+                }
+                best.1
+            })
+            .collect();
+        let dim = vectors[0].len();
+        let mut sums = vec![vec![0f32; dim]; words.len()];
+        for (v, &a) in vectors.iter().zip(&assign) {
+            sums[a as usize]
+                .iter_mut()
+                .zip(v)
+                .for_each(|(s, x)| *s += x);
+        }
+        for (w, mut s) in words.iter_mut().zip(sums) {
+            // An empty cluster keeps its word.
+            if normalise(&mut s) {
+                *w = s;
+            }
+        }
+    }
+    (words, assign)
+}
+
+/// Marks a term whose view map is the element's own.
+pub(super) const NOT_SHARED: u32 = u32::MAX;
+
+/// Shares the view maps of every (term, channel) among the elements:
+/// `bases[e][c]` are element e's factors, `keep[e][c]` its kept terms,
+/// `sizes[c]` the codewords of channel c (0: not shared).
+/// Returns per term and channel the codebook, and per element and channel
+/// the refitted surface maps and codeword indices.
+pub(super) fn share_views(
+    bases: &[[Basis; 3]],
+    keep: &[[usize; 3]],
+    sizes: [usize; 3],
+    iterations: usize,
+    seed: u64,
+) -> (Vec<[Codebook; 3]>, Vec<[Shared; 3]>) {
+    let terms = keep
+        .iter()
+        .flat_map(|k| k.iter())
+        .copied()
+        .max()
+        .unwrap_or(0);
+    let mut shared: Vec<[Shared; 3]> = (0..bases.len())
+        .map(|_| {
+            std::array::from_fn(|_| Shared {
+                surface: Vec::new(),
+                word: Vec::new(),
+            })
+        })
+        .collect();
+    let mut books: Vec<[Codebook; 3]> = Vec::with_capacity(terms);
+    for k in 0..terms {
+        let mut book: [Codebook; 3] = std::array::from_fn(|_| Codebook { words: Vec::new() });
+        for c in 0..3 {
+            let members: Vec<usize> = (0..bases.len()).filter(|&e| keep[e][c] > k).collect();
+            let size = sizes[c];
+            if size == 0 {
+                // Not shared: every element keeps its own factors.
+                for &e in &members {
+                    let b = &bases[e][c];
+                    shared[e][c]
+                        .surface
+                        .push(b.surface.get(k).cloned().unwrap_or_default());
+                    shared[e][c].word.push(NOT_SHARED);
+                }
+                continue;
+            }
+            // Each member's target: the leading view direction of what its
+            // earlier (shared) terms left, signed to sum positive.
+            let targets: Vec<Vec<f32>> = members
+                .par_iter()
+                .map(|&e| {
+                    let b = &bases[e][c];
+                    let s = &shared[e][c];
+                    let words = previous(&books, b, &s.word, c);
+                    let r = LowRank {
+                        basis: b,
+                        fitted: &s.surface,
+                        words: &words,
+                    };
+                    let start = b.view.get(k).cloned().unwrap_or_default();
+                    let mut v = r.leading(&start);
+                    if v.iter().sum::<f32>() < 0.0 {
+                        v.iter_mut().for_each(|x| *x = -*x);
+                    }
+                    v
+                })
+                .collect();
+            let (words, assign) = cluster(&targets, size, iterations, seed ^ ((k * 3 + c) as u64));
+            let fits: Vec<Vec<f32>> = members
+                .par_iter()
+                .zip(&assign)
+                .map(|(&e, &a)| {
+                    let b = &bases[e][c];
+                    let s = &shared[e][c];
+                    let prev = previous(&books, b, &s.word, c);
+                    LowRank {
+                        basis: b,
+                        fitted: &s.surface,
+                        words: &prev,
+                    }
+                    .apply(&words[a as usize])
+                })
+                .collect();
+            for ((&e, &a), u) in members.iter().zip(&assign).zip(fits) {
+                shared[e][c].surface.push(u);
+                shared[e][c].word.push(a);
+            }
+            book[c] = Codebook { words };
+        }
+        books.push(book);
+    }
+    (books, shared)
+}
+
+/// The view maps of an element's earlier terms: codewords, or its own.
+fn previous<'a>(
+    books: &'a [[Codebook; 3]],
+    b: &'a Basis,
+    word: &[u32],
+    c: usize,
+) -> Vec<&'a [f32]> {
+    word.iter()
+        .enumerate()
+        .map(|(i, &w)| {
+            if w == NOT_SHARED {
+                b.view[i].as_slice()
+            } else {
+                books[i][c].words[w as usize].as_slice()
+            }
+        })
+        .collect()
+}

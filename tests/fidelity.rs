@@ -1,0 +1,154 @@
+//! Fidelity per byte (archive 2.0's encoder): the defaults against the 0.1
+//! rules on an outside capture, and the shared chroma view maps (the
+//! codebook) through the archive.
+
+use crate::util;
+use lfm::capture::Capture;
+use lfm::encode::visibility::SampleRule;
+use lfm::encode::{Options, TexelRule, encode};
+use lfm::eval::eval_model;
+use lfm::model::Model;
+
+/// The 0.1 encoder's rules, each 2.0 lever switched back.
+fn rules_0_1(terms: usize) -> Options {
+    Options {
+        terms,
+        sampling: SampleRule::Strict,
+        k_full: 0.9,
+        k_part: 0.3,
+        texel_rule: TexelRule::Sharpest,
+        texel_density: 0.5,
+        size_classes: vec![2, 4, 8, 16, 32],
+        chroma_codebook: 0,
+        ..Default::default()
+    }
+}
+
+fn archive(model: &Model) -> Vec<u8> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    lfm::archive::write_to(&mut cur, model, &Default::default()).unwrap();
+    cur.into_inner()
+}
+
+fn decoded(bytes: &[u8]) -> Model {
+    let (asm, status) = lfm::archive::read_bytes(bytes, None);
+    assert_eq!(status.stopped, None);
+    asm.into_model().unwrap()
+}
+
+/// On the teapot (Mitsuba, anti-aliased silhouettes, a full sphere of 200
+/// views) the defaults give more image PSNR for fewer bytes than the 0.1
+/// rules. Measured: K = 2 27.94 against 27.28 dB in 1.25 against 3.07 MB
+/// of archive (the whole comparison in the README's *Fidelity per byte*);
+/// the test asks for +0.4 dB in at most half the bytes.
+#[test]
+fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
+    let Some(dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let run = |opts: &Options| {
+        let model = decoded(&archive(&encode(&cap, opts).unwrap().model));
+        let bytes = archive(&model).len();
+        let psnr = eval_model(&cap, &model, &[(2, 0)], None).unwrap().terms[0].image_psnr_db;
+        (psnr, bytes)
+    };
+    let (new_db, new_bytes) = run(&Options {
+        terms: 2,
+        ..Default::default()
+    });
+    let (old_db, old_bytes) = run(&rules_0_1(2));
+    eprintln!(
+        "teapot K=2: {new_db:.2} dB in {new_bytes} bytes against {old_db:.2} dB in {old_bytes}"
+    );
+    assert!(new_db >= old_db + 0.4, "{new_db:.2} against {old_db:.2} dB");
+    assert!(
+        (new_bytes as f64) <= 0.5 * old_bytes as f64,
+        "{new_bytes} against {old_bytes} bytes"
+    );
+}
+
+/// Chroma view maps are shared: per term and channel at most the codebook's
+/// codewords appear, elements with one codeword decode to identical maps
+/// (their bytes repeat, which zstd stores as a back-reference), the archive
+/// round-trips each within its quantisation bound, and sharing costs little.
+#[test]
+fn shared_chroma_view_maps_round_trip_and_cost_little() {
+    let dir = util::tmp();
+    let cap = Capture::open(&util::simulate_into(
+        dir.path(),
+        &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 64, 64, 40, 3),
+    ))
+    .unwrap();
+    let shared = encode(
+        &cap,
+        &Options {
+            terms: 2,
+            chroma_codebook: 4,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .model;
+    let own = encode(
+        &cap,
+        &Options {
+            terms: 2,
+            chroma_codebook: 0,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .model;
+    let distinct = |m: &Model, c: usize| {
+        let mut maps: Vec<Vec<u32>> = m
+            .maps
+            .iter()
+            .filter_map(|e| e.channels[c].first())
+            .map(|t| t.view.iter().map(|v| v.to_bits()).collect())
+            .collect();
+        maps.sort();
+        maps.dedup();
+        maps.len()
+    };
+    for c in 1..3 {
+        assert!(
+            distinct(&shared, c) <= 4,
+            "channel {c}: {}",
+            distinct(&shared, c)
+        );
+        assert!(
+            distinct(&own, c) > 100,
+            "channel {c} unshared: {}",
+            distinct(&own, c)
+        );
+    }
+    // Luma keeps its own maps.
+    assert!(distinct(&shared, 0) > 100);
+    // Through the archive: within range / 510, and one codeword one map.
+    let back = decoded(&archive(&shared));
+    let mut by_word: std::collections::HashMap<Vec<u32>, Vec<f32>> = Default::default();
+    for (m, b) in shared.maps.iter().zip(&back.maps) {
+        for c in 1..3 {
+            for (t, u) in m.channels[c].iter().zip(&b.channels[c]) {
+                let lo = t.view.iter().copied().fold(f32::INFINITY, f32::min);
+                let hi = t.view.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                for (x, y) in t.view.iter().zip(&u.view) {
+                    assert!((x - y).abs() <= (hi - lo) / 510.0 + 1e-6, "{x} vs {y}");
+                }
+                let key: Vec<u32> = t.view.iter().map(|v| v.to_bits()).collect();
+                let prev = by_word.entry(key).or_insert_with(|| u.view.clone());
+                assert_eq!(prev, &u.view, "one codeword decoded two ways");
+            }
+        }
+    }
+    // Sharing costs little image PSNR, and saves bytes.
+    let psnr = |m: &Model| eval_model(&cap, m, &[(2, 0)], None).unwrap().terms[0].image_psnr_db;
+    let (a, b) = (
+        psnr(&decoded(&archive(&shared))),
+        psnr(&decoded(&archive(&own))),
+    );
+    eprintln!("torus K=2: shared chroma {a:.2} dB, own {b:.2} dB");
+    assert!(a >= b - 0.15, "{a:.2} against {b:.2} dB");
+    assert!(archive(&shared).len() < archive(&own).len());
+}
