@@ -67,6 +67,12 @@ struct Varyings {
     @location(3) view0: vec2<f32>,
     @location(4) view1: vec2<f32>,
     @location(5) view2: vec2<f32>,
+    // The coarse level's linear RGB at this point, w = 1 where there is one.
+    @location(6) coarse: vec4<f32>,
+}
+
+fn srgb_to_linear(v: f32) -> f32 {
+    return select(pow((v + 0.055) / 1.055, 2.4), v / 12.92, v <= 0.04045);
 }
 
 // View-map coordinates of unit direction d in element e's frame (Eq. 4).
@@ -98,13 +104,32 @@ fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -
     out.view0 = view_coords(tri.e[0], d);
     out.view1 = view_coords(tri.e[1], d);
     out.view2 = view_coords(tri.e[2], d);
+    let bits = bitcast<u32>(positions[tri.v[c]].w);
+    let srgb = vec3<f32>(f32(bits & 0xffu), f32((bits >> 8u) & 0xffu), f32((bits >> 16u) & 0xffu)) / 255.0;
+    out.coarse = vec4<f32>(
+        srgb_to_linear(srgb.x),
+        srgb_to_linear(srgb.y),
+        srgb_to_linear(srgb.z),
+        f32((bits >> 24u) & 1u),
+    );
     return out;
 }
 
-// The pre-pass marks covered pixels (alpha 1) and lays down depth.
+// The pre-pass marks covered pixels (alpha 1) and lays down depth. Before
+// term 1 it writes the coarse level where the archive has one, marking it
+// with alpha 2 so the resolve shows it instead of the background.
 @fragment
-fn fs_depth() -> @location(0) vec4<f32> {
-    return vec4<f32>(0.0, 0.0, 0.0, 1.0);
+fn fs_depth(in: Varyings) -> @location(0) vec4<f32> {
+    if frame.terms > 0u || in.coarse.w < 0.5 {
+        return vec4<f32>(0.0, 0.0, 0.0, 1.0);
+    }
+    var c = in.coarse.xyz;
+    if frame.colour == 0u {
+        // Linear RGB to YCrCb (BT.601), which the resolve inverts.
+        let y = dot(c, vec3<f32>(0.299, 0.587, 0.114));
+        c = vec3<f32>(y, (c.x - y) / 1.402, (c.z - y) / 1.772);
+    }
+    return vec4<f32>(c, 2.0);
 }
 
 // Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.

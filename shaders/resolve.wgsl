@@ -38,6 +38,7 @@ fn fs_resolve(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
     if frame.mode == 0u {
         return select(vec4<f32>(0.0), vec4<f32>(rgb, 1.0), covered);
     }
-    let lit = covered && frame.terms > 0u;
+    // Before term 1, the coarse level (alpha 2) where the archive has one.
+    let lit = covered && (frame.terms > 0u || a.w > 1.5);
     return select(frame.background, vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0), lit);
 }

@@ -69,9 +69,11 @@ fn simulate_encode_inspect_validate_eval() {
     assert!(o.status.success(), "{}", text(&o));
     let ev: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = ev["terms"].as_array().unwrap();
-    assert_eq!(rows.len(), 2);
+    // K = 0 (the coarse level), 1 and 2.
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0]["k"], 0);
     // The archive renders as the encoder's model did, up to 8-bit quantisation.
-    for (a, b) in rows.iter().zip(report["terms"].as_array().unwrap()) {
+    for (a, b) in rows[1..].iter().zip(report["terms"].as_array().unwrap()) {
         let (x, y) = (
             a["image_psnr_db"].as_f64().unwrap(),
             b["image_psnr_db"].as_f64().unwrap(),
@@ -97,9 +99,10 @@ fn simulate_encode_inspect_validate_eval() {
     let o = lfm(&["eval", &s(&cut), &s(&cap), "--json"]);
     assert!(o.status.success(), "{}", text(&o));
     let ev: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(ev["terms"].as_array().unwrap().len(), 1);
+    // The coarse level and term 1.
+    assert_eq!(ev["terms"].as_array().unwrap().len(), 2);
     assert_eq!(
-        ev["terms"][0]["bytes"].as_u64().unwrap() as usize,
+        ev["terms"][1]["bytes"].as_u64().unwrap() as usize,
         term1_end
     );
 

@@ -83,6 +83,7 @@ fn tetra_model(partition: Partition) -> Model {
             colour: Default::default(),
         },
         maps,
+        coarse: Vec::new(),
     }
 }
 
@@ -203,6 +204,7 @@ fn strip_model() -> Model {
             colour: Default::default(),
         },
         maps,
+        coarse: Vec::new(),
     }
 }
 
@@ -241,7 +243,7 @@ fn contents(a: &Assembler) -> Value {
     let h = a.header().copied().unwrap();
     let model = a.model().unwrap();
     let g = &model.geometry;
-    json!({
+    let mut v = json!({
         "version": [h.major, h.minor],
         "terms": h.terms,
         "groups": h.groups,
@@ -258,7 +260,18 @@ fn contents(a: &Assembler) -> Value {
             "surface": map_json(&t.surface),
             "view": map_json(&t.view),
         })).collect::<Vec<_>>()).collect::<Vec<_>>()).collect::<Vec<_>>(),
-    })
+    });
+    // 2.1: the coarse level, linear RGB per vertex, when the archive has one.
+    if !model.coarse.is_empty() {
+        v["coarse"] = json!(
+            model
+                .coarse
+                .iter()
+                .map(|c| c.map(round6))
+                .collect::<Vec<_>>()
+        );
+    }
+    v
 }
 
 fn assert_close(got: &Value, want: &Value, path: &str) {
@@ -307,7 +320,24 @@ fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
             info(),
         ),
         ("strip-pages-v2.0", disc_model(strip_model()), info()),
+        (
+            "tetra-edge-v2.1",
+            with_coarse(disc_model(tetra_model(Partition::Edge))),
+            info(),
+        ),
     ]
+}
+
+/// The model with a coarse level (2.1): a colour per vertex, chosen to be
+/// exact in 8-bit sRGB (k/255 encoded) so the fixture's values are exact.
+fn with_coarse(mut model: Model) -> Model {
+    model.coarse = (0..model.geometry.positions.len())
+        .map(|v| {
+            [40 + 50 * v as u32, 128, 250 - 60 * v as u32]
+                .map(|q| lfm::model::srgb_to_linear(q as f32 / 255.0))
+        })
+        .collect();
+    model
 }
 
 /// The model as version 2 keeps it: each view map's cells outside the

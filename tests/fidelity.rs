@@ -152,3 +152,74 @@ fn shared_chroma_view_maps_round_trip_and_cost_little() {
     assert!(a >= b - 0.15, "{a:.2} against {b:.2} dB");
     assert!(archive(&shared).len() < archive(&own).len());
 }
+
+/// The coarse level (archive 2.1): the bytes up to its chunk decode alone
+/// to a model with no term but a colour per vertex, within 8-bit sRGB of
+/// the encoder's, that renders the object far better than background and
+/// costs a few per cent of the archive.
+#[test]
+fn the_coarse_level_decodes_alone_and_shows_the_object() {
+    let dir = util::tmp();
+    let cap = Capture::open(&util::simulate_into(
+        dir.path(),
+        &util::torus_scene(r#""diffuse", "glossy""#, 64, 64, 40, 3),
+    ))
+    .unwrap();
+    let model = encode(
+        &cap,
+        &Options {
+            terms: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .model;
+    assert_eq!(model.coarse.len(), model.geometry.positions.len());
+    let bytes = archive(&model);
+    let ins = lfm::archive::inspect_bytes(&bytes, true).unwrap();
+    assert_eq!((ins.header.major, ins.header.minor), (2, 1));
+    let coarse = &ins.chunks[2];
+    assert_eq!(coarse.kind, lfm::archive::format::KIND_COARSE);
+    let end = (coarse.offset + coarse.stored_len) as usize;
+    let (asm, status) = lfm::archive::read_bytes(&bytes[..end], None);
+    // A prefix: read to its end, which the reader reports, with no term.
+    assert_eq!(status.complete_terms, 0);
+    assert!(status.stopped.unwrap_or_default().contains("truncated"));
+    let alone = asm.into_model().unwrap();
+    assert!(
+        alone
+            .maps
+            .iter()
+            .all(|m| m.channels.iter().all(Vec::is_empty))
+    );
+    for (a, b) in alone.coarse.iter().zip(&model.coarse) {
+        for ch in 0..3 {
+            let (x, y) = (
+                lfm::model::linear_to_srgb(a[ch]),
+                lfm::model::linear_to_srgb(b[ch].clamp(0.0, 1.0)),
+            );
+            assert!((x - y).abs() <= 0.5 / 255.0 + 1e-5, "{a:?} against {b:?}");
+        }
+    }
+    let k0 = eval_model(&cap, &alone, &[(0, 0)], None).unwrap().terms[0].image_psnr_db;
+    let mut bare = alone.clone();
+    bare.coarse.clear();
+    let background = eval_model(&cap, &bare, &[(0, 0)], None).unwrap().terms[0].image_psnr_db;
+    eprintln!(
+        "coarse {k0:.2} dB, background {background:.2} dB, {end} of {} bytes",
+        bytes.len()
+    );
+    assert!(k0 >= background + 6.0, "{k0:.2} against {background:.2} dB");
+    // Header, geometry and the coarse level: 12 % here (a 64 × 64 capture's
+    // maps are small against its mesh; the teapot's first picture is 3.8 %
+    // of its archive, the demo's 3.2 %), and the coarse chunk itself three
+    // bytes a vertex.
+    assert!(end * 6 <= bytes.len(), "{end} of {} bytes", bytes.len());
+    let stored = coarse.stored_len as usize;
+    assert!(stored <= 4 + 3 * model.coarse.len(), "{stored} bytes");
+    // And a prefix of the geometry alone, without it, still reads.
+    let geometry_end = (ins.chunks[1].offset + ins.chunks[1].stored_len) as usize;
+    let (asm, status) = lfm::archive::read_bytes(&bytes[..geometry_end], None);
+    assert_eq!(status.complete_terms, 0);
+    assert!(asm.into_model().unwrap().coarse.is_empty());
+}

@@ -81,6 +81,15 @@ fn gpu_matches_cpu_on_a_small_capture() {
         let gpu = if mode == "f16" { &mut f16 } else { &mut gpu };
         gpu.set_terms_per_draw(batch);
         for cam in &cap.test {
+            // K = 0: the coarse level, interpolated vertex colours.
+            assert!(!model.coarse.is_empty());
+            let gb = lfm::render::GBuffer::new(g, &bvh, cam);
+            let p = render_psnr(
+                &gpu.render(cam, 0).unwrap(),
+                &gb.shade_coarse(g, &model.coarse),
+            );
+            eprintln!("{} K=0 (coarse), {mode}: {p:.2} dB", cam.name);
+            assert!(p >= 45.0, "{} coarse, {mode}: {p:.2} dB", cam.name);
             for k in 1..=3 {
                 let terms = vec![[k; 3]; g.elements.len()];
                 let field = lfm::model::Truncated {
@@ -267,7 +276,8 @@ fn lfm_render_psnr_csv_agrees_with_lfm_eval() {
     );
     let got = psnr_csv(&out_dir.join("psnr.csv"));
     let want = eval_rows(&archive, &cap);
-    assert_eq!(got.len(), 3);
+    // K = 0 (the coarse level), then every term.
+    assert_eq!(got.len(), 4);
     assert_eq!(
         got.iter().map(|r| r.0).collect::<Vec<_>>(),
         want.iter().map(|r| r.0).collect::<Vec<_>>()
@@ -413,17 +423,18 @@ fn a_throttled_stream_refines_term_by_term_like_prefix_files() {
         .collect();
     assert_eq!(
         lines.iter().map(|l| l.0).collect::<Vec<_>>(),
-        vec![1, 2, 3],
+        vec![0, 1, 2, 3],
         "{log}"
     );
-    // Term 1 was rendered before the stream ended: fewer bytes, earlier.
-    assert!(lines[0].1 < lines[0].2, "{log}");
-    assert!(lines[0].3 + 0.3 < lines[2].3, "{log}");
+    // The coarse level, then term 1, were rendered before the stream ended:
+    // fewer bytes, earlier.
+    assert!(lines[0].1 < lines[1].1 && lines[1].1 < lines[1].2, "{log}");
+    assert!(lines[1].3 + 0.3 < lines[3].3, "{log}");
     let (h, toc) = {
         let (a, _) = lfm::archive::read_bytes(&bytes, None);
         (*a.header().unwrap(), a.toc().to_vec())
     };
-    for k in 1..=3usize {
+    for k in 0..=3usize {
         let end = lfm::archive::format::prefix_end(&h, &toc, Some(k)) as usize;
         let prefix = dir.path().join(format!("prefix-{k}.lfm"));
         std::fs::write(&prefix, &bytes[..end]).unwrap();
@@ -604,6 +615,7 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
             colour: Default::default(),
         },
         maps: vec![],
+        coarse: Vec::new(),
     };
     let dir = util::tmp();
     let path = dir.path().join("empty.lfm");

@@ -48,6 +48,7 @@ fn empty_model() -> Model {
             colour: Default::default(),
         },
         maps: Vec::new(),
+        coarse: Vec::new(),
     }
 }
 
@@ -80,6 +81,7 @@ fn one_triangle(value: f32) -> Model {
             colour: Default::default(),
         },
         maps: vec![maps],
+        coarse: Vec::new(),
     }
 }
 

@@ -33,6 +33,7 @@ pub struct Assembler {
     groups: Vec<Vec<u32>>,
     group_elements: Vec<Vec<u32>>,
     maps: Vec<ElementMaps>,
+    coarse: Vec<[f32; 3]>,
     /// Term under assembly: per element and channel, surface values and presence.
     pending: Vec<[Option<Term>; 3]>,
     pending_groups: usize,
@@ -136,6 +137,7 @@ impl Assembler {
                 self.geometry = Some(g);
             }
             Event::Term(tc) => self.apply_term(*tc)?,
+            Event::Coarse(c) => self.coarse = c,
             Event::Skipped(_) | Event::End => {}
         }
         Ok(())
@@ -219,6 +221,11 @@ impl Assembler {
         self.geometry.as_ref()
     }
 
+    /// The coarse level's colour per vertex (empty until its chunk, or without one).
+    pub fn coarse(&self) -> &[[f32; 3]] {
+        &self.coarse
+    }
+
     /// Each element's complete terms so far, indexed like the geometry's elements.
     pub fn maps(&self) -> &[ElementMaps] {
         &self.maps
@@ -229,6 +236,7 @@ impl Assembler {
         Some(Model {
             geometry: self.geometry.clone()?,
             maps: self.maps.clone(),
+            coarse: self.coarse.clone(),
         })
     }
 
@@ -237,6 +245,7 @@ impl Assembler {
         Some(Model {
             geometry: self.geometry?,
             maps: self.maps,
+            coarse: self.coarse,
         })
     }
 }

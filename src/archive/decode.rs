@@ -7,7 +7,7 @@
 //! buffers at most one chunk.
 
 use super::format::*;
-use super::parse::{parse_geometry, parse_term};
+use super::parse::{parse_coarse, parse_geometry, parse_term};
 use super::{ArchiveError, Manifest, Result};
 use crate::model::Geometry;
 
@@ -71,6 +71,8 @@ pub enum Event {
     Geometry(Box<GeometryChunk>),
     /// A term chunk.
     Term(Box<TermChunk>),
+    /// The coarse level: linear RGB per vertex.
+    Coarse(Vec<[f32; 3]>),
     /// A chunk of a kind this reader does not know, skipped.
     Skipped(u16),
     /// Every chunk has been read.
@@ -94,6 +96,7 @@ pub struct Decoder {
     toc: Vec<TocEntry>,
     /// Geometry facts needed to decode term chunks.
     view_res: u32,
+    vertices: usize,
     classes: Vec<u32>,
     group_sizes: Vec<(usize, usize)>,
 }
@@ -114,6 +117,7 @@ impl Decoder {
             header: None,
             toc: Vec::new(),
             view_res: 0,
+            vertices: 0,
             classes: Vec::new(),
             group_sizes: Vec::new(),
         }
@@ -290,6 +294,7 @@ impl Decoder {
                     ));
                 }
                 self.view_res = g.view_res;
+                self.vertices = g.positions.len();
                 self.classes = g.size_classes.clone();
                 let mut sizes = vec![(0usize, 0usize); g.size_classes.len()];
                 for &c in &g.triangle_class {
@@ -321,6 +326,17 @@ impl Decoder {
                 )
                 .map_err(|why| ArchiveError::corrupt(e.name(), why))?;
                 Ok(Event::Term(Box::new(t)))
+            }
+            KIND_COARSE => {
+                if self.classes.is_empty() {
+                    return Err(ArchiveError::corrupt(
+                        e.name(),
+                        "a coarse chunk before the geometry",
+                    ));
+                }
+                parse_coarse(raw, self.vertices)
+                    .map(Event::Coarse)
+                    .map_err(|why| ArchiveError::corrupt(e.name(), why))
             }
             k => Ok(Event::Skipped(k)),
         }

@@ -7,8 +7,8 @@ use super::{ArchiveError, Result};
 pub const MAGIC: [u8; 8] = [0x89, b'L', b'F', b'M', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version written: 2 stores only view-map cells inside the unit disc.
 pub const MAJOR: u16 = 2;
-/// Minor version written.
-pub const MINOR: u16 = 0;
+/// Minor version written: 2.1 adds the coarse chunk, which 2.0 readers skip.
+pub const MINOR: u16 = 1;
 /// Oldest major version read (1.x files stay readable).
 pub const MIN_MAJOR: u16 = 1;
 /// Header size.
@@ -52,6 +52,8 @@ pub const KIND_MANIFEST: u16 = 1;
 pub const KIND_GEOMETRY: u16 = 2;
 /// Term chunk.
 pub const KIND_TERM: u16 = 3;
+/// Coarse chunk (2.1): a colour per vertex, between the geometry and term 1.
+pub const KIND_COARSE: u16 = 4;
 /// Stored as is.
 pub const CODEC_STORED: u16 = 0;
 /// zstd.
@@ -225,6 +227,7 @@ impl TocEntry {
             KIND_MANIFEST => "manifest chunk".into(),
             KIND_GEOMETRY => "geometry chunk".into(),
             KIND_TERM => format!("term {} group {} chunk", self.term, self.group),
+            KIND_COARSE => "coarse chunk".into(),
             k => format!("chunk of unknown kind {k}"),
         }
     }
@@ -271,6 +274,11 @@ pub fn chunk_order(h: &Header, toc: &[TocEntry]) -> std::result::Result<(), Stri
         match e.kind {
             KIND_MANIFEST | KIND_GEOMETRY => {
                 return Err(format!("entry {i}: a second manifest or geometry chunk"));
+            }
+            KIND_COARSE if i != 2 => {
+                return Err(format!(
+                    "entry {i}: a coarse chunk must come right after the geometry"
+                ));
             }
             KIND_TERM => {
                 let want = (pos / groups.max(1) + 1, pos % groups.max(1));

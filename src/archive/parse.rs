@@ -324,3 +324,26 @@ pub(super) fn parse_term(
         views,
     })
 }
+
+/// The coarse chunk (2.1): u32 V (the geometry's vertex count), then per
+/// vertex three sRGB-encoded bytes of its linear RGB colour.
+pub(super) fn parse_coarse(
+    raw: &[u8],
+    vertices: usize,
+) -> std::result::Result<Vec<[f32; 3]>, String> {
+    let mut c = Cursor { b: raw, pos: 0 };
+    let v = c.u32()? as usize;
+    if v != vertices {
+        return Err(format!(
+            "{v} vertex colours, the geometry has {vertices} vertices"
+        ));
+    }
+    let bytes = c.bytes(3 * v)?;
+    if c.pos != raw.len() {
+        return Err(format!("{} bytes left over", raw.len() - c.pos));
+    }
+    Ok(bytes
+        .chunks_exact(3)
+        .map(|p| [0, 1, 2].map(|k| crate::model::srgb_to_linear(p[k] as f32 / 255.0)))
+        .collect())
+}

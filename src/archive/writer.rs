@@ -118,7 +118,8 @@ pub fn write_to<W: Write + Seek>(
     let layout = Layout::new(g);
     let terms = term_count(model);
     let groups = g.size_classes.len();
-    let n_chunks = 2 + terms * groups;
+    let coarse = !model.coarse.is_empty();
+    let n_chunks = 2 + usize::from(coarse) + terms * groups;
     let start = (HEADER_LEN + TOC_ENTRY_LEN * n_chunks) as u64;
     w.seek(SeekFrom::Start(0))?;
     w.write_all(&vec![0u8; start as usize])?;
@@ -151,6 +152,17 @@ pub fn write_to<W: Write + Seek>(
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
     put(w, KIND_MANIFEST, 0, 0, json)?;
     put(w, KIND_GEOMETRY, 0, 0, encode_geometry(model, &layout))?;
+    if coarse {
+        let mut b = Vec::with_capacity(4 + 3 * model.coarse.len());
+        b.extend_from_slice(&(model.coarse.len() as u32).to_le_bytes());
+        for c in &model.coarse {
+            for v in c {
+                let q = crate::model::linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0;
+                b.push(q.round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        put(w, KIND_COARSE, 0, 0, b)?;
+    }
     for k in 0..terms {
         for grp in 0..groups {
             put(
@@ -168,7 +180,8 @@ pub fn write_to<W: Write + Seek>(
     }
     let header = Header {
         major: MAJOR,
-        minor: MINOR,
+        // The oldest minor that holds what was written: 2.0 without a coarse chunk.
+        minor: if coarse { MINOR } else { 0 },
         flags: 0,
         chunks: toc.len() as u32,
         toc_crc: crc32c::crc32c(&toc_bytes),

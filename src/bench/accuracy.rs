@@ -443,6 +443,7 @@ mod tests {
         let model = Model {
             geometry: g,
             maps: vec![maps],
+            coarse: Vec::new(),
         };
         let e = quantised(&model, Quantise::Archive8)
             .expect_err("a NaN map cannot round-trip")

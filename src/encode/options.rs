@@ -90,6 +90,8 @@ pub struct Options {
     /// Fill a view's invalid texels from the views valid there (see
     /// `encode::sample`), rather than leaving them out of its cells' blends.
     pub fill: bool,
+    /// Store the coarse level (a colour per vertex, shown before term 1).
+    pub coarse: bool,
     /// Codewords per term of the shared luma view maps (0: every element
     /// keeps its own; see `encode::codebook`).
     pub luma_codebook: usize,
@@ -133,6 +135,7 @@ impl Default for Options {
             size_classes: (2..=16).collect(),
             sampling: SampleRule::Coverage,
             fill: false,
+            coarse: true,
             luma_codebook: 0,
             chroma_codebook: 16,
             factoring: Factoring::Power,

@@ -171,7 +171,8 @@ pub struct EvalReport {
 }
 
 /// Image PSNR of the capture's test views for each row (K, the prefix bytes
-/// that K needs). K = 0 renders the geometry alone, as background.
+/// that K needs). K = 0 renders the coarse level, or without one the
+/// geometry alone, as background.
 pub fn eval_model(
     capture: &Capture,
     model: &crate::model::Model,
@@ -191,11 +192,13 @@ pub fn eval_model(
         let photo = cam.load_image()?;
         let gb = GBuffer::new(geom, &bvh, cam);
         for (k, terms) in terms_per_row.iter().enumerate() {
-            image_sse(
-                &gb.shade(geom, &Truncated { model, terms }),
-                &photo,
-                &mut sse[k],
-            );
+            // K = 0 shows the coarse level where the archive has one.
+            let img = if ks[k] == 0 && !model.coarse.is_empty() {
+                gb.shade_coarse(geom, &model.coarse)
+            } else {
+                gb.shade(geom, &Truncated { model, terms })
+            };
+            image_sse(&img, &photo, &mut sse[k]);
         }
     }
     let bytes_total = rows.last().map_or(0, |r| r.1);

@@ -114,6 +114,9 @@ pub struct Model {
     pub geometry: Geometry,
     /// Maps per element, indexed like `geometry.elements`.
     pub maps: Vec<ElementMaps>,
+    /// The coarse level: a view-independent linear RGB colour per vertex,
+    /// shown before term 1 arrives (empty: none).
+    pub coarse: Vec<[f32; 3]>,
 }
 
 impl Model {

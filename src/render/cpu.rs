@@ -93,6 +93,27 @@ impl GBuffer {
     }
 }
 
+impl GBuffer {
+    /// The coarse level: each pixel its triangle's vertex colours,
+    /// interpolated by the hit's barycentrics (linear RGB).
+    pub fn shade_coarse(&self, geom: &Geometry, coarse: &[[f32; 3]]) -> Vec<Option<[f32; 3]>> {
+        let mut out = vec![None; (self.width * self.height) as usize];
+        for f in &self.fragments {
+            let tri = geom.triangles[f.triangle as usize];
+            let b = [1.0 - f.b.0 - f.b.1, f.b.0, f.b.1];
+            let mut c = [0f32; 3];
+            for (k, &v) in tri.iter().enumerate() {
+                let col = coarse.get(v as usize).copied().unwrap_or([0.0; 3]);
+                for ch in 0..3 {
+                    c[ch] += b[k] * col[ch];
+                }
+            }
+            out[f.pixel as usize] = Some(c);
+        }
+        out
+    }
+}
+
 /// Eq. 8 at one fragment.
 pub fn shade_fragment(geom: &Geometry, field: &impl LightField, f: &Fragment) -> [f32; 3] {
     let t = f.triangle as usize;

@@ -719,9 +719,13 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
         );
     }
     let k = status.complete_terms;
-    // Without a complete term, one K = 0 row: the geometry alone renders as
-    // background, which is still a figure for a geometry-only prefix.
-    let ks: Vec<usize> = if k == 0 { vec![0] } else { (1..=k).collect() };
+    // A K = 0 row for the coarse level, or without a complete term for the
+    // geometry alone (background), which is still a figure for a geometry-only prefix.
+    let ks: Vec<usize> = if k == 0 || !asm.coarse().is_empty() {
+        (0..=k).collect()
+    } else {
+        (1..=k).collect()
+    };
     let rows: Vec<(usize, u64)> = match asm.header() {
         Some(h) => ks
             .iter()

@@ -155,9 +155,17 @@ pub fn run(a: RenderArgs) -> Result<()> {
                 declared = terms;
                 total = bytes;
             }
-            Update::Geometry { data, bounds, .. } => {
+            Update::Geometry {
+                data,
+                bounds,
+                bytes,
+            } => {
                 gpu.set_geometry(&data, bounds)?;
                 have_geometry = true;
+                // The coarse level is the first picture: K = 0.
+                if a.every_term && data.coarse {
+                    render_at(&mut gpu, 0, (declared, total), bytes, true)?;
+                }
             }
             Update::Term { k, uploads, bytes } => {
                 for up in &uploads {

@@ -78,14 +78,57 @@ pub fn spawn(
         let mut counts: Vec<[usize; 3]> = Vec::new();
         let mut packed: Vec<bool> = Vec::new();
         let mut received = 0u64;
+        // The geometry waits for the coarse chunk after it.
+        let mut held = false;
         for p in progress {
+            if held && !matches!(p, Progress::Event(_)) {
+                // The coarse chunk never came (the load stopped after the
+                // geometry): send the geometry alone.
+                if let Some(g) = asm.geometry() {
+                    held = false;
+                    let declared = asm.header().map_or(0, |h| h.terms as usize);
+                    let slots = max_terms.map_or(declared, |m| m.min(declared));
+                    match GeometryData::new(g, &[], slots as u32, &limits) {
+                        Ok(data) => {
+                            counts = vec![[0; 3]; g.elements.len()];
+                            packed = vec![false; data.layout.layers as usize];
+                            layout = Some(data.layout.clone());
+                            let bounds = crate::render::bounding_sphere(g);
+                            if !send(Update::Geometry {
+                                data: Box::new(data),
+                                bounds,
+                                bytes: received,
+                            }) {
+                                return;
+                            }
+                        }
+                        Err(e) => {
+                            send(Update::Failed(e.to_string()));
+                            return;
+                        }
+                    }
+                }
+            }
             let ok = match p {
                 Progress::Event(ev) => {
                     let head = match &ev {
                         Event::Toc(h, _) => Some((h.terms as usize, h.file_len)),
                         _ => None,
                     };
-                    let geometry = matches!(ev, Event::Geometry(_));
+                    // The geometry goes out with the coarse level when the
+                    // archive has one (the chunk right after it).
+                    let coarse_next = asm
+                        .toc()
+                        .get(2)
+                        .is_some_and(|e| e.kind == crate::archive::format::KIND_COARSE);
+                    let geometry = match &ev {
+                        Event::Geometry(_) => !coarse_next,
+                        Event::Coarse(_) => true,
+                        _ => false,
+                    };
+                    if matches!(ev, Event::Geometry(_)) && coarse_next {
+                        held = true;
+                    }
                     if let Err(e) = asm.apply(ev) {
                         send(Update::Failed(e.to_string()));
                         return;
@@ -96,18 +139,22 @@ pub fn spawn(
                         return;
                     }
                     if geometry && let Some(g) = asm.geometry() {
+                        held = false;
                         let declared = asm.header().map_or(0, |h| h.terms as usize);
                         let slots = max_terms.map_or(declared, |m| m.min(declared));
-                        match GeometryData::new(g, slots as u32, &limits) {
+                        match GeometryData::new(g, asm.coarse(), slots as u32, &limits) {
                             Ok(data) => {
                                 counts = vec![[0; 3]; g.elements.len()];
                                 packed = vec![false; data.layout.layers as usize];
                                 layout = Some(data.layout.clone());
                                 let bounds = crate::render::bounding_sphere(g);
+                                let bytes = asm.header().map_or(received, |h| {
+                                    crate::archive::format::prefix_end(h, asm.toc(), Some(0))
+                                });
                                 if !send(Update::Geometry {
                                     data: Box::new(data),
                                     bounds,
-                                    bytes: received,
+                                    bytes,
                                 }) {
                                     return;
                                 }

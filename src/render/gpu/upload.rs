@@ -44,7 +44,8 @@ pub struct TermUpload {
 pub struct GeometryData {
     /// The layout they follow.
     pub layout: GpuLayout,
-    /// Vertex positions (w = 1).
+    /// Vertex positions; w holds the bits of the coarse colour, R | G << 8 |
+    /// B << 16 (sRGB-encoded bytes) | 1 << 24, or 0 without a coarse level.
     pub positions: Vec<[f32; 4]>,
     /// Triangles in draw order.
     pub triangles: Vec<super::layout::TriangleGpu>,
@@ -52,18 +53,42 @@ pub struct GeometryData {
     pub elements: Vec<ElementGpu>,
     /// 0: YCrCb, 1: RGB.
     pub colour: u32,
+    /// Whether the positions carry a coarse level.
+    pub coarse: bool,
 }
 
 impl GeometryData {
     /// The buffers' contents for `g`, with room for `layers` terms.
-    pub fn new(g: &Geometry, layers: u32, limits: &wgpu::Limits) -> Result<GeometryData, GpuError> {
+    pub fn new(
+        g: &Geometry,
+        coarse: &[[f32; 3]],
+        layers: u32,
+        limits: &wgpu::Limits,
+    ) -> Result<GeometryData, GpuError> {
         let layout = GpuLayout::new(g, layers, limits)?;
         let triangles = layout.triangles(g);
+        let packed = |v: usize| -> f32 {
+            let Some(c) = coarse.get(v) else {
+                return f32::from_bits(0);
+            };
+            let q = c.map(|x| {
+                (crate::model::linear_to_srgb(x.clamp(0.0, 1.0)) * 255.0)
+                    .round()
+                    .clamp(0.0, 255.0) as u32
+            });
+            f32::from_bits(q[0] | q[1] << 8 | q[2] << 16 | 1 << 24)
+        };
         Ok(GeometryData {
-            positions: g.positions.iter().map(|p| [p.x, p.y, p.z, 1.0]).collect(),
+            positions: g
+                .positions
+                .iter()
+                .enumerate()
+                .map(|(v, p)| [p.x, p.y, p.z, packed(v)])
+                .collect(),
             elements: layout.elements(g),
             triangles,
             layout,
+            coarse: coarse.len() == g.positions.len() && !coarse.is_empty(),
             colour: match g.colour {
                 crate::model::ColourSpace::YCrCb => 0,
                 crate::model::ColourSpace::Rgb => 1,
