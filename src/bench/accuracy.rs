@@ -118,6 +118,11 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ));
         out.push(v("edge-fill", &|o| o.fill = true, Quantise::None));
+        out.push(v(
+            "edge-own-chroma-views",
+            &|o| o.chroma_codebook = 0,
+            Quantise::None,
+        ));
         // NMF terms are not nested: one encode per K.
         for k in 1..=base.terms {
             out.push(v(
