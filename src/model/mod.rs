@@ -124,13 +124,28 @@ impl Model {
     /// per-map scale and bias (two f32), when each element keeps
     /// `terms(e)` = [Y, Cr, Cb] terms.
     pub fn map_bytes(&self, terms: impl Fn(usize) -> [usize; 3]) -> (u64, u64) {
-        let n2 = (self.geometry.view_res * self.geometry.view_res) as u64;
+        // View maps as archives store them: their disc cells; one repeated
+        // bit for bit from an earlier element's map of the same term and
+        // channel (a shared codeword) costs a 2-byte index, not its values.
+        let d = disc_cells(self.geometry.view_res).len() as u64;
+        let mut seen: std::collections::HashSet<(usize, usize, Vec<u32>)> = Default::default();
         let (mut f, mut q) = (0u64, 0u64);
         for (e, el) in self.geometry.elements.iter().enumerate() {
-            let k: u64 = terms(e).iter().map(|&k| k as u64).sum();
-            let values = k * (el.rows as u64 + n2);
-            f += 4 * values;
-            q += values + k * 2 * 8;
+            let want = terms(e);
+            for (c, &k) in want.iter().enumerate() {
+                for t in 0..k {
+                    let rows = el.rows as u64;
+                    let fresh = match self.maps.get(e).and_then(|m| m.channels[c].get(t)) {
+                        Some(term) => {
+                            seen.insert((c, t, term.view.iter().map(|v| v.to_bits()).collect()))
+                        }
+                        None => true,
+                    };
+                    let view = if fresh { d } else { 0 };
+                    f += 4 * (rows + view) + if fresh { 0 } else { 2 };
+                    q += rows + view + if fresh { 16 } else { 8 + 2 };
+                }
+            }
         }
         (f, q)
     }
