@@ -8,7 +8,7 @@
 //! whatever was sent before stays valid.
 
 use super::decode::{Decoder, Event};
-use super::format::{KIND_TERM, TocEntry};
+use super::format::{KIND_COARSE, KIND_TERM, TocEntry};
 use super::validate::read_head;
 use super::{ArchiveError, Result};
 use std::path::{Path, PathBuf};
@@ -315,6 +315,11 @@ pub fn load(
     // One read per term: through its last chunk (and any chunk of an
     // unknown kind before the next term).
     let mut ends: Vec<u64> = (1..=want).map(|k| term_end(&toc, k)).collect();
+    // The coarse level (2.1) in a read of its own, so a client shows it
+    // before term 1's bytes arrive.
+    if let Some(c) = toc.iter().find(|e| e.kind == KIND_COARSE) {
+        ends.insert(0, c.end());
+    }
     if want == 0 || max_terms.is_none() {
         ends.push(h.file_len);
     }
