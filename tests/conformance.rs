@@ -508,29 +508,7 @@ fn every_fixture_decodes_to_its_source_model_within_quantisation_error() {
         let bytes = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
         let back = read_bytes(&bytes, None).0.into_model().unwrap();
         assert!(back.geometry == model.geometry, "{name}: geometry");
-        for (e, (m, b)) in model.maps.iter().zip(&back.maps).enumerate() {
-            for ch in 0..3 {
-                assert_eq!(
-                    m.channels[ch].len(),
-                    b.channels[ch].len(),
-                    "{name} e{e} c{ch}"
-                );
-                for (t, u) in m.channels[ch].iter().zip(&b.channels[ch]) {
-                    // Error ≤ range / 510 per value; ranges here are below 2.
-                    for (x, y) in t
-                        .surface
-                        .iter()
-                        .zip(&u.surface)
-                        .chain(t.view.iter().zip(&u.view))
-                    {
-                        assert!(
-                            (x - y).abs() <= 2.0 / 510.0 + 1e-6,
-                            "{name} e{e} c{ch}: {x} vs {y}"
-                        );
-                    }
-                }
-            }
-        }
+        assert_maps_close(name, &model, &back);
     }
 }
 
@@ -540,22 +518,7 @@ fn decoded_maps_are_within_quantisation_error() {
     let (a, _) = read_bytes(&write_bytes(&model), None);
     let back = a.into_model().unwrap();
     assert!(back.geometry == model.geometry);
-    for (m, b) in model.maps.iter().zip(&back.maps) {
-        for ch in 0..3 {
-            assert_eq!(m.channels[ch].len(), b.channels[ch].len());
-            for (t, u) in m.channels[ch].iter().zip(&b.channels[ch]) {
-                // Error ≤ range / 510 per value; ranges here are below 2.
-                for (x, y) in t
-                    .surface
-                    .iter()
-                    .zip(&u.surface)
-                    .chain(t.view.iter().zip(&u.view))
-                {
-                    assert!((x - y).abs() <= 2.0 / 510.0 + 1e-6, "{x} vs {y}");
-                }
-            }
-        }
-    }
+    assert_maps_close("tetra", &model, &back);
 }
 
 fn term_ends(bytes: &[u8]) -> Vec<u64> {

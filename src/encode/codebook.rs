@@ -7,6 +7,7 @@
 //! and Chen et al.'s vector quantisation, with the refit done in each
 //! element's low-rank factor space rather than on its full matrix).
 
+use super::factor::Lcg;
 use rayon::prelude::*;
 
 /// One element's factors in one channel: surface maps (σ included) and
@@ -55,17 +56,7 @@ struct LowRank<'a> {
 impl LowRank<'_> {
     /// Rᵀ(R v) without forming R.
     fn normal(&self, v: &[f32]) -> Vec<f32> {
-        let rows = self.basis.surface.first().map_or(0, |s| s.len());
-        let mut rv = vec![0f32; rows];
-        for (s, b) in self.basis.surface.iter().zip(&self.basis.view) {
-            let w = dot(b, v);
-            rv.iter_mut().zip(s).for_each(|(r, x)| *r += w * x);
-        }
-        for (u, c) in self.fitted.iter().zip(self.words) {
-            let w = dot(c, v);
-            rv.iter_mut().zip(u).for_each(|(r, x)| *r -= w * x);
-        }
-        self.transpose(&rv)
+        self.transpose(&self.apply(v))
     }
 
     /// Rᵀ r.
@@ -124,16 +115,9 @@ impl LowRank<'_> {
     }
 }
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
+/// A uniform draw in [0, 1) from the encoder's one generator.
+fn uniform(rng: &mut Lcg) -> f64 {
+    rng.next_53() as f64 / (1u64 << 53) as f64
 }
 
 /// Spherical k-means of unit vectors: `size` unit codewords (k-means++
@@ -149,14 +133,15 @@ fn cluster(
     if n == 0 {
         return (Vec::new(), Vec::new());
     }
-    let mut rng = Rng(seed);
-    let mut words: Vec<Vec<f32>> = vec![vectors[(rng.next() * n as f64) as usize % n].clone()];
+    let mut rng = Lcg(seed);
+    let mut words: Vec<Vec<f32>> =
+        vec![vectors[(uniform(&mut rng) * n as f64) as usize % n].clone()];
     // Distance to the nearest chosen word: 1 − cos.
     let mut near: Vec<f32> = vectors.iter().map(|v| 1.0 - dot(v, &words[0])).collect();
     while words.len() < size {
         let total: f64 = near.iter().map(|&d| d.max(0.0) as f64).sum();
         let pick = if total > 0.0 {
-            let mut t = rng.next() * total;
+            let mut t = uniform(&mut rng) * total;
             let mut i = 0;
             while i + 1 < n {
                 t -= near[i].max(0.0) as f64;

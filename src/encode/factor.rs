@@ -101,11 +101,11 @@ fn positive_view(u: &mut [f64], v: &mut [f64]) {
 
 /// Knuth's MMIX linear congruential generator: fixed pseudo-random starts,
 /// so that the same matrix always gives the same terms.
-struct Lcg(u64);
+pub(super) struct Lcg(pub(super) u64);
 
 impl Lcg {
     /// The next 53 high bits.
-    fn next_53(&mut self) -> u64 {
+    pub(super) fn next_53(&mut self) -> u64 {
         self.0 = self
             .0
             .wrapping_mul(6364136223846793005)

@@ -168,6 +168,20 @@ pub const DEPTH_TOLERANCE: f64 = 0.01;
 /// weight of 1e-3 is below 8-bit quantisation of the photo's alpha.
 pub const MIN_COVERAGE: f32 = 1e-3;
 
+/// The four bilinear taps (pixel x, y, weight) at continuous coordinates
+/// (x, y) in pixel-centre units, inside [0, w − 1] × [0, h − 1].
+fn bilinear_taps(x: f64, y: f64, w: u32, h: u32) -> [(u32, u32, f32); 4] {
+    let (x0, y0) = ((x.floor() as u32).min(w - 1), (y.floor() as u32).min(h - 1));
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    [
+        (x0, y0, (1.0 - fx) * (1.0 - fy)),
+        (x1, y0, fx * (1.0 - fy)),
+        (x0, y1, (1.0 - fx) * fy),
+        (x1, y1, fx * fy),
+    ]
+}
+
 /// Alpha-weighted bilinear colour (see [`SampleRule::Coverage`]).
 fn sample_coverage(
     img: &LinearImage,
@@ -180,24 +194,10 @@ fn sample_coverage(
     if px < 0.0 || py < 0.0 || px >= img.width as f64 || py >= img.height as f64 {
         return None;
     }
-    let x = (px - 0.5).max(0.0);
-    let y = (py - 0.5).max(0.0);
-    let (x0, y0) = (
-        (x.floor() as u32).min(img.width - 1),
-        (y.floor() as u32).min(img.height - 1),
-    );
-    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
-    let (fx, fy) = (
-        (x - x0 as f64).min(1.0) as f32,
-        (y - y0 as f64).min(1.0) as f32,
-    );
+    let x = (px - 0.5).clamp(0.0, (img.width - 1) as f64);
+    let y = (py - 0.5).clamp(0.0, (img.height - 1) as f64);
     let (mut out, mut cover, mut own) = ([0f32; 3], 0f32, false);
-    for (xx, yy, w) in [
-        (x0, y0, (1.0 - fx) * (1.0 - fy)),
-        (x1, y0, fx * (1.0 - fy)),
-        (x0, y1, (1.0 - fx) * fy),
-        (x1, y1, fx * fy),
-    ] {
+    for (xx, yy, w) in bilinear_taps(x, y, img.width, img.height) {
         let hit = buf.id(xx, yy) != u32::MAX;
         let mine = hit && (buf.depth(xx, yy) as f64 - dist).abs() <= tol;
         own |= mine;
@@ -231,16 +231,8 @@ fn sample_bilinear(
     if x < 0.0 || y < 0.0 || x > (img.width - 1) as f64 || y > (img.height - 1) as f64 {
         return None;
     }
-    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
-    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
-    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
     let mut out = [0f32; 3];
-    for (xx, yy, w) in [
-        (x0, y0, (1.0 - fx) * (1.0 - fy)),
-        (x1, y0, fx * (1.0 - fy)),
-        (x0, y1, (1.0 - fx) * fy),
-        (x1, y1, fx * fy),
-    ] {
+    for (xx, yy, w) in bilinear_taps(x, y, img.width, img.height) {
         if buf.id(xx, yy) == u32::MAX || (buf.depth(xx, yy) as f64 - dist).abs() > tol {
             return None;
         }
