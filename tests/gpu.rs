@@ -651,7 +651,13 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
         Some((_, a)) => a,
         None => torus_archive(dir.path()).1,
     };
-    let display = format!(":{}", 70 + std::process::id() % 200);
+    // A display no server holds: a killed Xvfb leaves its lock file behind,
+    // and a second server on that display would refuse to start.
+    let display = (0..200)
+        .map(|i| 70 + (std::process::id() + i) % 200)
+        .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
+        .map(|n| format!(":{n}"))
+        .expect("a free X display");
     let mut x = std::process::Command::new(xvfb)
         .args([&display, "-screen", "0", "800x600x24", "-nolisten", "tcp"])
         .stderr(std::process::Stdio::null())
@@ -717,7 +723,10 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
         .status()
         .unwrap();
     let status = view.wait().unwrap();
-    let _ = x.kill();
+    // SIGTERM, so that Xvfb removes its lock file.
+    let _ = std::process::Command::new("kill")
+        .arg(x.id().to_string())
+        .status();
     let _ = x.wait();
     assert!(took.success(), "the screenshot failed; {log}");
     assert!(status.success(), "lfm view exited with {status}; {log}");
