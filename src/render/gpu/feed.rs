@@ -77,7 +77,6 @@ pub fn spawn(
         // Terms per element and channel already packed.
         let mut counts: Vec<[usize; 3]> = Vec::new();
         let mut packed: Vec<bool> = Vec::new();
-        let mut received = 0u64;
         // The geometry waits for the coarse chunk after it.
         let mut held = false;
         for p in progress {
@@ -86,24 +85,21 @@ pub fn spawn(
                 // geometry): send the geometry alone.
                 if let Some(g) = asm.geometry() {
                     held = false;
-                    let declared = asm.header().map_or(0, |h| h.terms as usize);
-                    let slots = max_terms.map_or(declared, |m| m.min(declared));
-                    match GeometryData::new(g, &[], slots as u32, &limits) {
-                        Ok(data) => {
+                    match geometry_update(&asm, g, &[], max_terms, &limits) {
+                        Ok((data, bounds, bytes)) => {
                             counts = vec![[0; 3]; g.elements.len()];
                             packed = vec![false; data.layout.layers as usize];
                             layout = Some(data.layout.clone());
-                            let bounds = crate::render::bounding_sphere(g);
                             if !send(Update::Geometry {
                                 data: Box::new(data),
                                 bounds,
-                                bytes: received,
+                                bytes,
                             }) {
                                 return;
                             }
                         }
                         Err(e) => {
-                            send(Update::Failed(e.to_string()));
+                            send(Update::Failed(e));
                             return;
                         }
                     }
@@ -140,17 +136,11 @@ pub fn spawn(
                     }
                     if geometry && let Some(g) = asm.geometry() {
                         held = false;
-                        let declared = asm.header().map_or(0, |h| h.terms as usize);
-                        let slots = max_terms.map_or(declared, |m| m.min(declared));
-                        match GeometryData::new(g, asm.coarse(), slots as u32, &limits) {
-                            Ok(data) => {
+                        match geometry_update(&asm, g, asm.coarse(), max_terms, &limits) {
+                            Ok((data, bounds, bytes)) => {
                                 counts = vec![[0; 3]; g.elements.len()];
                                 packed = vec![false; data.layout.layers as usize];
                                 layout = Some(data.layout.clone());
-                                let bounds = crate::render::bounding_sphere(g);
-                                let bytes = asm.header().map_or(received, |h| {
-                                    crate::archive::format::prefix_end(h, asm.toc(), Some(0))
-                                });
                                 if !send(Update::Geometry {
                                     data: Box::new(data),
                                     bounds,
@@ -160,7 +150,7 @@ pub fn spawn(
                                 }
                             }
                             Err(e) => {
-                                send(Update::Failed(e.to_string()));
+                                send(Update::Failed(e));
                                 return;
                             }
                         }
@@ -168,7 +158,6 @@ pub fn spawn(
                     true
                 }
                 Progress::TermComplete { k, bytes } => {
-                    received = bytes;
                     let (Some(l), Some(g)) = (layout.as_ref(), asm.geometry()) else {
                         send(Update::Failed(format!("term {k} before the geometry")));
                         return;
@@ -215,4 +204,25 @@ pub fn spawn(
         }
     });
     rx
+}
+
+/// A bounding sphere: centre, radius.
+type Sphere = (glam::DVec3, f64);
+
+/// The geometry's buffers for the terms the load will hold, its bounding
+/// sphere, and the bytes up to the first picture (geometry and coarse level).
+fn geometry_update(
+    asm: &Assembler,
+    g: &crate::model::Geometry,
+    coarse: &[[f32; 3]],
+    max_terms: Option<usize>,
+    limits: &wgpu::Limits,
+) -> Result<(GeometryData, Sphere, u64), String> {
+    let declared = asm.header().map_or(0, |h| h.terms as usize);
+    let slots = max_terms.map_or(declared, |m| m.min(declared));
+    let data = GeometryData::new(g, coarse, slots as u32, limits).map_err(|e| e.to_string())?;
+    let bytes = asm.header().map_or(0, |h| {
+        crate::archive::format::prefix_end(h, asm.toc(), Some(0))
+    });
+    Ok((data, crate::render::bounding_sphere(g), bytes))
 }
