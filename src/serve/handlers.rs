@@ -9,14 +9,10 @@ use super::router::AppState;
 use super::{ARCHIVE_TYPE, MIN_RATE};
 use axum::extract::{Path as UrlPath, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
-use axum::response::{Html, IntoResponse, Response};
+use axum::response::{IntoResponse, Response};
 use bytes::Bytes;
 use headers::{ETag, HeaderMapExt, LastModified};
 use std::sync::Arc;
-
-pub(super) async fn index() -> Html<&'static str> {
-    Html(include_str!("../../web/index.html"))
-}
 
 pub(super) async fn healthz() -> axum::Json<serde_json::Value> {
     axum::Json(serde_json::json!({"status": "ok"}))

@@ -16,6 +16,7 @@ mod library;
 pub mod ranges;
 mod router;
 mod runtime;
+mod web;
 
 pub use error::ServeError;
 pub use router::{app, router};

@@ -3,8 +3,9 @@
 
 use super::Config;
 use super::error::{ApiError, ServeError, json_error};
-use super::handlers::{healthz, index, list, manifest, raw, stream};
+use super::handlers::{healthz, list, manifest, raw, stream};
 use super::library::Library;
+use super::web;
 use axum::Router;
 use axum::http::{HeaderValue, Request, StatusCode, header};
 use axum::response::Response;
@@ -63,7 +64,9 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
         // that carries the request id.
         .on_response(tower_http::trace::DefaultOnResponse::new().level(tracing::Level::INFO));
     Ok(Router::new()
-        .route("/", get(index))
+        .route("/", get(web::index))
+        .route("/{file}", get(web::file))
+        .route("/vendor/zstd/{file}", get(web::vendored))
         .route("/healthz", get(healthz))
         .route("/api/archives", get(list))
         .route("/api/archives/{name}", get(manifest))
@@ -79,7 +82,32 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
         ))
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(trace)
-        .layer(SetRequestIdLayer::x_request_id(Counter::default())))
+        .layer(SetRequestIdLayer::x_request_id(Counter::default()))
+        .layer(cors()))
+}
+
+/// Any origin may read the archives (a viewer on another host, a CDN in
+/// front): GET and HEAD with Range, and the validators and lengths a range
+/// reader needs exposed.
+fn cors() -> tower_http::cors::CorsLayer {
+    use axum::http::Method;
+    tower_http::cors::CorsLayer::new()
+        .allow_origin(tower_http::cors::Any)
+        .allow_methods([Method::GET, Method::HEAD, Method::OPTIONS])
+        .allow_headers([
+            header::RANGE,
+            header::IF_NONE_MATCH,
+            header::IF_MODIFIED_SINCE,
+            header::IF_RANGE,
+        ])
+        .expose_headers([
+            header::ETAG,
+            header::CONTENT_RANGE,
+            header::ACCEPT_RANGES,
+            header::CONTENT_LENGTH,
+            header::LAST_MODIFIED,
+        ])
+        .max_age(std::time::Duration::from_secs(3600))
 }
 
 /// Error responses that did not come from our handlers (extractor

@@ -1,0 +1,70 @@
+// Drives Debian's Chromium (playwright-core) through the viewer, for the
+// browser tests in tests/web.rs and for the README's screenshots.
+//
+//   node web/test/browser.mjs SPEC.json
+//
+// SPEC: { url, out (a folder), camera (optional: a pinhole camera as
+// window.lfm.setCamera takes it), capture: [{ when, terms, name }],
+// screenshot: [{ when, name }], webgpu (bool), timeout_ms }.
+// `when` is "term1" (the first term on screen), "done" (every term on
+// screen), or "error" (the page reports one). For each capture it writes
+// NAME.rgba (the canvas, RGBA rows top first, drawn with `terms` terms)
+// and, at the end, result.json: the page's state at each point, console
+// errors, and the adapter. Exit status 0 unless the browser could not run.
+
+import { chromium } from 'playwright-core';
+import { readFileSync, writeFileSync, mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+
+const spec = JSON.parse(readFileSync(process.argv[2], 'utf8'));
+mkdirSync(spec.out, { recursive: true });
+const args = [
+  '--headless=new', '--no-sandbox', '--disable-gpu-sandbox', '--no-first-run',
+  '--disable-background-networking', '--disable-component-update', '--disable-sync', '--disable-quic',
+  '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
+];
+if (spec.webgpu) args.push('--enable-unsafe-webgpu');
+const browser = await chromium.launch({ executablePath: process.env.LFM_CHROMIUM || '/usr/bin/chromium', args, headless: true });
+const result = { points: {}, console: [], pageErrors: [] };
+try {
+  const page = await browser.newPage({ viewport: spec.viewport || { width: 900, height: 700 } });
+  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') result.console.push(m.text()); });
+  page.on('pageerror', (e) => result.pageErrors.push(String(e)));
+  const timeout = spec.timeout_ms || 120000;
+  await page.goto(spec.url);
+  await page.waitForFunction(() => !!window.lfm, null, { timeout });
+  if (spec.camera) await page.evaluate((c) => window.lfm.setCamera(c), spec.camera);
+  const when = {
+    term1: () => { const s = window.lfm.state(); return s.termsShown >= 1 || !!s.error; },
+    done: () => { const s = window.lfm.state(); return (s.declaredTerms > 0 && s.termsShown >= s.declaredTerms && s.phase === 'loaded') || !!s.error; },
+    error: () => !!window.lfm.state().error,
+  };
+  const points = [...new Set([...(spec.capture || []).map((c) => c.when), ...(spec.screenshot || []).map((c) => c.when)])];
+  const order = ['term1', 'done', 'error'].filter((p) => points.includes(p));
+  for (const p of order) {
+    await page.waitForFunction(when[p], null, { timeout, polling: 20 });
+    result.points[p] = await page.evaluate(() => window.lfm.state());
+    for (const c of (spec.capture || []).filter((x) => x.when === p)) {
+      const px = await page.evaluate((k) => {
+        const before = window.lfm.state().termsWanted;
+        if (k !== undefined && k !== null) window.lfm.setTerms(k);
+        const out = window.lfm.pixels();
+        window.lfm.setTerms(before);
+        return out;
+      }, c.terms);
+      writeFileSync(join(spec.out, `${c.name}.rgba`), Buffer.from(px.rgba, 'base64'));
+      result.points[`${p}:${c.name}`] = { width: px.width, height: px.height, terms: px.terms };
+    }
+    for (const s of (spec.screenshot || []).filter((x) => x.when === p)) {
+      await page.screenshot({ path: join(spec.out, `${s.name}.png`) });
+    }
+  }
+  result.adapter = await page.evaluate(() => {
+    const gl = document.createElement('canvas').getContext('webgl2');
+    const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+    return gl ? (ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)) : 'no WebGL2';
+  });
+} finally {
+  writeFileSync(join(spec.out, 'result.json'), JSON.stringify(result, null, 1));
+  await browser.close();
+}
