@@ -618,9 +618,9 @@ fn range_reader_fetches_only_what_the_terms_need() {
 }
 
 /// nginx on 127.0.0.1 with a temporary config; killed on drop.
-struct Nginx {
+pub(crate) struct Nginx {
     child: std::process::Child,
-    port: u16,
+    pub(crate) port: u16,
 }
 
 impl Drop for Nginx {
@@ -630,7 +630,7 @@ impl Drop for Nginx {
     }
 }
 
-fn start_nginx(root: &Path, work: &Path) -> Option<Nginx> {
+pub(crate) fn start_nginx(root: &Path, work: &Path) -> Option<Nginx> {
     let bin = ["/usr/sbin/nginx", "/usr/bin/nginx"]
         .into_iter()
         .find(|p| Path::new(p).exists());
@@ -664,7 +664,7 @@ http {{
   fastcgi_temp_path {w}/fastcgi;
   uwsgi_temp_path {w}/uwsgi;
   scgi_temp_path {w}/scgi;
-  types {{ application/vnd.lfm lfm; }}
+  types {{ application/vnd.lfm lfm; text/html html; text/javascript js mjs; text/plain txt; }}
   server {{
     listen 127.0.0.1:{port};
     root {root};

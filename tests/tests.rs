@@ -23,3 +23,5 @@ mod spec_example;
 mod topology;
 mod trust;
 mod visibility;
+#[cfg(feature = "gpu")]
+mod web;

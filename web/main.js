@@ -10,7 +10,7 @@ import { Loader } from './archive.js';
 import { FetchSource, FileSource } from './source.js';
 import { Renderer } from './renderer.js';
 import { Orbit } from './controls.js';
-import { DecodeSession, transferables } from './session.js';
+import { DecodeSession, nativeZstd, transferables } from './session.js';
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -38,7 +38,7 @@ const state = {
   frames: 0,
   fps: 0,
   gpuBytes: 0,
-  decoder: 'fzstd',
+  decoder: nativeZstd() ? 'DecompressionStream(zstd)' : 'fzstd 0.1.1',
 };
 
 function showList() {

@@ -205,6 +205,9 @@ export class TermAssembler {
       const L = layout.groups[gi];
       const s = grp.s;
       const sq = this.square(s);
+      const src2col = Int32Array.from(sq, (v) => v % s);
+      const src2row = Int32Array.from(sq, (v) => Math.floor(v / s));
+      const lut = new Uint16Array(256);
       const page = L.width * L.height;
       const plane = page * L.pages; // bytes per channel plane in the chunk
       grp.triangles.forEach((t, r) => {
@@ -224,13 +227,17 @@ export class TermAssembler {
             const dst = this.slotArray(this.surface[gi], slot, 4 * plane);
             dirty.add(`s${gi}:${slot}`);
             const xs = x0 + j * s;
+            // Big squares: dequantise the 256 byte values once, not every texel.
+            if (s * s > 512) {
+              for (let q = 0; q < 256; q++) lut[q] = toHalf(bias + scale * q);
+            }
+            const from = c * plane + p * page + y0 * L.width + xs;
+            const to = p * page + y0 * L.width + xs;
             for (let yy = 0; yy < s; yy++) {
               for (let xx = 0; xx < s; xx++) {
                 const src = sq[yy * s + xx];
-                const si = src % s;
-                const sj = (src - si) / s;
-                const q = ch.surface[c * plane + p * page + (y0 + sj) * L.width + xs + si];
-                dst[4 * (p * page + (y0 + yy) * L.width + xs + xx) + c] = toHalf(bias + scale * q);
+                const q = ch.surface[from + src2row[src] * L.width + src2col[src]];
+                dst[4 * (to + yy * L.width + xx) + c] = s * s > 512 ? lut[q] : toHalf(bias + scale * q);
               }
             }
           }

@@ -1,14 +1,15 @@
 // Drives Debian's Chromium (playwright-core) through the viewer, for the
 // browser tests in tests/web.rs and for the README's screenshots.
 //
-//   node web/test/browser.mjs SPEC.json
+//   node web/tools/browser.mjs SPEC.json
 //
-// SPEC: { url, out (a folder), camera (optional: a pinhole camera as
-// window.lfm.setCamera takes it), capture: [{ when, terms, name }],
+// SPEC: { url, out (a folder), cameras (optional: [{ name, camera }], a
+// pinhole camera as window.lfm.setCamera takes it), capture: [{ when, terms, name }],
 // screenshot: [{ when, name }], webgpu (bool), timeout_ms }.
 // `when` is "term1" (the first term on screen), "done" (every term on
 // screen), or "error" (the page reports one). For each capture it writes
-// NAME.rgba (the canvas, RGBA rows top first, drawn with `terms` terms)
+// CAMERA-NAME.rgba (the canvas, RGBA rows top first, drawn with `terms`
+// terms from each camera; NAME.rgba without cameras)
 // and, at the end, result.json: the page's state at each point, console
 // errors, and the adapter. Exit status 0 unless the browser could not run.
 
@@ -33,7 +34,8 @@ try {
   const timeout = spec.timeout_ms || 120000;
   await page.goto(spec.url);
   await page.waitForFunction(() => !!window.lfm, null, { timeout });
-  if (spec.camera) await page.evaluate((c) => window.lfm.setCamera(c), spec.camera);
+  const cameras = spec.cameras && spec.cameras.length ? spec.cameras : [null];
+  if (cameras[0]) await page.evaluate((c) => window.lfm.setCamera(c), cameras[0].camera);
   const when = {
     term1: () => { const s = window.lfm.state(); return s.termsShown >= 1 || !!s.error; },
     done: () => { const s = window.lfm.state(); return (s.declaredTerms > 0 && s.termsShown >= s.declaredTerms && s.phase === 'loaded') || !!s.error; },
@@ -45,15 +47,20 @@ try {
     await page.waitForFunction(when[p], null, { timeout, polling: 20 });
     result.points[p] = await page.evaluate(() => window.lfm.state());
     for (const c of (spec.capture || []).filter((x) => x.when === p)) {
-      const px = await page.evaluate((k) => {
-        const before = window.lfm.state().termsWanted;
-        if (k !== undefined && k !== null) window.lfm.setTerms(k);
-        const out = window.lfm.pixels();
-        window.lfm.setTerms(before);
-        return out;
-      }, c.terms);
-      writeFileSync(join(spec.out, `${c.name}.rgba`), Buffer.from(px.rgba, 'base64'));
-      result.points[`${p}:${c.name}`] = { width: px.width, height: px.height, terms: px.terms };
+      for (const cam of cameras) {
+        // One evaluate: the camera, the term count and the read happen in one task.
+        const px = await page.evaluate(([k, cm]) => {
+          const before = window.lfm.state().termsWanted;
+          if (cm) window.lfm.setCamera(cm);
+          if (k !== undefined && k !== null) window.lfm.setTerms(k);
+          const out = window.lfm.pixels();
+          window.lfm.setTerms(before);
+          return out;
+        }, [c.terms, cam && cam.camera]);
+        const name = cam ? `${cam.name}-${c.name}` : c.name;
+        writeFileSync(join(spec.out, `${name}.rgba`), Buffer.from(px.rgba, 'base64'));
+        result.points[`${p}:${name}`] = { width: px.width, height: px.height, terms: px.terms };
+      }
     }
     for (const s of (spec.screenshot || []).filter((x) => x.when === p)) {
       await page.screenshot({ path: join(spec.out, `${s.name}.png`) });

@@ -1,0 +1,411 @@
+//! The web viewer (`web/`) in a real browser: Debian's Chromium driven by
+//! playwright-core (`web/tools/browser.mjs`), WebGL2 on SwiftShader. Its
+//! renders are compared with the native renderer's (`lfm render`, wgpu on
+//! lavapipe) from the same cameras; the page is served by lfm-serve (ranges
+//! and the throttled stream) and by nginx (a static host, ranges only, and
+//! cross-origin from lfm-serve). Also runs the viewer's `node --test` unit
+//! tests. Skipped where node, Chromium or `npm ci` in web/ are missing,
+//! unless LFM_REQUIRE_BROWSER is set (CI sets it).
+
+use crate::util;
+use lfm::capture::Camera;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// node and the driver's dependencies, or None (skip) where absent.
+fn browser() -> Option<PathBuf> {
+    let node_ok = Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let chromium = std::env::var_os("LFM_CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    let pw = root().join("web/node_modules/playwright-core");
+    let missing: Vec<&str> = [
+        (!node_ok).then_some("node"),
+        (!chromium.exists()).then_some("/usr/bin/chromium"),
+        (!pw.exists()).then_some("web/node_modules (run `npm ci` in web/)"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if missing.is_empty() {
+        return Some(root().join("web/tools/browser.mjs"));
+    }
+    assert!(
+        std::env::var_os("LFM_REQUIRE_BROWSER").is_none(),
+        "LFM_REQUIRE_BROWSER is set but {} missing",
+        missing.join(", ")
+    );
+    eprintln!(
+        "note: {} missing; the browser tests are skipped",
+        missing.join(", ")
+    );
+    None
+}
+
+fn demo() -> Option<PathBuf> {
+    let archive = root().join("demo/demo.lfm");
+    if archive.is_file() {
+        return Some(archive);
+    }
+    assert!(
+        std::env::var_os("LFM_REQUIRE_DEMO").is_none(),
+        "{} is missing and LFM_REQUIRE_DEMO is set",
+        archive.display()
+    );
+    eprintln!("note: no demo archive (run `cargo run --release -- demo`); skipping");
+    None
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// lfm-serve on a free port; killed on drop.
+struct Serve {
+    child: Child,
+    port: u16,
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(dir: &Path) -> Serve {
+    let port = free_port();
+    let child = Command::new(env!("CARGO_BIN_EXE_lfm-serve"))
+        .arg(dir)
+        .arg("--addr")
+        .arg(format!("127.0.0.1:{port}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let s = Serve { child, port };
+    for _ in 0..200 {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    panic!("lfm-serve did not start on {port}");
+}
+
+/// A camera as the page's `lfm.setCamera` takes it (rotation rows).
+fn camera_json(c: &Camera) -> serde_json::Value {
+    let r = c.rotation.transpose().to_cols_array();
+    serde_json::json!({
+        "width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
+        "rotation": r, "translation": [c.translation.x, c.translation.y, c.translation.z],
+    })
+}
+
+/// Runs the driver with `spec` (its `out` set here); returns result.json.
+fn drive(driver: &Path, out: &Path, mut spec: serde_json::Value) -> serde_json::Value {
+    spec["out"] = serde_json::json!(out);
+    let spec_path = out.with_extension("json");
+    std::fs::create_dir_all(out).unwrap();
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+    let o = Command::new("node")
+        .arg(driver)
+        .arg(&spec_path)
+        .output()
+        .unwrap();
+    let result = std::fs::read_to_string(out.join("result.json")).unwrap_or_default();
+    assert!(
+        o.status.success(),
+        "browser driver failed for {}:\n{}\n{}\n{result}",
+        spec["url"],
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_str(&result).unwrap();
+    assert_eq!(
+        r["pageErrors"].as_array().map(Vec::len),
+        Some(0),
+        "page errors: {r}"
+    );
+    r
+}
+
+/// PSNR (8-bit) of the browser's RGBA against a native PNG over the
+/// object's pixels: those either image shows as not background (black).
+fn psnr_object(web: &Path, native: &Path) -> (f64, usize) {
+    let rgba = std::fs::read(web).unwrap();
+    let img = image::open(native).unwrap().to_rgb8();
+    let (w, h) = img.dimensions();
+    assert_eq!(
+        rgba.len(),
+        (w * h * 4) as usize,
+        "{} is not {w}x{h}",
+        web.display()
+    );
+    let (mut se, mut n) = (0f64, 0usize);
+    for (i, p) in img.pixels().enumerate() {
+        let a = &rgba[4 * i..4 * i + 3];
+        if a.iter().all(|&v| v == 0) && p.0.iter().all(|&v| v == 0) {
+            continue;
+        }
+        n += 1;
+        for c in 0..3 {
+            let d = a[c] as f64 - p.0[c] as f64;
+            se += d * d;
+        }
+    }
+    assert!(n > 1000, "{}: only {n} object pixels", web.display());
+    let mse = se / (3 * n) as f64;
+    (10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10(), n)
+}
+
+/// The demo's first two test cameras and their native renders after every term.
+fn native_renders(archive: &Path, dir: &Path) -> Vec<(Camera, PathBuf)> {
+    let demo_dir = archive.parent().unwrap();
+    let cams = lfm::capture::nerf::read_file(&demo_dir.join("transforms_test.json")).unwrap();
+    let cams: Vec<Camera> = cams.into_iter().take(2).collect();
+    let json = dir.join("cameras.json");
+    // Absolute photo paths (not under `dir`), so render finds the photos.
+    std::fs::write(&json, lfm::capture::nerf::to_json(&cams, dir)).unwrap();
+    let out = dir.join("native");
+    let o = Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args(["render"])
+        .arg(archive)
+        .arg("--cameras")
+        .arg(&json)
+        .arg("-o")
+        .arg(&out)
+        .arg("--every-term")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    cams.into_iter().map(|c| (c, out.clone())).collect()
+}
+
+fn cameras_spec(cams: &[(Camera, PathBuf)]) -> serde_json::Value {
+    serde_json::Value::Array(
+        cams.iter()
+            .map(|(c, _)| serde_json::json!({"name": c.name, "camera": camera_json(c)}))
+            .collect(),
+    )
+}
+
+/// Every capture NAME-kK of `result` against the native NAME-kK.png; returns the worst PSNR.
+fn compare_all(
+    out: &Path,
+    cams: &[(Camera, PathBuf)],
+    captures: &[(&str, usize)],
+    what: &str,
+) -> f64 {
+    let mut worst = f64::INFINITY;
+    for (c, native) in cams {
+        for &(cap, k) in captures {
+            let (p, n) = psnr_object(
+                &out.join(format!("{}-{cap}.rgba", c.name)),
+                &native.join(format!("{}-k{k}.png", c.name)),
+            );
+            eprintln!("web {what}: {} K={k}: {p:.2} dB over {n} pixels", c.name);
+            assert!(p >= 35.0, "{what}: {} K={k}: {p:.2} dB < 35 dB", c.name);
+            worst = worst.min(p);
+        }
+    }
+    worst
+}
+
+#[test]
+fn web_unit_tests_pass_under_node() {
+    if browser().is_none() {
+        return;
+    }
+    let o = Command::new("node")
+        .arg("--test")
+        .current_dir(root().join("web"))
+        .arg("test/")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn web_viewer_matches_the_native_renderer_from_lfm_serve() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let cams = native_renders(&archive, d.path());
+    let s = serve(archive.parent().unwrap());
+    let base = format!("http://127.0.0.1:{}/", s.port);
+    // By ranges: term 1, then all four, every term count compared.
+    let out = d.path().join("ranges");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("{base}?archive=demo&bg=000000"),
+            "cameras": cameras_spec(&cams),
+            "capture": [
+                {"when": "term1", "terms": 1, "name": "t1"},
+                {"when": "done", "terms": 1, "name": "k1"},
+                {"when": "done", "terms": 2, "name": "k2"},
+                {"when": "done", "terms": 3, "name": "k3"},
+                {"when": "done", "terms": 4, "name": "k4"},
+            ],
+        }),
+    );
+    eprintln!("web adapter: {}", r["adapter"]);
+    let worst = compare_all(
+        &out,
+        &cams,
+        &[("t1", 1), ("k1", 1), ("k2", 2), ("k3", 3), ("k4", 4)],
+        "lfm-serve ranges",
+    );
+    eprintln!("web demo: worst {worst:.2} dB (2 cameras × K 1–4)");
+    assert_eq!(r["points"]["done"]["error"], serde_json::Value::Null, "{r}");
+
+    // The throttled stream: term 1 on screen before the last byte arrived.
+    let total = std::fs::metadata(&archive).unwrap().len();
+    let rate = total / 6;
+    let out = d.path().join("stream");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("{base}?archive=demo&bg=000000&stream=1&rate={rate}"),
+            "cameras": cameras_spec(&cams[..1]),
+            "capture": [
+                {"when": "term1", "terms": 1, "name": "t1"},
+                {"when": "done", "name": "k4"},
+            ],
+            "screenshot": [{"when": "term1", "name": "page-term1"}, {"when": "done", "name": "page-done"}],
+        }),
+    );
+    let at1 = &r["points"]["term1"];
+    let shown_at = at1["bytesAtTerm"][0].as_u64().unwrap();
+    eprintln!(
+        "web stream at {rate} B/s: term 1 on screen at {shown_at} of {total} bytes ({} terms arrived then)",
+        at1["termsArrived"]
+    );
+    assert!(
+        shown_at < total && at1["bytes"].as_u64().unwrap() < total,
+        "{at1}"
+    );
+    assert!(at1["termsArrived"].as_u64().unwrap() < 4, "{at1}");
+    compare_all(
+        &out,
+        &cams[..1],
+        &[("t1", 1), ("k4", 4)],
+        "lfm-serve stream",
+    );
+}
+
+#[test]
+fn web_viewer_works_from_a_static_host_and_across_origins() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let cams = native_renders(&archive, d.path());
+    // nginx's root: web/'s files and the archive, as one would deploy them.
+    let site = d.path().join("site");
+    std::fs::create_dir(&site).unwrap();
+    for e in std::fs::read_dir(root().join("web")).unwrap() {
+        let e = e.unwrap();
+        if e.file_name() != "node_modules" {
+            std::os::unix::fs::symlink(e.path(), site.join(e.file_name())).unwrap();
+        }
+    }
+    std::os::unix::fs::symlink(&archive, site.join("demo.lfm")).unwrap();
+    let work = d.path().join("nginx");
+    std::fs::create_dir(&work).unwrap();
+    let Some(ng) = crate::serve::start_nginx(&site, &work) else {
+        return;
+    };
+    let out = d.path().join("nginx-out");
+    drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/index.html?url=archives/demo.lfm&bg=000000", ng.port),
+            "cameras": cameras_spec(&cams[..1]),
+            "capture": [{"when": "done", "terms": 1, "name": "k1"}, {"when": "done", "terms": 4, "name": "k4"}],
+        }),
+    );
+    compare_all(&out, &cams[..1], &[("k1", 1), ("k4", 4)], "nginx");
+    // The page from nginx, the archive from lfm-serve: another origin (CORS).
+    let s = serve(archive.parent().unwrap());
+    let out = d.path().join("cors-out");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/index.html?url=http://127.0.0.1:{}/archives/demo.lfm&bg=000000", ng.port, s.port),
+            "cameras": cameras_spec(&cams[..1]),
+            "capture": [{"when": "done", "terms": 4, "name": "k4"}],
+        }),
+    );
+    assert_eq!(r["points"]["done"]["error"], serde_json::Value::Null, "{r}");
+    compare_all(&out, &cams[..1], &[("k4", 4)], "cross-origin");
+}
+
+#[test]
+fn web_viewer_reports_a_corrupt_chunk_and_keeps_term_one() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let cams = native_renders(&archive, d.path());
+    let mut bytes = std::fs::read(&archive).unwrap();
+    // A bit flipped in the middle of term 2's largest chunk.
+    let info = lfm::archive::inspect_bytes(&bytes, true).unwrap();
+    assert_eq!(info.complete_terms, 4);
+    let e = info
+        .chunks
+        .iter()
+        .filter(|e| e.term == 2)
+        .max_by_key(|e| e.stored_len)
+        .unwrap()
+        .clone();
+    let at = (e.offset + e.stored_len / 2) as usize;
+    bytes[at] ^= 0x10;
+    let dir = d.path().join("served");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::write(dir.join("flipped.lfm"), &bytes).unwrap();
+    let s = serve(&dir);
+    let out = d.path().join("corrupt");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/?archive=flipped&bg=000000", s.port),
+            "cameras": cameras_spec(&cams[..1]),
+            "capture": [{"when": "error", "name": "kept"}],
+            "screenshot": [{"when": "error", "name": "page-error"}],
+        }),
+    );
+    let st = &r["points"]["error"];
+    let msg = st["error"].as_str().unwrap_or_default();
+    eprintln!(
+        "web corrupt chunk: {msg:?}, terms shown {}",
+        st["termsShown"]
+    );
+    assert!(
+        msg.contains(&format!("term 2 group {}", e.group)) && msg.contains("checksum"),
+        "{msg}"
+    );
+    assert_eq!(st["termsArrived"], 1, "{st}");
+    compare_all(&out, &cams[..1], &[("kept", 1)], "after a corrupt term 2");
+}

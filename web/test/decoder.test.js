@@ -1,0 +1,238 @@
+// Unit tests of the viewer's reader, under `node --test` with no browser:
+// the format fixtures decode; the spec's worked example comes out of the
+// texture layout the renderer samples; the push decoder is indifferent to
+// how the bytes are split; a flipped bit is reported by chunk; the loader
+// reads head, geometry and one range per term, and restarts once on a
+// changed ETag.
+
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { readFileSync } from 'node:fs';
+import { fileURLToPath } from 'node:url';
+import { dirname, join } from 'node:path';
+import { PushDecoder, crc32c, openChunk, parseGeometry, parseManifest, parseTerm, parseHeader, KIND } from '../decoder.js';
+import { TermAssembler, layoutModel, fromHalf, toHalf } from '../model.js';
+import { DecodeSession, decompress } from '../session.js';
+import { Loader } from '../archive.js';
+import { FetchSource, MemorySource } from '../source.js';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const fixture = (name) => new Uint8Array(readFileSync(join(here, '../../format-spec/fixtures', name)));
+
+/** Decodes a whole archive by hand, keeping the assembler's slot arrays. */
+async function decodeAll(bytes, split = bytes.length) {
+  const d = new PushDecoder();
+  let header;
+  let manifest;
+  let geometry;
+  let layout;
+  let asm;
+  const terms = [];
+  for (let o = 0; o < bytes.length; o += split) {
+    for (const ev of d.push(bytes.subarray(o, o + split))) {
+      if (ev.type === 'header') header = ev.header;
+      if (ev.type !== 'chunk') continue;
+      const raw = await openChunk(ev.entry, ev.stored, decompress);
+      if (ev.entry.kind === KIND.manifest) manifest = parseManifest(raw);
+      else if (ev.entry.kind === KIND.geometry) {
+        geometry = parseGeometry(raw, header);
+        geometry.declaredTerms = header.terms;
+        layout = layoutModel(geometry, manifest, header.terms);
+        asm = new TermAssembler(geometry, layout);
+      } else if (ev.entry.kind === KIND.term) {
+        const done = asm.add(parseTerm(raw, ev.entry, geometry));
+        if (done) terms.push(done.term);
+      }
+    }
+  }
+  return { d, header, manifest, geometry, layout, asm, terms };
+}
+
+test('crc32c matches the spec check value', () => {
+  assert.equal(crc32c(new TextEncoder().encode('123456789')), 0xe3069283);
+});
+
+test('half floats round trip within half an ulp', () => {
+  for (const v of [0, 1, -1, 0.1, 3.14159, 1e-5, 65504, -0.0003]) {
+    const h = fromHalf(toHalf(v));
+    assert.ok(Math.abs(h - v) <= Math.abs(v) * 2 ** -11 + 2 ** -25, `${v} → ${h}`);
+  }
+});
+
+test('every fixture decodes, whole and split into 7-byte pieces', async () => {
+  for (const name of ['tetra-edge-v1.0.lfm', 'tetra-edge-v1.1.lfm', 'tetra-edge-v2.0.lfm', 'tetra-edge-v2.1.lfm', 'tetra-vertex-v2.0.lfm', 'strip-pages-v2.0.lfm']) {
+    const bytes = fixture(name);
+    const a = await decodeAll(bytes);
+    const b = await decodeAll(bytes, 7);
+    assert.ok(a.d.done, name);
+    assert.deepEqual(a.terms, Array.from({ length: a.header.terms }, (_, i) => i + 1), name);
+    assert.deepEqual(b.terms, a.terms, name);
+    for (const [g, list] of a.asm.surface.entries()) {
+      list.forEach((arr, slot) => assert.deepEqual(b.asm.surface[g][slot], arr, `${name} group ${g} slot ${slot}`));
+    }
+  }
+});
+
+// The spec's *Worked example*, evaluated from the texture layout: surface
+// taps read the square (the unused half's fill included), view taps the
+// expanded cells, as the WebGL2 shader's hardware filter does.
+function evalPixel(m, t, b, eye) {
+  const { geometry: g, layout, asm } = m;
+  const cls = g.triClass[t];
+  const s = g.classes[cls];
+  const L = layout.groups[cls];
+  const R = g.viewRes;
+  const V = layout.view;
+  const x = Math.min(Math.max(b[1] * s - 0.5, 0), s - 1);
+  const y = Math.min(Math.max(b[2] * s - 0.5, 0), s - 1);
+  const i0 = Math.floor(x);
+  const j0 = Math.floor(y);
+  const f = x - i0;
+  const gg = y - j0;
+  const taps = [[i0, j0, (1 - f) * (1 - gg)], [i0 + 1, j0, f * (1 - gg)], [i0, j0 + 1, (1 - f) * gg], [i0 + 1, j0 + 1, f * gg]];
+  const corners = [0, 1, 2].map((k) => g.triangles[3 * t + k]);
+  const sum = [0, 0, 0];
+  const seen = [];
+  for (let slot = 0; slot < 3; slot++) {
+    const e = g.triElements[3 * t + slot];
+    if (e === 0xffffffff || seen.includes(e)) continue;
+    seen.push(e);
+    const el = g.elements[e];
+    let vx = 0;
+    let vy = 0;
+    corners.forEach((v, a) => {
+      const d = [0, 1, 2].map((i) => eye[i] - g.positions[3 * v + i]);
+      const len = Math.hypot(...d);
+      const u = d.map((q) => q / len);
+      vx += b[a] * (u[0] * el.x[0] + u[1] * el.x[1] + u[2] * el.x[2] + 1) / 2;
+      vy += b[a] * (u[0] * el.y[0] + u[1] * el.y[1] + u[2] * el.y[2] + 1) / 2;
+    });
+    const u = Math.min(Math.max(vx * R - 0.5, 0), R - 1);
+    const v = Math.min(Math.max(vy * R - 0.5, 0), R - 1);
+    const u0 = Math.floor(u);
+    const v0 = Math.floor(v);
+    const u1 = Math.min(u0 + 1, R - 1);
+    const v1 = Math.min(v0 + 1, R - 1);
+    const al = u - u0;
+    const be = v - v0;
+    const cells = [[u0, v0, (1 - al) * (1 - be)], [u1, v0, al * (1 - be)], [u0, v1, (1 - al) * be], [u1, v1, al * be]];
+    const cell = layout.elementData.subarray(12 * e + 8, 12 * e + 11);
+    const p = g.place[4 * t];
+    const sx = g.place[4 * t + 1] + slot * s;
+    const sy = g.place[4 * t + 2];
+    for (let n = 0; n < layout.slots; n++) {
+      const surf = asm.surface[cls][n];
+      const views = asm.views[n];
+      if (!surf || !views) continue;
+      for (let c = 0; c < 3; c++) {
+        let S = 0;
+        for (const [i, j, w] of taps) {
+          // The hardware reads the square as laid out: clamp to it, no step-back here.
+          const ii = Math.min(i, s - 1);
+          const jj = Math.min(j, s - 1);
+          S += w * fromHalf(surf[4 * (p * L.width * L.height + (sy + jj) * L.width + sx + ii) + c]);
+        }
+        let Vv = 0;
+        for (const [cu, cv, w] of cells) {
+          Vv += w * fromHalf(views[4 * (cell[2] * V.width * V.height + (cell[1] + cv) * V.width + cell[0] + cu) + c]);
+        }
+        sum[c] += S * Vv;
+      }
+    }
+  }
+  return sum;
+}
+
+test('the spec worked example comes out of the texture layout', async () => {
+  const m = await decodeAll(fixture('tetra-edge-v1.1.lfm'));
+  const sum = evalPixel(m, 1, [0.1, 0.45, 0.45], [0.5, -2, 0]);
+  const want = [0.4094, -0.1903, -0.5802];
+  sum.forEach((v, c) => assert.ok(Math.abs(v - want[c]) < 2e-3, `channel ${c}: ${v} vs ${want[c]}`));
+  const r = sum[0] + 1.402 * sum[1];
+  const bl = sum[0] + 1.772 * sum[2];
+  const gr = (sum[0] - 0.299 * r - 0.114 * bl) / 0.587;
+  const srgb = (v) => Math.round(255 * (v <= 0.0031308 ? 12.92 * v : 1.055 * v ** (1 / 2.4) - 0.055));
+  // Within one 8-bit step of the spec's (105, 224, 0): the maps are held as half floats.
+  [r, gr, bl].map((v) => srgb(Math.min(Math.max(v, 0), 1))).forEach((v, c) => assert.ok(Math.abs(v - [105, 224, 0][c]) <= 1, `sRGB ${c}: ${v}`));
+});
+
+test('a flipped bit is reported by chunk, after the terms before it', async () => {
+  const bytes = fixture('tetra-edge-v2.1.lfm').slice();
+  const d = new PushDecoder();
+  const toc = (() => {
+    const h = parseHeader(bytes);
+    d.push(bytes.subarray(0, h.bodyStart));
+    return d.toc;
+  })();
+  const e = toc.find((x) => x.kind === KIND.term && x.term === 2 && x.stored > 40);
+  bytes[e.offset + Math.floor(e.stored / 2)] ^= 1;
+  const s = new DecodeSession(d.header, { maxTextureSize: 4096, maxLayers: 256 });
+  const terms = [];
+  let error = null;
+  for (const ev of d.push(bytes.subarray(d.header.bodyStart))) {
+    try {
+      for (const msg of await s.chunk(ev.entry, ev.stored)) if (msg.type === 'term') terms.push(msg.term);
+    } catch (err) {
+      error = err;
+      break;
+    }
+  }
+  assert.deepEqual(terms, [1]);
+  assert.match(error.message, new RegExp(`term 2 group ${e.group} chunk: checksum mismatch`));
+});
+
+test('the loader reads the head, the geometry and one range per term', async () => {
+  const bytes = fixture('tetra-edge-v2.1.lfm');
+  const src = new MemorySource(bytes, 'mem-a');
+  const kinds = [];
+  const loader = new Loader(src, { on: { chunk: (e) => kinds.push(e.kind) } });
+  await loader.run();
+  const h = parseHeader(bytes);
+  // The head (16 KiB covers this small file whole) leaves nothing to read.
+  assert.equal(src.requests, 1);
+  assert.equal(kinds.length, h.chunks);
+  // A file bigger than the head: strip-pages. Head, geometry (+ coarse), then per term.
+  const big = fixture('strip-pages-v2.0.lfm');
+  const src2 = new MemorySource(big, 'mem-b');
+  const terms = new Set();
+  const loader2 = new Loader(src2, { on: { chunk: (e) => e.kind === KIND.term && terms.add(e.term) } });
+  await loader2.run();
+  const hb = parseHeader(big);
+  assert.equal(terms.size, hb.terms);
+  assert.ok(src2.requests <= 2 + hb.terms, `${src2.requests} requests`);
+  // Stopping at K terms fetches no more.
+  const src3 = new MemorySource(big, 'mem-c');
+  const loader3 = new Loader(src3, { terms: 1 });
+  await loader3.run();
+  assert.ok(loader3.decoder.offset < big.length);
+});
+
+test('a changed ETag restarts from the head once, then fails', async () => {
+  const bytes = fixture('strip-pages-v2.0.lfm');
+  let etag = '"a"';
+  let calls = 0;
+  const fetchImpl = async (url, opts) => {
+    calls++;
+    const m = /bytes=(\d+)-(\d+)/.exec(opts.headers.Range);
+    const a = Number(m[1]);
+    const b = Math.min(Number(m[2]) + 1, bytes.length);
+    // The second request sees a new version of the file.
+    if (calls === 2) etag = '"b"';
+    return new Response(bytes.slice(a, b), { status: 206, headers: { ETag: etag, 'Content-Range': `bytes ${a}-${b - 1}/${bytes.length}` } });
+  };
+  const src = new FetchSource('http://x/a.lfm', { fetchImpl });
+  const restarts = [];
+  const loader = new Loader(src, { on: { restart: (why) => restarts.push(why) } });
+  await loader.run();
+  assert.equal(restarts.length, 1);
+  assert.ok(loader.decoder.done);
+  // A second change fails the load instead of looping.
+  let n = 0;
+  const flaky = async (url, opts) => {
+    n++;
+    const m = /bytes=(\d+)-(\d+)/.exec(opts.headers.Range);
+    return new Response(bytes.slice(Number(m[1]), Number(m[2]) + 1), { status: 206, headers: { ETag: `"${n}"` } });
+  };
+  const l2 = new Loader(new FetchSource('http://x/b.lfm', { fetchImpl: flaky }));
+  await assert.rejects(l2.run(), /changed/);
+});
