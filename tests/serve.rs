@@ -80,6 +80,60 @@ fn assert_json_error(r: &Reply, status: StatusCode, root: &Path) {
 }
 
 #[tokio::test]
+async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
+    let (_d, root) = folder();
+    // Every file the page imports, byte for byte what web/ holds, as JavaScript.
+    let web = Path::new(env!("CARGO_MANIFEST_DIR")).join("web");
+    for f in [
+        "main.js",
+        "archive.js",
+        "controls.js",
+        "decoder.js",
+        "model.js",
+        "renderer.js",
+        "session.js",
+        "source.js",
+        "worker.js",
+        "vendor/zstd/fzstd.js",
+    ] {
+        let r = get(&root, &format!("/{f}"), &[]).await;
+        assert_eq!(r.status, StatusCode::OK, "{f}");
+        assert!(r.header("content-type").starts_with("text/javascript"), "{f}");
+        assert_eq!(r.body, std::fs::read(web.join(f)).unwrap(), "{f}");
+    }
+    for f in ["/nope.js", "/vendor/zstd/nope", "/node_modules"] {
+        assert_json_error(&get(&root, f, &[]).await, StatusCode::NOT_FOUND, &root);
+    }
+    // A page on another origin reads a range and sees the validators.
+    let r = get(
+        &root,
+        "/archives/tetra.lfm",
+        &[("origin", "http://elsewhere.example"), ("range", "bytes=0-63")],
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(r.header("access-control-allow-origin"), "*");
+    let exposed = r.header("access-control-expose-headers").to_ascii_lowercase();
+    for h in ["etag", "content-range", "accept-ranges", "content-length"] {
+        assert!(exposed.contains(h), "{h} not exposed: {exposed}");
+    }
+    // The preflight a Range header with If-None-Match brings.
+    let pre = Request::builder()
+        .method("OPTIONS")
+        .uri("/archives/tetra.lfm")
+        .header("origin", "http://elsewhere.example")
+        .header("access-control-request-method", "GET")
+        .header("access-control-request-headers", "range, if-none-match")
+        .body(Body::empty())
+        .unwrap();
+    let r = call(&root, pre).await;
+    assert!(r.status.is_success(), "{}", r.status);
+    assert_eq!(r.header("access-control-allow-origin"), "*");
+    let allowed = r.header("access-control-allow-headers").to_ascii_lowercase();
+    assert!(allowed.contains("range") && allowed.contains("if-none-match"), "{allowed}");
+}
+
+#[tokio::test]
 async fn health_index_listing_and_manifest() {
     let (_d, root) = folder();
     // Not archives, or not ready: left out of the listing.
@@ -95,7 +149,7 @@ async fn health_index_listing_and_manifest() {
     let r = get(&root, "/", &[]).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(r.header("content-type").starts_with("text/html"));
-    assert!(String::from_utf8_lossy(&r.body).contains("/api/archives"));
+    assert!(String::from_utf8_lossy(&r.body).contains(r#"src="./main.js""#));
 
     let r = get(&root, "/api/archives", &[]).await;
     assert_eq!(r.status, StatusCode::OK);

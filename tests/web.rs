@@ -280,7 +280,9 @@ fn web_viewer_matches_the_native_renderer_from_lfm_serve() {
 
     // The throttled stream: term 1 on screen before the last byte arrived.
     let total = std::fs::metadata(&archive).unwrap().len();
-    let rate = total / 6;
+    // Ten seconds for the whole: term 1 (a third of the bytes) has seven to
+    // decode and draw in, with the rest of the suite beside it on 2 cores.
+    let rate = total / 10;
     let out = d.path().join("stream");
     let r = drive(
         &driver,
@@ -372,13 +374,12 @@ fn web_viewer_reports_a_corrupt_chunk_and_keeps_term_one() {
     // A bit flipped in the middle of term 2's largest chunk.
     let info = lfm::archive::inspect_bytes(&bytes, true).unwrap();
     assert_eq!(info.complete_terms, 4);
-    let e = info
+    let e = *info
         .chunks
         .iter()
         .filter(|e| e.term == 2)
         .max_by_key(|e| e.stored_len)
-        .unwrap()
-        .clone();
+        .unwrap();
     let at = (e.offset + e.stored_len / 2) as usize;
     bytes[at] ^= 0x10;
     let dir = d.path().join("served");
