@@ -98,7 +98,10 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
     ] {
         let r = get(&root, &format!("/{f}"), &[]).await;
         assert_eq!(r.status, StatusCode::OK, "{f}");
-        assert!(r.header("content-type").starts_with("text/javascript"), "{f}");
+        assert!(
+            r.header("content-type").starts_with("text/javascript"),
+            "{f}"
+        );
         assert_eq!(r.body, std::fs::read(web.join(f)).unwrap(), "{f}");
     }
     for f in ["/nope.js", "/vendor/zstd/nope", "/node_modules"] {
@@ -108,12 +111,17 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
     let r = get(
         &root,
         "/archives/tetra.lfm",
-        &[("origin", "http://elsewhere.example"), ("range", "bytes=0-63")],
+        &[
+            ("origin", "http://elsewhere.example"),
+            ("range", "bytes=0-63"),
+        ],
     )
     .await;
     assert_eq!(r.status, StatusCode::PARTIAL_CONTENT);
     assert_eq!(r.header("access-control-allow-origin"), "*");
-    let exposed = r.header("access-control-expose-headers").to_ascii_lowercase();
+    let exposed = r
+        .header("access-control-expose-headers")
+        .to_ascii_lowercase();
     for h in ["etag", "content-range", "accept-ranges", "content-length"] {
         assert!(exposed.contains(h), "{h} not exposed: {exposed}");
     }
@@ -129,8 +137,13 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
     let r = call(&root, pre).await;
     assert!(r.status.is_success(), "{}", r.status);
     assert_eq!(r.header("access-control-allow-origin"), "*");
-    let allowed = r.header("access-control-allow-headers").to_ascii_lowercase();
-    assert!(allowed.contains("range") && allowed.contains("if-none-match"), "{allowed}");
+    let allowed = r
+        .header("access-control-allow-headers")
+        .to_ascii_lowercase();
+    assert!(
+        allowed.contains("range") && allowed.contains("if-none-match"),
+        "{allowed}"
+    );
 }
 
 #[tokio::test]

@@ -36,7 +36,9 @@ const state = {
   error: null,
   notes: [],
   frames: 0,
-  fps: 0,
+  fps: 0, // what the last frame's cost allows: 1000 / drawMs
+  drawMs: 0,
+  drawnPerSecond: 0,
   gpuBytes: 0,
   decoder: nativeZstd() ? 'DecompressionStream(zstd)' : 'fzstd 0.1.1',
 };
@@ -242,9 +244,9 @@ function startViewer(source, streamUrl) {
     dirty = true;
   });
 
-  let last = performance.now();
+  const onePixel = new Uint8Array(4);
   let fpsFrames = 0;
-  let fpsStart = last;
+  let fpsStart = performance.now();
   function frame(now, force = false) {
     // Size: the camera's, the size parameter's, or the window's.
     const [w, h] = fixedSize || [Math.round(canvas.clientWidth * devicePixelRatio), Math.round(canvas.clientHeight * devicePixelRatio)];
@@ -268,7 +270,14 @@ function startViewer(source, streamUrl) {
     if (dirty || force) {
       const k = state.termsWanted === null ? state.termsArrived : Math.min(state.termsWanted, state.termsArrived);
       const cam = fixedCamera || orbit.camera(bounds, canvas.width, canvas.height);
+      // The frame's cost, to the end of its GPU work (the HUD's fps is
+      // what the renderer could sustain; frames are drawn only on change).
+      const t0 = performance.now();
       renderer.draw(cam, k);
+      // gl.finish returns before Chromium's GPU process is done; a 1-pixel
+      // read waits for it.
+      renderer.gl.readPixels(0, 0, 1, 1, renderer.gl.RGBA, renderer.gl.UNSIGNED_BYTE, onePixel);
+      state.drawMs = performance.now() - t0;
       if (k > state.termsShown && state.bytesAtTerm[k - 1] === undefined) {
         for (let t = state.bytesAtTerm.length; t < k; t++) state.bytesAtTerm[t] = state.bytes;
       }
@@ -278,12 +287,12 @@ function startViewer(source, streamUrl) {
       dirty = false;
     }
     if (now - fpsStart > 1000) {
-      state.fps = (fpsFrames * 1000) / (now - fpsStart);
+      // Frames actually drawn in the last second (while orbiting, say).
+      state.drawnPerSecond = (fpsFrames * 1000) / (now - fpsStart);
       fpsFrames = 0;
       fpsStart = now;
     }
-    state.frameMs = now - last;
-    last = now;
+    state.fps = state.drawMs > 0 ? 1000 / state.drawMs : 0;
     hud();
   }
   function loop(now) {
@@ -294,14 +303,14 @@ function startViewer(source, streamUrl) {
 
   let hudKey = '';
   function hud() {
-    const key = [state.bytes, state.total, state.termsArrived, state.termsShown, state.error, state.notes.length, Math.round(state.fps), state.phase].join('|');
+    const key = [state.bytes, state.total, state.termsArrived, state.termsShown, state.error, state.notes.length, state.drawMs.toFixed(1), Math.round(state.drawnPerSecond), state.phase].join('|');
     if (key === hudKey) return;
     hudKey = key;
     const frac = state.total ? state.bytes / state.total : 0;
     $('bar').style.width = `${(100 * frac).toFixed(1)}%`;
     $('bytes').textContent = `${fmtBytes(state.bytes)} of ${fmtBytes(state.total)}`;
     $('termcount').textContent = `terms ${state.termsShown} shown · ${state.termsArrived} of ${state.declaredTerms} arrived${state.coarse && state.termsArrived === 0 ? ' · coarse level' : ''}`;
-    $('fps').textContent = `${state.fps.toFixed(1)} fps · GPU ${fmtBytes(state.gpuBytes)}`;
+    $('fps').textContent = `frame ${state.drawMs.toFixed(1)} ms (${state.fps.toFixed(1)} fps) · drawn ${state.drawnPerSecond.toFixed(0)}/s · GPU ${fmtBytes(state.gpuBytes)}`;
     slider.max = String(Math.max(state.termsArrived, 1));
     slider.disabled = state.termsArrived < 1;
     slider.value = String(state.termsWanted === null ? state.termsArrived : state.termsWanted);
