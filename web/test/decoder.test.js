@@ -236,3 +236,69 @@ test('a changed ETag restarts from the head once, then fails', async () => {
   const l2 = new Loader(new FetchSource('http://x/b.lfm', { fetchImpl: flaky }));
   await assert.rejects(l2.run(), /changed/);
 });
+
+// A range host over `bytes`, counting requests; `fail(n)` makes request n throw.
+function rangeHost(bytes, fail = () => false) {
+  const host = { calls: 0 };
+  host.fetch = async (url, opts) => {
+    host.calls++;
+    if (fail(host.calls)) throw new TypeError('connection reset');
+    const m = /bytes=(\d+)-(\d+)/.exec(opts.headers.Range);
+    const a = Number(m[1]);
+    const b = Math.min(Number(m[2]) + 1, bytes.length);
+    return new Response(bytes.slice(a, b), { status: 206, headers: { ETag: '"same"', 'Content-Range': `bytes ${a}-${b - 1}/${bytes.length}` } });
+  };
+  return host;
+}
+
+test('a failed range is retried from the last complete chunk', async () => {
+  const bytes = fixture('strip-pages-v2.0.lfm');
+  const host = rangeHost(bytes, (n) => n === 2);
+  const seen = [];
+  const notes = [];
+  const loader = new Loader(new FetchSource('http://x/c.lfm', { fetchImpl: host.fetch }), {
+    on: { chunk: (e) => seen.push(e.index), note: (t) => notes.push(t) },
+  });
+  await loader.run();
+  assert.ok(loader.decoder.done);
+  assert.deepEqual(seen, Array.from({ length: parseHeader(bytes).chunks }, (_, i) => i));
+  assert.equal(notes.length, 1);
+  assert.match(notes[0], /connection reset; retrying from byte \d+/);
+});
+
+test('a stream cut mid-chunk is resumed by a range from the last complete chunk', async () => {
+  const bytes = fixture('strip-pages-v2.0.lfm');
+  const cut = Math.floor(bytes.length * 0.6);
+  const saved = globalThis.fetch;
+  globalThis.fetch = async () => {
+    let sent = false;
+    const body = new ReadableStream({
+      pull(ctl) {
+        if (!sent) {
+          sent = true;
+          ctl.enqueue(bytes.slice(0, cut));
+        } else {
+          ctl.error(new TypeError('network error'));
+        }
+      },
+    });
+    return new Response(body, { status: 200, headers: { ETag: '"same"' } });
+  };
+  try {
+    const host = rangeHost(bytes);
+    const seen = [];
+    const notes = [];
+    const loader = new Loader(new FetchSource('http://x/d.lfm', { fetchImpl: host.fetch }), {
+      stream: 'http://x/api/archives/d/stream',
+      on: { chunk: (e) => seen.push(e.index), note: (t) => notes.push(t) },
+    });
+    await loader.run();
+    assert.ok(loader.decoder.done);
+    // Every chunk exactly once, in order: the partial one was dropped and fetched again.
+    assert.deepEqual(seen, Array.from({ length: parseHeader(bytes).chunks }, (_, i) => i));
+    assert.ok(host.calls >= 1);
+    assert.match(notes.join('\n'), new RegExp(`stream cut at byte ${cut}.*resuming by range from byte \\d+`));
+  } finally {
+    globalThis.fetch = saved;
+  }
+});
