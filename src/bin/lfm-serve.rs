@@ -27,6 +27,9 @@ struct Cli {
     /// Seconds responses in flight may go on after SIGTERM or Ctrl-C.
     #[arg(long, default_value_t = 5)]
     shutdown_grace: u64,
+    /// MiB of recently read archive bytes kept in memory (0: none).
+    #[arg(long, default_value_t = 32)]
+    cache_mib: u64,
 }
 
 fn main() -> Result<()> {
@@ -38,6 +41,7 @@ fn main() -> Result<()> {
         request_timeout: Duration::from_secs(cli.request_timeout),
         stall_timeout: Duration::from_secs(cli.stall_timeout),
         shutdown_grace: Duration::from_secs(cli.shutdown_grace),
+        cache_bytes: cli.cache_mib << 20,
     };
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(lfm::serve::run(config, |url| {

@@ -31,8 +31,51 @@ pub enum Segment {
     },
 }
 
+/// Where a body's file bytes come from: the archive's handle and version,
+/// through the block cache.
+pub struct Source {
+    /// The open file.
+    pub file: Arc<std::fs::File>,
+    /// Its version number in the cache.
+    pub id: u64,
+    /// Its length.
+    pub len: u64,
+    /// The cache.
+    pub cache: Arc<super::cache::BlockCache>,
+}
+
+impl Source {
+    /// From an opened archive.
+    pub fn of(o: &super::library::Opened) -> Source {
+        Source {
+            file: Arc::clone(&o.file),
+            id: o.id,
+            len: o.meta.len,
+            cache: Arc::clone(&o.cache),
+        }
+    }
+
+    /// `[start, start + n)` from the cache, or read into it on the blocking pool.
+    pub async fn read(&self, start: u64, n: u64) -> std::io::Result<Vec<Bytes>> {
+        if let Some(v) = self.cache.get(self.id, start, n) {
+            return Ok(v);
+        }
+        let (file, cache, id, len) = (
+            Arc::clone(&self.file),
+            Arc::clone(&self.cache),
+            self.id,
+            self.len,
+        );
+        tokio::task::spawn_blocking(move || cache.fill(id, &file, len, start, n))
+            .await
+            .map_err(std::io::Error::other)?
+    }
+}
+
 struct State {
-    file: Arc<std::fs::File>,
+    src: Source,
+    /// Slices read but not yet sent.
+    ready: std::collections::VecDeque<Bytes>,
     segments: std::vec::IntoIter<Segment>,
     /// The file range in progress: (next byte, end).
     current: Option<(u64, u64)>,
@@ -46,15 +89,11 @@ struct State {
 
 /// A body of `segments` read from `file`; `rate` (bytes per second)
 /// throttles it; pieces end at every offset in `breaks`.
-pub fn body(
-    file: Arc<std::fs::File>,
-    segments: Vec<Segment>,
-    rate: Option<u64>,
-    mut breaks: Vec<u64>,
-) -> Body {
+pub fn body(src: Source, segments: Vec<Segment>, rate: Option<u64>, mut breaks: Vec<u64>) -> Body {
     breaks.sort_unstable();
     let state = State {
-        file,
+        src,
+        ready: Default::default(),
         segments: segments.into_iter(),
         current: None,
         breaks,
@@ -77,6 +116,10 @@ pub fn body(
 
 async fn next_piece(s: &mut State) -> std::io::Result<Option<Bytes>> {
     loop {
+        if let Some(b) = s.ready.pop_front() {
+            pace(s, b.len() as u64).await;
+            return Ok(Some(b));
+        }
         if let Some((pos, end)) = s.current {
             if pos < end {
                 let mut n = (end - pos).min(PIECE);
@@ -87,13 +130,9 @@ async fn next_piece(s: &mut State) -> std::io::Result<Option<Bytes>> {
                 if let Some(&b) = s.breaks.iter().find(|&&b| b > pos && b < pos + n) {
                     n = b - pos;
                 }
-                let file = Arc::clone(&s.file);
-                let buf = tokio::task::spawn_blocking(move || read_exact_at(&file, pos, n))
-                    .await
-                    .map_err(std::io::Error::other)??;
+                s.ready.extend(s.src.read(pos, n).await?);
                 s.current = Some((pos + n, end));
-                pace(s, n).await;
-                return Ok(Some(Bytes::from(buf)));
+                continue;
             }
             s.current = None;
         }

@@ -114,7 +114,7 @@ pub(super) async fn stream(
     let mut breaks: Vec<u64> = vec![m.header.body_start()];
     breaks.extend(m.toc.iter().map(|e| e.end()).filter(|&e| e < end));
     let b = body::body(
-        o.file,
+        body::Source::of(&o),
         vec![Segment::File { start: 0, len: end }],
         q.rate,
         breaks,
@@ -140,34 +140,62 @@ pub(super) async fn raw(
     let Some(name) = file.strip_suffix(".lfm") else {
         return Err(ApiError::not_found(format!("no archive file {file:?}")));
     };
-    let lib = Arc::clone(&st.library);
-    let (name, hdrs) = (name.to_string(), headers.clone());
     let is_head = method == Method::HEAD;
-    // Open, decide and, for a small range, read in one trip to the blocking
-    // pool: per-request overhead is what limits small-range throughput.
-    let (o, plan, small) = blocking(move || {
-        let o = lib.open(&name)?;
-        let etag: ETag = o.meta.etag.parse().map_err(ApiError::internal)?;
-        let plan = ranges::plan(&hdrs, &etag, o.meta.modified, o.meta.len);
-        let small = match &plan {
-            Plan::Partial(r) if !is_head && r.end() - r.start() < body::PIECE => Some(
-                body::read_exact_at(&o.file, *r.start(), r.end() - r.start() + 1)
-                    .map_err(ApiError::internal)?,
-            ),
-            _ => None,
-        };
-        Ok((o, plan, small))
-    })
-    .await?;
+    // The common case, a cached archive and a range in the block cache, is
+    // answered without leaving this thread; the rest takes one trip to the
+    // blocking pool to open, decide and read: per-request overhead is what
+    // limits small-range throughput.
+    let fast = st.library.open_cached(name).map(|o| {
+        let plan = plan_for(&headers, &o.meta);
+        (o, plan)
+    });
+    let (o, plan, small) = match fast {
+        Some((o, Ok(plan))) => {
+            let small =
+                small_range(&plan, is_head).and_then(|(start, n)| o.cache.get(o.id, start, n));
+            match (small, small_range(&plan, is_head)) {
+                (Some(b), _) => (o, plan, Some(b)),
+                (None, Some((start, n))) => {
+                    let src = body::Source::of(&o);
+                    let b = src.read(start, n).await.map_err(ApiError::internal)?;
+                    (o, plan, Some(b))
+                }
+                (None, None) => (o, plan, None),
+            }
+        }
+        Some((_, Err(e))) => return Err(e),
+        None => {
+            let lib = Arc::clone(&st.library);
+            let (name, hdrs) = (name.to_string(), headers.clone());
+            blocking(move || {
+                let o = lib.open(&name)?;
+                let plan = plan_for(&hdrs, &o.meta)?;
+                let small = match small_range(&plan, is_head) {
+                    Some((start, n)) => Some(
+                        o.cache
+                            .fill(o.id, &o.file, o.meta.len, start, n)
+                            .map_err(ApiError::internal)?,
+                    ),
+                    None => None,
+                };
+                Ok((o, plan, small))
+            })
+            .await?
+        }
+    };
     let m = Arc::clone(&o.meta);
-    let file = o.file;
     let reply = RawReply::new(&plan, &m);
     let body = if let Some(b) = small {
-        axum::body::Body::from(b)
+        match <[Bytes; 1]>::try_from(b) {
+            Ok([one]) => axum::body::Body::from(one),
+            Err(parts) => axum::body::Body::from_stream(futures_util::stream::iter(
+                parts.into_iter().map(Ok::<Bytes, std::io::Error>),
+            )),
+        }
     } else if is_head || reply.segments.is_empty() {
         axum::body::Body::empty()
     } else {
-        body::body(file, reply.segments, None, vec![])
+        body::body(body::Source::of(&o), reply.segments, None, vec![])
     };
     let mut res = Response::new(body);
     *res.status_mut() = reply.status;
@@ -190,6 +218,22 @@ pub(super) async fn raw(
         );
     }
     Ok(res)
+}
+
+/// The range plan of a raw-file request.
+fn plan_for(headers: &HeaderMap, m: &Meta) -> ApiResult<Plan> {
+    let etag: ETag = m.etag.parse().map_err(ApiError::internal)?;
+    Ok(ranges::plan(headers, &etag, m.modified, m.len))
+}
+
+/// A single range small enough to answer in one piece: (start, length).
+fn small_range(plan: &Plan, is_head: bool) -> Option<(u64, u64)> {
+    match plan {
+        Plan::Partial(r) if !is_head && r.end() - r.start() < body::PIECE => {
+            Some((*r.start(), r.end() - r.start() + 1))
+        }
+        _ => None,
+    }
 }
 
 /// What a raw-file request is answered with, decided from its range plan:

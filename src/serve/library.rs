@@ -2,11 +2,13 @@
 //! cache of each archive's head keyed by the file's identity, so a replaced
 //! archive is seen at once and an unchanged one is parsed once.
 
+use super::cache::BlockCache;
 use super::error::ApiError;
 use crate::archive::{Header, Manifest, TocEntry, inspect_bytes, read_head};
 use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
@@ -46,6 +48,10 @@ pub struct Opened {
     pub file: Arc<File>,
     /// Its head.
     pub meta: Arc<Meta>,
+    /// This file version's number in the block cache.
+    pub id: u64,
+    /// The block cache.
+    pub cache: Arc<BlockCache>,
 }
 
 /// Identity of a file version: a replacement by rename changes the inode,
@@ -79,12 +85,16 @@ struct Cached {
     meta: Arc<Meta>,
     /// An open handle to it.
     file: Arc<File>,
+    /// Its number in the block cache.
+    id: u64,
 }
 
 /// The served folder.
 pub struct Library {
     root: PathBuf,
     cache: Mutex<HashMap<String, Cached>>,
+    blocks: Arc<BlockCache>,
+    next_id: AtomicU64,
 }
 
 /// Checks an archive name from a URL (already percent-decoded): one plain
@@ -106,8 +116,9 @@ pub fn check_name(name: &str) -> Result<(), ApiError> {
 }
 
 impl Library {
-    /// Serves `root`, which must be a readable folder.
-    pub fn new(root: &Path) -> std::io::Result<Library> {
+    /// Serves `root`, which must be a readable folder, keeping up to
+    /// `cache_bytes` of recently read archive bytes in memory.
+    pub fn new(root: &Path, cache_bytes: u64) -> std::io::Result<Library> {
         let root = std::fs::canonicalize(root)?;
         if !root.is_dir() {
             return Err(std::io::Error::other("not a folder"));
@@ -115,7 +126,23 @@ impl Library {
         Ok(Library {
             root,
             cache: Mutex::new(HashMap::new()),
+            blocks: Arc::new(BlockCache::new(cache_bytes)),
+            next_id: AtomicU64::new(1),
         })
+    }
+
+    /// [`open`](Self::open) without leaving the calling thread, for a plain
+    /// file whose version is cached: one `lstat`, microseconds on a local
+    /// disk, so the async handler skips a trip to the blocking pool. None
+    /// means "use `open`" (not cached, a link, changed, or not there).
+    pub fn open_cached(&self, name: &str) -> Option<Opened> {
+        check_name(name).ok()?;
+        let path = self.root.join(format!("{name}.lfm"));
+        let lmd = std::fs::symlink_metadata(&path).ok()?;
+        if !lmd.file_type().is_file() {
+            return None;
+        }
+        self.cached(name, &path, stamp(&lmd))
     }
 
     /// Opens archive `name` (without `.lfm`). A plain file whose inode,
@@ -156,6 +183,7 @@ impl Library {
         }
         let meta = Arc::new(read_meta(name, &file, &md)?);
         let file = Arc::new(file);
+        let id = self.next_id.fetch_add(1, Ordering::Relaxed);
         self.lock().insert(
             name.to_string(),
             Cached {
@@ -163,9 +191,15 @@ impl Library {
                 stamp: st,
                 meta: Arc::clone(&meta),
                 file: Arc::clone(&file),
+                id,
             },
         );
-        Ok(Opened { file, meta })
+        Ok(Opened {
+            file,
+            meta,
+            id,
+            cache: Arc::clone(&self.blocks),
+        })
     }
 
     /// The cached handle and head of `name` if they are of this file version.
@@ -175,6 +209,8 @@ impl Library {
         (c.stamp == st && c.real == real).then(|| Opened {
             file: Arc::clone(&c.file),
             meta: Arc::clone(&c.meta),
+            id: c.id,
+            cache: Arc::clone(&self.blocks),
         })
     }
 

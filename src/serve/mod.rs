@@ -9,6 +9,7 @@
 //! Errors are JSON `{"error": "..."}` and never carry paths or internals.
 
 mod body;
+mod cache;
 mod conn;
 mod error;
 mod handlers;
@@ -43,6 +44,8 @@ pub struct Config {
     pub stall_timeout: Duration,
     /// How long in-flight responses may go on after SIGTERM or Ctrl-C.
     pub shutdown_grace: Duration,
+    /// Recently read archive bytes kept in memory (0: none).
+    pub cache_bytes: u64,
 }
 
 impl Default for Config {
@@ -56,6 +59,9 @@ impl Default for Config {
             request_timeout: Duration::from_secs(30),
             stall_timeout: Duration::from_secs(60),
             shutdown_grace: Duration::from_secs(5),
+            // 32 MiB holds the heads and first terms of a folder of demo-sized
+            // archives and keeps 1,000 throttled streams under 100 MB resident.
+            cache_bytes: 32 << 20,
         }
     }
 }

@@ -44,7 +44,7 @@ pub fn app(dir: &Path) -> Result<Router, ServeError> {
 
 /// The router for `dir` with `config`'s timeouts.
 pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
-    let library = Library::new(dir).map_err(|source| ServeError::Dir {
+    let library = Library::new(dir, config.cache_bytes).map_err(|source| ServeError::Dir {
         path: dir.to_path_buf(),
         source,
     })?;
