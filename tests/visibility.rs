@@ -189,3 +189,51 @@ fn coverage_rule_keeps_silhouette_texels_with_the_object_colour() {
         }
     }
 }
+
+/// The encoder's depth buffer is rasterised (a ray test per pixel in each
+/// triangle's box) instead of ray-cast through the BVH: the same rays and
+/// the same test, so every depth must be bit-identical and every hit a hit,
+/// from outside, from close up and from inside the torus's hole (where
+/// triangles reach behind the camera and are tested at every pixel).
+#[test]
+fn rasterised_depth_buffer_equals_the_ray_cast_one() {
+    use lfm::simulate::{Scene, build_mesh};
+    let text = crate::util::torus_scene("\"diffuse\"", 64, 48, 1, 1);
+    let scene = Scene::parse(std::path::Path::new("t.toml"), &text).unwrap();
+    let mesh = build_mesh(&scene, std::path::Path::new(".")).unwrap();
+    let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+    let eyes = [
+        (DVec3::new(3.0, -2.0, 1.5), DVec3::ZERO),
+        (DVec3::new(0.0, 0.0, 4.0), DVec3::ZERO),
+        (DVec3::new(1.3, 0.1, 0.05), DVec3::new(-1.0, 0.5, 0.0)),
+        (DVec3::new(0.0, 0.0, 0.0), DVec3::new(1.0, 0.2, 0.1)),
+    ];
+    let mut hits = 0;
+    for (i, (eye, target)) in eyes.into_iter().enumerate() {
+        let cam = Camera::look_at(
+            format!("c{i}"),
+            Default::default(),
+            eye,
+            target,
+            DVec3::Z,
+            1.2,
+            160,
+            120,
+        );
+        let a = DepthBuffer::render(&cam, &bvh);
+        let b = DepthBuffer::rasterize(&cam, &mesh.positions, &mesh.triangles);
+        for y in 0..cam.height {
+            for x in 0..cam.width {
+                assert_eq!(
+                    a.depth(x, y).to_bits(),
+                    b.depth(x, y).to_bits(),
+                    "camera {i} pixel ({x}, {y})"
+                );
+                assert_eq!(a.id(x, y) == u32::MAX, b.id(x, y) == u32::MAX);
+                hits += (a.id(x, y) != u32::MAX) as usize;
+            }
+        }
+    }
+    // Enough of the torus in view for the comparison to mean something.
+    assert!(hits > 20_000, "{hits}");
+}

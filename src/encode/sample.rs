@@ -7,7 +7,6 @@ use super::{EncodeError, Options, Result, TexelRule, progress};
 use crate::capture::Camera;
 use crate::capture::{Capture, Photo};
 use crate::model::{texel_barycentrics, texel_count};
-use crate::raycast::Bvh;
 use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
@@ -148,7 +147,6 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
                 .collect()
         })
         .collect();
-    let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
     let setup = t0.elapsed();
 
     // Visibility and surface resampling, one photo at a time per thread.
@@ -159,7 +157,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         .enumerate()
         .map(|(ci, cam)| {
             let img = cam.load_image()?;
-            let buf = DepthBuffer::render(cam, &bvh);
+            let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
             let mut out = Vec::new();
             for t in 0..n_tris {
                 if let Some(s) = visibility::sample_triangle(

@@ -45,6 +45,72 @@ impl DepthBuffer {
         }
     }
 
+    /// The same buffer as [`render`](Self::render), triangle by triangle:
+    /// each triangle's ray test runs only at the pixel centres inside its
+    /// projected bounding box (grown by a pixel for rounding), instead of
+    /// every ray walking the BVH. The test and the rays are the ones
+    /// `render` uses, so depths are bit-identical; only the triangle named
+    /// where two meet at exactly the same distance may differ, and only
+    /// hit or miss is read from it. A triangle reaching behind the camera
+    /// is tested at every pixel.
+    pub fn rasterize(cam: &Camera, positions: &[Vec3], triangles: &[[u32; 3]]) -> DepthBuffer {
+        let (w, h) = (cam.width, cam.height);
+        if w == 0 || h == 0 {
+            return DepthBuffer {
+                width: w,
+                depth: Vec::new(),
+                id: Vec::new(),
+            };
+        }
+        let origin = cam.center().as_vec3();
+        let dirs: Vec<Vec3> = (0..h)
+            .flat_map(|y| {
+                (0..w).map(move |x| cam.ray_dir(x as f64 + 0.5, y as f64 + 0.5).as_vec3())
+            })
+            .collect();
+        let mut depth = vec![f32::INFINITY; (w * h) as usize];
+        let mut id = vec![u32::MAX; (w * h) as usize];
+        for (t, tri) in triangles.iter().enumerate() {
+            let v = tri.map(|i| positions[i as usize]);
+            let projected: Option<Vec<_>> = v.iter().map(|p| cam.project(p.as_dvec3())).collect();
+            // Pixel indices whose centre (i + 0.5) lies within [lo − 1, hi + 1].
+            let span = |lo: f64, hi: f64, n: u32| {
+                let a = (lo - 1.5).ceil().max(0.0);
+                let b = (hi + 0.5).floor().min(n as f64 - 1.0);
+                (a <= b).then_some((a as u32, b as u32))
+            };
+            let ((x0, x1), (y0, y1)) = match projected {
+                Some(p) => {
+                    let lo = p.iter().fold(glam::DVec2::INFINITY, |a, b| a.min(*b));
+                    let hi = p.iter().fold(glam::DVec2::NEG_INFINITY, |a, b| a.max(*b));
+                    match (span(lo.x, hi.x, w), span(lo.y, hi.y, h)) {
+                        (Some(a), Some(b)) => (a, b),
+                        _ => continue,
+                    }
+                }
+                None if v.iter().all(|p| cam.to_camera(p.as_dvec3()).z <= 0.0) => continue,
+                None => ((0, w.saturating_sub(1)), (0, h.saturating_sub(1))),
+            };
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let k = (y * w + x) as usize;
+                    if let Some((d, _, _)) = crate::raycast::intersect(&v, origin, dirs[k]) {
+                        // The BVH's rule: t in (0, ∞), the nearest kept.
+                        if d > 0.0 && d < depth[k] {
+                            depth[k] = d;
+                            id[k] = t as u32;
+                        }
+                    }
+                }
+            }
+        }
+        DepthBuffer {
+            width: w,
+            depth,
+            id,
+        }
+    }
+
     /// Buffered distance at a pixel.
     pub fn depth(&self, x: u32, y: u32) -> f32 {
         self.depth[(y * self.width + x) as usize]
