@@ -343,8 +343,12 @@ function main() {
 try {
   main();
 } catch (err) {
+  // No viewer (no WebGL2, say): say so on the page and to scripts.
   const m = $('message');
   m.textContent = err.message;
   m.className = 'error';
   $('viewer').hidden = false;
+  state.error = err.message;
+  state.phase = 'error';
+  window.lfm = { state: () => ({ ...state }), setCamera() {}, setTerms() {}, pixels: () => null };
 }

@@ -12,7 +12,6 @@ use crate::model::{
     Element, ElementMaps, Term, disc_cells, disc_sources, expand_disc, rgb_to_ycrcb, texel_count,
     ycrcb_to_rgb,
 };
-use half::f16;
 use std::time::Instant;
 
 /// One element's factoring: its maps, the PSNR rule's term count, the
@@ -60,9 +59,21 @@ pub(super) fn factor_element(
         let off = el.texel_offsets[slot] as usize;
         let list = &raw.samples[t];
         let texels = texel_count(raw_tps(raw, t, opts)) as usize;
-        let decoded: Vec<Vec<[f32; 3]>> = list
+        // Per sample set: colours zeroed where unusable and a 0/1 mask, so
+        // the blend below is branch-free (adding w·0 leaves a sum as it is:
+        // the same values as skipping those texels).
+        let decoded: Vec<(Vec<[f32; 3]>, Vec<f32>)> = list
             .iter()
-            .map(|s| s.colour.iter().map(|c| c.map(f16::to_f32)).collect())
+            .map(|s| {
+                let mask: Vec<f32> = (0..texels).map(|i| s.usable(i) as u8 as f32).collect();
+                let col = s
+                    .colour
+                    .iter()
+                    .zip(&mask)
+                    .map(|(c, &m)| c.map(|x| if m > 0.0 { x.to_f32() } else { 0.0 }))
+                    .collect();
+                (col, mask)
+            })
             .collect();
         let weights: Vec<f32> = (0..texels).map(|i| raw.weight(e, t, i)).collect();
         let mut acc = vec![[0f32; 3]; texels];
@@ -74,14 +85,16 @@ pub(super) fn factor_element(
                 let Ok(k) = list.binary_search_by_key(&cam, |s| s.camera) else {
                     continue;
                 };
-                let (sk, col) = (&list[k], &decoded[k]);
-                for i in 0..texels {
-                    if sk.usable(i) {
-                        for ch in 0..3 {
-                            acc[i][ch] += w * col[i][ch];
-                        }
-                        wsum[i] += w;
+                let (col, mask) = &decoded[k];
+                for ((a, ws), (cv, &m)) in acc
+                    .iter_mut()
+                    .zip(wsum.iter_mut())
+                    .zip(col.iter().zip(mask))
+                {
+                    for ch in 0..3 {
+                        a[ch] += w * cv[ch];
                     }
+                    *ws += w * m;
                 }
             }
             for i in 0..texels {

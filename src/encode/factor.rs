@@ -73,13 +73,16 @@ impl Factors {
         iterations: u32,
         seconds: f64,
     ) -> f64 {
+        // Deflate and sum the residual's energy in one pass (the same order
+        // as `energy`, so the same sum).
+        let mut res = 0f64;
         for (r, row) in a.chunks_mut(cols).enumerate() {
             let ur = su[r];
             for (x, &vc) in row.iter_mut().zip(&vf) {
                 *x -= ur * vc;
+                res += (*x as f64) * (*x as f64);
             }
         }
-        let res = energy(a);
         self.surface.push(su);
         self.view.push(vf);
         self.sigma.push(sigma);
@@ -140,6 +143,7 @@ pub fn power_iteration(
     let mut rng = Lcg(opts.seed);
     let mut u = vec![0f64; rows];
     let mut v = vec![0f64; cols];
+    let mut acc = vec![0f32; cols];
     for k in 0..max_terms {
         let started = std::time::Instant::now();
         // A fixed pseudo-random start: the same matrix always gives the same terms.
@@ -152,12 +156,17 @@ pub fn power_iteration(
         let mut prev = v.clone();
         for it in 0..opts.max_iterations {
             iters = it + 1;
-            mat_vec(a, rows, cols, &v, &mut u);
-            if normalise(&mut u) == 0.0 {
+            // u = A v and Aᵀu in one pass over A (it is the loop's cost);
+            // Aᵀu is scaled by 1/|u| after, not u before.
+            mat_vec_t(a, cols, &v, &mut u, &mut acc);
+            let nu = normalise(&mut u);
+            if nu == 0.0 {
                 sigma = 0.0;
                 break;
             }
-            mat_t_vec(a, rows, cols, &u, &mut v);
+            for (o, &x) in v.iter_mut().zip(&acc) {
+                *o = x as f64 / nu;
+            }
             sigma = normalise(&mut v);
             let moved: f64 = v.iter().zip(&prev).map(|(a, b)| (a - b) * (a - b)).sum();
             if sigma == 0.0 || moved <= opts.tolerance {
@@ -196,20 +205,23 @@ fn normalise(x: &mut [f64]) -> f64 {
     }
 }
 
-fn mat_vec(a: &[f32], rows: usize, cols: usize, v: &[f64], out: &mut [f64]) {
+/// u = A v (row-major `a`, `cols` wide) and, in the same pass, acc = Aᵀu.
+fn mat_vec_t(a: &[f32], cols: usize, v: &[f64], u: &mut [f64], acc: &mut [f32]) {
     let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
-    for r in 0..rows {
-        let row = &a[r * cols..(r + 1) * cols];
+    acc.iter_mut().for_each(|x| *x = 0.0);
+    for (row, ur) in a.chunks_exact(cols).zip(u.iter_mut()) {
         // Eight partial sums vectorise and keep f32 rounding small.
-        let mut acc = [0f32; 8];
-        let chunks = row.chunks_exact(8).zip(vf.chunks_exact(8));
-        for (x, y) in chunks {
+        let mut part = [0f32; 8];
+        for (x, y) in row.chunks_exact(8).zip(vf.chunks_exact(8)) {
             for i in 0..8 {
-                acc[i] += x[i] * y[i];
+                part[i] += x[i] * y[i];
             }
         }
-        let tail = rows_tail(row, &vf);
-        out[r] = acc.iter().map(|&x| x as f64).sum::<f64>() + tail;
+        *ur = part.iter().map(|&x| x as f64).sum::<f64>() + rows_tail(row, &vf);
+        let uf = *ur as f32;
+        for (o, &x) in acc.iter_mut().zip(row) {
+            *o += uf * x;
+        }
     }
 }
 
@@ -220,19 +232,6 @@ fn rows_tail(row: &[f32], v: &[f32]) -> f64 {
         .zip(&v[n..])
         .map(|(&x, &y)| x as f64 * y as f64)
         .sum()
-}
-
-fn mat_t_vec(a: &[f32], rows: usize, cols: usize, u: &[f64], out: &mut [f64]) {
-    let mut acc = vec![0f32; cols];
-    for r in 0..rows {
-        let ur = u[r] as f32;
-        for (o, &x) in acc.iter_mut().zip(&a[r * cols..(r + 1) * cols]) {
-            *o += ur * x;
-        }
-    }
-    for (o, a) in out.iter_mut().zip(acc) {
-        *o = a as f64;
-    }
 }
 
 /// Why the exact SVD gave no answer.

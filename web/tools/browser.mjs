@@ -25,15 +25,44 @@ const args = [
   '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
 ];
 if (spec.webgpu) args.push('--enable-unsafe-webgpu');
-const browser = await chromium.launch({ executablePath: process.env.LFM_CHROMIUM || '/usr/bin/chromium', args, headless: true });
-const result = { points: {}, console: [], pageErrors: [] };
+const result = { points: {}, console: [], pageErrors: [], launches: 0 };
+
+// Opens the page; resolves once window.lfm exists (the page sets it even
+// when it cannot render, with the reason). A browser that gave no WebGL2
+// context is relaunched once (the GPU process is the browser's, not ours);
+// anything else is the page's fault. If window.lfm never appears, the
+// page's text is kept in result.json.
+async function open() {
+  for (;;) {
+    result.launches++;
+    const browser = await chromium.launch({ executablePath: process.env.LFM_CHROMIUM || '/usr/bin/chromium', args, headless: true });
+    const page = await browser.newPage({ viewport: spec.viewport || { width: 900, height: 700 } });
+    page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') result.console.push(m.text()); });
+    page.on('pageerror', (e) => result.pageErrors.push(String(e)));
+    await page.goto(spec.url);
+    try {
+      await page.waitForFunction(() => !!window.lfm, null, { timeout: 60000 });
+    } catch (err) {
+      result.startup = await page.evaluate(() => document.body.innerText).catch((e) => String(e));
+      await browser.close();
+      throw err;
+    }
+    const st = await page.evaluate(() => window.lfm.state());
+    if (st.error && /WebGL2/.test(st.error) && result.launches < 2) {
+      result.relaunched = st.error;
+      await browser.close();
+      continue;
+    }
+    return { browser, page };
+  }
+}
+
+let browser;
 try {
-  const page = await browser.newPage({ viewport: spec.viewport || { width: 900, height: 700 } });
-  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') result.console.push(m.text()); });
-  page.on('pageerror', (e) => result.pageErrors.push(String(e)));
+  const opened = await open();
+  browser = opened.browser;
+  const page = opened.page;
   const timeout = spec.timeout_ms || 120000;
-  await page.goto(spec.url);
-  await page.waitForFunction(() => !!window.lfm, null, { timeout });
   const cameras = spec.cameras && spec.cameras.length ? spec.cameras : [null];
   if (cameras[0]) await page.evaluate((c) => window.lfm.setCamera(c), cameras[0].camera);
   const when = {
@@ -46,6 +75,7 @@ try {
   for (const p of order) {
     await page.waitForFunction(when[p], null, { timeout, polling: 20 });
     result.points[p] = await page.evaluate(() => window.lfm.state());
+    if (result.points[p].error && p !== 'error') throw new Error(`the page reports: ${result.points[p].error}`);
     for (const c of (spec.capture || []).filter((x) => x.when === p)) {
       for (const cam of cameras) {
         // One evaluate: the camera, the term count and the read happen in one task.
@@ -73,5 +103,5 @@ try {
   });
 } finally {
   writeFileSync(join(spec.out, 'result.json'), JSON.stringify(result, null, 1));
-  await browser.close();
+  if (browser) await browser.close();
 }
