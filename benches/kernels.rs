@@ -5,7 +5,7 @@
 
 #![allow(missing_docs, clippy::unwrap_used)]
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::{DVec3, Vec3};
 use lfm::capture::{Camera, LinearImage};
 use lfm::encode::factor::{PowerOptions, exact_svd, power_iteration};
@@ -18,10 +18,11 @@ use std::path::PathBuf;
 
 const SMALL: bool = cfg!(debug_assertions);
 
-/// An element-like matrix: 272 texel rows × 256 view cells (a demo bi-triangle),
+/// An element-like matrix: 272 texel rows × 208 view cells (a demo bi-triangle
+/// with R = 16: the disc cells an archive 2.x stores),
 /// a positive average term plus smaller view-dependent ones.
 fn element_matrix() -> (Vec<f32>, usize, usize) {
-    let (r, c) = if SMALL { (34, 32) } else { (272, 256) };
+    let (r, c) = if SMALL { (34, 32) } else { (272, 208) };
     let a = (0..r * c)
         .map(|i| {
             let (x, y) = ((i / c) as f32, (i % c) as f32);
@@ -35,8 +36,17 @@ fn element_matrix() -> (Vec<f32>, usize, usize) {
 
 fn factoring(cr: &mut Criterion) {
     let (a, r, c) = element_matrix();
-    let mut g = cr.benchmark_group("factor 272x256, 4 terms");
-    g.bench_function("power iteration", |b| {
+    // The floating-point work of one call, to read criterion's throughput as
+    // flop/s: per iteration one pass over A for A v and Aᵀu (4 flops an
+    // entry), per term one for the deflation and its energy (4 an entry).
+    let f = power_iteration(&mut a.clone(), r, c, 4, &PowerOptions::default(), |_, _| {
+        false
+    });
+    let per_entry: u64 = f.iterations.iter().map(|&i| 4 * i as u64 + 4).sum();
+    let flops = per_entry * (r * c) as u64;
+    let mut g = cr.benchmark_group("factor 272x208, 4 terms");
+    g.throughput(Throughput::Elements(flops));
+    g.bench_function("power iteration (elements = flops)", |b| {
         b.iter(|| {
             let mut m = a.clone();
             black_box(power_iteration(
@@ -50,12 +60,39 @@ fn factoring(cr: &mut Criterion) {
         })
     });
     g.sample_size(10);
+    g.throughput(Throughput::Elements(flops));
     g.bench_function("exact SVD (nalgebra)", |b| {
         b.iter(|| {
             let mut m = a.clone();
             black_box(exact_svd(&mut m, r, c, 4).expect("the bench matrix converges"))
         })
     });
+    g.finish();
+}
+
+/// The memory rate the factoring's matrix passes are bounded by once a
+/// matrix leaves the caches: STREAM's triad, a = b + s·c, over arrays far
+/// larger than the last-level cache, and the same over an element-sized
+/// (cache-resident) working set.
+fn bandwidth(cr: &mut Criterion) {
+    let mut g = cr.benchmark_group("memory triad");
+    for (name, n) in [
+        ("64 MiB per array", if SMALL { 1 << 16 } else { 16 << 20 }),
+        ("element-sized, 226 KiB per array", 272 * 208),
+    ] {
+        let b = vec![1.0f32; n];
+        let c = vec![2.0f32; n];
+        let mut a = vec![0.0f32; n];
+        g.throughput(Throughput::Bytes(3 * 4 * n as u64));
+        g.bench_function(name, |bench| {
+            bench.iter(|| {
+                for ((x, &y), &z) in a.iter_mut().zip(&b).zip(&c) {
+                    *x = y + 0.5 * z;
+                }
+                black_box(&a);
+            })
+        });
+    }
     g.finish();
 }
 
@@ -112,6 +149,30 @@ fn resampling(cr: &mut Criterion) {
     cr.bench_function("ID/depth buffer, one photo", |b| {
         b.iter(|| black_box(DepthBuffer::render(&cam, &bvh)))
     });
+    // The demo's blob (3380 triangles) seen as a training photo sees it:
+    // a ray per pixel through the BVH against the encoder's rasteriser.
+    let (bp, bt) = lfm::simulate::shapes::blob(1.0, if SMALL { 4 } else { 13 }, 0.35);
+    let blob_bvh = Bvh::new(&bp, &bt);
+    let eye = DVec3::new(1.9, -1.6, 1.9);
+    let cam = Camera::look_at(
+        "d".into(),
+        PathBuf::new(),
+        eye,
+        DVec3::ZERO,
+        DVec3::Z,
+        0.75,
+        n,
+        n,
+    );
+    let mut g = cr.benchmark_group("depth buffer, demo blob, one photo");
+    g.sample_size(20);
+    g.bench_function("ray cast (BVH)", |b| {
+        b.iter(|| black_box(DepthBuffer::render(&cam, &blob_bvh)))
+    });
+    g.bench_function("rasterised", |b| {
+        b.iter(|| black_box(DepthBuffer::rasterize(&cam, &bp, &bt)))
+    });
+    g.finish();
 }
 
 fn renderer(cr: &mut Criterion) {
@@ -149,5 +210,7 @@ fn renderer(cr: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, factoring, partition, resampling, renderer);
+criterion_group!(
+    benches, factoring, bandwidth, partition, resampling, renderer
+);
 criterion_main!(benches);

@@ -125,14 +125,26 @@ pub fn write_to<W: Write + Seek>(
     w.write_all(&vec![0u8; start as usize])?;
     let mut toc = Vec::with_capacity(n_chunks);
     let mut offset = start;
-    let mut put =
-        |w: &mut W, kind: u16, term: u16, group: u16, raw: Vec<u8>| -> std::io::Result<()> {
-            let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
-            let (codec, bytes) = if stored.len() < raw.len() {
-                (CODEC_ZSTD, stored)
-            } else {
-                (CODEC_STORED, raw.clone())
-            };
+    // Chunks are compressed in parallel a batch at a time (the head, then
+    // each term's groups) and written in TOC order: the same bytes as one
+    // at a time, with at most one term's chunks in memory.
+    let mut emit = |w: &mut W, batch: Vec<(u16, u16, u16, Vec<u8>)>| -> std::io::Result<()> {
+        use rayon::prelude::*;
+        type Packed = (u16, u16, u16, u64, u16, Vec<u8>);
+        let packed: Vec<std::io::Result<Packed>> = batch
+            .into_par_iter()
+            .map(|(kind, term, group, raw)| {
+                let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
+                let raw_len = raw.len() as u64;
+                Ok(if stored.len() < raw.len() {
+                    (kind, term, group, raw_len, CODEC_ZSTD, stored)
+                } else {
+                    (kind, term, group, raw_len, CODEC_STORED, raw)
+                })
+            })
+            .collect();
+        for p in packed {
+            let (kind, term, group, raw_len, codec, bytes) = p?;
             w.write_all(&bytes)?;
             toc.push(TocEntry {
                 kind,
@@ -141,17 +153,20 @@ pub fn write_to<W: Write + Seek>(
                 group,
                 offset,
                 stored_len: bytes.len() as u64,
-                raw_len: raw.len() as u64,
+                raw_len,
                 crc: crc32c::crc32c(&bytes),
                 reserved_zero: true,
             });
             offset += bytes.len() as u64;
-            Ok(())
-        };
+        }
+        Ok(())
+    };
     let manifest = manifest(model, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
-    put(w, KIND_MANIFEST, 0, 0, json)?;
-    put(w, KIND_GEOMETRY, 0, 0, encode_geometry(model, &layout))?;
+    let mut head = vec![
+        (KIND_MANIFEST, 0, 0, json),
+        (KIND_GEOMETRY, 0, 0, encode_geometry(model, &layout)),
+    ];
     if coarse {
         let mut b = Vec::with_capacity(4 + 3 * model.coarse.len());
         b.extend_from_slice(&(model.coarse.len() as u32).to_le_bytes());
@@ -161,18 +176,21 @@ pub fn write_to<W: Write + Seek>(
                 b.push(q.round().clamp(0.0, 255.0) as u8);
             }
         }
-        put(w, KIND_COARSE, 0, 0, b)?;
+        head.push((KIND_COARSE, 0, 0, b));
     }
+    emit(w, head)?;
     for k in 0..terms {
-        for grp in 0..groups {
-            put(
-                w,
-                KIND_TERM,
-                (k + 1) as u16,
-                grp as u16,
-                encode_term(model, &layout, k, grp),
-            )?;
-        }
+        let batch = (0..groups)
+            .map(|grp| {
+                (
+                    KIND_TERM,
+                    (k + 1) as u16,
+                    grp as u16,
+                    encode_term(model, &layout, k, grp),
+                )
+            })
+            .collect();
+        emit(w, batch)?;
     }
     let mut toc_bytes = Vec::with_capacity(TOC_ENTRY_LEN * toc.len());
     for e in &toc {

@@ -198,9 +198,11 @@ pub(super) fn factor_element(
             }
         }
         let (mut sse, mut cnt) = (0f64, 0u64);
-        for idx in 0..rows * n2 {
-            if valid[idx] {
-                let r = [resid[0][idx], resid[1][idx], resid[2][idx]];
+        let [r0, r1, r2] = &resid;
+        // Zipped slices, not indices: no bounds checks in the hot loop.
+        for (((&a, &b), &c), &ok) in r0.iter().zip(r1).zip(r2).zip(&valid) {
+            if ok {
+                let r = [a, b, c];
                 let rgb = if opts.factoring == Factoring::Nmf {
                     r
                 } else {

@@ -91,15 +91,37 @@ impl DepthBuffer {
                 None if v.iter().all(|p| cam.to_camera(p.as_dvec3()).z <= 0.0) => continue,
                 None => ((0, w.saturating_sub(1)), (0, h.saturating_sub(1))),
             };
+            // `raycast::intersect` with what does not depend on the pixel
+            // taken out of the loop (every ray starts at the camera): the
+            // same operations on the same values, so the same bits.
+            let e1 = v[1] - v[0];
+            let e2 = v[2] - v[0];
+            let s = origin - v[0];
+            let q = s.cross(e1);
+            let tq = e2.dot(q);
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     let k = (y * w + x) as usize;
-                    if let Some((d, _, _)) = crate::raycast::intersect(&v, origin, dirs[k]) {
-                        // The BVH's rule: t in (0, ∞), the nearest kept.
-                        if d > 0.0 && d < depth[k] {
-                            depth[k] = d;
-                            id[k] = t as u32;
-                        }
+                    let d = dirs[k];
+                    let p = d.cross(e2);
+                    let det = e1.dot(p);
+                    if det.abs() < 1e-12 {
+                        continue;
+                    }
+                    let inv = 1.0 / det;
+                    let u = s.dot(p) * inv;
+                    if !(0.0..=1.0).contains(&u) {
+                        continue;
+                    }
+                    let vv = d.dot(q) * inv;
+                    if vv < 0.0 || u + vv > 1.0 {
+                        continue;
+                    }
+                    let dist = tq * inv;
+                    // The BVH's rule: t in (0, ∞), the nearest kept.
+                    if dist > 0.0 && dist < depth[k] {
+                        depth[k] = dist;
+                        id[k] = t as u32;
                     }
                 }
             }
