@@ -115,39 +115,18 @@ fn camera_json(c: &Camera) -> serde_json::Value {
 }
 
 /// Runs the driver with `spec` (its `out` set here); returns result.json.
-/// A page that never came up (no `window.lfm` within a minute: seen once
-/// in CI, with three browsers and the rest of the suite on two cores) is
-/// retried once, its first failure printed; every check still applies.
 fn drive(driver: &Path, out: &Path, mut spec: serde_json::Value) -> serde_json::Value {
     spec["out"] = serde_json::json!(out);
     let spec_path = out.with_extension("json");
     std::fs::create_dir_all(out).unwrap();
     std::fs::write(&spec_path, spec.to_string()).unwrap();
-    let run = || {
-        let o = Command::new("node")
-            .arg(driver)
-            .arg(&spec_path)
-            .output()
-            .unwrap();
-        let result = std::fs::read_to_string(out.join("result.json")).unwrap_or_default();
-        (o, result)
-    };
-    let (mut o, mut result) = run();
-    let never_came_up = |r: &str| {
-        serde_json::from_str::<serde_json::Value>(r)
-            .map(|v| {
-                v["points"].as_object().is_some_and(|p| p.is_empty()) && v.get("startup").is_some()
-            })
-            .unwrap_or(true)
-    };
-    if !o.status.success() && never_came_up(&result) {
-        eprintln!(
-            "web: the page at {} did not come up; retrying once. First try:\n{}\n{result}",
-            spec["url"],
-            String::from_utf8_lossy(&o.stderr)
-        );
-        (o, result) = run();
-    }
+    let o = Command::new("node")
+        .arg(driver)
+        .arg(&spec_path)
+        .output()
+        .unwrap();
+    // On a timeout it holds where the page stood (`stuck`, `startup`).
+    let result = std::fs::read_to_string(out.join("result.json")).unwrap_or_default();
     assert!(
         o.status.success(),
         "browser driver failed for {}:\n{}\n{}\n{result}",

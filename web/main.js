@@ -24,7 +24,10 @@ function fmtBytes(n) {
 
 // The state the HUD shows and tests read (window.lfm.state()).
 const state = {
+  // idle → loading → geometry (decoded) → loaded (every term fetched and
+  // uploaded), or error. Fetching usually ends before decoding does.
   phase: 'idle',
+  fetched: false,
   bytes: 0,
   total: null,
   declaredTerms: 0,
@@ -117,7 +120,7 @@ function startViewer(source, streamUrl) {
       renderer.setGeometry(msg.layout);
       bounds = msg.layout.bounds;
       state.gpuBytes = renderer.bytes;
-      state.phase = 'geometry';
+      if (state.phase === 'loading') state.phase = 'geometry';
       dirty = true;
     } else if (msg.type === 'coarse') {
       renderer.setCoarse(msg.groups);
@@ -201,6 +204,11 @@ function startViewer(source, streamUrl) {
       },
     },
   });
+  // Loaded once the fetch is over and every term it brought is on the GPU.
+  function settle() {
+    const want = Math.min(state.declaredTerms, maxTerms);
+    if (!state.error && state.fetched && state.termsArrived >= want && uploads.length === 0) state.phase = 'loaded';
+  }
   function fail(message) {
     if (state.error) return;
     state.error = message;
@@ -210,7 +218,8 @@ function startViewer(source, streamUrl) {
   }
   state.phase = 'loading';
   loader.run().then(() => {
-    if (!state.error) state.phase = 'loaded';
+    state.fetched = true;
+    settle();
   }).catch((err) => {
     if (err.name !== 'AbortError') fail(err.message);
   });
@@ -266,6 +275,7 @@ function startViewer(source, streamUrl) {
       state.termsArrived = u.term;
       state.gpuBytes = renderer.bytes;
       dirty = true;
+      settle();
     }
     if (dirty || force) {
       const k = state.termsWanted === null ? state.termsArrived : Math.min(state.termsWanted, state.termsArrived);

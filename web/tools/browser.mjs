@@ -25,36 +25,25 @@ const args = [
   '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
 ];
 if (spec.webgpu) args.push('--enable-unsafe-webgpu');
-const result = { points: {}, console: [], pageErrors: [], launches: 0 };
+const result = { points: {}, console: [], pageErrors: [] };
 
 // Opens the page; resolves once window.lfm exists (the page sets it even
-// when it cannot render, with the reason). A browser that gave no WebGL2
-// context is relaunched once (the GPU process is the browser's, not ours);
-// anything else is the page's fault. If window.lfm never appears, the
-// page's text is kept in result.json.
+// when it cannot render, with the reason). If it never appears, the page's
+// text is kept in result.json.
 async function open() {
-  for (;;) {
-    result.launches++;
-    const browser = await chromium.launch({ executablePath: process.env.LFM_CHROMIUM || '/usr/bin/chromium', args, headless: true });
-    const page = await browser.newPage({ viewport: spec.viewport || { width: 900, height: 700 } });
-    page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') result.console.push(m.text()); });
-    page.on('pageerror', (e) => result.pageErrors.push(String(e)));
-    await page.goto(spec.url);
-    try {
-      await page.waitForFunction(() => !!window.lfm, null, { timeout: 60000 });
-    } catch (err) {
-      result.startup = await page.evaluate(() => document.body.innerText).catch((e) => String(e));
-      await browser.close();
-      throw err;
-    }
-    const st = await page.evaluate(() => window.lfm.state());
-    if (st.error && /WebGL2/.test(st.error) && result.launches < 2) {
-      result.relaunched = st.error;
-      await browser.close();
-      continue;
-    }
-    return { browser, page };
+  const browser = await chromium.launch({ executablePath: process.env.LFM_CHROMIUM || '/usr/bin/chromium', args, headless: true });
+  const page = await browser.newPage({ viewport: spec.viewport || { width: 900, height: 700 } });
+  page.on('console', (m) => { if (m.type() === 'error' || m.type() === 'warning') result.console.push(m.text()); });
+  page.on('pageerror', (e) => result.pageErrors.push(String(e)));
+  await page.goto(spec.url);
+  try {
+    await page.waitForFunction(() => !!window.lfm, null, { timeout: 60000 });
+  } catch (err) {
+    result.startup = await page.evaluate(() => document.body.innerText).catch((e) => String(e));
+    await browser.close();
+    throw err;
   }
+  return { browser, page };
 }
 
 let browser;
@@ -73,7 +62,13 @@ try {
   const points = [...new Set([...(spec.capture || []).map((c) => c.when), ...(spec.screenshot || []).map((c) => c.when)])];
   const order = ['term1', 'done', 'error'].filter((p) => points.includes(p));
   for (const p of order) {
-    await page.waitForFunction(when[p], null, { timeout, polling: 20 });
+    try {
+      await page.waitForFunction(when[p], null, { timeout, polling: 20 });
+    } catch (err) {
+      // Where it stood: bytes, terms, notes.
+      result.stuck = { at: p, state: await page.evaluate(() => window.lfm.state()).catch((e) => String(e)) };
+      throw err;
+    }
     result.points[p] = await page.evaluate(() => window.lfm.state());
     if (result.points[p].error && p !== 'error') throw new Error(`the page reports: ${result.points[p].error}`);
     for (const c of (spec.capture || []).filter((x) => x.when === p)) {
