@@ -288,11 +288,11 @@ fn slab(node: &Node, o: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
     if tn > tf { None } else { Some(tn) }
 }
 
-/// Möller–Trumbore; returns (t, u, v), both faces. The one ray–triangle
-/// test of the crate: the BVH and the encoder's depth rasteriser share it,
-/// so both find the same hits at the same distances.
+/// Möller–Trumbore; returns (t, u, v), both faces. The encoder's depth
+/// rasteriser (`encode::visibility`) repeats these operations with the
+/// per-triangle terms hoisted: keep the two in step (a test compares them).
 #[inline]
-pub fn intersect(tri: &[Vec3; 3], o: Vec3, d: Vec3) -> Option<(f32, f32, f32)> {
+fn intersect(tri: &[Vec3; 3], o: Vec3, d: Vec3) -> Option<(f32, f32, f32)> {
     let e1 = tri[1] - tri[0];
     let e2 = tri[2] - tri[0];
     let p = d.cross(e2);

@@ -200,19 +200,19 @@ class Reader {
     this.o += 4;
     return v;
   }
-  f32s(n, what) {
+  // n little-endian values into a fresh (aligned) typed array.
+  array(n, Type, get, what) {
     this.need(4 * n, what);
-    const out = new Float32Array(n);
-    for (let i = 0; i < n; i++) out[i] = this.dv.getFloat32(this.o + 4 * i, true);
+    const out = new Type(n);
+    for (let i = 0; i < n; i++) out[i] = get.call(this.dv, this.o + 4 * i, true);
     this.o += 4 * n;
     return out;
   }
+  f32s(n, what) {
+    return this.array(n, Float32Array, DataView.prototype.getFloat32, what);
+  }
   u32s(n, what) {
-    this.need(4 * n, what);
-    const out = new Uint32Array(n);
-    for (let i = 0; i < n; i++) out[i] = this.dv.getUint32(this.o + 4 * i, true);
-    this.o += 4 * n;
-    return out;
+    return this.array(n, Uint32Array, DataView.prototype.getUint32, what);
   }
   bytes(n, what) {
     this.need(n, what);

@@ -10,7 +10,7 @@ import { Loader } from './archive.js';
 import { FetchSource, FileSource } from './source.js';
 import { Renderer } from './renderer.js';
 import { Orbit } from './controls.js';
-import { DecodeSession, nativeZstd, transferables } from './session.js';
+import { DecodeSession, nativeZstd } from './session.js';
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -164,7 +164,6 @@ function startViewer(source, streamUrl) {
       try {
         for (const m of await session.chunk(entry, stored)) {
           m.generation = gen;
-          transferables(m);
           onMessage(m);
         }
       } catch (err) {

@@ -91,9 +91,10 @@ impl DepthBuffer {
                 None if v.iter().all(|p| cam.to_camera(p.as_dvec3()).z <= 0.0) => continue,
                 None => ((0, w.saturating_sub(1)), (0, h.saturating_sub(1))),
             };
-            // `raycast::intersect` with what does not depend on the pixel
-            // taken out of the loop (every ray starts at the camera): the
-            // same operations on the same values, so the same bits.
+            // The BVH's Möller–Trumbore test (`raycast`'s `intersect`) with
+            // what does not depend on the pixel taken out of the loop (every
+            // ray starts at the camera): the same operations on the same
+            // values, so the same bits.
             let e1 = v[1] - v[0];
             let e2 = v[2] - v[0];
             let s = origin - v[0];

@@ -145,25 +145,21 @@ pub(super) async fn raw(
     // answered without leaving this thread; the rest takes one trip to the
     // blocking pool to open, decide and read: per-request overhead is what
     // limits small-range throughput.
-    let fast = st.library.open_cached(name).map(|o| {
-        let plan = plan_for(&headers, &o.meta);
-        (o, plan)
-    });
-    let (o, plan, small) = match fast {
-        Some((o, Ok(plan))) => {
-            let small =
-                small_range(&plan, is_head).and_then(|(start, n)| o.cache.get(o.id, start, n));
-            match (small, small_range(&plan, is_head)) {
-                (Some(b), _) => (o, plan, Some(b)),
-                (None, Some((start, n))) => {
-                    let src = body::Source::of(&o);
-                    let b = src.read(start, n).await.map_err(ApiError::internal)?;
-                    (o, plan, Some(b))
-                }
-                (None, None) => (o, plan, None),
-            }
+    let (o, plan, small) = match st.library.open_cached(name) {
+        Some(o) => {
+            let plan = plan_for(&headers, &o.meta)?;
+            // The cache first; a miss reads into it on the blocking pool.
+            let small = match small_range(&plan, is_head) {
+                Some((start, n)) => Some(
+                    body::Source::of(&o)
+                        .read(start, n)
+                        .await
+                        .map_err(ApiError::internal)?,
+                ),
+                None => None,
+            };
+            (o, plan, small)
         }
-        Some((_, Err(e))) => return Err(e),
         None => {
             let lib = Arc::clone(&st.library);
             let (name, hdrs) = (name.to_string(), headers.clone());
