@@ -24,3 +24,21 @@ struct Frame {
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
+
+// BT.601 weights, the inverse of the encoder's transform (model::ycrcb_to_rgb).
+fn ycrcb_to_rgb(c: vec3<f32>) -> vec3<f32> {
+    let r = c.x + c.y * (0.701 / 0.5);
+    let b = c.x + c.z * (0.886 / 0.5);
+    let g = (c.x - 0.299 * r - 0.114 * b) / 0.587;
+    return vec3<f32>(r, g, b);
+}
+
+// A covered pixel's final value from its linear RGB: as is in a float
+// target (alpha = coverage), clamped on a display (whose sRGB view
+// encodes it).
+fn finish(rgb: vec3<f32>) -> vec4<f32> {
+    if frame.mode == 0u {
+        return vec4<f32>(rgb, 1.0);
+    }
+    return vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+}

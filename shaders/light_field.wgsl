@@ -1,7 +1,10 @@
 // The surface light field of the paper's Eq. 8, drawn the paper's way: a
 // depth pre-pass over every triangle, then one additive pass per (size
 // group, term) into a float target holding the YCrCb (or RGB) sum, with
-// depth compare Equal so each pixel gets exactly its visible triangle.
+// depth compare Equal so each pixel gets exactly its visible triangle. By
+// default one draw per group adds all its terms (the fragment sums them in
+// f32) and writes the converted result straight to the output
+// (fs_term_direct); the additive passes remain for fewer terms per draw.
 //
 // The interpolation rules are the format spec's *Rendering* section, the
 // same as the CPU reference renderer (src/render/cpu.rs, src/model/mod.rs):
@@ -60,7 +63,6 @@ const NONE: u32 = 0xffffffffu;
 
 struct Varyings {
     @builtin(position) @invariant clip: vec4<f32>,
-    @location(0) @interpolate(flat) triangle: u32,
     @location(1) @interpolate(flat) term: u32,
     // Barycentrics (b1, b2), perspective-correct like a ray hit's.
     @location(2) b: vec2<f32>,
@@ -69,6 +71,14 @@ struct Varyings {
     @location(5) view2: vec2<f32>,
     // The coarse level's linear RGB at this point, w = 1 where there is one.
     @location(6) coarse: vec4<f32>,
+    // Per slot: its square's top-left texel (x | y << 16, NONE for no
+    // element), its first surface layer, its view cell's top-left texel
+    // (x | y << 16) and first view layer. Looked up once per vertex, so no
+    // fragment reads the storage buffers (a software rasteriser gathers
+    // them lane by lane).
+    @location(7) @interpolate(flat) slot0: vec4<u32>,
+    @location(8) @interpolate(flat) slot1: vec4<u32>,
+    @location(9) @interpolate(flat) slot2: vec4<u32>,
 }
 
 fn srgb_to_linear(v: f32) -> f32 {
@@ -84,6 +94,16 @@ fn view_coords(e: u32, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>((dot(d, el.x.xyz) + 1.0) * 0.5, (dot(d, el.y.xyz) + 1.0) * 0.5);
 }
 
+// Slot k's flat record (see Varyings).
+fn slot_record(tri: Triangle, k: u32) -> vec4<u32> {
+    let e = tri.e[k];
+    if e == NONE {
+        return vec4<u32>(NONE, 0u, 0u, 0u);
+    }
+    let cell = elements[e].cell;
+    return vec4<u32>(tri.origin[k], tri.page[k] * frame.layers, cell.x | (cell.y << 16u), cell.z * frame.layers);
+}
+
 // Triangles are drawn unindexed, three vertices each, in group order; the
 // instance index is the term.
 @vertex
@@ -94,7 +114,6 @@ fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -
     let p = positions[tri.v[c]].xyz;
     var out: Varyings;
     out.clip = frame.clip_from_world * vec4<f32>(p, 1.0);
-    out.triangle = t;
     out.term = term;
     out.b = vec2<f32>(select(0.0, 1.0, c == 1u), select(0.0, 1.0, c == 2u));
     // The eye direction at this vertex, zero when the eye sits on it.
@@ -104,6 +123,9 @@ fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -
     out.view0 = view_coords(tri.e[0], d);
     out.view1 = view_coords(tri.e[1], d);
     out.view2 = view_coords(tri.e[2], d);
+    out.slot0 = slot_record(tri, 0u);
+    out.slot1 = slot_record(tri, 1u);
+    out.slot2 = slot_record(tri, 2u);
     let bits = bitcast<u32>(positions[tri.v[c]].w);
     let srgb = vec3<f32>(f32(bits & 0xffu), f32((bits >> 8u) & 0xffu), f32((bits >> 16u) & 0xffu)) / 255.0;
     out.coarse = vec4<f32>(
@@ -132,38 +154,72 @@ fn fs_depth(in: Varyings) -> @location(0) vec4<f32> {
     return vec4<f32>(c, 2.0);
 }
 
-// Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.
+// The direct path's pre-pass: depth only (its colour writes are masked).
 @fragment
-fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
-    var tri = triangles[in.triangle];
+fn fs_depth_only() -> @location(0) vec4<f32> {
+    return vec4<f32>(0.0);
+}
+
+// Before term 1 with no resolve pass: the coarse level written straight to
+// the output; without one, black in a float target (covered) and the
+// background on a display, as the resolve gives them.
+@fragment
+fn fs_coarse_direct(in: Varyings) -> @location(0) vec4<f32> {
+    if in.coarse.w < 0.5 {
+        return select(vec4<f32>(0.0, 0.0, 0.0, 1.0), frame.background, frame.mode == 1u);
+    }
+    return finish(in.coarse.xyz);
+}
+
+// Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.
+fn terms_sum(in: Varyings) -> vec3<f32> {
     let sf = f32(group.s);
     // Texel-centre coordinates within the square, clamped to its texels.
     let x = clamp(in.b.x * sf - 0.5, 0.0, sf - 1.0);
     let y = clamp(in.b.y * sf - 0.5, 0.0, sf - 1.0);
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
+    var slots = array<vec4<u32>, 3>(in.slot0, in.slot1, in.slot2);
     let last = min(in.term + max(frame.batch, 1u), frame.terms);
     let nf = f32(frame.view_res);
     var sum = vec3<f32>(0.0);
     for (var k = 0u; k < 3u; k++) {
-        let e = tri.e[k];
-        if e == NONE {
+        let q = slots[k];
+        if q.x == NONE {
             continue;
         }
         // The slot's square in the surface atlas.
-        let page = tri.page[k];
-        let o = vec2<f32>(f32(tri.origin[k] & 0xffffu), f32(tri.origin[k] >> 16u));
+        let o = vec2<f32>(f32(q.x & 0xffffu), f32(q.x >> 16u));
         let suv = (o + vec2<f32>(x, y) + 0.5) * group.texel;
         // The element's view cell, its coordinates clamped at the border.
         let uv = views[k];
         let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
         let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
-        let cell = elements[e].cell;
-        let vuv = (vec2<f32>(cell.xy) + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
+        let cell = vec2<f32>(f32(q.z & 0xffffu), f32(q.z >> 16u));
+        let vuv = (cell + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
         for (var t = in.term; t < last; t++) {
-            let surf = textureSampleLevel(surface_maps, maps_sampler, suv, page * frame.layers + t, 0.0).xyz;
-            let view = textureSampleLevel(view_maps, maps_sampler, vuv, cell.z * frame.layers + t, 0.0).xyz;
+            let surf = textureSampleLevel(surface_maps, maps_sampler, suv, q.y + t, 0.0).xyz;
+            let view = textureSampleLevel(view_maps, maps_sampler, vuv, q.w + t, 0.0).xyz;
             sum += surf * view;
         }
     }
-    return vec4<f32>(sum, 0.0);
+    return sum;
+}
+
+// One additive pass: the sum into the float accumulation target, which the
+// resolve converts.
+@fragment
+fn fs_term(in: Varyings) -> @location(0) vec4<f32> {
+    return vec4<f32>(terms_sum(in), 0.0);
+}
+
+// Every term in one draw per group (each pixel is written once, by its
+// visible triangle): the sum converted and written straight to the output,
+// with no accumulation target or resolve pass.
+@fragment
+fn fs_term_direct(in: Varyings) -> @location(0) vec4<f32> {
+    var c = terms_sum(in);
+    if frame.colour == 0u {
+        c = ycrcb_to_rgb(c);
+    }
+    return finish(c);
 }

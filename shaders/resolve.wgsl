@@ -17,14 +17,6 @@ fn vs_fullscreen(@builtin(vertex_index) vi: u32) -> @builtin(position) vec4<f32>
     return vec4<f32>(x, y, 0.0, 1.0);
 }
 
-// BT.601 weights, the inverse of the encoder's transform (model::ycrcb_to_rgb).
-fn ycrcb_to_rgb(c: vec3<f32>) -> vec3<f32> {
-    let r = c.x + c.y * (0.701 / 0.5);
-    let b = c.x + c.z * (0.886 / 0.5);
-    let g = (c.x - 0.299 * r - 0.114 * b) / 0.587;
-    return vec3<f32>(r, g, b);
-}
-
 @fragment
 fn fs_resolve(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
     let a = textureLoad(accumulated, vec2<u32>(pos.xy), 0);
@@ -36,9 +28,9 @@ fn fs_resolve(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
         rgb = ycrcb_to_rgb(rgb);
     }
     if frame.mode == 0u {
-        return select(vec4<f32>(0.0), vec4<f32>(rgb, 1.0), covered);
+        return select(vec4<f32>(0.0), finish(rgb), covered);
     }
     // Before term 1, the coarse level (alpha 2) where the archive has one.
     let lit = covered && (frame.terms > 0u || a.w > 1.5);
-    return select(frame.background, vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0), lit);
+    return select(frame.background, finish(rgb), lit);
 }

@@ -77,7 +77,7 @@ fn gpu_matches_cpu_on_a_small_capture() {
         .unwrap();
     let mut f16 = Headless::with_context(ctx).unwrap();
     f16.load(model).unwrap();
-    for (mode, batch) in [("f32", u32::MAX), ("f32", 1), ("f16", u32::MAX)] {
+    for (mode, batch) in [("f32", u32::MAX), ("f32", 1), ("f16", u32::MAX), ("f16", 1)] {
         let gpu = if mode == "f16" { &mut f16 } else { &mut gpu };
         gpu.set_terms_per_draw(batch);
         for cam in &cap.test {

@@ -159,25 +159,28 @@ impl Headless {
         enc
     }
 
-    /// Mean seconds per frame of `n` frames of `cam` at `terms` terms, each
+    /// Median seconds per frame of `n` frames of `cam` at `terms` terms, each
     /// recorded, submitted and waited for (no readback): what a window pays
     /// per frame, less presenting.
     pub fn frame_seconds(&mut self, cam: &Camera, terms: usize, n: usize) -> Result<f64, GpuError> {
-        let mut run = |count: usize| -> Result<f64, GpuError> {
+        let mut frame = || -> Result<f64, GpuError> {
             let start = std::time::Instant::now();
-            for _ in 0..count {
-                let enc = self.record(cam, terms);
-                self.ctx.queue.submit([enc.finish()]);
-                self.ctx
-                    .device
-                    .poll(wgpu::PollType::wait_indefinitely())
-                    .map_err(|e| GpuError::Device(format!("waiting for a frame: {e}")))?;
-            }
-            Ok(start.elapsed().as_secs_f64() / count.max(1) as f64)
+            let enc = self.record(cam, terms);
+            self.ctx.queue.submit([enc.finish()]);
+            self.ctx
+                .device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| GpuError::Device(format!("waiting for a frame: {e}")))?;
+            Ok(start.elapsed().as_secs_f64())
         };
         // One frame first: pipelines compile and targets appear on first use.
-        run(1)?;
-        run(n)
+        frame()?;
+        // The median: this machine's other work stalls single frames.
+        let mut times = (0..n.max(1))
+            .map(|_| frame())
+            .collect::<Result<Vec<_>, _>>()?;
+        times.sort_by(f64::total_cmp);
+        Ok(times[times.len() / 2])
     }
 
     /// Renders `cam` with the first `terms` terms: linear RGB per pixel,

@@ -115,6 +115,14 @@ pub struct Pipelines {
     pub term: wgpu::RenderPipeline,
     /// Accumulated sum to the output.
     pub resolve: wgpu::RenderPipeline,
+    /// The direct path's pre-pass: depth only, no fragment shader.
+    pub depth_only: wgpu::RenderPipeline,
+    /// The direct path before term 1: the coarse level (or the
+    /// background) straight to the output, depth written.
+    pub coarse_direct: wgpu::RenderPipeline,
+    /// The direct path: every term of a group in one draw, converted and
+    /// written to the output.
+    pub term_direct: wgpu::RenderPipeline,
     /// The output format.
     pub output: wgpu::TextureFormat,
 }
@@ -151,9 +159,22 @@ impl Pipelines {
         });
         let light_field = |label: &str,
                            fs: &str,
+                           format: wgpu::TextureFormat,
                            blend: Option<wgpu::BlendState>,
                            write: bool,
                            compare: wgpu::CompareFunction| {
+            // The depth-only pre-pass keeps the pass's colour target (a
+            // pipeline must match it) with nothing written.
+            let write_mask = if fs == "fs_depth_only" {
+                wgpu::ColorWrites::empty()
+            } else {
+                wgpu::ColorWrites::ALL
+            };
+            let targets = [Some(wgpu::ColorTargetState {
+                format,
+                blend,
+                write_mask,
+            })];
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&main_layout),
@@ -181,11 +202,7 @@ impl Pipelines {
                     module: &lf,
                     entry_point: Some(fs),
                     compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: accumulation,
-                        blend,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
+                    targets: &targets,
                 }),
                 multiview_mask: None,
                 cache: None,
@@ -199,6 +216,7 @@ impl Pipelines {
         let depth = light_field(
             "lfm depth pre-pass",
             "fs_depth",
+            accumulation,
             None,
             true,
             wgpu::CompareFunction::Less,
@@ -206,10 +224,36 @@ impl Pipelines {
         let term = light_field(
             "lfm term pass",
             "fs_term",
+            accumulation,
             Some(wgpu::BlendState {
                 color: add,
                 alpha: add,
             }),
+            false,
+            wgpu::CompareFunction::Equal,
+        );
+        // The direct path: no accumulation target, no resolve.
+        let depth_only = light_field(
+            "lfm depth-only pre-pass",
+            "fs_depth_only",
+            output,
+            None,
+            true,
+            wgpu::CompareFunction::Less,
+        );
+        let coarse_direct = light_field(
+            "lfm coarse level, direct",
+            "fs_coarse_direct",
+            output,
+            None,
+            true,
+            wgpu::CompareFunction::Less,
+        );
+        let term_direct = light_field(
+            "lfm terms, direct",
+            "fs_term_direct",
+            output,
+            None,
             false,
             wgpu::CompareFunction::Equal,
         );
@@ -242,6 +286,9 @@ impl Pipelines {
             depth,
             term,
             resolve,
+            depth_only,
+            coarse_direct,
+            term_direct,
             output,
         }
     }

@@ -1,14 +1,20 @@
 //! The renderer: draws a [`GpuModel`] from a camera into a given texture
 //! view, so the window and `lfm render` share every line of it.
 //!
-//! One frame: a render pass clearing the accumulation target and depth,
-//! the depth pre-pass over all triangles, then the paper's texture-sorted
+//! The paper's frame: a render pass clearing the accumulation target and
+//! depth, the depth pre-pass over all triangles, then the texture-sorted
 //! loop: for each size group (its surface maps bound once), for each term,
-//! Eq. 8's term added into the float target with depth compare Equal. A
-//! draw adds `batch` terms from its instance index on: 1 is the paper's one
-//! pass per term; by default one draw per group adds them all, computing
-//! each fragment's taps once (measured by `lfm bench render`). A second
-//! pass resolves the sum to linear RGB into the output view.
+//! Eq. 8's term added into the float target with depth compare Equal; a
+//! second pass resolves the sum to linear RGB into the output view. A draw
+//! adds `batch` terms from its instance index on (1 is the paper's one
+//! pass per term).
+//!
+//! By default one draw per group adds every term, so each pixel is written
+//! once, by its visible triangle, with the sum held in f32 registers: that
+//! frame needs neither the float target nor the resolve, and draws in one
+//! pass straight into the output view (a depth-only pre-pass, then each
+//! group's draw converting its sum to linear RGB). Both ways are checked
+//! against the CPU reference renderer and timed by `lfm bench render`.
 
 use super::layout::FrameUniform;
 use super::model::GpuModel;
@@ -235,6 +241,10 @@ impl Renderer {
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;
         self.ensure_targets(device, (cam.width, cam.height));
+        if terms == 0 || batch >= terms {
+            self.render_direct(encoder, model, terms, view);
+            return;
+        }
         let targets = self.targets.as_ref().expect("ensured above");
         let (frame_bind, pipes) = (&self.frame_bind, &self.pipelines);
         {
@@ -305,6 +315,75 @@ impl Renderer {
         pass.set_bind_group(0, frame_bind, &[]);
         pass.set_bind_group(1, &targets.resolve_bind, &[]);
         pass.draw(0..3, 0..1);
+    }
+}
+
+impl Renderer {
+    /// One draw per group adds every term: one pass straight into `view`
+    /// (depth-only pre-pass, then each group's terms converted and written
+    /// by the pixel's visible triangle), no accumulation target or resolve.
+    /// Before term 1 the coarse level (or the background) is drawn instead.
+    fn render_direct(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        model: Option<&GpuModel>,
+        terms: usize,
+        view: &wgpu::TextureView,
+    ) {
+        let clear = match self.output {
+            Output::Float => wgpu::Color::TRANSPARENT,
+            Output::Display(bg) => wgpu::Color {
+                r: bg[0] as f64,
+                g: bg[1] as f64,
+                b: bg[2] as f64,
+                a: bg[3] as f64,
+            },
+        };
+        let depth = &self.targets.as_ref().expect("ensured by render").depth;
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("lfm light field, direct"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(clear),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        let Some(m) = model else {
+            return;
+        };
+        let pipes = &self.pipelines;
+        pass.set_bind_group(0, &self.frame_bind, &[]);
+        pass.set_bind_group(1, m.model_bind(), &[]);
+        let groups = &m.layout().groups;
+        let passes: &[&wgpu::RenderPipeline] = if terms == 0 {
+            &[&pipes.coarse_direct]
+        } else {
+            &[&pipes.depth_only, &pipes.term_direct]
+        };
+        for pipeline in passes {
+            pass.set_pipeline(pipeline);
+            for (g, grp) in groups.iter().enumerate() {
+                if grp.count > 0 {
+                    pass.set_bind_group(2, m.group_bind(g), &[]);
+                    pass.draw(3 * grp.start..3 * (grp.start + grp.count), 0..1);
+                }
+            }
+        }
     }
 }
 
