@@ -197,21 +197,20 @@ pub(super) fn factor_element(
                 applied[ch] += 1;
             }
         }
-        let (mut sse, mut cnt) = (0f64, 0u64);
         let [r0, r1, r2] = &resid;
-        // Zipped slices, not indices: no bounds checks in the hot loop.
-        for (((&a, &b), &c), &ok) in r0.iter().zip(r1).zip(r2).zip(&valid) {
-            if ok {
-                let r = [a, b, c];
-                let rgb = if opts.factoring == Factoring::Nmf {
-                    r
-                } else {
-                    ycrcb_to_rgb(r)
-                };
-                sse += rgb.iter().map(|&d| (d as f64) * (d as f64)).sum::<f64>();
-                cnt += 3;
-            }
+        let nmf = opts.factoring == Factoring::Nmf;
+        // Zipped slices, not indices: no bounds checks in the hot loop; four
+        // partial sums, each entry's by its index mod 4, so the f64 adds do
+        // not wait on each other; invalid entries add zero.
+        let mut part = [0f64; 4];
+        for (i, (((&a, &b), &c), &ok)) in r0.iter().zip(r1).zip(r2).zip(&valid).enumerate() {
+            let r = [a, b, c];
+            let rgb = if nmf { r } else { ycrcb_to_rgb(r) };
+            let d2: f64 = rgb.iter().map(|&d| (d as f64) * (d as f64)).sum();
+            part[i % 4] += if ok { d2 } else { 0.0 };
         }
+        let sse = (part[0] + part[1]) + (part[2] + part[3]);
+        let cnt = 3 * valid.iter().filter(|&&ok| ok).count() as u64;
         let mut r = RowError::default();
         if class == ElementClass::HighlightOrShadow {
             r.sse_highlight = sse;

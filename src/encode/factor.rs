@@ -73,16 +73,16 @@ impl Factors {
         iterations: u32,
         seconds: f64,
     ) -> f64 {
-        // Deflate and sum the residual's energy in one pass (the same order
-        // as `energy`, so the same sum).
-        let mut res = 0f64;
+        // Deflate and sum the residual's energy in one pass.
+        let mut sums = SumSquares::default();
         for (r, row) in a.chunks_mut(cols).enumerate() {
             let ur = su[r];
             for (x, &vc) in row.iter_mut().zip(&vf) {
                 *x -= ur * vc;
-                res += (*x as f64) * (*x as f64);
             }
+            sums.add(row);
         }
+        let res = sums.total();
         self.surface.push(su);
         self.view.push(vf);
         self.sigma.push(sigma);
@@ -117,8 +117,34 @@ impl Lcg {
     }
 }
 
+/// Σx² in f64 over four interleaved partial sums: one running sum is a
+/// chain of dependent adds, four keep the adder busy (the deflation's and
+/// the error rows' cost was that chain, not the arithmetic).
+#[derive(Default)]
+pub(super) struct SumSquares([f64; 4]);
+
+impl SumSquares {
+    pub(super) fn add(&mut self, xs: &[f32]) {
+        let mut quads = xs.chunks_exact(4);
+        for q in &mut quads {
+            for i in 0..4 {
+                self.0[i] += (q[i] as f64) * (q[i] as f64);
+            }
+        }
+        for (i, &x) in quads.remainder().iter().enumerate() {
+            self.0[i] += (x as f64) * (x as f64);
+        }
+    }
+
+    pub(super) fn total(&self) -> f64 {
+        (self.0[0] + self.0[1]) + (self.0[2] + self.0[3])
+    }
+}
+
 fn energy(a: &[f32]) -> f64 {
-    a.iter().map(|&x| (x as f64) * (x as f64)).sum()
+    let mut s = SumSquares::default();
+    s.add(a);
+    s.total()
 }
 
 /// Factors the row-major `rows × cols` matrix `a` (deflated in place) into at
