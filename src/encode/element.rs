@@ -86,16 +86,7 @@ pub(super) fn factor_element(
                     continue;
                 };
                 let (col, mask) = &decoded[k];
-                for ((a, ws), (cv, &m)) in acc
-                    .iter_mut()
-                    .zip(wsum.iter_mut())
-                    .zip(col.iter().zip(mask))
-                {
-                    for ch in 0..3 {
-                        a[ch] += w * cv[ch];
-                    }
-                    *ws += w * m;
-                }
+                blend_into(&mut acc, &mut wsum, col, mask, w);
             }
             for i in 0..texels {
                 let (v, ok) = if wsum[i] > 1e-6 {
@@ -253,6 +244,22 @@ pub(super) fn factor_element(
         row_seconds,
         basis,
     })
+}
+
+/// Adds one camera's masked colours, weighted by `w`, to a cell's sums
+/// (AVX2 where the CPU has it: the same operations, so the same bits).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn blend_into(acc: &mut [[f32; 3]], wsum: &mut [f32], col: &[[f32; 3]], mask: &[f32], w: f32) {
+    for ((a, ws), (cv, &m)) in acc
+        .iter_mut()
+        .zip(wsum.iter_mut())
+        .zip(col.iter().zip(mask))
+    {
+        for ch in 0..3 {
+            a[ch] += w * cv[ch];
+        }
+        *ws += w * m;
+    }
 }
 
 pub(super) fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {

@@ -73,16 +73,7 @@ impl Factors {
         iterations: u32,
         seconds: f64,
     ) -> f64 {
-        // Deflate and sum the residual's energy in one pass.
-        let mut sums = SumSquares::default();
-        for (r, row) in a.chunks_mut(cols).enumerate() {
-            let ur = su[r];
-            for (x, &vc) in row.iter_mut().zip(&vf) {
-                *x -= ur * vc;
-            }
-            sums.add(row);
-        }
-        let res = sums.total();
+        let res = deflate(a, cols, &su, &vf);
         self.surface.push(su);
         self.view.push(vf);
         self.sigma.push(sigma);
@@ -91,6 +82,21 @@ impl Factors {
         self.seconds.push(seconds);
         res
     }
+}
+
+/// Removes `su vfᵀ` from the row-major matrix `a` and returns the
+/// residual's energy, in one pass (AVX2 where the CPU has it, as
+/// [`mat_vec_t`]: the same bits).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn deflate(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) -> f64 {
+    let mut sums = SumSquares::default();
+    for (row, &ur) in a.chunks_mut(cols).zip(su) {
+        for (x, &vc) in row.iter_mut().zip(vf) {
+            *x -= ur * vc;
+        }
+        sums.add(row);
+    }
+    sums.total()
 }
 
 /// Flips a singular pair so that the view vector sums positive: term 1 is
@@ -124,6 +130,7 @@ impl Lcg {
 pub(super) struct SumSquares([f64; 4]);
 
 impl SumSquares {
+    #[inline(always)]
     pub(super) fn add(&mut self, xs: &[f32]) {
         let mut quads = xs.chunks_exact(4);
         for q in &mut quads {
@@ -232,6 +239,10 @@ fn normalise(x: &mut [f64]) -> f64 {
 }
 
 /// u = A v (row-major `a`, `cols` wide) and, in the same pass, acc = Aᵀu.
+/// Compiled also for AVX2, chosen at run time: the eight partial sums fill
+/// one 256-bit register instead of two 128-bit ones, with the same
+/// operations in the same order (no FMA), so the same bits.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 fn mat_vec_t(a: &[f32], cols: usize, v: &[f64], u: &mut [f64], acc: &mut [f32]) {
     let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
     acc.iter_mut().for_each(|x| *x = 0.0);

@@ -21,6 +21,42 @@ pub struct DepthBuffer {
     id: Vec<u32>,
 }
 
+/// A triangle's ray-test terms that do not depend on the pixel (every ray
+/// starts at the camera).
+struct RayTriangle {
+    e1: Vec3,
+    e2: Vec3,
+    s: Vec3,
+    q: Vec3,
+    tq: f32,
+}
+
+/// One row of pixels against one triangle: the BVH's Möller–Trumbore test
+/// (`raycast`'s `intersect`), the same operations on the same values, so
+/// the same bits, but evaluated for every pixel and the tests combined
+/// without branches (each negated as `intersect` writes it, so a NaN goes
+/// the same way), which lets the row vectorise (AVX2 where the CPU has it).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn raster_span(tri: &RayTriangle, dirs: &[Vec3], depth: &mut [f32], id: &mut [u32], t: u32) {
+    for ((d, dep), out) in dirs.iter().zip(depth.iter_mut()).zip(id.iter_mut()) {
+        let p = d.cross(tri.e2);
+        let det = tri.e1.dot(p);
+        let inv = 1.0 / det;
+        let u = tri.s.dot(p) * inv;
+        let vv = d.dot(tri.q) * inv;
+        let dist = tri.tq * inv;
+        // The BVH's rule: t in (0, ∞), the nearest kept.
+        let hit = !(det.abs() < 1e-12)
+            & (0.0..=1.0).contains(&u)
+            & !(vv < 0.0 || u + vv > 1.0)
+            & (dist > 0.0 && dist < *dep);
+        if hit {
+            *dep = dist;
+            *out = t;
+        }
+    }
+}
+
 impl DepthBuffer {
     /// Casts one ray through every pixel centre.
     pub fn render(cam: &Camera, bvh: &Bvh) -> DepthBuffer {
@@ -100,31 +136,16 @@ impl DepthBuffer {
             let s = origin - v[0];
             let q = s.cross(e1);
             let tq = e2.dot(q);
+            let tri = RayTriangle { e1, e2, s, q, tq };
             for y in y0..=y1 {
-                for x in x0..=x1 {
-                    let k = (y * w + x) as usize;
-                    let d = dirs[k];
-                    let p = d.cross(e2);
-                    let det = e1.dot(p);
-                    if det.abs() < 1e-12 {
-                        continue;
-                    }
-                    let inv = 1.0 / det;
-                    let u = s.dot(p) * inv;
-                    if !(0.0..=1.0).contains(&u) {
-                        continue;
-                    }
-                    let vv = d.dot(q) * inv;
-                    if vv < 0.0 || u + vv > 1.0 {
-                        continue;
-                    }
-                    let dist = tq * inv;
-                    // The BVH's rule: t in (0, ∞), the nearest kept.
-                    if dist > 0.0 && dist < depth[k] {
-                        depth[k] = dist;
-                        id[k] = t as u32;
-                    }
-                }
+                let row = (y * w + x0) as usize..=(y * w + x1) as usize;
+                raster_span(
+                    &tri,
+                    &dirs[row.clone()],
+                    &mut depth[row.clone()],
+                    &mut id[row],
+                    t as u32,
+                );
             }
         }
         DepthBuffer {
