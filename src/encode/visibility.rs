@@ -45,11 +45,11 @@ fn raster_span(tri: &RayTriangle, dirs: &[Vec3], depth: &mut [f32], id: &mut [u3
         let u = tri.s.dot(p) * inv;
         let vv = d.dot(tri.q) * inv;
         let dist = tri.tq * inv;
-        // The BVH's rule: t in (0, ∞), the nearest kept.
-        let hit = !(det.abs() < 1e-12)
-            & (0.0..=1.0).contains(&u)
-            & !(vv < 0.0 || u + vv > 1.0)
-            & (dist > 0.0 && dist < *dep);
+        // `intersect`'s rejections, negated as a whole (so a NaN goes the
+        // same way), then the BVH's rule: t in (0, ∞), the nearest kept.
+        let parallel = det.abs() < 1e-12;
+        let outside = vv < 0.0 || u + vv > 1.0;
+        let hit = !parallel & (0.0..=1.0).contains(&u) & !outside & (dist > 0.0 && dist < *dep);
         if hit {
             *dep = dist;
             *out = t;
