@@ -248,51 +248,21 @@ impl Renderer {
         let targets = self.targets.as_ref().expect("ensured above");
         let (frame_bind, pipes) = (&self.frame_bind, &self.pipelines);
         {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("lfm light field"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &targets.accumulation,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = light_field_pass(
+                encoder,
+                "lfm light field",
+                &targets.accumulation,
+                wgpu::Color::TRANSPARENT,
+                &targets.depth,
+            );
             if let Some(m) = model {
                 pass.set_bind_group(0, frame_bind, &[]);
                 pass.set_bind_group(1, m.model_bind(), &[]);
-                let groups = &m.layout().groups;
                 pass.set_pipeline(&pipes.depth);
-                for (g, grp) in groups.iter().enumerate() {
-                    if grp.count > 0 {
-                        pass.set_bind_group(2, m.group_bind(g), &[]);
-                        pass.draw(3 * grp.start..3 * (grp.start + grp.count), 0..1);
-                    }
-                }
+                draw_groups(&mut pass, m, &[0]);
                 pass.set_pipeline(&pipes.term);
-                for (g, grp) in groups.iter().enumerate() {
-                    if grp.count == 0 {
-                        continue;
-                    }
-                    pass.set_bind_group(2, m.group_bind(g), &[]);
-                    for k in (0..terms).step_by(batch) {
-                        let k = k as u32;
-                        pass.draw(3 * grp.start..3 * (grp.start + grp.count), k..k + 1);
-                    }
-                }
+                let firsts: Vec<u32> = (0..terms as u32).step_by(batch).collect();
+                draw_groups(&mut pass, m, &firsts);
             }
         }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -340,36 +310,13 @@ impl Renderer {
             },
         };
         let depth = &self.targets.as_ref().expect("ensured by render").depth;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("lfm light field, direct"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(clear),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = light_field_pass(encoder, "lfm light field, direct", view, clear, depth);
         let Some(m) = model else {
             return;
         };
         let pipes = &self.pipelines;
         pass.set_bind_group(0, &self.frame_bind, &[]);
         pass.set_bind_group(1, m.model_bind(), &[]);
-        let groups = &m.layout().groups;
         let passes: &[&wgpu::RenderPipeline] = if terms == 0 {
             &[&pipes.coarse_direct]
         } else {
@@ -377,12 +324,55 @@ impl Renderer {
         };
         for pipeline in passes {
             pass.set_pipeline(pipeline);
-            for (g, grp) in groups.iter().enumerate() {
-                if grp.count > 0 {
-                    pass.set_bind_group(2, m.group_bind(g), &[]);
-                    pass.draw(3 * grp.start..3 * (grp.start + grp.count), 0..1);
-                }
-            }
+            draw_groups(&mut pass, m, &[0]);
+        }
+    }
+}
+
+/// A render pass clearing `view` to `clear` and `depth` to the far plane,
+/// the depth discarded at the end.
+fn light_field_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    view: &wgpu::TextureView,
+    clear: wgpu::Color,
+    depth: &wgpu::TextureView,
+) -> wgpu::RenderPass<'e> {
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(clear),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
+/// Each non-empty size group's triangles (its maps bound), one draw per
+/// entry of `firsts`, the first term that draw adds (its instance index).
+fn draw_groups(pass: &mut wgpu::RenderPass<'_>, m: &GpuModel, firsts: &[u32]) {
+    for (g, grp) in m.layout().groups.iter().enumerate() {
+        if grp.count == 0 {
+            continue;
+        }
+        pass.set_bind_group(2, m.group_bind(g), &[]);
+        for &k in firsts {
+            pass.draw(3 * grp.start..3 * (grp.start + grp.count), k..k + 1);
         }
     }
 }
