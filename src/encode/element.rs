@@ -180,11 +180,7 @@ pub(super) fn factor_element(
             let f = &factors[ch];
             while applied[ch] < want[ch].min(f.sigma.len()) {
                 let (u, v) = (&f.surface[applied[ch]], &f.view[applied[ch]]);
-                for (r, row) in resid[ch].chunks_mut(n2).enumerate() {
-                    for (x, &vc) in row.iter_mut().zip(v) {
-                        *x -= u[r] * vc;
-                    }
-                }
+                factor::remove_term(&mut resid[ch], n2, u, v);
                 applied[ch] += 1;
             }
         }

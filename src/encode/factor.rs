@@ -91,12 +91,26 @@ impl Factors {
 fn deflate(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) -> f64 {
     let mut sums = SumSquares::default();
     for (row, &ur) in a.chunks_mut(cols).zip(su) {
-        for (x, &vc) in row.iter_mut().zip(vf) {
-            *x -= ur * vc;
-        }
+        remove_row(row, ur, vf);
         sums.add(row);
     }
     sums.total()
+}
+
+/// Removes `su vfᵀ` from the row-major matrix `a` (the error rows' replay
+/// of terms the factoring found), the same operations as [`deflate`].
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+pub(super) fn remove_term(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) {
+    for (row, &ur) in a.chunks_mut(cols).zip(su) {
+        remove_row(row, ur, vf);
+    }
+}
+
+#[inline(always)]
+fn remove_row(row: &mut [f32], ur: f32, vf: &[f32]) {
+    for (x, &vc) in row.iter_mut().zip(vf) {
+        *x -= ur * vc;
+    }
 }
 
 /// Flips a singular pair so that the view vector sums positive: term 1 is

@@ -115,7 +115,7 @@ pub struct Pipelines {
     pub term: wgpu::RenderPipeline,
     /// Accumulated sum to the output.
     pub resolve: wgpu::RenderPipeline,
-    /// The direct path's pre-pass: depth only, no fragment shader.
+    /// The direct path's pre-pass: depth only (colour writes masked).
     pub depth_only: wgpu::RenderPipeline,
     /// The direct path before term 1: the coarse level (or the
     /// background) straight to the output, depth written.
@@ -159,22 +159,10 @@ impl Pipelines {
         });
         let light_field = |label: &str,
                            fs: &str,
-                           format: wgpu::TextureFormat,
-                           blend: Option<wgpu::BlendState>,
+                           target: wgpu::ColorTargetState,
                            write: bool,
                            compare: wgpu::CompareFunction| {
-            // The depth-only pre-pass keeps the pass's colour target (a
-            // pipeline must match it) with nothing written.
-            let write_mask = if fs == "fs_depth_only" {
-                wgpu::ColorWrites::empty()
-            } else {
-                wgpu::ColorWrites::ALL
-            };
-            let targets = [Some(wgpu::ColorTargetState {
-                format,
-                blend,
-                write_mask,
-            })];
+            let targets = [Some(target)];
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&main_layout),
@@ -213,22 +201,31 @@ impl Pipelines {
             dst_factor: wgpu::BlendFactor::One,
             operation: wgpu::BlendOperation::Add,
         };
+        // Colour targets: written whole, blended by adding, or (the
+        // depth-only pre-pass, which must still match its pass's target)
+        // not written at all.
+        let write = |format| wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        };
         let depth = light_field(
             "lfm depth pre-pass",
             "fs_depth",
-            accumulation,
-            None,
+            write(accumulation),
             true,
             wgpu::CompareFunction::Less,
         );
         let term = light_field(
             "lfm term pass",
             "fs_term",
-            accumulation,
-            Some(wgpu::BlendState {
-                color: add,
-                alpha: add,
-            }),
+            wgpu::ColorTargetState {
+                blend: Some(wgpu::BlendState {
+                    color: add,
+                    alpha: add,
+                }),
+                ..write(accumulation)
+            },
             false,
             wgpu::CompareFunction::Equal,
         );
@@ -236,24 +233,24 @@ impl Pipelines {
         let depth_only = light_field(
             "lfm depth-only pre-pass",
             "fs_depth_only",
-            output,
-            None,
+            wgpu::ColorTargetState {
+                write_mask: wgpu::ColorWrites::empty(),
+                ..write(output)
+            },
             true,
             wgpu::CompareFunction::Less,
         );
         let coarse_direct = light_field(
             "lfm coarse level, direct",
             "fs_coarse_direct",
-            output,
-            None,
+            write(output),
             true,
             wgpu::CompareFunction::Less,
         );
         let term_direct = light_field(
             "lfm terms, direct",
             "fs_term_direct",
-            output,
-            None,
+            write(output),
             false,
             wgpu::CompareFunction::Equal,
         );

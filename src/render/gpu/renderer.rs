@@ -33,12 +33,20 @@ pub enum Output {
     Display([f32; 4]),
 }
 
+/// The float target the paper's additive passes sum into, and the
+/// resolve's binding of it.
+struct Accumulation {
+    view: wgpu::TextureView,
+    resolve_bind: wgpu::BindGroup,
+}
+
 /// Size-dependent targets.
 struct Targets {
     size: (u32, u32),
-    accumulation: wgpu::TextureView,
     depth: wgpu::TextureView,
-    resolve_bind: wgpu::BindGroup,
+    /// Made on the first frame drawn through it: the default (direct)
+    /// frame never needs it.
+    accumulation: Option<Accumulation>,
 }
 
 /// Pipelines and targets; the model is passed per frame.
@@ -158,44 +166,48 @@ impl Renderer {
         self.output = output;
     }
 
-    fn ensure_targets(&mut self, device: &wgpu::Device, size: (u32, u32)) {
+    /// The depth target at `size`, and the float target too when
+    /// `accumulate` (each remade only when the size changes).
+    fn ensure_targets(&mut self, device: &wgpu::Device, size: (u32, u32), accumulate: bool) {
         let size = (size.0.max(1), size.1.max(1));
+        let tex = |label: &str, format: wgpu::TextureFormat| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: wgpu::Extent3d {
+                        width: size.0,
+                        height: size.1,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                        | wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default())
+        };
         if self.targets.as_ref().is_none_or(|t| t.size != size) {
-            let tex = |label: &str, format: wgpu::TextureFormat| {
-                device
-                    .create_texture(&wgpu::TextureDescriptor {
-                        label: Some(label),
-                        size: wgpu::Extent3d {
-                            width: size.0,
-                            height: size.1,
-                            depth_or_array_layers: 1,
-                        },
-                        mip_level_count: 1,
-                        sample_count: 1,
-                        dimension: wgpu::TextureDimension::D2,
-                        format,
-                        usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                            | wgpu::TextureUsages::TEXTURE_BINDING,
-                        view_formats: &[],
-                    })
-                    .create_view(&Default::default())
-            };
-            let accumulation = tex("lfm accumulation", self.accumulation);
-            let depth = tex("lfm depth", DEPTH);
+            self.targets = Some(Targets {
+                size,
+                depth: tex("lfm depth", DEPTH),
+                accumulation: None,
+            });
+        }
+        let targets = self.targets.as_mut().expect("made above");
+        if accumulate && targets.accumulation.is_none() {
+            let view = tex("lfm accumulation", self.accumulation);
             let resolve_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("lfm resolve"),
                 layout: &self.layouts.resolve,
                 entries: &[wgpu::BindGroupEntry {
                     binding: 0,
-                    resource: wgpu::BindingResource::TextureView(&accumulation),
+                    resource: wgpu::BindingResource::TextureView(&view),
                 }],
             });
-            self.targets = Some(Targets {
-                size,
-                accumulation,
-                depth,
-                resolve_bind,
-            });
+            targets.accumulation = Some(Accumulation { view, resolve_bind });
         }
     }
 
@@ -240,18 +252,20 @@ impl Renderer {
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;
-        self.ensure_targets(device, (cam.width, cam.height));
-        if terms == 0 || batch >= terms {
+        let direct = terms == 0 || batch >= terms;
+        self.ensure_targets(device, (cam.width, cam.height), !direct);
+        if direct {
             self.render_direct(encoder, model, terms, view);
             return;
         }
         let targets = self.targets.as_ref().expect("ensured above");
+        let acc = targets.accumulation.as_ref().expect("ensured above");
         let (frame_bind, pipes) = (&self.frame_bind, &self.pipelines);
         {
             let mut pass = light_field_pass(
                 encoder,
                 "lfm light field",
-                &targets.accumulation,
+                &acc.view,
                 wgpu::Color::TRANSPARENT,
                 &targets.depth,
             );
@@ -283,12 +297,10 @@ impl Renderer {
         });
         pass.set_pipeline(&pipes.resolve);
         pass.set_bind_group(0, frame_bind, &[]);
-        pass.set_bind_group(1, &targets.resolve_bind, &[]);
+        pass.set_bind_group(1, &acc.resolve_bind, &[]);
         pass.draw(0..3, 0..1);
     }
-}
 
-impl Renderer {
     /// One draw per group adds every term: one pass straight into `view`
     /// (depth-only pre-pass, then each group's terms converted and written
     /// by the pixel's visible triangle), no accumulation target or resolve.
