@@ -20,6 +20,7 @@ fn rules_0_1(terms: usize) -> Options {
         texel_density: 0.5,
         size_classes: vec![2, 4, 8, 16, 32],
         chroma_codebook: 0,
+        two_sided: false,
         ..Default::default()
     }
 }
@@ -38,9 +39,10 @@ fn decoded(bytes: &[u8]) -> Model {
 
 /// On the teapot (Mitsuba, anti-aliased silhouettes, a full sphere of 200
 /// views) the defaults give more image PSNR for fewer bytes than the 0.1
-/// rules. Measured: K = 2 27.94 against 27.28 dB in 1.25 against 3.07 MB
-/// of archive (the whole comparison in the README's *Fidelity per byte*);
-/// the test asks for +0.4 dB in at most half the bytes.
+/// rules: one term of the defaults against two of 0.1. Measured: 27.95
+/// against 27.28 dB in 1.23 against 3.07 MB of archive (the whole
+/// comparison in the README's *Fidelity per byte*); the test asks for
+/// +0.4 dB in at most half the bytes.
 #[test]
 fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
     let Some(dir) = util::shared_capture("teapot") else {
@@ -50,22 +52,56 @@ fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
     let run = |opts: &Options| {
         let model = decoded(&archive(&encode(&cap, opts).unwrap().model));
         let bytes = archive(&model).len();
-        let psnr = eval_model(&cap, &model, &[(2, 0)], None).unwrap().terms[0].image_psnr_db;
+        let k = opts.terms;
+        let psnr = eval_model(&cap, &model, &[(k, 0)], None).unwrap().terms[0].image_psnr_db;
         (psnr, bytes)
     };
     let (new_db, new_bytes) = run(&Options {
-        terms: 2,
+        terms: 1,
         ..Default::default()
     });
     let (old_db, old_bytes) = run(&rules_0_1(2));
     eprintln!(
-        "teapot K=2: {new_db:.2} dB in {new_bytes} bytes against {old_db:.2} dB in {old_bytes}"
+        "teapot: K=1 {new_db:.2} dB in {new_bytes} bytes against 0.1's K=2 {old_db:.2} dB in {old_bytes}"
     );
     assert!(new_db >= old_db + 0.4, "{new_db:.2} against {old_db:.2} dB");
     assert!(
         (new_bytes as f64) <= 0.5 * old_bytes as f64,
         "{new_bytes} against {old_bytes} bytes"
     );
+}
+
+/// The teapot is an open mesh: its body's inside shows through the gap
+/// under the lid and inside the spout. With back sides those pixels get
+/// the inside's own light field instead of the outside's. Measured at
+/// K = 1: 27.19 dB one-sided, 27.95 dB with 396 back sides; the test asks
+/// for +0.5 dB.
+#[test]
+fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
+    let Some(dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let run = |two_sided: bool| {
+        let enc = encode(
+            &cap,
+            &Options {
+                terms: 1,
+                two_sided,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let psnr = eval_model(&cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db;
+        (psnr, enc.back_sides, enc.model.geometry.triangles.len())
+    };
+    let (one_db, none, tris) = run(false);
+    let (two_db, twins, tris2) = run(true);
+    eprintln!("teapot K=1: one-sided {one_db:.2} dB, with {twins} back sides {two_db:.2} dB");
+    assert_eq!(none, 0);
+    assert_eq!(tris, cap.mesh.triangles.len());
+    assert!(twins > 100 && tris2 == tris + twins, "{twins} back sides");
+    assert!(two_db >= one_db + 0.5, "{two_db:.2} against {one_db:.2} dB");
 }
 
 /// Chroma view maps are shared: per term and channel at most the codebook's

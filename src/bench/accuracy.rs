@@ -119,6 +119,11 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         ));
         out.push(v("edge-fill", &|o| o.fill = true, Quantise::None));
         out.push(v(
+            "edge-one-sided",
+            &|o| o.two_sided = false,
+            Quantise::None,
+        ));
+        out.push(v(
             "edge-own-chroma-views",
             &|o| o.chroma_codebook = 0,
             Quantise::None,
@@ -202,6 +207,7 @@ pub fn run(
         let o = &var.opts;
         let shares_sampling = o.sampling == base.sampling
             && o.fill == base.fill
+            && o.two_sided == base.two_sided
             && o.texel_rule == base.texel_rule
             && o.texel_density == base.texel_density
             && o.size_classes == base.size_classes

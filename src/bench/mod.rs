@@ -122,6 +122,8 @@ pub struct Report {
     pub part_views_added: usize,
     /// The share of the mesh's area that some training photo sees.
     pub seen_area_share: f64,
+    /// Triangles that photos see from behind, given a back side.
+    pub back_sides: usize,
     /// Time per stage.
     pub seconds: StageSeconds,
 }
@@ -195,6 +197,7 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         part_views_tried: enc.part_views_tried,
         part_views_added: enc.part_views_added,
         seen_area_share: enc.seen_area_share,
+        back_sides: enc.back_sides,
         seconds: StageSeconds {
             setup: secs(enc.timings.setup),
             visibility: secs(enc.timings.visibility),
@@ -221,8 +224,9 @@ impl std::fmt::Display for Report {
         writeln!(f, "split: {}", self.split)?;
         writeln!(
             f,
-            "surface seen by the training photos: {:.1}% of its area",
-            100.0 * self.seen_area_share
+            "surface seen by the training photos: {:.1}% of its area; {} triangles seen from behind got a back side",
+            100.0 * self.seen_area_share,
+            self.back_sides
         )?;
         writeln!(
             f,

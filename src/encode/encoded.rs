@@ -62,4 +62,6 @@ pub struct Encoded {
     pub part_views_tried: usize,
     /// The share of the mesh's area that at least one training photo sees.
     pub seen_area_share: f64,
+    /// Triangles that photos see from behind, given a back side.
+    pub back_sides: usize,
 }

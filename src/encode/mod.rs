@@ -1,7 +1,8 @@
 //! The encoder: capture → visibility → surface resampling → partition → view
 //! resampling → non-uniform factoring → [`Model`].
 //!
-//! Stages, each in its own file: [`visibility`] (ID/depth buffers, K,
+//! Stages, each in its own file: [`sides`] (back sides for the triangles of
+//! an open mesh that photos see from behind), [`visibility`] (ID/depth buffers, K,
 //! validity, bilinear texel samples), [`partition`] (edge or vertex weights,
 //! local frames), [`views`] (Delaunay view resampling), [`factor`] (power
 //! iteration). This file chooses size classes and term counts and runs the
@@ -15,6 +16,7 @@ mod options;
 pub mod partition;
 mod raw;
 mod sample;
+pub mod sides;
 mod view_resample;
 pub mod views;
 pub mod visibility;
@@ -73,8 +75,8 @@ fn progress(on: bool, len: u64, what: &str) -> indicatif::ProgressBar {
 /// view-independent texture, collapsed onto the vertices). A few bytes per
 /// vertex, so a viewer shows the object, shaded as the photos show it on
 /// average, before term 1 arrives; vertices no photo sees stay black.
-fn coarse_colours(capture: &Capture, sampled: &Sampled) -> Vec<[f32; 3]> {
-    let mesh = &capture.mesh;
+fn coarse_colours(sampled: &Sampled) -> Vec<[f32; 3]> {
+    let mesh = &sampled.mesh;
     let per_triangle: Vec<(Vec<[f32; 3]>, Vec<bool>)> = (0..mesh.triangles.len())
         .into_par_iter()
         .map(|t| {
@@ -131,14 +133,15 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         || opts.k_part != sampled.k_part
         || opts.sampling != sampled.sampling
         || opts.fill != sampled.fill
+        || opts.two_sided != sampled.two_sided
     {
         return Err(EncodeError::Options(
-            "size classes, texel density, k_part and the sample rule must match the sampling's"
+            "size classes, texel density, k_part, the sample rule and back sides must match the sampling's"
                 .into(),
         ));
     }
     let t_el = Instant::now();
-    let mesh = &capture.mesh;
+    let mesh = &sampled.mesh;
     let cams = &capture.train;
     let classes = &opts.size_classes;
     let tps = &sampled.texels_per_side;
@@ -297,7 +300,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             geometry,
             maps,
             coarse: if opts.coarse {
-                coarse_colours(capture, sampled)
+                coarse_colours(sampled)
             } else {
                 Vec::new()
             },
@@ -319,5 +322,6 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         part_views_added: part_added,
         part_views_tried: part_tried,
         seen_area_share: sampled.seen_area_share,
+        back_sides: sampled.back_sides,
     })
 }

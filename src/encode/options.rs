@@ -90,6 +90,10 @@ pub struct Options {
     /// Fill a view's invalid texels from the views valid there (see
     /// `encode::sample`), rather than leaving them out of its cells' blends.
     pub fill: bool,
+    /// Give the triangles that photos see from behind a back side of their
+    /// own (see `encode::sides`), instead of showing their front's light
+    /// field from behind.
+    pub two_sided: bool,
     /// Store the coarse level (a colour per vertex, shown before term 1).
     pub coarse: bool,
     /// Codewords per term of the shared luma view maps (0: every element
@@ -135,6 +139,7 @@ impl Default for Options {
             size_classes: (2..=16).collect(),
             sampling: SampleRule::Coverage,
             fill: false,
+            two_sided: true,
             coarse: true,
             luma_codebook: 0,
             chroma_codebook: 16,

@@ -4,7 +4,7 @@
 use super::views::ViewSet;
 use super::visibility::{self, DepthBuffer, SampleRule, ViewSample};
 use super::{EncodeError, Options, Result, TexelRule, progress};
-use crate::capture::Camera;
+use crate::capture::{Camera, Mesh};
 use crate::capture::{Capture, Photo};
 use crate::model::{texel_barycentrics, texel_count};
 use glam::Vec3;
@@ -17,6 +17,11 @@ use std::time::{Duration, Instant};
 /// depend on the partition, the view grid, the terms or the factoring, so
 /// variants of those can share it.
 pub struct Sampled {
+    /// The mesh the samples index: the capture's, then the twins of the
+    /// triangles seen from behind (see `encode::sides`).
+    pub mesh: Mesh,
+    /// How many twins it got.
+    pub back_sides: usize,
     /// The share of the mesh's area that at least one training photo sees
     /// (a visible texel with foreground alpha, K above the part-visible threshold).
     pub seen_area_share: f64,
@@ -30,6 +35,7 @@ pub struct Sampled {
     pub(super) k_part: f32,
     pub(super) sampling: SampleRule,
     pub(super) fill: bool,
+    pub(super) two_sided: bool,
     pub(super) samples: Arc<Vec<Vec<ViewSample>>>,
     pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
     /// Triangle × photo sample sets kept.
@@ -80,7 +86,12 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         return Err(EncodeError::Input("too many cameras".into()));
     }
     let t0 = Instant::now();
-    let mesh = &capture.mesh;
+    let (mesh, back_sides) = if opts.two_sided {
+        super::sides::with_back_sides(&capture.mesh, cams)
+    } else {
+        (capture.mesh.clone(), 0)
+    };
+    let mesh = &mesh;
     let n_tris = mesh.triangles.len();
     let face_normals: Vec<Vec3> = (0..n_tris)
         .map(|t| {
@@ -248,6 +259,8 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         .collect();
     let visibility_time = t1.elapsed();
     Ok(Sampled {
+        mesh: mesh.clone(),
+        back_sides,
         seen_area_share,
         triangle_class,
         texels_per_side: tps,
@@ -257,6 +270,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         k_part: opts.k_part,
         sampling: opts.sampling,
         fill: opts.fill,
+        two_sided: opts.two_sided,
         samples: Arc::new(samples),
         fallback: Arc::new(fallback),
         view_samples,

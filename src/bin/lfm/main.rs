@@ -220,6 +220,10 @@ struct EncodeOptions {
     /// Delaunay interpolation) instead of leaving them out of its cells' blends.
     #[arg(long)]
     fill: bool,
+    /// Leave open surfaces one-sided: no back side for the triangles that photos
+    /// see from behind (they show their front's light field from behind).
+    #[arg(long)]
+    one_sided: bool,
     /// Which projected size sets a triangle's texels: sharpest (longest side in the
     /// closest view, rounded up) or median (mean side in the median view, rounded).
     #[arg(long, value_enum, default_value_t = TexelRuleArg::Median)]
@@ -299,6 +303,7 @@ impl EncodeOptions {
             factoring,
             sampling,
             fill: self.fill,
+            two_sided: !self.one_sided,
             luma_codebook: self.luma_codebook,
             chroma_codebook: self.chroma_codebook,
             texel_rule: match self.texel_rule {
