@@ -73,35 +73,55 @@ fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
 
 /// The teapot is an open mesh: its body's inside shows through the gap
 /// under the lid and inside the spout. With back sides those pixels get
-/// the inside's own light field instead of the outside's. Measured at
-/// K = 1: 27.19 dB one-sided, 27.95 dB with 396 back sides; the test asks
-/// for +0.5 dB.
+/// the inside's own light field instead of the outside's, with one term
+/// each. Measured at K = 1: 27.19 dB one-sided, 27.95 dB with 396 back
+/// sides; the test asks for +0.5 dB, and at K = 2 for the back sides'
+/// elements to hold one term per channel while the others hold two.
 #[test]
 fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
     let Some(dir) = util::shared_capture("teapot") else {
         return;
     };
     let cap = Capture::open(&dir).unwrap();
+    let n = cap.mesh.triangles.len();
     let run = |two_sided: bool| {
         let enc = encode(
             &cap,
             &Options {
-                terms: 1,
+                terms: 2,
                 two_sided,
                 ..Default::default()
             },
         )
         .unwrap();
         let psnr = eval_model(&cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db;
-        (psnr, enc.back_sides, enc.model.geometry.triangles.len())
+        (psnr, enc)
     };
-    let (one_db, none, tris) = run(false);
-    let (two_db, twins, tris2) = run(true);
+    let (one_db, one) = run(false);
+    let (two_db, two) = run(true);
+    let twins = two.back_sides;
     eprintln!("teapot K=1: one-sided {one_db:.2} dB, with {twins} back sides {two_db:.2} dB");
-    assert_eq!(none, 0);
-    assert_eq!(tris, cap.mesh.triangles.len());
-    assert!(twins > 100 && tris2 == tris + twins, "{twins} back sides");
+    assert_eq!(one.back_sides, 0);
+    assert_eq!(one.model.geometry.triangles.len(), n);
+    assert!(
+        twins > 100 && two.model.geometry.triangles.len() == n + twins,
+        "{twins} back sides"
+    );
     assert!(two_db >= one_db + 0.5, "{two_db:.2} against {one_db:.2} dB");
+    let geom = &two.model.geometry;
+    let (mut back, mut front) = (0, 0);
+    for (el, maps) in geom.elements.iter().zip(&two.model.maps) {
+        let terms = maps.channels.each_ref().map(|c| c.len());
+        if el.triangles.iter().all(|&t| t as usize >= n) {
+            assert_eq!(terms, [1, 1, 1]);
+            back += 1;
+        } else {
+            assert!(el.triangles.iter().all(|&t| (t as usize) < n));
+            assert_eq!(terms[0], 2);
+            front += 1;
+        }
+    }
+    assert!(back > 0 && front > 0);
 }
 
 /// Chroma view maps are shared: per term and channel at most the codebook's

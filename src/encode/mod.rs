@@ -175,9 +175,26 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     bar.finish_and_clear();
     let part_tried = resampled.iter().map(|r| r.part_tried).sum();
     let part_added = resampled.iter().map(|r| r.part_added).sum();
-    let mean_y: Vec<f32> = resampled.iter().map(|r| r.mean_y).collect();
+    // Back sides (the last triangles, with vertices of their own, so their
+    // elements hold nothing else) are left out of the brightness ranking:
+    // an open surface's dark inside would take the highlights' terms.
+    let first_back = (mesh.triangles.len() - sampled.back_sides) as u32;
+    let back: Vec<bool> = elements
+        .iter()
+        .map(|el| !el.triangles.is_empty() && el.triangles.iter().all(|&t| t >= first_back))
+        .collect();
+    let mean_y: Vec<f32> = resampled
+        .iter()
+        .zip(&back)
+        .map(|(r, &b)| if b { f32::NAN } else { r.mean_y })
+        .collect();
     let blends: Vec<Vec<Blend>> = resampled.into_iter().map(|r| r.blends).collect();
-    let class = classify(&mean_y);
+    let mut class = classify(&mean_y);
+    for (c, &b) in class.iter_mut().zip(&back) {
+        if b {
+            *c = ElementClass::BackSide;
+        }
+    }
     let view_resampling = t2.elapsed();
 
     let weight_tables: Vec<Vec<[f32; 3]>> = classes

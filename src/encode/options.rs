@@ -51,6 +51,13 @@ pub enum Factoring {
 /// from the data's own brightness distribution, not a fixed level.
 pub const HIGHLIGHT_SHARE: f64 = 0.25;
 
+/// Terms of a back side's element. A back side is seen from few photos,
+/// each through whatever gap shows it, so its view dependence is sampled
+/// too sparsely for more terms to fit anything but noise: on the teapot,
+/// one term gives 29.22 dB at K = 3 where two give 29.21 and three 29.23,
+/// for 0.6 MB (19 %) fewer bytes.
+pub const BACK_SIDE_TERMS: usize = 1;
+
 /// Encoder settings; `Default` gives the values the README states.
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -197,12 +204,16 @@ impl Options {
 
     /// Terms [Y, Cr, Cb] for an element of `class` under `rule` with mean `k`.
     pub fn terms_for(&self, k: usize, class: ElementClass, psnr_terms: usize) -> [usize; 3] {
+        if class == ElementClass::BackSide {
+            let y = k.clamp(1, BACK_SIDE_TERMS);
+            return [y; 3];
+        }
         let y = match self.rule {
             TermsRule::Uniform => k,
             TermsRule::Brightness => match class {
                 ElementClass::HighlightOrShadow => k + 1,
                 ElementClass::LeastDeviating => k.saturating_sub(1).max(1),
-                ElementClass::Normal => k,
+                ElementClass::Normal | ElementClass::BackSide => k,
             },
             TermsRule::Psnr(_) => psnr_terms,
         };
@@ -224,6 +235,9 @@ pub enum ElementClass {
     HighlightOrShadow,
     /// Neither (also every element that no view sees).
     Normal,
+    /// The back side of an open surface (see `encode::sides`): at most
+    /// [`BACK_SIDE_TERMS`] terms, under every rule.
+    BackSide,
     /// Among the share nearest the median: a term fewer under the brightness rule.
     LeastDeviating,
 }
@@ -232,3 +246,24 @@ pub enum ElementClass {
 /// around an object misses little more than its underside, so seeing less
 /// than half of it points at wrong masks or a misregistered mesh.
 pub const SEEN_SHARE_WARNING: f64 = 0.5;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn back_sides_get_one_term_under_every_rule() {
+        for rule in [
+            TermsRule::Uniform,
+            TermsRule::Brightness,
+            TermsRule::Psnr(40.0),
+        ] {
+            let o = Options {
+                rule,
+                ..Default::default()
+            };
+            assert_eq!(o.terms_for(4, ElementClass::BackSide, 6), [1, 1, 1]);
+            assert!(o.terms_for(4, ElementClass::Normal, 6)[0] > 1);
+        }
+    }
+}
