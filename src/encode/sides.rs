@@ -18,7 +18,7 @@
 //! triangles, so archives, renderers and viewers need no new rule.
 
 use super::visibility::DepthBuffer;
-use crate::capture::{Camera, Mesh};
+use crate::capture::{Camera, Mesh, area_weighted_normals};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
@@ -55,6 +55,16 @@ pub fn with_back_sides(mesh: &Mesh, cams: &[Camera]) -> (Mesh, usize) {
             (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
         });
     let offset = OFFSET * (hi - lo).length();
+    // The side the winding calls the front decides which way is behind: a
+    // file's normals may point the other way, and a twin moved in front of
+    // its original would hide the outside from every view.
+    let winding = area_weighted_normals(&mesh.positions, &mesh.triangles);
+    let outward: Vec<Vec3> = mesh
+        .normals
+        .iter()
+        .zip(&winding)
+        .map(|(&n, &w)| if n.dot(w) < 0.0 { -n } else { n })
+        .collect();
     let mut out = mesh.clone();
     // One copy of each vertex the twins use, so adjacent twins share edges.
     let mut copy = vec![u32::MAX; mesh.positions.len()];
@@ -64,7 +74,7 @@ pub fn with_back_sides(mesh: &Mesh, cams: &[Camera]) -> (Mesh, usize) {
             let v = v as usize;
             if copy[v] == u32::MAX {
                 copy[v] = out.positions.len() as u32;
-                let n = mesh.normals[v];
+                let n = outward[v];
                 out.positions
                     .push((mesh.positions[v].as_dvec3() - offset * n.as_dvec3()).as_vec3());
                 out.normals.push(-n);
@@ -121,7 +131,6 @@ fn back_photos(mesh: &Mesh, cams: &[Camera]) -> Vec<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::area_weighted_normals;
     use crate::raycast::Bvh;
 
     /// The unit cube's faces, wound counter-clockwise seen from outside;
@@ -207,13 +216,34 @@ mod tests {
                 assert_eq!(out.normals[w], -m.normals[v]);
             }
         }
+        check_rays(&out);
+    }
+
+    #[test]
+    fn twins_go_behind_the_winding_whatever_way_file_normals_point() {
+        let mut m = cube(true);
+        m.normals.iter_mut().for_each(|n| *n = -*n);
+        let (out, n) = with_back_sides(&m, &cameras());
+        assert_eq!(n, 10);
+        for t in 0..10 {
+            let twin = 10 + t;
+            for k in 0..3 {
+                let v = m.triangles[t][k] as usize;
+                let w = out.triangles[twin][[0, 2, 1][k]] as usize;
+                assert!((out.positions[w] - m.positions[v]).dot(face_normal(&m, t)) < 0.0);
+            }
+        }
+        check_rays(&out);
+    }
+
+    fn check_rays(out: &Mesh) {
         // A ray from above meets the floor's twin first; one from below the
         // original floor.
         let bvh = Bvh::new(&out.positions, &out.triangles);
         let down = bvh.closest(Vec3::new(0.3, 0.4, 3.0), -Vec3::Z, 0.0, f32::INFINITY);
         assert!(
             down.is_some_and(
-                |h| h.triangle >= 10 && face_normal(&out, h.triangle as usize).z > 0.99
+                |h| h.triangle >= 10 && face_normal(out, h.triangle as usize).z > 0.99
             )
         );
         let up = bvh.closest(Vec3::new(0.3, 0.4, -3.0), Vec3::Z, 0.0, f32::INFINITY);
