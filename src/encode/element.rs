@@ -5,8 +5,8 @@
 use super::codebook::Basis;
 use super::factor::{self, Factors, power_iteration};
 use super::{
-    ElementClass, EncodeError, Factoring, HIGHLIGHT_SHARE, Options, RawField, Result, RowError,
-    TermsRule,
+    BACK_SIDE_TERMS, ElementClass, EncodeError, Factoring, HIGHLIGHT_SHARE, Options, RawField,
+    Result, RowError, TermsRule,
 };
 use crate::model::{
     Element, ElementMaps, Term, disc_cells, disc_sources, expand_disc, rgb_to_ycrcb, texel_count,
@@ -111,7 +111,10 @@ pub(super) fn factor_element(
     let originals = mats.clone();
     let assembly = started.elapsed().as_secs_f64();
     // Terms needed: the most any report row (or the rule) asks for.
+    // A back side keeps its one term whatever the rule: factor no more.
+    let back = class == ElementClass::BackSide;
     let need_y = match opts.rule {
+        _ if back => BACK_SIDE_TERMS,
         TermsRule::Uniform => kmax,
         TermsRule::Brightness => kmax + 1,
         TermsRule::Psnr(_) => opts.max_terms,
@@ -146,6 +149,7 @@ pub(super) fn factor_element(
     let fy = run(my, need_y + extra, &|res| target.is_some_and(|t| res <= t))?;
     let psnr_terms = fy.sigma.len().max(1);
     let need_c = match (opts.factoring, opts.rule) {
+        _ if back => BACK_SIDE_TERMS,
         (Factoring::Nmf, _) => need_y,
         (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),

@@ -24,7 +24,8 @@ pub mod visibility;
 use element::{FactoredElement, classify, factor_element};
 pub use encoded::{Encoded, RowError, Timings};
 pub use options::{
-    ElementClass, Factoring, HIGHLIGHT_SHARE, Options, SEEN_SHARE_WARNING, TermsRule, TexelRule,
+    BACK_SIDE_TERMS, ElementClass, Factoring, HIGHLIGHT_SHARE, Options, SEEN_SHARE_WARNING,
+    TermsRule, TexelRule,
 };
 pub use raw::RawField;
 pub use sample::{Sampled, sample};
