@@ -91,7 +91,8 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     } else {
         (capture.mesh.clone(), 0)
     };
-    let mesh = &mesh;
+    let owned = mesh;
+    let mesh = &owned;
     let n_tris = mesh.triangles.len();
     let face_normals: Vec<Vec3> = (0..n_tris)
         .map(|t| {
@@ -259,7 +260,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         .collect();
     let visibility_time = t1.elapsed();
     Ok(Sampled {
-        mesh: mesh.clone(),
+        mesh: owned,
         back_sides,
         seen_area_share,
         triangle_class,

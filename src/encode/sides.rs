@@ -19,7 +19,7 @@
 
 use super::visibility::DepthBuffer;
 use crate::capture::{Camera, Mesh, area_weighted_normals};
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
 /// How far behind the surface a twin lies, as a share of the bounding box's
@@ -48,13 +48,8 @@ pub fn with_back_sides(mesh: &Mesh, cams: &[Camera]) -> (Mesh, usize) {
     if twinned.is_empty() {
         return (mesh.clone(), 0);
     }
-    let (lo, hi) = mesh
-        .positions
-        .iter()
-        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
-        });
-    let offset = OFFSET * (hi - lo).length();
+    let bb = mesh.bounds();
+    let offset = OFFSET * (bb.max.as_dvec3() - bb.min.as_dvec3()).length();
     // The side the winding calls the front decides which way is behind: a
     // file's normals may point the other way, and a twin moved in front of
     // its original would hide the outside from every view.
@@ -132,6 +127,7 @@ fn back_photos(mesh: &Mesh, cams: &[Camera]) -> Vec<u32> {
 mod tests {
     use super::*;
     use crate::raycast::Bvh;
+    use glam::DVec3;
 
     /// The unit cube's faces, wound counter-clockwise seen from outside;
     /// `open` leaves out the top (z = 1).
