@@ -64,7 +64,7 @@ done
 run() { # port conns extra-args...
   local port=$1 conns=$2; shift 2
   local threads=$(( conns < 2 ? 1 : 2 ))
-  wrk -t$threads -c$conns -d${SECS}s "$@" "http://127.0.0.1:$port/archives/$ARCHIVE" 2>/dev/null \
+  ${CLIENT_CPU:+taskset -c $CLIENT_CPU} wrk -t$threads -c$conns -d${SECS}s "$@" "http://127.0.0.1:$port/archives/$ARCHIVE" 2>/dev/null \
     | awk '/Requests\/sec/ {r=$2} /Transfer\/sec/ {t=$2;
         if (t ~ /GB$/) m=t*1024; else if (t ~ /MB$/) m=t*1; else if (t ~ /KB$/) m=t/1024; else m=t/1048576}
         END {printf "%.1f %.1f\n", r, m}'
@@ -85,6 +85,31 @@ for kind in whole range; do
     echo "| $label | $c | $lr | $nr | $lm | $nm | $ratio |"
   done
 done
+
+# One connection is latency-bound, and the kernel decides whether client
+# and server share a core (each request is then a direct switch) or wake
+# each other across cores (each request then waits for an idle core to
+# wake): a server that lands in the other state than nginx's shows a ratio
+# that says where the scheduler put it. The same row with the placement
+# fixed, both ways, shows what the server itself costs.
+if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
+  pin() { # cpu-list pid...: every thread of each process and its children
+    local cpus=$1; shift
+    for p in "$@"; do
+      taskset -a -p -c "$cpus" "$p" >/dev/null
+      for q in $(pgrep -P "$p"); do taskset -a -p -c "$cpus" "$q" >/dev/null; done
+    done
+  }
+  for place in "one core:0" "separate cores:1"; do
+    label=${place%%:*}; cpu=${place##*:}
+    pin "$cpu" $LFM_PID $NGINX_PID
+    read -r lr lm <<<"$(CLIENT_CPU=0 run $LFM_PORT 1 -H "Range: bytes=65536-131071")"
+    read -r nr nm <<<"$(CLIENT_CPU=0 run $NGINX_PORT 1 -H "Range: bytes=65536-131071")"
+    ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
+    echo "| 64 KiB range, client and server on $label | 1 | $lr | $nr | $lm | $nm | $ratio |"
+  done
+  pin "0-$(( $(nproc) - 1 ))" $LFM_PID $NGINX_PID
+fi
 
 # 1,000 throttled streams at 16 KiB/s each, held open for SECS seconds.
 rss() { awk '/VmRSS/ {print $2}' "/proc/$1/status"; }

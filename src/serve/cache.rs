@@ -13,7 +13,7 @@
 use bytes::Bytes;
 use std::collections::HashMap;
 use std::fs::File;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Block size: the body's piece size, so a whole-file GET streams blocks.
 pub const BLOCK: u64 = super::body::PIECE;
@@ -84,7 +84,7 @@ impl BlockCache {
     pub fn fill(
         &self,
         id: u64,
-        file: &File,
+        file: &Arc<File>,
         file_len: u64,
         start: u64,
         len: u64,
@@ -102,7 +102,7 @@ impl BlockCache {
             }
             let at = b * BLOCK;
             let n = BLOCK.min(file_len.saturating_sub(at));
-            let bytes = Bytes::from(super::body::read_exact_at(file, at, n)?);
+            let bytes = super::sendfile::block(super::body::read_exact_at(file, at, n)?, file, at);
             self.insert(id, b, bytes);
         }
         match self.get(id, start, len) {
@@ -153,7 +153,7 @@ mod tests {
         let mut f = tempfile::NamedTempFile::new().unwrap();
         let data: Vec<u8> = (0..(3 * BLOCK + 100)).map(|i| (i % 251) as u8).collect();
         f.write_all(&data).unwrap();
-        let file = File::open(f.path()).unwrap();
+        let file = Arc::new(File::open(f.path()).unwrap());
         let len = data.len() as u64;
         let c = BlockCache::new(2 * BLOCK);
         assert!(c.get(1, 10, 20).is_none());

@@ -163,6 +163,10 @@ impl AsyncWrite for StallStream {
         bufs: &[io::IoSlice<'_>],
     ) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
+        #[cfg(target_os = "linux")]
+        if let Some(r) = zero_copy::poll_send(&this.inner, cx, bufs) {
+            return this.after_write(r, cx);
+        }
         let r = Pin::new(&mut this.inner).poll_write_vectored(cx, bufs);
         this.after_write(r, cx)
     }
@@ -177,6 +181,79 @@ impl AsyncWrite for StallStream {
 
     fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
         Pin::new(&mut self.get_mut().inner).poll_shutdown(cx)
+    }
+}
+
+/// A response's head and the file block right behind it: the head is sent
+/// with `MSG_MORE` (so head and body leave in full segments, as nginx's
+/// `tcp_nopush` does) and the block with `sendfile` from its file
+/// ([`super::sendfile`]). That is the latency-bound case, a small range
+/// answered in one write, where the copy into the socket was the largest
+/// single cost. The blocks after the first in a long body are written as
+/// usual: streaming a whole archive over loopback ran at half the rate with
+/// every block sent from the file (nginx, which sends every block so, shows
+/// the same rate), while the copy costs a long transfer little.
+#[cfg(target_os = "linux")]
+mod zero_copy {
+    use super::super::sendfile;
+    use rustix::net::{SendAncillaryBuffer, SendFlags};
+    use std::io;
+    use std::os::fd::AsFd;
+    use std::task::{Context, Poll};
+    use tokio::io::Interest;
+    use tokio::net::TcpStream;
+
+    /// `None` unless `bufs` is a head followed by a file block (the caller
+    /// then writes as usual); otherwise the outcome, counted like a
+    /// `writev`: a prefix of `bufs`.
+    pub(super) fn poll_send(
+        s: &TcpStream,
+        cx: &mut Context<'_>,
+        bufs: &[io::IoSlice<'_>],
+    ) -> Option<Poll<io::Result<usize>>> {
+        let i = bufs.iter().position(|b| sendfile::origin(b).is_some())?;
+        if i == 0 {
+            return None;
+        }
+        Some(loop {
+            match s.poll_write_ready(cx) {
+                Poll::Pending => break Poll::Pending,
+                Poll::Ready(Err(e)) => break Poll::Ready(Err(e)),
+                Poll::Ready(Ok(())) => {}
+            }
+            match s.try_io(Interest::WRITABLE, || send(s, &bufs[..i], &bufs[i])) {
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => continue,
+                r => break Poll::Ready(r),
+            }
+        })
+    }
+
+    /// One attempt: `head`, then `body` from its file. Returns the bytes
+    /// sent; `WouldBlock` only when nothing was.
+    fn send(sock: &TcpStream, head: &[io::IoSlice<'_>], body: &[u8]) -> io::Result<usize> {
+        let head_len: usize = head.iter().map(|b| b.len()).sum();
+        let sent = rustix::net::sendmsg(
+            sock.as_fd(),
+            head,
+            &mut SendAncillaryBuffer::default(),
+            SendFlags::MORE | SendFlags::NOSIGNAL,
+        )?;
+        if sent < head_len {
+            return Ok(sent);
+        }
+        let Some((file, mut offset)) = sendfile::origin(body) else {
+            return Ok(sent);
+        };
+        match rustix::fs::sendfile(sock.as_fd(), file.as_fd(), Some(&mut offset), body.len()) {
+            Ok(n) if n > 0 => Ok(sent + n),
+            // The head went; the body waits for the next call (which
+            // writes it from memory: it no longer follows a head).
+            _ if sent > 0 => Ok(sent),
+            Err(e) if io::Error::from(e).kind() == io::ErrorKind::WouldBlock => Err(e.into()),
+            // The file ended early (truncated in place) or refuses
+            // sendfile: the block in memory holds the same bytes.
+            _ => Ok(rustix::net::send(sock.as_fd(), body, SendFlags::NOSIGNAL)?),
+        }
     }
 }
 
@@ -216,5 +293,51 @@ mod tests {
         assert_eq!(e.kind(), io::ErrorKind::TimedOut);
         assert!(sent > 0);
         peer.abort();
+    }
+
+    /// A response head and a cached block written as hyper writes them (one
+    /// vectored write, then what is left): the peer gets exactly the head
+    /// and the block's bytes, sent from the file while it is intact and from
+    /// memory once it has been truncated in place under the block.
+    #[cfg(target_os = "linux")]
+    #[tokio::test]
+    async fn a_head_and_a_cached_block_arrive_whole_even_if_the_file_shrank() {
+        use std::io::Write;
+        use std::sync::Arc;
+        let data: Vec<u8> = (0..100_000u32).map(|i| (i % 251) as u8).collect();
+        let mut f = tempfile::tempfile().expect("temp file");
+        f.write_all(&data).expect("write");
+        let file = Arc::new(f);
+        let block = super::super::sendfile::block(data.clone(), &file, 0);
+        let head = b"HTTP/1.1 206 Partial Content\r\ncontent-length: 70000\r\n\r\n".to_vec();
+        for shrink in [false, true] {
+            if shrink {
+                file.set_len(1000).expect("truncate");
+            }
+            let l = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+            let addr = l.local_addr().expect("addr");
+            let reader = tokio::spawn(async move {
+                let mut s = TcpStream::connect(addr).await.expect("connect");
+                let mut got = Vec::new();
+                s.read_to_end(&mut got).await.expect("read");
+                got
+            });
+            let mut listener = StallListener::new(l, Duration::from_secs(10));
+            let (mut s, _) = axum::serve::Listener::accept(&mut listener).await;
+            let body = block.slice(20_000..90_000);
+            let mut bufs = [io::IoSlice::new(&head), io::IoSlice::new(&body)];
+            let mut left = &mut bufs[..];
+            while !left.is_empty() {
+                let n = s.write_vectored(left).await.expect("write");
+                assert!(n > 0);
+                io::IoSlice::advance_slices(&mut left, n);
+            }
+            s.shutdown().await.expect("shutdown");
+            let got = reader.await.expect("reader");
+            let mut want = head.clone();
+            want.extend_from_slice(&data[20_000..90_000]);
+            assert_eq!(got.len(), want.len(), "shrunk: {shrink}");
+            assert!(got == want, "shrunk: {shrink}: bytes differ");
+        }
     }
 }

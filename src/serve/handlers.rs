@@ -11,7 +11,6 @@ use axum::extract::{Path as UrlPath, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use bytes::Bytes;
-use headers::{ETag, HeaderMapExt, LastModified};
 use std::sync::Arc;
 
 pub(super) async fn healthz() -> axum::Json<serde_json::Value> {
@@ -75,15 +74,13 @@ pub(super) async fn manifest(
         "manifest": m.manifest,
     });
     let mut res = axum::Json(body).into_response();
-    add_validators(res.headers_mut(), m)?;
+    add_validators(res.headers_mut(), m);
     Ok(res)
 }
 
-pub(super) fn add_validators(h: &mut HeaderMap, m: &Meta) -> ApiResult<()> {
-    let etag: ETag = m.etag.parse().map_err(ApiError::internal)?;
-    h.typed_insert(etag);
-    h.typed_insert(LastModified::from(m.modified));
-    Ok(())
+pub(super) fn add_validators(h: &mut HeaderMap, m: &Meta) {
+    h.insert(header::ETAG, m.validators.etag_value.clone());
+    h.insert(header::LAST_MODIFIED, m.validators.last_modified.clone());
 }
 
 /// `?terms=K&rate=BYTES_PER_SEC`.
@@ -127,7 +124,7 @@ pub(super) async fn stream(
     h.insert("x-lfm-terms", HeaderValue::from(k));
     // Proxies must not buffer a stream whose point is to arrive piece by piece.
     h.insert("x-accel-buffering", HeaderValue::from_static("no"));
-    add_validators(h, &m)?;
+    add_validators(h, &m);
     Ok(res)
 }
 
@@ -197,7 +194,7 @@ pub(super) async fn raw(
     *res.status_mut() = reply.status;
     let h = res.headers_mut();
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
-    add_validators(h, &m)?;
+    add_validators(h, &m);
     if let Some(c) = &reply.content_type {
         h.insert(
             header::CONTENT_TYPE,
@@ -218,8 +215,7 @@ pub(super) async fn raw(
 
 /// The range plan of a raw-file request.
 fn plan_for(headers: &HeaderMap, m: &Meta) -> ApiResult<Plan> {
-    let etag: ETag = m.etag.parse().map_err(ApiError::internal)?;
-    Ok(ranges::plan(headers, &etag, m.modified, m.len))
+    Ok(ranges::plan(headers, &m.validators.etag, m.modified, m.len))
 }
 
 /// A single range small enough to answer in one piece: (start, length).

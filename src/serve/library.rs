@@ -25,12 +25,46 @@ pub struct Meta {
     pub etag: String,
     /// The file's modification time.
     pub modified: SystemTime,
+    /// `etag` parsed, and both validators as header values: computed once
+    /// per version, not per response.
+    pub validators: Validators,
     /// The header.
     pub header: Header,
     /// The chunk table.
     pub toc: Vec<TocEntry>,
     /// The manifest.
     pub manifest: Option<Manifest>,
+}
+
+/// An archive version's validators, ready to compare and to send.
+#[derive(Debug, Clone)]
+pub struct Validators {
+    /// The strong entity tag.
+    pub etag: headers::ETag,
+    /// `etag` as a header value.
+    pub etag_value: axum::http::HeaderValue,
+    /// The modification time as an HTTP date.
+    pub last_modified: axum::http::HeaderValue,
+}
+
+impl Validators {
+    fn new(etag: &str, modified: SystemTime) -> Result<Validators, ApiError> {
+        use headers::HeaderMapExt;
+        let tag: headers::ETag = etag.parse().map_err(ApiError::internal)?;
+        let mut h = axum::http::HeaderMap::new();
+        h.typed_insert(tag.clone());
+        h.typed_insert(headers::LastModified::from(modified));
+        let get = |k| {
+            h.get(k)
+                .cloned()
+                .ok_or_else(|| ApiError::internal("no validator"))
+        };
+        Ok(Validators {
+            etag_value: get(axum::http::header::ETAG)?,
+            last_modified: get(axum::http::header::LAST_MODIFIED)?,
+            etag: tag,
+        })
+    }
 }
 
 impl Meta {
@@ -274,11 +308,14 @@ fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, Ap
     }
     let toc_end = (insp.header.body_start() as usize).min(head.len());
     let crc = crc32c::crc32c(&head[..toc_end]);
+    let etag = format!("\"{len:x}-{crc:08x}\"");
+    let modified = md.modified().unwrap_or(SystemTime::UNIX_EPOCH);
     Ok(Meta {
         name: name.to_string(),
         len,
-        etag: format!("\"{len:x}-{crc:08x}\""),
-        modified: md.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+        validators: Validators::new(&etag, modified)?,
+        etag,
+        modified,
         header: insp.header,
         toc: insp.chunks,
         manifest: insp.manifest,

@@ -11,12 +11,14 @@
 mod body;
 mod cache;
 mod conn;
+mod deadline;
 mod error;
 mod handlers;
 mod library;
 pub mod ranges;
 mod router;
 mod runtime;
+mod sendfile;
 mod web;
 
 pub use error::ServeError;

@@ -2,6 +2,7 @@
 //! bodies) and the handlers' shared state.
 
 use super::Config;
+use super::deadline::DeadlineLayer;
 use super::error::{ApiError, ServeError, json_error};
 use super::handlers::{healthz, list, manifest, raw, stream};
 use super::library::Library;
@@ -76,10 +77,7 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
         .method_not_allowed_fallback(method_not_allowed)
         .with_state(state)
         .layer(axum::middleware::map_response(json_errors))
-        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
-            StatusCode::REQUEST_TIMEOUT,
-            config.request_timeout,
-        ))
+        .layer(DeadlineLayer::new(config.request_timeout))
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(trace)
         .layer(SetRequestIdLayer::x_request_id(Counter::default()))
