@@ -211,7 +211,10 @@ mod zero_copy {
         cx: &mut Context<'_>,
         bufs: &[io::IoSlice<'_>],
     ) -> Option<Poll<io::Result<usize>>> {
-        let i = bufs.iter().position(|b| sendfile::origin(b).is_some())?;
+        let (i, file, offset) = bufs
+            .iter()
+            .enumerate()
+            .find_map(|(i, b)| sendfile::origin(b).map(|(f, o)| (i, f, o)))?;
         if i == 0 {
             return None;
         }
@@ -221,16 +224,24 @@ mod zero_copy {
                 Poll::Ready(Err(e)) => break Poll::Ready(Err(e)),
                 Poll::Ready(Ok(())) => {}
             }
-            match s.try_io(Interest::WRITABLE, || send(s, &bufs[..i], &bufs[i])) {
+            match s.try_io(Interest::WRITABLE, || {
+                send(s, &bufs[..i], &bufs[i], &file, offset)
+            }) {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => continue,
                 r => break Poll::Ready(r),
             }
         })
     }
 
-    /// One attempt: `head`, then `body` from its file. Returns the bytes
-    /// sent; `WouldBlock` only when nothing was.
-    fn send(sock: &TcpStream, head: &[io::IoSlice<'_>], body: &[u8]) -> io::Result<usize> {
+    /// One attempt: `head`, then `body` from `file` at `offset`. Returns
+    /// the bytes sent; `WouldBlock` only when nothing was.
+    fn send(
+        sock: &TcpStream,
+        head: &[io::IoSlice<'_>],
+        body: &[u8],
+        file: &std::fs::File,
+        offset: u64,
+    ) -> io::Result<usize> {
         let head_len: usize = head.iter().map(|b| b.len()).sum();
         let sent = rustix::net::sendmsg(
             sock.as_fd(),
@@ -241,10 +252,8 @@ mod zero_copy {
         if sent < head_len {
             return Ok(sent);
         }
-        let Some((file, mut offset)) = sendfile::origin(body) else {
-            return Ok(sent);
-        };
-        match rustix::fs::sendfile(sock.as_fd(), file.as_fd(), Some(&mut offset), body.len()) {
+        let mut off = offset;
+        match rustix::fs::sendfile(sock.as_fd(), file.as_fd(), Some(&mut off), body.len()) {
             Ok(n) if n > 0 => Ok(sent + n),
             // The head went; the body waits for the next call (which
             // writes it from memory: it no longer follows a head).

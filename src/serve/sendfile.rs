@@ -5,10 +5,10 @@
 //! cache's slices are verbatim copies of file ranges, so each cached block
 //! records where it came from: a registry maps the block's memory to its
 //! file and offset for as long as the block lives, and the connection
-//! ([`super::conn`]) sends a registered slice with `sendfile` from the file,
-//! which hands the kernel the page-cache pages (one copy less per byte; on
-//! loopback, where profiles showed the copy into the socket as the largest
-//! single cost of a 64 KiB range, the receiver's copy is the only one left).
+//! ([`super::conn`]) sends a registered slice that follows a response head
+//! with `sendfile` from the file, which hands the kernel the page-cache
+//! pages (one copy less per byte: profiles showed the copy into the socket
+//! as the largest single cost of a 64 KiB range).
 //!
 //! What a client receives is still exactly the block's bytes: the block was
 //! read from this file version (the library gives a replaced or rewritten
