@@ -21,6 +21,7 @@ fn rules_0_1(terms: usize) -> Options {
         size_classes: vec![2, 4, 8, 16, 32],
         chroma_codebook: 0,
         two_sided: false,
+        outside_weight: 1.0,
         ..Default::default()
     }
 }
@@ -122,6 +123,46 @@ fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
         }
     }
     assert!(back > 0 && front > 0);
+}
+
+/// The fit weighs the view cells outside the hull of an element's views at
+/// 0.01: at full weight they repeat the most grazing views many times over
+/// and take the first terms' rank. Measured at K = 1 on the teapot: 27.95
+/// dB at full weight, 28.11 weighted (K = 3: 29.23 / 29.27), the same
+/// bytes; the test asks for +0.08 dB at K = 1 and no loss at K = 2.
+#[test]
+fn cells_outside_the_views_hull_weigh_less_on_the_teapot() {
+    let Some(dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let base = Options {
+        terms: 2,
+        ..Default::default()
+    };
+    let sampled = lfm::encode::sample(&cap, &base).unwrap();
+    let run = |outside_weight: f32| {
+        let opts = Options {
+            outside_weight,
+            ..base.clone()
+        };
+        let enc = lfm::encode::encode_sampled(&cap, &sampled, &opts).unwrap();
+        let t = eval_model(&cap, &enc.model, &[(1, 0), (2, 0)], None)
+            .unwrap()
+            .terms;
+        [t[0].image_psnr_db, t[1].image_psnr_db]
+    };
+    let flat = run(1.0);
+    let weighted = run(base.outside_weight);
+    eprintln!("teapot K=1/2: all cells alike {flat:.2?} dB, outside at 0.01 {weighted:.2?} dB");
+    assert!(
+        weighted[0] >= flat[0] + 0.08,
+        "{weighted:?} against {flat:?}"
+    );
+    assert!(
+        weighted[1] >= flat[1] - 0.01,
+        "{weighted:?} against {flat:?}"
+    );
 }
 
 /// Chroma view maps are shared: per term and channel at most the codebook's

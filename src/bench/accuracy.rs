@@ -119,6 +119,11 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         ));
         out.push(v("edge-fill", &|o| o.fill = true, Quantise::None));
         out.push(v(
+            "edge-unweighted-cells",
+            &|o| o.outside_weight = 1.0,
+            Quantise::None,
+        ));
+        out.push(v(
             "edge-one-sided",
             &|o| o.two_sided = false,
             Quantise::None,

@@ -109,6 +109,28 @@ pub(super) fn factor_element(
         }
     }
     let originals = mats.clone();
+    // The fit weighs the cells outside the hull of the element's views by
+    // `outside_weight`: they repeat the border views (the blend takes the
+    // nearest hull point there), so at full weight the most grazing views
+    // count many times over. Their view-map values stay the basis's best
+    // match, so a lookup there still extends the border.
+    let col_scale: Vec<f32> = raw.hull[e]
+        .iter()
+        .map(|&inside| {
+            if inside {
+                1.0
+            } else {
+                opts.outside_weight.sqrt()
+            }
+        })
+        .collect();
+    // All cells alike (no hull, or weight 1): the plain fit.
+    let weighted = col_scale.iter().any(|&s| s != 1.0) && col_scale.contains(&1.0);
+    if weighted {
+        for m in mats.iter_mut() {
+            factor::scale_columns(m, n2, &col_scale);
+        }
+    }
     let assembly = started.elapsed().as_secs_f64();
     // Terms needed: the most any report row (or the rule) asks for.
     // A back side keeps its one term whatever the rule: factor no more.
@@ -156,7 +178,12 @@ pub(super) fn factor_element(
     };
     let fcr = run(mcr, need_c + extra / 2, &|_| false)?;
     let fcb = run(mcb, need_c + extra / 2, &|_| false)?;
-    let factors = [fy, fcr, fcb];
+    let mut factors = [fy, fcr, fcb];
+    if weighted {
+        for f in factors.iter_mut() {
+            factor::unscale_views(f, &col_scale);
+        }
+    }
     let row_seconds: Vec<f64> = row_k
         .iter()
         .map(|&k| {

@@ -97,6 +97,27 @@ fn deflate(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) -> f64 {
     sums.total()
 }
 
+/// Multiplies column c of the row-major `a` (`cols` wide) by `scale[c]`:
+/// fitting the scaled matrix weighs column c's squared error by scale[c]².
+pub(super) fn scale_columns(a: &mut [f32], cols: usize, scale: &[f32]) {
+    for row in a.chunks_mut(cols) {
+        for (x, &s) in row.iter_mut().zip(scale) {
+            *x *= s;
+        }
+    }
+}
+
+/// Turns factors of a column-scaled matrix into factors of the matrix
+/// itself: each view map's entry c divided by `scale[c]` (a column fitted
+/// at a small weight gets the basis's least-squares match).
+pub(super) fn unscale_views(f: &mut Factors, scale: &[f32]) {
+    for v in f.view.iter_mut() {
+        for (x, &s) in v.iter_mut().zip(scale) {
+            *x /= s;
+        }
+    }
+}
+
 /// Removes `su vfᵀ` from the row-major matrix `a` (the error rows' replay
 /// of terms the factoring found), the same operations as [`deflate`].
 #[multiversion::multiversion(targets("x86_64+avx2"))]
@@ -518,4 +539,65 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
         *s = started.elapsed().as_secs_f64();
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Five "inside" columns hold one pattern, three "outside" columns a
+    /// different, five times stronger one. Unweighted, one term fits the
+    /// outside pattern and misses the inside (over half its energy left);
+    /// with the outside columns at weight 0.01 it fits the inside to under
+    /// 1 % (0.3 % here: what the light outside pull still bends), and each
+    /// outside column's view entry is that column's least-squares match to
+    /// the surface map.
+    #[test]
+    fn column_weights_choose_what_one_term_fits() {
+        let (rows, cols) = (6, 8);
+        let u1 = [1.0f32, 2.0, -1.0, 0.5, 3.0, -2.0];
+        let u2 = [2.0f32, -1.0, 1.0, 3.0, -0.5, 1.0];
+        let m: Vec<f32> = (0..rows * cols)
+            .map(|i| {
+                let (r, c) = (i / cols, i % cols);
+                if c < 5 {
+                    u1[r] * (1.0 + c as f32 * 0.25)
+                } else {
+                    5.0 * u2[r] * (c as f32 - 4.0)
+                }
+            })
+            .collect();
+        let inside_error = |f: &Factors| {
+            let (s, v) = (&f.surface[0], &f.view[0]);
+            let mut e = 0.0f64;
+            let mut norm = 0.0f64;
+            for r in 0..rows {
+                for c in 0..5 {
+                    let d = m[r * cols + c] - s[r] * v[c];
+                    e += (d * d) as f64;
+                    norm += (m[r * cols + c] * m[r * cols + c]) as f64;
+                }
+            }
+            e / norm
+        };
+        let opts = PowerOptions::default();
+        let plain = power_iteration(&mut m.clone(), rows, cols, 1, &opts, |_, _| false);
+        assert!(inside_error(&plain) > 0.5, "{}", inside_error(&plain));
+
+        let scale: Vec<f32> = (0..cols).map(|c| if c < 5 { 1.0 } else { 0.1 }).collect();
+        let mut a = m.clone();
+        scale_columns(&mut a, cols, &scale);
+        let mut f = power_iteration(&mut a, rows, cols, 1, &opts, |_, _| false);
+        unscale_views(&mut f, &scale);
+        assert!(inside_error(&f) < 0.01, "{}", inside_error(&f));
+        let s = &f.surface[0];
+        let ss: f32 = s.iter().map(|x| x * x).sum();
+        for c in 5..cols {
+            let proj: f32 = (0..rows).map(|r| m[r * cols + c] * s[r]).sum::<f32>() / ss;
+            assert!(
+                (f.view[0][c] - proj).abs() < 1e-4 * proj.abs().max(1.0),
+                "column {c}"
+            );
+        }
+    }
 }

@@ -189,7 +189,8 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         .zip(&back)
         .map(|(r, &b)| if b { f32::NAN } else { r.mean_y })
         .collect();
-    let blends: Vec<Vec<Blend>> = resampled.into_iter().map(|r| r.blends).collect();
+    let (blends, hull): (Vec<Vec<Blend>>, Vec<Vec<bool>>) =
+        resampled.into_iter().map(|r| (r.blends, r.hull)).unzip();
     let mut class = classify(&mean_y);
     for (c, &b) in class.iter_mut().zip(&back) {
         if b {
@@ -206,6 +207,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         samples: Arc::clone(samples),
         fallback: Arc::clone(&sampled.fallback),
         blends,
+        hull,
         weight_tables,
         triangle_class: triangle_class.clone(),
         triangle_elements: triangle_elements.clone(),

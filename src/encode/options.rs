@@ -97,6 +97,12 @@ pub struct Options {
     /// Fill a view's invalid texels from the views valid there (see
     /// `encode::sample`), rather than leaving them out of its cells' blends.
     pub fill: bool,
+    /// Weight in the factoring's fit of the view cells outside the hull of
+    /// an element's views, against 1 for the cells inside (see
+    /// `encode::element`): those cells only repeat the border views, so at
+    /// full weight the fit spends its terms on copies of the most grazing
+    /// views. 1 weighs every cell alike (v0.1 to archive 2.1's rule).
+    pub outside_weight: f32,
     /// Give the triangles that photos see from behind a back side of their
     /// own (see `encode::sides`), instead of showing their front's light
     /// field from behind.
@@ -146,6 +152,11 @@ impl Default for Options {
             size_classes: (2..=16).collect(),
             sampling: SampleRule::Coverage,
             fill: false,
+            // Small enough that the result is within 0.01 dB of leaving the
+            // cells out of the fit (1e-4 gives the same on the teapot), large
+            // enough to keep their view-map values the fitted basis's best
+            // match without dividing by a vanishing scale.
+            outside_weight: 0.01,
             two_sided: true,
             coarse: true,
             luma_codebook: 0,
@@ -190,6 +201,9 @@ impl Options {
         }
         if !(self.texel_density > 0.0 && self.texel_density.is_finite()) {
             return bad("texel density must be positive");
+        }
+        if !(self.outside_weight > 0.0 && self.outside_weight <= 1.0) {
+            return bad("the outside-hull weight must be in (0, 1]");
         }
         if self.factoring == Factoring::Nmf && self.rule != TermsRule::Uniform {
             return bad("NMF takes uniform terms (its factors are not ordered by energy)");

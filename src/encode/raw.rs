@@ -14,6 +14,8 @@ pub struct RawField {
     pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
     /// Per element, per view cell: the blend.
     pub(super) blends: Vec<Vec<Blend>>,
+    /// Per element, per disc cell: whether its views' hull covers it.
+    pub(super) hull: Vec<Vec<bool>>,
     /// Per size class: slot weights per texel.
     pub(super) weight_tables: Vec<Vec<[f32; 3]>>,
     pub(super) triangle_class: Vec<u8>,

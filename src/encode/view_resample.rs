@@ -13,6 +13,8 @@ use half::f16;
 /// the part-visible views tried and added by Eq. 5.
 pub(super) struct ResampledViews {
     pub(super) blends: Vec<Blend>,
+    /// Per disc cell: whether it lies in the hull of the chosen views.
+    pub(super) hull: Vec<bool>,
     pub(super) mean_y: f32,
     pub(super) part_tried: usize,
     pub(super) part_added: usize,
@@ -102,6 +104,13 @@ pub(super) fn resample_views(
         .into_iter()
         .map(|k| disc[k as usize].clone())
         .collect();
+    let hull = disc_cells(n)
+        .into_iter()
+        .map(|c| {
+            let (i, j) = (c % n, c / n);
+            set.covers([(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64])
+        })
+        .collect();
     // Mean luminance over the chosen views' valid texels.
     let (mut sum, mut cnt) = (0f64, 0f64);
     for &t in &el.triangles {
@@ -125,6 +134,7 @@ pub(super) fn resample_views(
     };
     ResampledViews {
         blends,
+        hull,
         mean_y: mean,
         part_tried: tried,
         part_added: added,

@@ -74,6 +74,19 @@ impl ViewSet {
         }
     }
 
+    /// Whether `q` lies in the hull of three or more views that span an
+    /// area: where the blend interpolates rather than extends the border.
+    pub fn covers(&self, q: [f64; 2]) -> bool {
+        if self.groups.len() < 3 || self.tri.all_vertices_on_line() {
+            return false;
+        }
+        !matches!(
+            self.tri.locate(Point2::new(q[0], q[1])),
+            PositionInTriangulation::OutsideOfConvexHull(_)
+                | PositionInTriangulation::NoTriangulation
+        )
+    }
+
     /// Blend weights at `q`.
     pub fn blend(&self, q: [f64; 2]) -> Blend {
         let per_vertex = self.vertex_weights(q);
@@ -235,6 +248,9 @@ mod tests {
             (w2(&b, 1) - 0.5).abs() < 1e-6 && (w2(&b, 2) - 0.5).abs() < 1e-6,
             "{b:?}"
         );
+        // The hull covers its inside and border, not what lies beyond.
+        assert!(s.covers([0.25, 0.25]) && s.covers([0.5, 0.5]) && s.covers([0.0, 0.0]));
+        assert!(!s.covers([1.0, 1.0]) && !s.covers([0.6, 0.6]));
     }
 
     fn w2(b: &Blend, id: u32) -> f32 {
@@ -247,6 +263,8 @@ mod tests {
         assert!(s.blend([0.5, 0.5]).is_empty());
         s.add(7, [0.3, 0.3]);
         assert_eq!(s.blend([0.9, 0.1]), vec![(7, 1.0)]);
+        // One view (or views on a line) spans no area: nothing is covered.
+        assert!(!s.covers([0.3, 0.3]));
         // Duplicates are averaged.
         s.add(8, [0.3, 0.3]);
         let b = s.blend([0.0, 1.0]);

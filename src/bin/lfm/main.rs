@@ -220,6 +220,11 @@ struct EncodeOptions {
     /// Delaunay interpolation) instead of leaving them out of its cells' blends.
     #[arg(long)]
     fill: bool,
+    /// Weight in the factoring's fit of the view cells outside the hull of an
+    /// element's views (they repeat its border views), against 1 inside; 1 weighs
+    /// all cells alike
+    #[arg(long, default_value_t = 0.01)]
+    outside_weight: f32,
     /// Leave open surfaces one-sided: no back side for the triangles that photos
     /// see from behind (they show their front's light field from behind).
     #[arg(long)]
@@ -303,6 +308,7 @@ impl EncodeOptions {
             factoring,
             sampling,
             fill: self.fill,
+            outside_weight: self.outside_weight,
             two_sided: !self.one_sided,
             luma_codebook: self.luma_codebook,
             chroma_codebook: self.chroma_codebook,
