@@ -22,6 +22,7 @@ fn rules_0_1(terms: usize) -> Options {
         chroma_codebook: 0,
         two_sided: false,
         outside_weight: 1.0,
+        fit_unobserved: false,
         ..Default::default()
     }
 }
@@ -125,13 +126,16 @@ fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
     assert!(back > 0 && front > 0);
 }
 
-/// The fit weighs the view cells outside the hull of an element's views at
-/// 0.01: at full weight they repeat the most grazing views many times over
-/// and take the first terms' rank. Measured at K = 1 on the teapot: 27.95
-/// dB at full weight, 28.11 weighted (K = 3: 29.23 / 29.27), the same
-/// bytes; the test asks for +0.08 dB at K = 1 and no loss at K = 2.
+/// Two rules of the fit, each checked on top of the one before. The view
+/// cells outside the hull of an element's views weigh 0.01: at full weight
+/// they repeat the most grazing views many times over and take the first
+/// terms' rank. Then the luma entries no view observes start at the best
+/// rank-one fit to the observed ones instead of the texel's mean. Measured
+/// on the teapot at K = 1 / 2: 27.95 / 28.87 dB with neither, 28.11 / 28.95
+/// weighted, 28.24 / 29.02 with both (K = 3: 29.23, 29.27, 29.35). The
+/// test asks for +0.08 dB at K = 1 from each and no loss at K = 2.
 #[test]
-fn cells_outside_the_views_hull_weigh_less_on_the_teapot() {
+fn the_fit_weighs_what_views_cover_on_the_teapot() {
     let Some(dir) = util::shared_capture("teapot") else {
         return;
     };
@@ -141,9 +145,10 @@ fn cells_outside_the_views_hull_weigh_less_on_the_teapot() {
         ..Default::default()
     };
     let sampled = lfm::encode::sample(&cap, &base).unwrap();
-    let run = |outside_weight: f32| {
+    let run = |outside_weight: f32, fit_unobserved: bool| {
         let opts = Options {
             outside_weight,
+            fit_unobserved,
             ..base.clone()
         };
         let enc = lfm::encode::encode_sampled(&cap, &sampled, &opts).unwrap();
@@ -152,17 +157,14 @@ fn cells_outside_the_views_hull_weigh_less_on_the_teapot() {
             .terms;
         [t[0].image_psnr_db, t[1].image_psnr_db]
     };
-    let flat = run(1.0);
-    let weighted = run(base.outside_weight);
-    eprintln!("teapot K=1/2: all cells alike {flat:.2?} dB, outside at 0.01 {weighted:.2?} dB");
-    assert!(
-        weighted[0] >= flat[0] + 0.08,
-        "{weighted:?} against {flat:?}"
-    );
-    assert!(
-        weighted[1] >= flat[1] - 0.01,
-        "{weighted:?} against {flat:?}"
-    );
+    let flat = run(1.0, false);
+    let weighted = run(base.outside_weight, false);
+    let both = run(base.outside_weight, base.fit_unobserved);
+    eprintln!("teapot K=1/2: {flat:.2?}, weighted {weighted:.2?}, and filled {both:.2?} dB");
+    for (new, old) in [(weighted, flat), (both, weighted)] {
+        assert!(new[0] >= old[0] + 0.08, "{new:?} against {old:?}");
+        assert!(new[1] >= old[1] - 0.01, "{new:?} against {old:?}");
+    }
 }
 
 /// Chroma view maps are shared: per term and channel at most the codebook's

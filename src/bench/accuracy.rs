@@ -124,6 +124,11 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ));
         out.push(v(
+            "edge-mean-unobserved",
+            &|o| o.fit_unobserved = false,
+            Quantise::None,
+        ));
+        out.push(v(
             "edge-one-sided",
             &|o| o.two_sided = false,
             Quantise::None,

@@ -14,6 +14,11 @@ use crate::model::{
 };
 use std::time::Instant;
 
+/// Alternating least-squares sweeps of the rank-one fit that fills the
+/// entries no view observes (see `factor_element`): on the teapot one sweep
+/// is 0.02 dB short of four, and 16 give the same as four.
+const UNOBSERVED_SWEEPS: usize = 4;
+
 /// One element's factoring: its maps, the PSNR rule's term count, the
 /// error per report row, and the thread time it took.
 pub(super) struct FactoredElement {
@@ -130,6 +135,16 @@ pub(super) fn factor_element(
         for m in mats.iter_mut() {
             factor::scale_columns(m, n2, &col_scale);
         }
+    }
+    // Entries no view observes (every view of a cell's blend misses the
+    // texel) hold the texel's mean; as the fit's input they make the matrix
+    // look view-independent there, and the terms spend rank reproducing that.
+    // The best rank-one fit to the observed entries continues the texel's
+    // view dependence instead. Luma only: filling the chroma matrices too
+    // changed no image PSNR by 0.01 dB on the teapot.
+    if opts.fit_unobserved {
+        let observed: Vec<f32> = valid.iter().map(|&ok| ok as u8 as f32).collect();
+        factor::fill_unobserved(&mut mats[0], n2, &observed, UNOBSERVED_SWEEPS);
     }
     let assembly = started.elapsed().as_secs_f64();
     // Terms needed: the most any report row (or the rule) asks for.

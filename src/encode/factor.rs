@@ -97,6 +97,70 @@ fn deflate(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) -> f64 {
     sums.total()
 }
 
+/// Replaces the entries of the row-major `a` (`cols` wide) whose `observed`
+/// weight is 0 with the best rank-one fit to the others (weight 1): `sweeps`
+/// rounds of alternating least squares from the row means, masked by
+/// multiplication so the loops vectorise. Returns whether any entry was
+/// replaced.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+pub(super) fn fill_unobserved(a: &mut [f32], cols: usize, observed: &[f32], sweeps: usize) -> bool {
+    if cols == 0 || observed.iter().all(|&o| o > 0.0) {
+        return false;
+    }
+    let rows = a.len() / cols;
+    let row_dot = |r: usize, w: &[f32]| -> (f32, f32) {
+        let (x, m) = (
+            &a[r * cols..(r + 1) * cols],
+            &observed[r * cols..(r + 1) * cols],
+        );
+        let (mut num, mut den) = (0f32, 0f32);
+        for ((&x, &m), &w) in x.iter().zip(m).zip(w) {
+            num += x * m * w;
+            den += m * w * w;
+        }
+        (num, den)
+    };
+    let ones = vec![1f32; cols];
+    // Row means of the observed entries (v = 1).
+    let mut u: Vec<f32> = (0..rows)
+        .map(|r| {
+            let (num, den) = row_dot(r, &ones);
+            if den > 0.0 { num / den } else { 0.0 }
+        })
+        .collect();
+    let mut v = ones.clone();
+    for _ in 0..sweeps {
+        let (mut num, mut den) = (vec![0f32; cols], vec![0f32; cols]);
+        for (r, &ur) in u.iter().enumerate() {
+            let (x, m) = (
+                &a[r * cols..(r + 1) * cols],
+                &observed[r * cols..(r + 1) * cols],
+            );
+            for (((n, d), &x), &m) in num.iter_mut().zip(den.iter_mut()).zip(x).zip(m) {
+                *n += x * m * ur;
+                *d += m * ur * ur;
+            }
+        }
+        for ((vc, n), d) in v.iter_mut().zip(&num).zip(&den) {
+            *vc = if *d > 0.0 { n / d } else { 0.0 };
+        }
+        for (r, ur) in u.iter_mut().enumerate() {
+            let (num, den) = row_dot(r, &v);
+            *ur = if den > 0.0 { num / den } else { 0.0 };
+        }
+    }
+    for (r, &ur) in u.iter().enumerate() {
+        let row = &mut a[r * cols..(r + 1) * cols];
+        let m = &observed[r * cols..(r + 1) * cols];
+        for ((x, &m), &vc) in row.iter_mut().zip(m).zip(&v) {
+            if m == 0.0 {
+                *x = ur * vc;
+            }
+        }
+    }
+    true
+}
+
 /// Multiplies column c of the row-major `a` (`cols` wide) by `scale[c]`:
 /// fitting the scaled matrix weighs column c's squared error by scale[c]².
 pub(super) fn scale_columns(a: &mut [f32], cols: usize, scale: &[f32]) {
@@ -544,6 +608,45 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A rank-one matrix with a quarter of its entries hidden (overwritten
+    /// with junk) gets them back from the observed ones; a fully observed
+    /// matrix is left alone; a row with nothing observed becomes zero.
+    #[test]
+    fn unobserved_entries_get_the_observed_rank_one_fit() {
+        let (rows, cols) = (7, 9);
+        let u = [0.5f32, 1.0, 2.0, -1.0, 0.25, 3.0, 1.5];
+        let v = [1.0f32, 0.8, 1.2, 0.5, 2.0, 1.1, 0.9, 1.4, 0.7];
+        let truth: Vec<f32> = (0..rows * cols)
+            .map(|i| u[i / cols] * v[i % cols])
+            .collect();
+        let observed: Vec<f32> = (0..rows * cols)
+            .map(|i| if i % 4 == 1 { 0.0 } else { 1.0 })
+            .collect();
+        let hidden: Vec<f32> = truth
+            .iter()
+            .zip(&observed)
+            .map(|(&t, &o)| if o > 0.0 { t } else { 9.0 })
+            .collect();
+        // Four sweeps (the encoder's) to 1 %, more to f32 rounding.
+        for (sweeps, tol) in [(4, 1e-2), (40, 1e-4)] {
+            let mut a = hidden.clone();
+            assert!(fill_unobserved(&mut a, cols, &observed, sweeps));
+            for (i, (&x, &t)) in a.iter().zip(&truth).enumerate() {
+                let ok = (x - t).abs() < tol * t.abs().max(1.0);
+                assert!(ok, "{sweeps} sweeps, entry {i}: {x} against {t}");
+            }
+        }
+        let mut b = truth.clone();
+        assert!(!fill_unobserved(&mut b, cols, &vec![1.0; rows * cols], 4));
+        assert_eq!(b, truth);
+        let mut c = truth.clone();
+        let mut obs = vec![1.0; rows * cols];
+        obs[..cols].iter_mut().for_each(|o| *o = 0.0);
+        fill_unobserved(&mut c, cols, &obs, 4);
+        assert!(c[..cols].iter().all(|&x| x == 0.0));
+        assert_eq!(c[cols..], truth[cols..]);
+    }
 
     /// Five "inside" columns hold one pattern, three "outside" columns a
     /// different, five times stronger one. Unweighted, one term fits the

@@ -103,6 +103,10 @@ pub struct Options {
     /// full weight the fit spends its terms on copies of the most grazing
     /// views. 1 weighs every cell alike (v0.1 to archive 2.1's rule).
     pub outside_weight: f32,
+    /// Give the luma entries that no view observes (a view cell whose views
+    /// all miss a texel) the best rank-one fit to the observed entries before
+    /// factoring, instead of the texel's mean (archive 2.1's rule).
+    pub fit_unobserved: bool,
     /// Give the triangles that photos see from behind a back side of their
     /// own (see `encode::sides`), instead of showing their front's light
     /// field from behind.
@@ -157,6 +161,7 @@ impl Default for Options {
             // enough to keep their view-map values the fitted basis's best
             // match without dividing by a vanishing scale.
             outside_weight: 0.01,
+            fit_unobserved: true,
             two_sided: true,
             coarse: true,
             luma_codebook: 0,

@@ -225,6 +225,10 @@ struct EncodeOptions {
     /// all cells alike
     #[arg(long, default_value_t = 0.01)]
     outside_weight: f32,
+    /// Start the factoring with the entries no view observes at the texel's mean
+    /// (archive 2.1's rule) instead of the best rank-one fit to the observed ones
+    #[arg(long)]
+    mean_unobserved: bool,
     /// Leave open surfaces one-sided: no back side for the triangles that photos
     /// see from behind (they show their front's light field from behind).
     #[arg(long)]
@@ -309,6 +313,7 @@ impl EncodeOptions {
             sampling,
             fill: self.fill,
             outside_weight: self.outside_weight,
+            fit_unobserved: !self.mean_unobserved,
             two_sided: !self.one_sided,
             luma_codebook: self.luma_codebook,
             chroma_codebook: self.chroma_codebook,
