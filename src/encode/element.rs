@@ -141,10 +141,18 @@ pub(super) fn factor_element(
     // look view-independent there, and the terms spend rank reproducing that.
     // The best rank-one fit to the observed entries continues the texel's
     // view dependence instead. Luma only: filling the chroma matrices too
-    // changed no image PSNR by 0.01 dB on the teapot.
+    // changed no image PSNR by 0.01 dB on the teapot. NMF's matrices are R,
+    // G and B, alike, so all three.
     if opts.fit_unobserved {
         let observed: Vec<f32> = valid.iter().map(|&ok| ok as u8 as f32).collect();
-        factor::fill_unobserved(&mut mats[0], n2, &observed, UNOBSERVED_SWEEPS);
+        let filled = if opts.factoring == Factoring::Nmf {
+            3
+        } else {
+            1
+        };
+        for m in mats.iter_mut().take(filled) {
+            factor::fill_unobserved(m, n2, &observed, UNOBSERVED_SWEEPS);
+        }
     }
     let assembly = started.elapsed().as_secs_f64();
     // Terms needed: the most any report row (or the rule) asks for.
