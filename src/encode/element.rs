@@ -129,8 +129,10 @@ pub(super) fn factor_element(
             }
         })
         .collect();
-    // All cells alike (no hull, or weight 1): the plain fit.
-    let weighted = col_scale.iter().any(|&s| s != 1.0) && col_scale.contains(&1.0);
+    // All cells alike (weight 1, or every cell on one side of the hull):
+    // the plain fit.
+    let hull = &raw.hull[e];
+    let weighted = opts.outside_weight != 1.0 && hull.contains(&true) && hull.contains(&false);
     if weighted {
         for m in mats.iter_mut() {
             factor::scale_columns(m, n2, &col_scale);

@@ -93,23 +93,18 @@ pub(super) fn resample_views(
     // The disc cells are the ones stored; every other cell repeats its
     // nearest disc cell, as a reader fills it.
     let n = opts.view_res;
-    let disc: Vec<Blend> = disc_cells(n)
+    // One location per cell gives its blend and whether the views' hull
+    // covers it.
+    let (disc, hull): (Vec<Blend>, Vec<bool>) = disc_cells(n)
         .into_iter()
         .map(|c| {
             let (i, j) = (c % n, c / n);
-            set.blend([(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64])
+            set.blend_covered([(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64])
         })
-        .collect();
+        .unzip();
     let blends = disc_sources(n)
         .into_iter()
         .map(|k| disc[k as usize].clone())
-        .collect();
-    let hull = disc_cells(n)
-        .into_iter()
-        .map(|c| {
-            let (i, j) = (c % n, c / n);
-            set.covers([(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64])
-        })
         .collect();
     // Mean luminance over the chosen views' valid texels.
     let (mut sum, mut cnt) = (0f64, 0f64);

@@ -74,22 +74,16 @@ impl ViewSet {
         }
     }
 
-    /// Whether `q` lies in the hull of three or more views that span an
-    /// area: where the blend interpolates rather than extends the border.
-    pub fn covers(&self, q: [f64; 2]) -> bool {
-        if self.groups.len() < 3 || self.tri.all_vertices_on_line() {
-            return false;
-        }
-        !matches!(
-            self.tri.locate(Point2::new(q[0], q[1])),
-            PositionInTriangulation::OutsideOfConvexHull(_)
-                | PositionInTriangulation::NoTriangulation
-        )
-    }
-
     /// Blend weights at `q`.
     pub fn blend(&self, q: [f64; 2]) -> Blend {
-        let per_vertex = self.vertex_weights(q);
+        self.blend_covered(q).0
+    }
+
+    /// Blend weights at `q`, and whether `q` lies in the hull of three or
+    /// more views that span an area: where the blend interpolates rather
+    /// than extends the border.
+    pub fn blend_covered(&self, q: [f64; 2]) -> (Blend, bool) {
+        let (per_vertex, covered) = self.vertex_weights(q);
         let mut out: Blend = Vec::with_capacity(per_vertex.len() + 2);
         for (v, w) in per_vertex {
             let g = &self.groups[v];
@@ -98,39 +92,40 @@ impl ViewSet {
                 out.push((id, share as f32));
             }
         }
-        out
+        (out, covered)
     }
 
-    fn vertex_weights(&self, q: [f64; 2]) -> Vec<(usize, f64)> {
+    fn vertex_weights(&self, q: [f64; 2]) -> (Vec<(usize, f64)>, bool) {
         match self.groups.len() {
-            0 => return Vec::new(),
-            1 => return vec![(0, 1.0)],
+            0 => return (Vec::new(), false),
+            1 => return (vec![(0, 1.0)], false),
             _ => {}
         }
         if self.tri.all_vertices_on_line() {
-            return self.along_line(q);
+            return (self.along_line(q), false);
         }
         let qp = Point2::new(q[0], q[1]);
         match self.tri.locate(qp) {
-            PositionInTriangulation::OnVertex(v) => vec![(v.index(), 1.0)],
+            PositionInTriangulation::OnVertex(v) => (vec![(v.index(), 1.0)], true),
             PositionInTriangulation::OnEdge(e) => {
                 let [a, b] = self
                     .tri
                     .directed_edge(e)
                     .vertices()
                     .map(|v| v.fix().index());
-                segment_weights(&self.points, a, b, q)
+                (segment_weights(&self.points, a, b, q), true)
             }
             PositionInTriangulation::OnFace(f) => {
                 let vs = self.tri.face(f).vertices().map(|v| v.fix().index());
                 let [a, b, c] = vs.map(|i| self.points[i]);
-                match barycentric(a, b, c, q) {
+                let w = match barycentric(a, b, c, q) {
                     Some(w) => vs.iter().zip(w).map(|(&i, w)| (i, w)).collect(),
                     None => self.nearest_on_hull(q),
-                }
+                };
+                (w, true)
             }
-            PositionInTriangulation::OutsideOfConvexHull(_) => self.nearest_on_hull(q),
-            PositionInTriangulation::NoTriangulation => vec![(0, 1.0)],
+            PositionInTriangulation::OutsideOfConvexHull(_) => (self.nearest_on_hull(q), false),
+            PositionInTriangulation::NoTriangulation => (vec![(0, 1.0)], false),
         }
     }
 
@@ -249,8 +244,9 @@ mod tests {
             "{b:?}"
         );
         // The hull covers its inside and border, not what lies beyond.
-        assert!(s.covers([0.25, 0.25]) && s.covers([0.5, 0.5]) && s.covers([0.0, 0.0]));
-        assert!(!s.covers([1.0, 1.0]) && !s.covers([0.6, 0.6]));
+        let covers = |q| s.blend_covered(q).1;
+        assert!(covers([0.25, 0.25]) && covers([0.5, 0.5]) && covers([0.0, 0.0]));
+        assert!(!covers([1.0, 1.0]) && !covers([0.6, 0.6]));
     }
 
     fn w2(b: &Blend, id: u32) -> f32 {
@@ -264,7 +260,7 @@ mod tests {
         s.add(7, [0.3, 0.3]);
         assert_eq!(s.blend([0.9, 0.1]), vec![(7, 1.0)]);
         // One view (or views on a line) spans no area: nothing is covered.
-        assert!(!s.covers([0.3, 0.3]));
+        assert!(!s.blend_covered([0.3, 0.3]).1);
         // Duplicates are averaged.
         s.add(8, [0.3, 0.3]);
         let b = s.blend([0.0, 1.0]);

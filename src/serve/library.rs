@@ -50,19 +50,15 @@ pub struct Validators {
 impl Validators {
     fn new(etag: &str, modified: SystemTime) -> Result<Validators, ApiError> {
         use headers::HeaderMapExt;
-        let tag: headers::ETag = etag.parse().map_err(ApiError::internal)?;
         let mut h = axum::http::HeaderMap::new();
-        h.typed_insert(tag.clone());
         h.typed_insert(headers::LastModified::from(modified));
-        let get = |k| {
-            h.get(k)
-                .cloned()
-                .ok_or_else(|| ApiError::internal("no validator"))
-        };
+        let last_modified = h
+            .remove(axum::http::header::LAST_MODIFIED)
+            .ok_or_else(|| ApiError::internal("no Last-Modified"))?;
         Ok(Validators {
-            etag_value: get(axum::http::header::ETAG)?,
-            last_modified: get(axum::http::header::LAST_MODIFIED)?,
-            etag: tag,
+            etag: etag.parse().map_err(ApiError::internal)?,
+            etag_value: axum::http::HeaderValue::from_str(etag).map_err(ApiError::internal)?,
+            last_modified,
         })
     }
 }
