@@ -91,6 +91,8 @@ fn tetra_model(partition: Partition) -> Model {
 /// (the writer fills in triangles and vertices from the geometry).
 fn info() -> WriteInfo {
     WriteInfo {
+        // The fixtures keep every map at its range / 255.
+        quantum: 0.0,
         terms_rule: "uniform".into(),
         capture: archive::CaptureSummary {
             train_views: 2,

@@ -322,3 +322,61 @@ fn the_coarse_level_decodes_alone_and_shows_the_object() {
     assert_eq!(status.complete_terms, 0);
     assert!(asm.into_model().unwrap().coarse.is_empty());
 }
+
+/// Archive 2.1's writer stored each map at its range / 255; the floor
+/// (`--quant-step`, archive::quantise) stops flat maps from spending 8 bits
+/// on noise, and the 20×20 grid that the saving pays for resolves the views
+/// better. Measured with `--terms 3`: 29.35 dB in 2.52 MB (16×16, range /
+/// 255), 29.57 dB in 2.94 MB (20×20, range / 255), 29.56 dB in 2.01 MB (the
+/// defaults). The test asks the defaults for +0.1 dB in at most 90 % of the
+/// old bytes, and the floor alone for at most 0.05 dB in at least a quarter
+/// fewer bytes.
+#[test]
+fn the_quantisation_floor_pays_for_a_finer_view_grid_on_the_teapot() {
+    let Some(dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let cap = Capture::open(&dir).unwrap();
+    let k = 3;
+    let written = |model: &Model, quantum: f32| {
+        let mut cur = std::io::Cursor::new(Vec::new());
+        let info = lfm::archive::WriteInfo {
+            quantum,
+            ..Default::default()
+        };
+        lfm::archive::write_to(&mut cur, model, &info).unwrap();
+        let bytes = cur.into_inner();
+        let back = decoded(&bytes);
+        let psnr = eval_model(&cap, &back, &[(k, 0)], None).unwrap().terms[0].image_psnr_db;
+        (psnr, bytes.len())
+    };
+    let new = Options {
+        terms: k,
+        ..Default::default()
+    };
+    let old = Options {
+        view_res: 16,
+        ..new.clone()
+    };
+    let fine = encode(&cap, &new).unwrap().model;
+    let (new_db, new_bytes) = written(&fine, new.quantum());
+    let (unfloored_db, unfloored_bytes) = written(&fine, 0.0);
+    let (old_db, old_bytes) = written(&encode(&cap, &old).unwrap().model, 0.0);
+    eprintln!(
+        "teapot K=3: {new_db:.2} dB in {new_bytes} B; unfloored {unfloored_db:.2} in \
+         {unfloored_bytes}; 16x16 unfloored {old_db:.2} in {old_bytes}"
+    );
+    assert!(new_db >= old_db + 0.1, "{new_db:.2} against {old_db:.2} dB");
+    assert!(
+        new_bytes as f64 <= 0.9 * old_bytes as f64,
+        "{new_bytes} against {old_bytes} B"
+    );
+    assert!(
+        new_db >= unfloored_db - 0.05,
+        "{new_db:.2} against {unfloored_db:.2} dB"
+    );
+    assert!(
+        new_bytes as f64 <= 0.75 * unfloored_bytes as f64,
+        "{new_bytes} against {unfloored_bytes} B"
+    );
+}

@@ -14,6 +14,7 @@ pub mod http;
 mod layout;
 pub mod loader;
 mod parse;
+mod quantise;
 mod read;
 mod validate;
 mod writer;

@@ -3,6 +3,7 @@
 
 use super::format::*;
 use super::layout::Layout;
+use super::quantise::{Floors, quantise};
 use super::{CaptureSummary, Manifest, Quantisation, Result};
 use crate::model::{Model, Partition, texel_count};
 use std::io::{Seek, SeekFrom, Write};
@@ -12,9 +13,15 @@ use std::path::Path;
 /// a tenth of the time, and decoding speed does not depend on the level.
 const ZSTD_LEVEL: i32 = 9;
 
-/// What the manifest says beyond the model itself.
+/// What the writer needs beyond the model: what the manifest says of its
+/// source, and how coarsely maps may be quantised.
 #[derive(Debug, Clone, Default)]
 pub struct WriteInfo {
+    /// The coarsest quantisation step a map may take, as the error it makes
+    /// in the displayed image (sRGB units, 1/255 = one 8-bit level; see
+    /// `archive::quantise`). 0: every map at its range / 255 (archive 2.1's
+    /// writer, and what `Default` gives, so fixtures keep their bytes).
+    pub quantum: f32,
     /// How terms were chosen (`uniform`, `brightness`, `psnr=DB`).
     pub terms_rule: String,
     /// The source capture.
@@ -116,6 +123,7 @@ pub fn write_to<W: Write + Seek>(
         .map_err(|why| std::io::Error::new(std::io::ErrorKind::InvalidInput, why))?;
     let g = &model.geometry;
     let layout = Layout::new(g);
+    let floors = Floors::new(model, info.quantum);
     let terms = term_count(model);
     let groups = g.size_classes.len();
     let coarse = !model.coarse.is_empty();
@@ -186,7 +194,7 @@ pub fn write_to<W: Write + Seek>(
                     KIND_TERM,
                     (k + 1) as u16,
                     grp as u16,
-                    encode_term(model, &layout, k, grp),
+                    encode_term(model, &layout, &floors, k, grp),
                 )
             })
             .collect();
@@ -299,30 +307,7 @@ fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
     b
 }
 
-/// 8-bit affine quantisation: (bytes, scale, bias) with bias = min, scale = range.
-fn quantise(values: impl Iterator<Item = f32> + Clone) -> (Vec<u8>, f32, f32) {
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for v in values.clone() {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !(lo.is_finite() && hi.is_finite()) {
-        return (values.map(|_| 0).collect(), 0.0, 0.0);
-    }
-    let scale = hi - lo;
-    let q = values
-        .map(|v| {
-            if scale > 0.0 {
-                ((v - lo) / scale * 255.0).round().clamp(0.0, 255.0) as u8
-            } else {
-                0
-            }
-        })
-        .collect();
-    (q, scale, lo)
-}
-
-fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8> {
+fn encode_term(model: &Model, layout: &Layout, floors: &Floors, k: usize, group: usize) -> Vec<u8> {
     let g = &model.geometry;
     let grp = &layout.groups[group];
     let s = grp.s;
@@ -358,7 +343,10 @@ fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8
                     })
                     .flatten();
                 let (q, scale, bias) = match term {
-                    Some(vals) => quantise(vals.iter().copied()),
+                    Some(vals) => quantise(
+                        vals.iter().copied(),
+                        floors.surface(model, t as usize, e as usize, ch, k),
+                    ),
                     None => (Vec::new(), 0.0, 0.0),
                 };
                 put_f32(&mut params, scale);
@@ -394,6 +382,7 @@ fn encode_term(model: &Model, layout: &Layout, k: usize, group: usize) -> Vec<u8
                     let (q, scale, bias) = quantise(
                         disc.iter()
                             .map(|&c| term.view.get(c as usize).copied().unwrap_or(0.0)),
+                        floors.view(model, e as usize, ch, k),
                     );
                     views.extend_from_slice(&q);
                     put_f32(&mut vparams, scale);

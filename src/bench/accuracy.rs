@@ -156,7 +156,7 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
 /// The model as the variant stores it. The 8-bit variant goes through the
 /// archive writer and decoder; if that fails the row would silently measure
 /// the unquantised model, so it is an error instead.
-fn quantised(model: &Model, q: Quantise) -> Result<Model> {
+fn quantised(model: &Model, q: Quantise, quantum: f32) -> Result<Model> {
     match q {
         Quantise::None => Ok(model.clone()),
         Quantise::F16 => {
@@ -175,7 +175,11 @@ fn quantised(model: &Model, q: Quantise) -> Result<Model> {
         Quantise::Archive8 => {
             let fail = BenchError::RoundTrip;
             let mut cur = std::io::Cursor::new(Vec::new());
-            crate::archive::write_to(&mut cur, model, &Default::default())
+            let info = crate::archive::WriteInfo {
+                quantum,
+                ..Default::default()
+            };
+            crate::archive::write_to(&mut cur, model, &info)
                 .map_err(|e| fail(format!("writing: {e}")))?;
             let (asm, status) = crate::archive::read_bytes(cur.get_ref(), None);
             if let Some(why) = status.stopped {
@@ -231,7 +235,7 @@ pub fn run(
         // factoring time that only larger K needed.
         let whole = own_sampling + t.elapsed().as_secs_f64();
         let full_factoring = enc.timings.factoring.as_secs_f64();
-        let model = quantised(&enc.model, var.quantise)?;
+        let model = quantised(&enc.model, var.quantise, var.opts.quantum())?;
         let geom = &model.geometry;
         let bvh = Bvh::new(&geom.positions, &geom.triangles);
         let gbs: Vec<GBuffer> = test.iter().map(|c| GBuffer::new(geom, &bvh, c)).collect();
@@ -466,7 +470,7 @@ mod tests {
             maps: vec![maps],
             coarse: Vec::new(),
         };
-        let e = quantised(&model, Quantise::Archive8)
+        let e = quantised(&model, Quantise::Archive8, 0.0)
             .expect_err("a NaN map cannot round-trip")
             .to_string();
         assert!(e.contains("8-bit archive round trip"), "{e}");
@@ -475,7 +479,7 @@ mod tests {
 
     fn maps_finite_round_trip(mut model: Model) {
         model.maps[0].channels[0][0].surface[0] = 0.5;
-        let m = quantised(&model, Quantise::Archive8).expect("a finite map round-trips");
+        let m = quantised(&model, Quantise::Archive8, 0.0).expect("a finite map round-trips");
         assert!((m.maps[0].channels[0][0].surface[0] - 0.5).abs() < 1e-3);
     }
 

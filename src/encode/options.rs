@@ -71,8 +71,12 @@ pub struct Options {
     pub k_full: f32,
     /// K above this (and up to `k_full`): part-visible (paper: 0.3; default 0.1).
     pub k_part: f32,
-    /// View maps are `view_res × view_res` (16: beat 8 by about 1.5 dB on
-    /// glossy data, while 32 quadruples view-map bytes).
+    /// View maps are `view_res × view_res`. 20: 16 beat 8 by about 1.5 dB
+    /// on glossy data, and 20 beats 16 by 0.2 dB at K = 4 on the teapot,
+    /// teapottex and the demo alike (the grid then resolves the Delaunay
+    /// blend of cameras some 14° apart more finely); with the quantisation
+    /// floor a cell costs less, and 24 adds ≤ 0.02 dB on the teapots for
+    /// 15 % more bytes and a fifth more factoring time.
     pub view_res: u32,
     /// K: uniform terms, or the mean under the brightness rule; also the
     /// largest K the report shows.
@@ -123,6 +127,15 @@ pub struct Options {
     /// and 256 codewords within 0.02 dB on the teapot, the demo within
     /// 0.04 dB of unshared at 76 % of the bytes).
     pub chroma_codebook: usize,
+    /// The coarsest step the archive's 8-bit maps may take, in levels of
+    /// the 8-bit display it makes in the image (see `archive::quantise`;
+    /// 0: every map at its range / 255, archive 2.1's writer). The budget
+    /// is for all the roundings that meet at a pixel together: at 2 levels
+    /// their noise has an RMS of 0.58 levels (53 dB alone), which costs
+    /// 0.02 dB at 29 dB, predicted and measured (teapot K = 4); 1 level
+    /// costs 16 % more bytes for 0.01 dB back, 3 levels saves 10 % for
+    /// 0.02 dB more.
+    pub quant_step: f32,
     /// Power iteration, the exact SVD, or NMF.
     pub factoring: Factoring,
     /// Power iteration.
@@ -137,7 +150,7 @@ impl Default for Options {
             partition: Partition::Edge,
             k_full: 0.3,
             k_part: 0.1,
-            view_res: 16,
+            view_res: 20,
             terms: 4,
             rule: TermsRule::Uniform,
             max_terms: 8,
@@ -166,6 +179,7 @@ impl Default for Options {
             coarse: true,
             luma_codebook: 0,
             chroma_codebook: 16,
+            quant_step: 2.0,
             factoring: Factoring::Power,
             power: PowerOptions::default(),
             progress: false,
@@ -174,6 +188,11 @@ impl Default for Options {
 }
 
 impl Options {
+    /// The writer's quantum: `quant_step` in sRGB units.
+    pub fn quantum(&self) -> f32 {
+        self.quant_step / 255.0
+    }
+
     /// Codewords per channel (Y, Cr, Cb); none under NMF, whose RGB terms
     /// are not ordered and are not refitted.
     pub(super) fn codebook_sizes(&self) -> [usize; 3] {
@@ -191,6 +210,9 @@ impl Options {
         let bad = |m: &str| Err(EncodeError::Options(m.to_string()));
         if !(0.0..1.0).contains(&self.k_part) || !(self.k_part..=1.0).contains(&self.k_full) {
             return bad("visibility thresholds need 0 <= k_part < 1 and k_part <= k_full <= 1");
+        }
+        if !(self.quant_step.is_finite() && self.quant_step >= 0.0) {
+            return bad("the quantisation step must be a finite number of levels >= 0");
         }
         if !(2..=128).contains(&self.view_res) {
             return bad("view resolution must be in 2..=128");

@@ -195,7 +195,7 @@ struct EncodeOptions {
     #[arg(long, value_enum, default_value_t = PartitionArg::Edge)]
     partition: PartitionArg,
     /// View maps are N x N.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().view_res)]
     view_res: u32,
     /// Full-visible threshold on K (visible / projected area) [default: 0.3].
     #[arg(long)]
@@ -243,6 +243,11 @@ struct EncodeOptions {
     /// Share chroma view maps among elements: codewords per term and channel (0: each its own).
     #[arg(long, default_value_t = 16)]
     chroma_codebook: usize,
+    /// The coarsest quantisation step of a map, as the error it makes in the displayed
+    /// image, all of a pixel's maps together, in 8-bit levels (0: every map at its
+    /// range / 255, archive 2.1's writer).
+    #[arg(long, default_value_t = lfm::encode::Options::default().quant_step)]
+    quant_step: f32,
     /// Texels per side of each size class, increasing (comma-separated).
     #[arg(long, value_delimiter = ',')]
     size_classes: Option<Vec<u32>>,
@@ -317,6 +322,7 @@ impl EncodeOptions {
             two_sided: !self.one_sided,
             luma_codebook: self.luma_codebook,
             chroma_codebook: self.chroma_codebook,
+            quant_step: self.quant_step,
             texel_rule: match self.texel_rule {
                 TexelRuleArg::Sharpest => lfm::encode::TexelRule::Sharpest,
                 TexelRuleArg::Median => lfm::encode::TexelRule::Median,
@@ -416,7 +422,7 @@ fn run(cli: Cli) -> Result<()> {
             let report = lfm::bench::report(&capture, &enc, &opts)?;
             println!("{report}\n");
             let archive = out.join("demo.lfm");
-            write_archive(&archive, &capture, &enc.model, "uniform")?;
+            write_archive(&archive, &capture, &enc.model, "uniform", opts.quantum())?;
             run_eval(&archive.display().to_string(), &out, None, false)?;
             if no_serve {
                 return Ok(());
@@ -559,7 +565,7 @@ fn run(cli: Cli) -> Result<()> {
             let enc = lfm::encode::encode(&capture, &opts)?;
             warn_partial(&a.capture, enc.seen_area_share);
             if let Some(out) = &a.out {
-                write_archive(out, &capture, &enc.model, &a.enc.terms_rule)?;
+                write_archive(out, &capture, &enc.model, &a.enc.terms_rule, opts.quantum())?;
             }
             if let Some(dir) = &a.renders {
                 std::fs::create_dir_all(dir)
@@ -653,9 +659,11 @@ fn write_archive(
     capture: &Capture,
     model: &lfm::model::Model,
     rule: &str,
+    quantum: f32,
 ) -> Result<()> {
     let first = capture.train.first();
     let info = lfm::archive::WriteInfo {
+        quantum,
         terms_rule: rule.to_string(),
         capture: lfm::archive::CaptureSummary {
             triangles: capture.mesh.triangles.len() as u64,
