@@ -75,6 +75,27 @@ fn tiny_capture_encodes_finite_and_deterministic() {
         a.model == b.model,
         "the same capture gave a different model"
     );
+    // Without the report's approximation errors, the same model (they are
+    // measured, not used) and no error rows.
+    let quiet = encode(
+        &cap,
+        &Options {
+            approximation_errors: false,
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    assert!(
+        quiet.model == a.model,
+        "skipping the errors changed the model"
+    );
+    assert!(a.row_error.iter().all(|r| r.n_normal + r.n_highlight > 0));
+    assert!(
+        quiet
+            .row_error
+            .iter()
+            .all(|r| r.n_normal + r.n_highlight == 0)
+    );
     let report = lfm::bench::report(&cap, &a, &opts).unwrap();
     assert_eq!(report.terms.len(), 3);
     for r in &report.terms {

@@ -113,7 +113,8 @@ pub(super) fn factor_element(
             }
         }
     }
-    let originals = mats.clone();
+    // The report's approximation errors need the matrices as assembled.
+    let originals = opts.approximation_errors.then(|| mats.clone());
     // The fit weighs the cells outside the hull of the element's views by
     // `outside_weight`: they repeat the border views (the blend takes the
     // nearest hull point there), so at full weight the most grazing views
@@ -187,13 +188,14 @@ pub(super) fn factor_element(
         })
     };
     // A codebook's refit needs the matrix beyond the kept terms: two more
-    // luma terms and one more chroma term hold most of what is left.
-    let extra = if opts.codebook_sizes().iter().any(|&s| s > 0) {
-        2
-    } else {
-        0
-    };
-    let fy = run(my, need_y + extra, &|res| target.is_some_and(|t| res <= t))?;
+    // luma terms and one more chroma term hold most of what is left. Only
+    // the channels that share need them (by default chroma alone).
+    let sizes = opts.codebook_sizes();
+    let extra = if sizes.iter().any(|&s| s > 0) { 2 } else { 0 };
+    let extra_y = if sizes[0] > 0 { extra } else { 0 };
+    let fy = run(my, need_y + extra_y, &|res| {
+        target.is_some_and(|t| res <= t)
+    })?;
     let psnr_terms = fy.sigma.len().max(1);
     let need_c = match (opts.factoring, opts.rule) {
         _ if back => BACK_SIDE_TERMS,
@@ -226,43 +228,11 @@ pub(super) fn factor_element(
         })
         .collect();
 
-    // Approximation error per report row, in linear RGB over valid entries.
-    let mut resid = originals;
-    let mut applied = [0usize; 3];
-    let mut errors = Vec::with_capacity(row_k.len());
-    for &k in row_k {
-        let want = opts.terms_for(k, class, psnr_terms);
-        for ch in 0..3 {
-            let f = &factors[ch];
-            while applied[ch] < want[ch].min(f.sigma.len()) {
-                let (u, v) = (&f.surface[applied[ch]], &f.view[applied[ch]]);
-                factor::remove_term(&mut resid[ch], n2, u, v);
-                applied[ch] += 1;
-            }
-        }
-        let [r0, r1, r2] = &resid;
-        let nmf = opts.factoring == Factoring::Nmf;
-        // Zipped slices, not indices: no bounds checks in the hot loop; four
-        // partial sums, each entry's by its index mod 4, so the f64 adds do
-        // not wait on each other; invalid entries add zero.
-        let mut part = [0f64; 4];
-        for (i, (((&a, &b), &c), &ok)) in r0.iter().zip(r1).zip(r2).zip(&valid).enumerate() {
-            let r = [a, b, c];
-            let rgb = if nmf { r } else { ycrcb_to_rgb(r) };
-            let d2: f64 = rgb.iter().map(|&d| (d as f64) * (d as f64)).sum();
-            part[i % 4] += if ok { d2 } else { 0.0 };
-        }
-        let sse = (part[0] + part[1]) + (part[2] + part[3]);
-        let cnt = 3 * valid.iter().filter(|&&ok| ok).count() as u64;
-        let mut r = RowError::default();
-        if class == ElementClass::HighlightOrShadow {
-            r.sse_highlight = sse;
-            r.n_highlight = cnt;
-        } else {
-            r.sse_normal = sse;
-            r.n_normal = cnt;
-        }
-        errors.push(r);
+    // Approximation error per report row, in linear RGB over valid entries
+    // (zero where no report asks for them).
+    let mut errors = vec![RowError::default(); row_k.len()];
+    if let Some(resid) = originals {
+        errors = approximation_errors(resid, &factors, &valid, row_k, class, psnr_terms, opts);
     }
 
     // The model keeps the rule's terms at K = opts.terms, view maps
@@ -341,6 +311,57 @@ pub(crate) fn classify(mean_y: &[f32]) -> Vec<ElementClass> {
         }
     }
     class
+}
+
+/// Approximation error per report row (K in `row_k`), in linear RGB over
+/// the valid entries: the assembled matrices `resid` less each row's terms.
+fn approximation_errors(
+    mut resid: [Vec<f32>; 3],
+    factors: &[Factors; 3],
+    valid: &[bool],
+    row_k: &[usize],
+    class: ElementClass,
+    psnr_terms: usize,
+    opts: &Options,
+) -> Vec<RowError> {
+    let n2 = disc_cells(opts.view_res).len();
+    let mut applied = [0usize; 3];
+    let mut errors = Vec::with_capacity(row_k.len());
+    for &k in row_k {
+        let want = opts.terms_for(k, class, psnr_terms);
+        for ch in 0..3 {
+            let f = &factors[ch];
+            while applied[ch] < want[ch].min(f.sigma.len()) {
+                let (u, v) = (&f.surface[applied[ch]], &f.view[applied[ch]]);
+                factor::remove_term(&mut resid[ch], n2, u, v);
+                applied[ch] += 1;
+            }
+        }
+        let [r0, r1, r2] = &resid;
+        let nmf = opts.factoring == Factoring::Nmf;
+        // Zipped slices, not indices: no bounds checks in the hot loop; four
+        // partial sums, each entry's by its index mod 4, so the f64 adds do
+        // not wait on each other; invalid entries add zero.
+        let mut part = [0f64; 4];
+        for (i, (((&a, &b), &c), &ok)) in r0.iter().zip(r1).zip(r2).zip(valid).enumerate() {
+            let r = [a, b, c];
+            let rgb = if nmf { r } else { ycrcb_to_rgb(r) };
+            let d2: f64 = rgb.iter().map(|&d| (d as f64) * (d as f64)).sum();
+            part[i % 4] += if ok { d2 } else { 0.0 };
+        }
+        let sse = (part[0] + part[1]) + (part[2] + part[3]);
+        let cnt = 3 * valid.iter().filter(|&&ok| ok).count() as u64;
+        let mut r = RowError::default();
+        if class == ElementClass::HighlightOrShadow {
+            r.sse_highlight = sse;
+            r.n_highlight = cnt;
+        } else {
+            r.sse_normal = sse;
+            r.n_normal = cnt;
+        }
+        errors.push(r);
+    }
+    errors
 }
 
 #[cfg(test)]

@@ -140,6 +140,11 @@ pub struct Options {
     pub factoring: Factoring,
     /// Power iteration.
     pub power: PowerOptions,
+    /// Measure the approximation error per report row (the report's
+    /// approximation PSNR). Off, `Encoded::row_error` stays zero and the
+    /// encode skips a pass over every matrix per row (the demo: 1.6 s of
+    /// 10 s); `lfm encode` turns it off unless `--report` asks.
+    pub approximation_errors: bool,
     /// Progress bars on stderr.
     pub progress: bool,
 }
@@ -182,6 +187,7 @@ impl Default for Options {
             quant_step: 2.0,
             factoring: Factoring::Power,
             power: PowerOptions::default(),
+            approximation_errors: true,
             progress: false,
         }
     }

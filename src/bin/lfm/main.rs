@@ -560,7 +560,11 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Encode(a) => {
-            let opts = a.enc.to_options()?;
+            let opts = lfm::encode::Options {
+                // Only the report shows them.
+                approximation_errors: a.report || a.json,
+                ..a.enc.to_options()?
+            };
             let capture = Capture::open(&a.capture)?;
             let enc = lfm::encode::encode(&capture, &opts)?;
             warn_partial(&a.capture, enc.seen_area_share);
