@@ -25,6 +25,7 @@ fn quick_accuracy_report_is_complete_and_in_range() {
         "vertex-uniform",
         "edge-brightness",
         "edge-uniform-8bit",
+        "edge-uniform-8bit-range",
         "texture",
         "ulr",
     ] {
@@ -78,6 +79,22 @@ fn quick_accuracy_report_is_complete_and_in_range() {
         "the 8-bit row is the float model"
     );
 
+    // Archive bytes grow with K; the floor stores the same model in fewer
+    // bytes than every map at its range / 255, for little PSNR.
+    let (floor, range) = (
+        get("edge-uniform-8bit", 2),
+        get("edge-uniform-8bit-range", 2),
+    );
+    assert!(get("edge-uniform-8bit", 1).archive_bytes < floor.archive_bytes);
+    assert!(
+        floor.archive_bytes < range.archive_bytes,
+        "{floor:?} {range:?}"
+    );
+    assert!(
+        floor.image_psnr_db > range.image_psnr_db - 0.1,
+        "{floor:?} {range:?}"
+    );
+    assert!(acc.rows.iter().all(|r| (r.k > 0) == (r.archive_bytes > 0)));
     let md = acc.markdown();
     assert!(
         md.contains("Table 1") && md.contains("| edge-uniform | 2 |"),

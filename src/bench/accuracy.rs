@@ -77,6 +77,12 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ),
         v("edge-uniform-8bit", &|_| {}, Quantise::Archive8),
+        // Archive 2.1's writer: every map at its range / 255, no floor.
+        v(
+            "edge-uniform-8bit-range",
+            &|o| o.quant_step = 0.0,
+            Quantise::Archive8,
+        ),
     ];
     if !a.quick {
         let t = a.psnr_target;
@@ -91,6 +97,7 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ));
         out.push(v("edge-view8", &|o| o.view_res = 8, Quantise::None));
+        out.push(v("edge-view16", &|o| o.view_res = 16, Quantise::None));
         out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
         // The 2.0 encoder's levers, each switched back to 0.1 alone (each
@@ -191,6 +198,28 @@ fn quantised(model: &Model, q: Quantise, quantum: f32) -> Result<Model> {
     }
 }
 
+/// The archive's byte count through each term, as `lfm encode` writes it
+/// with the writer's `quantum`.
+fn archive_prefixes(model: &Model, quantum: f32) -> Result<Vec<u64>> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    let info = crate::archive::WriteInfo {
+        quantum,
+        ..Default::default()
+    };
+    let toc = crate::archive::write_to(&mut cur, model, &info)
+        .map_err(|e| BenchError::RoundTrip(format!("writing: {e}")))?;
+    let terms = toc.iter().map(|e| e.term as usize).max().unwrap_or(0);
+    Ok((1..=terms)
+        .map(|k| {
+            toc.iter()
+                .filter(|e| e.term as usize == k)
+                .map(|e| e.end())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect())
+}
+
 /// Runs every variant and baseline on the capture's test views.
 pub fn run(
     capture: &Capture,
@@ -236,6 +265,7 @@ pub fn run(
         let whole = own_sampling + t.elapsed().as_secs_f64();
         let full_factoring = enc.timings.factoring.as_secs_f64();
         let model = quantised(&enc.model, var.quantise, var.opts.quantum())?;
+        let prefixes = archive_prefixes(&enc.model, var.opts.quantum())?;
         let geom = &model.geometry;
         let bvh = Bvh::new(&geom.positions, &geom.triangles);
         let gbs: Vec<GBuffer> = test.iter().map(|c| GBuffer::new(geom, &bvh, c)).collect();
@@ -287,6 +317,11 @@ pub fn run(
                 approx_psnr_highlight_db: crate::eval::psnr(err.sse_highlight, err.n_highlight),
                 bytes,
                 compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
+                archive_bytes: prefixes
+                    .get(enc.row_k[k].saturating_sub(1))
+                    .or(prefixes.last())
+                    .copied()
+                    .unwrap_or(0),
                 encode_seconds: whole - full_factoring + enc.timings.row_factoring_seconds[k],
                 view_resampling_seconds: enc.timings.view_resampling.as_secs_f64(),
                 factoring_seconds: enc.timings.row_factoring_seconds[k],
@@ -332,6 +367,7 @@ pub fn run(
             approx_psnr_highlight_db: f64::NAN,
             bytes,
             compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
+            archive_bytes: 0,
             encode_seconds: if name == "texture" { sampling } else { 0.0 },
             view_resampling_seconds: 0.0,
             factoring_seconds: 0.0,

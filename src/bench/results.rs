@@ -25,6 +25,10 @@ pub struct Row {
     pub bytes: u64,
     /// Resampled light field at 8-bit RGB over `bytes`.
     pub compression_ratio: f64,
+    /// Bytes of the archive `lfm encode` would write for the variant (zstd,
+    /// its quantisation floor), up to the end of term K: what a reader
+    /// fetches for K terms (0 for baselines).
+    pub archive_bytes: u64,
     /// Encode seconds to this row's K: shared sampling plus this variant's
     /// view resampling and the factoring this K needs (see
     /// [`crate::encode::Timings::row_factoring_seconds`]).
@@ -56,7 +60,7 @@ impl Accuracy {
     /// `results.csv`.
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "variant,k,mean_y_terms,image_psnr_db,ssim,approx_psnr_normal_db,approx_psnr_highlight_db,bytes,compression_ratio,encode_seconds,view_resampling_seconds,factoring_seconds,render_ms_per_frame\n",
+            "variant,k,mean_y_terms,image_psnr_db,ssim,approx_psnr_normal_db,approx_psnr_highlight_db,bytes,compression_ratio,archive_bytes,encode_seconds,view_resampling_seconds,factoring_seconds,render_ms_per_frame\n",
         );
         for r in &self.rows {
             let f = |v: f64| {
@@ -67,7 +71,7 @@ impl Accuracy {
                 }
             };
             s += &format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.variant,
                 r.k,
                 f(r.mean_y_terms),
@@ -77,6 +81,7 @@ impl Accuracy {
                 f(r.approx_psnr_highlight_db),
                 r.bytes,
                 f(r.compression_ratio),
+                r.archive_bytes,
                 f(r.encode_seconds),
                 f(r.view_resampling_seconds),
                 f(r.factoring_seconds),
@@ -95,8 +100,8 @@ impl Accuracy {
             if self.quick { " (quick mode)" } else { "" },
             self.sampling_seconds
         );
-        s += "| variant | K | mean Y terms | image PSNR (dB) | SSIM | approx. normal (dB) | approx. highlight (dB) | bytes | ratio | encode (s) | render (ms/frame) |\n";
-        s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+        s += "| variant | K | mean Y terms | image PSNR (dB) | SSIM | approx. normal (dB) | approx. highlight (dB) | bytes | ratio | archive bytes | encode (s) | render (ms/frame) |\n";
+        s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
         let f = |v: f64| {
             if v.is_finite() {
                 format!("{v:.2}")
@@ -106,7 +111,7 @@ impl Accuracy {
         };
         for r in &self.rows {
             s += &format!(
-                "| {} | {} | {} | {} | {:.4} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {:.4} | {} | {} | {} | {} | {} | {} | {} |\n",
                 r.variant,
                 r.k,
                 f(r.mean_y_terms),
@@ -116,6 +121,7 @@ impl Accuracy {
                 f(r.approx_psnr_highlight_db),
                 r.bytes,
                 f(r.compression_ratio),
+                r.archive_bytes,
                 f(r.encode_seconds),
                 f(r.render_ms_per_frame)
             );
