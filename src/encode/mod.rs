@@ -149,7 +149,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let triangle_class = &sampled.triangle_class;
     let samples = &sampled.samples;
     let edges = mesh.edge_table();
-    let (elements, triangle_elements, triangle_slots) = partition::build_elements(
+    let (mut elements, triangle_elements, triangle_slots) = partition::build_elements(
         opts.partition,
         &mesh.positions,
         &mesh.normals,
@@ -157,6 +157,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         &edges,
         tps,
     );
+    partition::round_frames(&mut elements);
     let setup = sampled.setup + t_el.elapsed();
     let visibility_time = sampled.visibility;
     let view_samples = sampled.view_samples;

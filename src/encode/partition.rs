@@ -124,6 +124,34 @@ pub fn build_elements(
     (elements, slot_element, slot_index)
 }
 
+/// `v` with each component rounded to 8 significant bits (bfloat16's
+/// precision, the top half of an f32). Frames and centres are a sixth of
+/// the geometry chunk, and at full precision their mantissas are noise that
+/// zstd cannot shrink; the encoder rounds them before anything uses them
+/// ([`round_frames`]), so it and every renderer see the same frame, and a
+/// frame axis off by at most 0.2 % moves a view lookup by under a
+/// twentieth of a 20×20 cell.
+pub fn stored_precision(v: Vec3) -> Vec3 {
+    let round = |x: f32| {
+        let b = x.to_bits();
+        // Round to nearest, ties to even, on the upper 16 bits; finite
+        // values near f32::MAX could round to infinity, which a unit frame
+        // or a mesh centre never reaches.
+        let r = b.wrapping_add(0x7FFF + ((b >> 16) & 1)) & 0xFFFF_0000;
+        let y = f32::from_bits(r);
+        if y.is_finite() { y } else { x }
+    };
+    Vec3::new(round(v.x), round(v.y), round(v.z))
+}
+
+/// Every element's frame and centre at [`stored_precision`].
+pub fn round_frames(elements: &mut [Element]) {
+    for el in elements {
+        el.frame = el.frame.map(stored_precision);
+        el.centre = stored_precision(el.centre);
+    }
+}
+
 /// An orthonormal frame: z along `z_hint` (or `fallback_z` when that is
 /// zero, e.g. opposite vertex normals), x along `x_hint` made orthogonal to z
 /// (or any stable perpendicular).
@@ -136,4 +164,30 @@ pub fn local_frame(z_hint: Vec3, fallback_z: Vec3, x_hint: Vec3) -> [Vec3; 3] {
         .try_normalize()
         .unwrap_or_else(|| z.any_orthonormal_vector());
     [x, z.cross(x), z]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stored_precision_rounds_to_eight_significant_bits() {
+        // Exact in bfloat16: unchanged.
+        let v = Vec3::new(1.0, -0.5, 0.0);
+        assert_eq!(stored_precision(v), v);
+        // 0.1 = 0x3DCCCCCD rounds up to 0x3DCD0000; within half an ulp (2^-9
+        // relative) for any value.
+        let r = stored_precision(Vec3::splat(0.1)).x;
+        assert_eq!(r.to_bits(), 0x3DCD_0000);
+        for x in [0.123_456_7f32, -0.987_654_3, 3.0e-5, 1.234_5e4] {
+            let y = stored_precision(Vec3::splat(x)).x;
+            assert_eq!(y.to_bits() & 0xFFFF, 0);
+            assert!(((y - x) / x).abs() <= 1.0 / 512.0, "{x} -> {y}");
+        }
+        // Ties go to the even upper half: 0x3F808000 -> 0x3F800000,
+        // 0x3F818000 -> 0x3F820000.
+        let tie = |b: u32| stored_precision(Vec3::splat(f32::from_bits(b))).x.to_bits();
+        assert_eq!(tie(0x3F80_8000), 0x3F80_0000);
+        assert_eq!(tie(0x3F81_8000), 0x3F82_0000);
+    }
 }
