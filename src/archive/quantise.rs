@@ -75,6 +75,16 @@ fn channel_rgb(colour: ColourSpace, c: usize) -> [f32; 3] {
     }
 }
 
+/// A map's bits, hashed (fixed keys: the same on every run).
+fn map_hash(v: &[f32]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for x in v {
+        x.to_bits().hash(&mut h);
+    }
+    h.finish()
+}
+
 fn rms(v: impl Iterator<Item = f32>) -> f32 {
     let (mut s, mut n) = (0f64, 0usize);
     for x in v {
@@ -98,10 +108,11 @@ pub(super) struct Floors {
     /// Per channel: 1 / √(maps whose rounding meets at a pixel).
     share: [f32; 3],
     disc: Vec<u32>,
-    /// Per term and channel, view maps that more than one element holds
-    /// bit for bit (shared codewords): floored alike they would no longer
-    /// repeat, which is what makes them cheap.
-    shared: Vec<[HashSet<Vec<u32>>; 3]>,
+    /// Per term and channel, the hashes of view maps that more than one
+    /// element holds bit for bit (shared codewords): floored alike they
+    /// would no longer repeat, which is what makes them cheap. Hashes, not
+    /// the maps: a collision only leaves a map unfloored.
+    shared: Vec<[HashSet<u64>; 3]>,
 }
 
 impl Floors {
@@ -178,9 +189,9 @@ impl Floors {
                     let mut twice = HashSet::new();
                     for m in &model.maps {
                         if let Some(t) = m.channels[c].get(k) {
-                            let bits: Vec<u32> = t.view.iter().map(|x| x.to_bits()).collect();
-                            if !seen.insert(bits.clone()) {
-                                twice.insert(bits);
+                            let h = map_hash(&t.view);
+                            if !seen.insert(h) {
+                                twice.insert(h);
                             }
                         }
                     }
@@ -238,8 +249,7 @@ impl Floors {
         let Some(term) = model.maps[e].channels[c].get(k) else {
             return 0.0;
         };
-        let bits: Vec<u32> = term.view.iter().map(|x| x.to_bits()).collect();
-        if self.shared[k][c].contains(&bits) {
+        if self.shared[k][c].contains(&map_hash(&term.view)) {
             return 0.0;
         }
         let g = &model.geometry;

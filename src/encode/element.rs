@@ -191,8 +191,8 @@ pub(super) fn factor_element(
     // luma terms and one more chroma term hold most of what is left. Only
     // the channels that share need them (by default chroma alone).
     let sizes = opts.codebook_sizes();
-    let extra = if sizes.iter().any(|&s| s > 0) { 2 } else { 0 };
-    let extra_y = if sizes[0] > 0 { extra } else { 0 };
+    let extra_y = if sizes[0] > 0 { 2 } else { 0 };
+    let extra_c = if sizes[1] > 0 || sizes[2] > 0 { 1 } else { 0 };
     let fy = run(my, need_y + extra_y, &|res| {
         target.is_some_and(|t| res <= t)
     })?;
@@ -203,8 +203,8 @@ pub(super) fn factor_element(
         (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
         _ => need_y.div_ceil(2),
     };
-    let fcr = run(mcr, need_c + extra / 2, &|_| false)?;
-    let fcb = run(mcb, need_c + extra / 2, &|_| false)?;
+    let fcr = run(mcr, need_c + extra_c, &|_| false)?;
+    let fcb = run(mcb, need_c + extra_c, &|_| false)?;
     let mut factors = [fy, fcr, fcb];
     if weighted {
         for f in factors.iter_mut() {
@@ -239,7 +239,7 @@ pub(super) fn factor_element(
     // expanded to the full grid as a reader expands them.
     let keep = opts.terms_for(opts.terms, class, psnr_terms);
     let sources = disc_sources(opts.view_res);
-    let basis = (extra > 0).then(|| {
+    let basis = sizes.iter().any(|&s| s > 0).then(|| {
         std::array::from_fn(|ch| Basis {
             surface: factors[ch].surface.clone(),
             view: factors[ch].view.clone(),
