@@ -15,7 +15,7 @@
 //! 256, which is what zstd spent the bytes on.
 
 use crate::model::{ColourSpace, Model, disc_cells, texel_count, ycrcb_to_rgb};
-use std::collections::HashSet;
+use std::collections::HashMap;
 
 /// 8-bit affine quantisation: (bytes, scale, bias) with bias = min and scale
 /// = the range, or 255 steps of `step` where the range is finer than that.
@@ -60,18 +60,12 @@ fn srgb_slope(l: f32) -> f32 {
 
 /// d(R, G, B) / d(channel c) of the colour space.
 fn channel_rgb(colour: ColourSpace, c: usize) -> [f32; 3] {
+    let mut u = [0.0; 3];
+    u[c] = 1.0;
     match colour {
-        ColourSpace::YCrCb => {
-            // ycrcb_to_rgb is linear: its response to a unit in channel c.
-            let mut u = [0.0; 3];
-            u[c] = 1.0;
-            ycrcb_to_rgb(u)
-        }
-        ColourSpace::Rgb => {
-            let mut u = [0.0; 3];
-            u[c] = 1.0;
-            u
-        }
+        // ycrcb_to_rgb is linear: its response to a unit in channel c.
+        ColourSpace::YCrCb => ycrcb_to_rgb(u),
+        ColourSpace::Rgb => u,
     }
 }
 
@@ -107,12 +101,17 @@ pub(super) struct Floors {
     quantum: f32,
     /// Per channel: 1 / √(maps whose rounding meets at a pixel).
     share: [f32; 3],
-    disc: Vec<u32>,
-    /// Per term and channel, the hashes of view maps that more than one
-    /// element holds bit for bit (shared codewords): floored alike they
-    /// would no longer repeat, which is what makes them cheap. Hashes, not
-    /// the maps: a collision only leaves a map unfloored.
-    shared: Vec<[HashSet<u64>; 3]>,
+    /// Per element and channel, per term: its view map's RMS over the disc
+    /// cells, and whether another element holds the same map bit for bit
+    /// (a shared codeword: floored alike such maps would no longer repeat,
+    /// which is what makes them cheap).
+    views: Vec<[Vec<ViewStats>; 3]>,
+}
+
+#[derive(Clone, Copy)]
+struct ViewStats {
+    rms: f32,
+    shared: bool,
 }
 
 impl Floors {
@@ -130,8 +129,7 @@ impl Floors {
                 gain: Vec::new(),
                 quantum,
                 share: [0.0; 3],
-                disc,
-                shared: Vec::new(),
+                views: Vec::new(),
             };
         }
         // Term 1 at the mean view, per element and channel.
@@ -181,21 +179,43 @@ impl Floors {
                 })
             })
             .collect();
-        let terms = super::writer::term_count(model);
-        let shared = (0..terms)
-            .map(|k| {
+        // Each view map hashed once (a collision only leaves a map
+        // unfloored), then counted per term and channel.
+        let disc_values = |t: &crate::model::Term| {
+            disc.iter()
+                .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0))
+                .collect::<Vec<f32>>()
+        };
+        let hashes: Vec<[Vec<u64>; 3]> = model
+            .maps
+            .iter()
+            .map(|m| {
+                std::array::from_fn(|c| m.channels[c].iter().map(|t| map_hash(&t.view)).collect())
+            })
+            .collect();
+        let mut count: HashMap<(usize, usize, u64), u32> = HashMap::new();
+        for h in &hashes {
+            for (c, per_term) in h.iter().enumerate() {
+                for (k, &x) in per_term.iter().enumerate() {
+                    *count.entry((k, c, x)).or_default() += 1;
+                }
+            }
+        }
+        let views = model
+            .maps
+            .iter()
+            .zip(&hashes)
+            .map(|(m, h)| {
                 std::array::from_fn(|c| {
-                    let mut seen = HashSet::new();
-                    let mut twice = HashSet::new();
-                    for m in &model.maps {
-                        if let Some(t) = m.channels[c].get(k) {
-                            let h = map_hash(&t.view);
-                            if !seen.insert(h) {
-                                twice.insert(h);
-                            }
-                        }
-                    }
-                    twice
+                    m.channels[c]
+                        .iter()
+                        .zip(&h[c])
+                        .enumerate()
+                        .map(|(k, (t, &x))| ViewStats {
+                            rms: rms(disc_values(t).into_iter()),
+                            shared: count[&(k, c, x)] > 1,
+                        })
+                        .collect()
                 })
             })
             .collect();
@@ -215,8 +235,7 @@ impl Floors {
             gain,
             quantum,
             share,
-            disc,
-            shared,
+            views,
         }
     }
 
@@ -225,33 +244,21 @@ impl Floors {
         if gain > 0.0 && s.is_finite() { s } else { 0.0 }
     }
 
-    /// Floor of triangle `t`'s patch in channel `c` of `model`'s element
-    /// `e`, term `k`.
-    pub(super) fn surface(&self, model: &Model, t: usize, e: usize, c: usize, k: usize) -> f32 {
-        if self.quantum == 0.0 {
-            return 0.0;
+    /// Floor of triangle `t`'s patch in channel `c` of element `e`, term `k`.
+    pub(super) fn surface(&self, t: usize, e: usize, c: usize, k: usize) -> f32 {
+        match self.views.get(e).and_then(|v| v[c].get(k)) {
+            Some(v) => self.step(self.gain[t][c] * v.rms, c),
+            None => 0.0,
         }
-        let Some(term) = model.maps[e].channels[c].get(k) else {
-            return 0.0;
-        };
-        let v = rms(self
-            .disc
-            .iter()
-            .map(|&i| term.view.get(i as usize).copied().unwrap_or(0.0)));
-        self.step(self.gain[t][c] * v, c)
     }
 
     /// Floor of element `e`'s view map in channel `c`, term `k`.
     pub(super) fn view(&self, model: &Model, e: usize, c: usize, k: usize) -> f32 {
-        if self.quantum == 0.0 {
-            return 0.0;
+        match self.views.get(e).and_then(|v| v[c].get(k)) {
+            Some(v) if !v.shared => {}
+            _ => return 0.0,
         }
-        let Some(term) = model.maps[e].channels[c].get(k) else {
-            return 0.0;
-        };
-        if self.shared[k][c].contains(&map_hash(&term.view)) {
-            return 0.0;
-        }
+        let term = &model.maps[e].channels[c][k];
         let g = &model.geometry;
         let el = &g.elements[e];
         // RMS over the element's texels of surface value × display gain.
@@ -356,10 +363,7 @@ mod tests {
         let want_surface = share / (slope * 0.25);
         let rms_surface = ((0.16 + 0.25 + 0.36) / 3.0f64).sqrt();
         let want_view = share / (slope * rms_surface);
-        let got = (
-            f.surface(&model, 0, 0, 0, 0) as f64,
-            f.view(&model, 0, 0, 0) as f64,
-        );
+        let got = (f.surface(0, 0, 0, 0) as f64, f.view(&model, 0, 0, 0) as f64);
         assert!(
             (got.0 / want_surface - 1.0).abs() < 1e-4,
             "{got:?} vs {want_surface}"
@@ -371,7 +375,7 @@ mod tests {
         // A surface ten times dimmer is floored finer, by the sRGB curve's
         // steeper slope there (10^0.583 = 3.8 times).
         let dim = one_triangle([0.04, 0.05, 0.06], 0.25);
-        let ratio = got.0 / Floors::new(&dim, quantum).surface(&dim, 0, 0, 0, 0) as f64;
+        let ratio = got.0 / Floors::new(&dim, quantum).surface(0, 0, 0, 0) as f64;
         assert!(
             (ratio / 10f64.powf(1.0 - 1.0 / 2.4) - 1.0).abs() < 1e-3,
             "{ratio}"
@@ -379,7 +383,7 @@ mod tests {
         // No quantum: no floor.
         let none = Floors::new(&model, 0.0);
         assert_eq!(
-            (none.surface(&model, 0, 0, 0, 0), none.view(&model, 0, 0, 0)),
+            (none.surface(0, 0, 0, 0), none.view(&model, 0, 0, 0)),
             (0.0, 0.0)
         );
     }
@@ -398,6 +402,6 @@ mod tests {
         });
         let f = Floors::new(&model, 2.0 / 255.0);
         assert_eq!(f.view(&model, 0, 0, 0), 0.0);
-        assert!(f.surface(&model, 0, 0, 0, 0) > 0.0);
+        assert!(f.surface(0, 0, 0, 0) > 0.0);
     }
 }

@@ -345,7 +345,7 @@ fn encode_term(model: &Model, layout: &Layout, floors: &Floors, k: usize, group:
                 let (q, scale, bias) = match term {
                     Some(vals) => quantise(
                         vals.iter().copied(),
-                        floors.surface(model, t as usize, e as usize, ch, k),
+                        floors.surface(t as usize, e as usize, ch, k),
                     ),
                     None => (Vec::new(), 0.0, 0.0),
                 };
