@@ -85,8 +85,8 @@ impl Factors {
 }
 
 /// Removes `su vfᵀ` from the row-major matrix `a` and returns the
-/// residual's energy, in one pass (AVX2 where the CPU has it, as
-/// [`mat_vec_t`]: the same bits).
+/// residual's energy, in one pass (compiled also for AVX2, chosen at run
+/// time: the same operations in the same order, so the same bits).
 #[multiversion::multiversion(targets("x86_64+avx2"))]
 fn deflate(a: &mut [f32], cols: usize, su: &[f32], vf: &[f32]) -> f64 {
     let mut sums = SumSquares::default();
@@ -338,27 +338,96 @@ fn normalise(x: &mut [f64]) -> f64 {
 }
 
 /// u = A v (row-major `a`, `cols` wide) and, in the same pass, acc = Aᵀu.
-/// Compiled also for AVX2, chosen at run time: the eight partial sums fill
-/// one 256-bit register instead of two 128-bit ones, with the same
-/// operations in the same order (no FMA), so the same bits.
+/// Compiled also for AVX2, chosen at run time, with the same operations in
+/// the same order (no FMA), so the same bits: each row's dot product is
+/// eight lanes of f32 partial sums ([`dot8`]) summed in f64 with the tail,
+/// and each `acc` entry adds its rows' products in row order.
+///
+/// Rows go four at a time. Written a row at a time, the compiler vectorised
+/// the eight lanes together with the f64 sum that follows them (half-width
+/// registers, lane shuffles); with the dot products apart from their sums
+/// each is one 256-bit register, the four rows' chains of dependent adds
+/// are independent of each other, and `acc` is loaded and stored once per
+/// four rows.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
 fn mat_vec_t(a: &[f32], cols: usize, v: &[f64], u: &mut [f64], acc: &mut [f32]) {
     let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
     acc.iter_mut().for_each(|x| *x = 0.0);
-    for (row, ur) in a.chunks_exact(cols).zip(u.iter_mut()) {
-        // Eight partial sums vectorise and keep f32 rounding small.
-        let mut part = [0f32; 8];
-        for (x, y) in row.chunks_exact(8).zip(vf.chunks_exact(8)) {
-            for i in 0..8 {
-                part[i] += x[i] * y[i];
-            }
+    if cols == 0 {
+        return;
+    }
+    let mut quads = a.chunks_exact(4 * cols).zip(u.chunks_exact_mut(4));
+    for (block, u4) in &mut quads {
+        let (r0, rest) = block.split_at(cols);
+        let (r1, rest) = rest.split_at(cols);
+        let (r2, r3) = rest.split_at(cols);
+        let parts = dot8x4([r0, r1, r2, r3], &vf);
+        for (k, row) in [r0, r1, r2, r3].into_iter().enumerate() {
+            u4[k] = lanes_sum(&parts[k]) + rows_tail(row, &vf);
         }
-        *ur = part.iter().map(|&x| x as f64).sum::<f64>() + rows_tail(row, &vf);
+        let f = [u4[0] as f32, u4[1] as f32, u4[2] as f32, u4[3] as f32];
+        for ((((o, &x0), &x1), &x2), &x3) in acc.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            let mut s = *o;
+            s += f[0] * x0;
+            s += f[1] * x1;
+            s += f[2] * x2;
+            s += f[3] * x3;
+            *o = s;
+        }
+    }
+    let done = a.len() / (4 * cols) * 4;
+    for (row, ur) in a[done * cols..].chunks_exact(cols).zip(&mut u[done..]) {
+        *ur = lanes_sum(&dot8(row, &vf)) + rows_tail(row, &vf);
         let uf = *ur as f32;
         for (o, &x) in acc.iter_mut().zip(row) {
             *o += uf * x;
         }
     }
+}
+
+/// A row's dot product with `vf` as eight lanes of partial sums: lane i adds
+/// the products of columns i, i + 8, … in order (the tail is left out).
+#[inline(always)]
+fn dot8(row: &[f32], vf: &[f32]) -> [f32; 8] {
+    let mut part = [0f32; 8];
+    for (x, y) in row.chunks_exact(8).zip(vf.chunks_exact(8)) {
+        madd8(&mut part, x, y);
+    }
+    part
+}
+
+/// [`dot8`] of four rows in one loop: four independent chains of adds.
+/// A function of its own (compiled also for AVX2): inlined into
+/// [`mat_vec_t`], the compiler packed lanes across the rows again.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn dot8x4(r: [&[f32]; 4], vf: &[f32]) -> [[f32; 8]; 4] {
+    let (mut p0, mut p1, mut p2, mut p3) = ([0f32; 8], [0f32; 8], [0f32; 8], [0f32; 8]);
+    for ((((x0, x1), x2), x3), y) in r[0]
+        .chunks_exact(8)
+        .zip(r[1].chunks_exact(8))
+        .zip(r[2].chunks_exact(8))
+        .zip(r[3].chunks_exact(8))
+        .zip(vf.chunks_exact(8))
+    {
+        madd8(&mut p0, x0, y);
+        madd8(&mut p1, x1, y);
+        madd8(&mut p2, x2, y);
+        madd8(&mut p3, x3, y);
+    }
+    [p0, p1, p2, p3]
+}
+
+#[inline(always)]
+fn madd8(p: &mut [f32; 8], x: &[f32], y: &[f32]) {
+    for i in 0..8 {
+        p[i] += x[i] * y[i];
+    }
+}
+
+/// The eight lanes in f64, in lane order.
+#[inline(always)]
+fn lanes_sum(part: &[f32; 8]) -> f64 {
+    part.iter().map(|&x| x as f64).sum::<f64>()
 }
 
 fn rows_tail(row: &[f32], v: &[f32]) -> f64 {
@@ -607,6 +676,46 @@ pub fn nmf(a: &mut [f32], rows: usize, cols: usize, k: usize, seed: u64) -> Fact
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_four_row_kernel_gives_the_one_row_kernels_bits() {
+        // Rows not a multiple of four and a column tail exercise every path;
+        // the reference is the kernel's formula a row at a time, written out.
+        for &(rows, cols) in &[(13usize, 29usize), (8, 16), (3, 7), (5, 8)] {
+            let mut rng = Lcg(7);
+            let mut next = || (rng.next_53() as f64 / (1u64 << 53) as f64) as f32 - 0.3;
+            let a: Vec<f32> = (0..rows * cols).map(|_| next()).collect();
+            let v: Vec<f64> = (0..cols).map(|_| next() as f64).collect();
+            let (mut u, mut acc) = (vec![0f64; rows], vec![0f32; cols]);
+            mat_vec_t(&a, cols, &v, &mut u, &mut acc);
+            let vf: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+            let mut acc2 = vec![0f32; cols];
+            for (r, row) in a.chunks_exact(cols).enumerate() {
+                let mut part = [0f32; 8];
+                for c in 0..cols / 8 * 8 {
+                    part[c % 8] += row[c] * vf[c];
+                }
+                let mut ur = 0f64;
+                for p in part {
+                    ur += p as f64;
+                }
+                let mut tail = 0f64;
+                for c in cols / 8 * 8..cols {
+                    tail += row[c] as f64 * vf[c] as f64;
+                }
+                ur += tail;
+                assert_eq!(u[r].to_bits(), ur.to_bits(), "{rows}x{cols}: u[{r}]");
+                for c in 0..cols {
+                    acc2[c] += ur as f32 * row[c];
+                }
+                // And A v itself to f32 rounding.
+                let exact: f64 = row.iter().zip(&v).map(|(&x, &y)| x as f64 * y).sum();
+                assert!((u[r] - exact).abs() < 1e-5, "{rows}x{cols}: row {r}");
+            }
+            let bits = |x: &[f32]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&acc), bits(&acc2), "{rows}x{cols}: acc");
+        }
+    }
+
     use super::*;
 
     /// A rank-one matrix with a quarter of its entries hidden (overwritten
