@@ -66,50 +66,71 @@ pub(super) fn factor_element(
         let texels = texel_count(raw_tps(raw, t, opts)) as usize;
         // Per sample set: colours zeroed where unusable and a 0/1 mask, so
         // the blend below is branch-free (adding w·0 leaves a sum as it is:
-        // the same values as skipping those texels).
-        let decoded: Vec<(Vec<[f32; 3]>, Vec<f32>)> = list
+        // the same values as skipping those texels). Channels apart (one
+        // array each), so every per-texel loop below vectorises.
+        let decoded: Vec<Planes> = list
             .iter()
             .map(|s| {
                 let mask: Vec<f32> = (0..texels).map(|i| s.usable(i) as u8 as f32).collect();
-                let col = s
-                    .colour
-                    .iter()
-                    .zip(&mask)
-                    .map(|(c, &m)| c.map(|x| if m > 0.0 { x.to_f32() } else { 0.0 }))
-                    .collect();
-                (col, mask)
+                let channel = |ch: usize| -> Vec<f32> {
+                    s.colour
+                        .iter()
+                        .zip(&mask)
+                        .map(|(c, &m)| if m > 0.0 { c[ch].to_f32() } else { 0.0 })
+                        .collect()
+                };
+                Planes {
+                    col: [channel(0), channel(1), channel(2)],
+                    mask,
+                }
             })
             .collect();
+        let fallback = &raw.fallback[t];
+        let fallback: [Vec<f32>; 3] =
+            std::array::from_fn(|ch| fallback.iter().map(|c| c[ch]).collect());
         let weights: Vec<f32> = (0..texels).map(|i| raw.weight(e, t, i)).collect();
-        let mut acc = vec![[0f32; 3]; texels];
-        let mut wsum = vec![0f32; texels];
+        let mut sums = Planes {
+            col: std::array::from_fn(|_| vec![0f32; texels]),
+            mask: vec![0f32; texels],
+        };
+        let mut out: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0f32; texels]);
+        let mut ok = vec![false; texels];
+        let ycc = opts.factoring != Factoring::Nmf;
+        // The triangle's sample set per camera, looked up once per blend
+        // entry (a search per entry was a third of the assembly's time).
+        let cameras = list
+            .iter()
+            .map(|s| s.camera as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut set_of = vec![u32::MAX; cameras];
+        for (k, smp) in list.iter().enumerate() {
+            if let Some(slot) = set_of.get_mut(smp.camera as usize) {
+                *slot = k as u32;
+            }
+        }
         for (c, &cell) in disc.iter().enumerate() {
-            acc.iter_mut().for_each(|a| *a = [0.0; 3]);
-            wsum.iter_mut().for_each(|w| *w = 0.0);
+            sums.col.iter_mut().for_each(|x| x.fill(0.0));
+            sums.mask.fill(0.0);
             for &(cam, w) in &raw.blends[e][cell as usize] {
-                let Ok(k) = list.binary_search_by_key(&cam, |s| s.camera) else {
+                let Some(set) = set_of
+                    .get(cam as usize)
+                    .and_then(|&k| decoded.get(k as usize))
+                else {
                     continue;
                 };
-                let (col, mask) = &decoded[k];
-                blend_into(&mut acc, &mut wsum, col, mask, w);
+                blend_into(&mut sums, set, w);
             }
-            for i in 0..texels {
-                let (v, ok) = if wsum[i] > 1e-6 {
-                    (acc[i].map(|x| x / wsum[i]), true)
-                } else {
-                    (raw.fallback[t][i], false)
-                };
-                let weighted = v.map(|x| x * weights[i]);
-                let ycc = if opts.factoring == Factoring::Nmf {
-                    weighted
-                } else {
-                    rgb_to_ycrcb(weighted)
-                };
-                let idx = (off + i) * n2 + c;
-                for ch in 0..3 {
-                    mats[ch][idx] = ycc[ch];
+            resolve(&sums, &fallback, &weights, ycc, &mut out, &mut ok);
+            // Column c of the element's rows off..off + texels.
+            let start = off * n2 + c;
+            for (m, o) in mats.iter_mut().zip(&out) {
+                for (x, &y) in m[start..].iter_mut().step_by(n2).zip(o) {
+                    *x = y;
                 }
-                valid[idx] = ok;
+            }
+            for (x, &y) in valid[start..].iter_mut().step_by(n2).zip(&ok) {
+                *x = y;
             }
         }
     }
@@ -268,19 +289,66 @@ pub(super) fn factor_element(
     })
 }
 
+/// Per-texel colour planes and a weight plane: one sample set's masked
+/// colours and 0/1 mask, or a cell's blended sums and total weight.
+struct Planes {
+    col: [Vec<f32>; 3],
+    mask: Vec<f32>,
+}
+
 /// Adds one camera's masked colours, weighted by `w`, to a cell's sums
 /// (AVX2 where the CPU has it: the same operations, so the same bits).
 #[multiversion::multiversion(targets("x86_64+avx2"))]
-fn blend_into(acc: &mut [[f32; 3]], wsum: &mut [f32], col: &[[f32; 3]], mask: &[f32], w: f32) {
-    for ((a, ws), (cv, &m)) in acc
-        .iter_mut()
-        .zip(wsum.iter_mut())
-        .zip(col.iter().zip(mask))
-    {
-        for ch in 0..3 {
-            a[ch] += w * cv[ch];
+fn blend_into(sums: &mut Planes, set: &Planes, w: f32) {
+    for (a, cv) in sums.col.iter_mut().zip(&set.col) {
+        for (a, &x) in a.iter_mut().zip(cv) {
+            *a += w * x;
         }
+    }
+    for (ws, &m) in sums.mask.iter_mut().zip(&set.mask) {
         *ws += w * m;
+    }
+}
+
+/// A cell's value per texel: its blend (the sums over their weight) where
+/// some view observes the texel, else the texel's fallback colour; times
+/// the texel's partition weight; as YCrCb unless `ycc` is false (NMF's
+/// RGB). `ok` says which texels were observed. Written without branches
+/// so that it vectorises (both sides are computed, one kept: the same
+/// values as choosing first).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn resolve(
+    sums: &Planes,
+    fallback: &[Vec<f32>; 3],
+    weights: &[f32],
+    ycc: bool,
+    out: &mut [Vec<f32>; 3],
+    ok: &mut [bool],
+) {
+    let [o0, o1, o2] = out;
+    let n = weights.len();
+    let (s0, s1, s2, ws) = (
+        &sums.col[0][..n],
+        &sums.col[1][..n],
+        &sums.col[2][..n],
+        &sums.mask[..n],
+    );
+    let (f0, f1, f2) = (&fallback[0][..n], &fallback[1][..n], &fallback[2][..n]);
+    let (o0, o1, o2, ok) = (&mut o0[..n], &mut o1[..n], &mut o2[..n], &mut ok[..n]);
+    for i in 0..n {
+        let seen = ws[i] > 1e-6;
+        let pick = |s: f32, f: f32| if seen { s / ws[i] } else { f };
+        let w = weights[i];
+        let v = [
+            pick(s0[i], f0[i]) * w,
+            pick(s1[i], f1[i]) * w,
+            pick(s2[i], f2[i]) * w,
+        ];
+        let v = if ycc { rgb_to_ycrcb(v) } else { v };
+        o0[i] = v[0];
+        o1[i] = v[1];
+        o2[i] = v[2];
+        ok[i] = seen;
     }
 }
 

@@ -347,6 +347,7 @@ pub fn view_coords(frame: &[Vec3; 3], d: Vec3) -> (f32, f32) {
 }
 
 /// Linear RGB to YCrCb (BT.601 weights).
+#[inline]
 pub fn rgb_to_ycrcb(c: [f32; 3]) -> [f32; 3] {
     let y = 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2];
     [y, (c[0] - y) * (0.5 / 0.701), (c[2] - y) * (0.5 / 0.886)]
