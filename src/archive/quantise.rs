@@ -15,6 +15,7 @@
 //! 256, which is what zstd spent the bytes on.
 
 use crate::model::{ColourSpace, Model, disc_cells, texel_count, ycrcb_to_rgb};
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// 8-bit affine quantisation: (bytes, scale, bias) with bias = min and scale
@@ -133,9 +134,10 @@ impl Floors {
             };
         }
         // Term 1 at the mean view, per element and channel.
+        // Each element's and triangle's figures are independent: in parallel.
         let mean_view: Vec<[f32; 3]> = model
             .maps
-            .iter()
+            .par_iter()
             .map(|m| {
                 std::array::from_fn(|c| {
                     m.channels[c].first().map_or(0.0, |t| {
@@ -149,6 +151,7 @@ impl Floors {
             })
             .collect();
         let gain = (0..g.triangles.len())
+            .into_par_iter()
             .map(|t| {
                 let tex = texel_count(g.texels_per_side(t)) as usize;
                 // The triangle's level: its elements' parts add up to it.
@@ -188,7 +191,7 @@ impl Floors {
         };
         let hashes: Vec<[Vec<u64>; 3]> = model
             .maps
-            .iter()
+            .par_iter()
             .map(|m| {
                 std::array::from_fn(|c| m.channels[c].iter().map(|t| map_hash(&t.view)).collect())
             })
@@ -203,7 +206,7 @@ impl Floors {
         }
         let views = model
             .maps
-            .iter()
+            .par_iter()
             .zip(&hashes)
             .map(|(m, h)| {
                 std::array::from_fn(|c| {

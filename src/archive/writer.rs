@@ -136,12 +136,21 @@ pub fn write_to<W: Write + Seek>(
     // Chunks are compressed in parallel a batch at a time (the head, then
     // each term's groups) and written in TOC order: the same bytes as one
     // at a time, with at most one term's chunks in memory.
-    let mut emit = |w: &mut W, batch: Vec<(u16, u16, u16, Vec<u8>)>| -> std::io::Result<()> {
+    // A term chunk is encoded (quantised) inside the parallel map as well.
+    enum Raw {
+        Bytes(Vec<u8>),
+        Term(usize, usize),
+    }
+    let mut emit = |w: &mut W, batch: Vec<(u16, u16, u16, Raw)>| -> std::io::Result<()> {
         use rayon::prelude::*;
         type Packed = (u16, u16, u16, u64, u16, Vec<u8>);
         let packed: Vec<std::io::Result<Packed>> = batch
             .into_par_iter()
             .map(|(kind, term, group, raw)| {
+                let raw = match raw {
+                    Raw::Bytes(b) => b,
+                    Raw::Term(k, grp) => encode_term(model, &layout, &floors, k, grp),
+                };
                 let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
                 let raw_len = raw.len() as u64;
                 Ok(if stored.len() < raw.len() {
@@ -172,8 +181,13 @@ pub fn write_to<W: Write + Seek>(
     let manifest = manifest(model, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
     let mut head = vec![
-        (KIND_MANIFEST, 0, 0, json),
-        (KIND_GEOMETRY, 0, 0, encode_geometry(model, &layout)),
+        (KIND_MANIFEST, 0, 0, Raw::Bytes(json)),
+        (
+            KIND_GEOMETRY,
+            0,
+            0,
+            Raw::Bytes(encode_geometry(model, &layout)),
+        ),
     ];
     if coarse {
         let mut b = Vec::with_capacity(4 + 3 * model.coarse.len());
@@ -184,19 +198,12 @@ pub fn write_to<W: Write + Seek>(
                 b.push(q.round().clamp(0.0, 255.0) as u8);
             }
         }
-        head.push((KIND_COARSE, 0, 0, b));
+        head.push((KIND_COARSE, 0, 0, Raw::Bytes(b)));
     }
     emit(w, head)?;
     for k in 0..terms {
         let batch = (0..groups)
-            .map(|grp| {
-                (
-                    KIND_TERM,
-                    (k + 1) as u16,
-                    grp as u16,
-                    encode_term(model, &layout, &floors, k, grp),
-                )
-            })
+            .map(|grp| (KIND_TERM, (k + 1) as u16, grp as u16, Raw::Term(k, grp)))
             .collect();
         emit(w, batch)?;
     }

@@ -31,8 +31,24 @@ pub(super) struct Shared {
     pub(super) word: Vec<u32>,
 }
 
+/// Eight interleaved partial sums: one running sum is a chain of dependent
+/// adds, which held the codebook's k-means and refits (0.7 s of the demo's
+/// encode); eight vectorise and overlap.
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut part = [0f32; 8];
+    for (x, y) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for i in 0..8 {
+            part[i] += x[i] * y[i];
+        }
+    }
+    let tail: f32 = a[n / 8 * 8..]
+        .iter()
+        .zip(&b[n / 8 * 8..])
+        .map(|(x, y)| x * y)
+        .sum();
+    ((part[0] + part[4]) + (part[1] + part[5])) + ((part[2] + part[6]) + (part[3] + part[7])) + tail
 }
 
 fn normalise(v: &mut [f32]) -> bool {

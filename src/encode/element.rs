@@ -72,11 +72,11 @@ pub(super) fn factor_element(
             .iter()
             .map(|s| {
                 let mask: Vec<f32> = (0..texels).map(|i| s.usable(i) as u8 as f32).collect();
+                let rgb = to_f32(&s.colour);
                 let channel = |ch: usize| -> Vec<f32> {
-                    s.colour
-                        .iter()
+                    rgb.chunks_exact(3)
                         .zip(&mask)
-                        .map(|(c, &m)| if m > 0.0 { c[ch].to_f32() } else { 0.0 })
+                        .map(|(c, &m)| if m > 0.0 { c[ch] } else { 0.0 })
                         .collect()
                 };
                 Planes {
@@ -123,14 +123,14 @@ pub(super) fn factor_element(
             }
             resolve(&sums, &fallback, &weights, ycc, &mut out, &mut ok);
             // Column c of the element's rows off..off + texels.
-            let start = off * n2 + c;
+            let rows = off * n2..(off + texels) * n2;
             for (m, o) in mats.iter_mut().zip(&out) {
-                for (x, &y) in m[start..].iter_mut().step_by(n2).zip(o) {
-                    *x = y;
+                for (row, &y) in m[rows.clone()].chunks_exact_mut(n2).zip(o) {
+                    row[c] = y;
                 }
             }
-            for (x, &y) in valid[start..].iter_mut().step_by(n2).zip(&ok) {
-                *x = y;
+            for (row, &y) in valid[rows].chunks_exact_mut(n2).zip(&ok) {
+                row[c] = y;
             }
         }
     }
@@ -287,6 +287,18 @@ pub(super) fn factor_element(
         row_seconds,
         basis,
     })
+}
+
+/// Half-float colours as f32, interleaved. A slice at a time: `half`
+/// converts slices with the CPU's instructions, where a value at a time
+/// takes a feature check and a call per value (the assembly's decode was
+/// 5 % of the encode).
+pub(super) fn to_f32(colour: &[[half::f16; 3]]) -> Vec<f32> {
+    use half::slice::HalfFloatSliceExt;
+    let flat = colour.as_flattened();
+    let mut out = vec![0f32; flat.len()];
+    flat.convert_to_f32_slice(&mut out);
+    out
 }
 
 /// Per-texel colour planes and a weight plane: one sample set's masked

@@ -113,12 +113,26 @@ pub(super) fn fill_unobserved(a: &mut [f32], cols: usize, observed: &[f32], swee
             &a[r * cols..(r + 1) * cols],
             &observed[r * cols..(r + 1) * cols],
         );
-        let (mut num, mut den) = (0f32, 0f32);
-        for ((&x, &m), &w) in x.iter().zip(m).zip(w) {
-            num += x * m * w;
-            den += m * w * w;
+        // Eight lanes each: a single running sum is a chain of dependent
+        // adds (this pass was the fill's cost); lanes vectorise and overlap.
+        let (mut num, mut den) = ([0f32; 8], [0f32; 8]);
+        let n8 = x.len() / 8 * 8;
+        for ((x, m), w) in x[..n8]
+            .chunks_exact(8)
+            .zip(m[..n8].chunks_exact(8))
+            .zip(w[..n8].chunks_exact(8))
+        {
+            for i in 0..8 {
+                num[i] += x[i] * m[i] * w[i];
+                den[i] += m[i] * w[i] * w[i];
+            }
         }
-        (num, den)
+        for (i, ((&x, &m), &w)) in x[n8..].iter().zip(&m[n8..]).zip(&w[n8..]).enumerate() {
+            num[i] += x * m * w;
+            den[i] += m * w * w;
+        }
+        let total = |p: [f32; 8]| ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
+        (total(num), total(den))
     };
     let ones = vec![1f32; cols];
     // Row means of the observed entries (v = 1).

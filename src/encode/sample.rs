@@ -52,18 +52,27 @@ impl Sampled {
     pub fn texel_median(&self, t: usize) -> Vec<[f32; 3]> {
         let list = &self.samples[t];
         let n = texel_count(self.texels_per_side[t]) as usize;
+        let rgb: Vec<Vec<f32>> = list
+            .iter()
+            .map(|s| super::element::to_f32(&s.colour))
+            .collect();
+        let mut v: Vec<f32> = Vec::with_capacity(list.len());
         (0..n)
             .map(|i| {
                 let mut out = [0f32; 3];
                 for (ch, o) in out.iter_mut().enumerate() {
-                    let mut v: Vec<f32> = list
-                        .iter()
-                        .filter(|s| s.valid[i])
-                        .map(|s| s.colour[i][ch].to_f32())
-                        .collect();
+                    v.clear();
+                    v.extend(
+                        list.iter()
+                            .zip(&rgb)
+                            .filter(|(s, _)| s.valid[i])
+                            .map(|(_, c)| c[3 * i + ch]),
+                    );
                     if !v.is_empty() {
-                        v.sort_by(f32::total_cmp);
-                        *o = v[v.len() / 2];
+                        // The element a sort would put at len / 2 (the order
+                        // is total, so the same value), without the sort.
+                        let mid = v.len() / 2;
+                        *o = *v.select_nth_unstable_by(mid, f32::total_cmp).1;
                     }
                 }
                 out
