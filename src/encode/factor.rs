@@ -236,28 +236,46 @@ impl Lcg {
     }
 }
 
-/// Σx² in f64 over four interleaved partial sums: one running sum is a
-/// chain of dependent adds, four keep the adder busy (the deflation's and
-/// the error rows' cost was that chain, not the arithmetic).
+/// Σx² in f64 over sixteen interleaved partial sums (four 256-bit
+/// registers): one running sum is a chain of dependent adds, and with four
+/// lanes that chain still held the deflation (half its time in `perf`).
+/// Only the residual energies (the PSNR rule's stop and the report) use
+/// these sums; the deflated matrix is the same either way.
 #[derive(Default)]
-pub(super) struct SumSquares([f64; 4]);
+pub(super) struct SumSquares([f64; 16]);
 
 impl SumSquares {
     #[inline(always)]
     pub(super) fn add(&mut self, xs: &[f32]) {
-        let mut quads = xs.chunks_exact(4);
-        for q in &mut quads {
-            for i in 0..4 {
-                self.0[i] += (q[i] as f64) * (q[i] as f64);
-            }
-        }
-        for (i, &x) in quads.remainder().iter().enumerate() {
-            self.0[i] += (x as f64) * (x as f64);
-        }
+        add_squares(&mut self.0, xs);
     }
 
     pub(super) fn total(&self) -> f64 {
-        (self.0[0] + self.0[1]) + (self.0[2] + self.0[3])
+        let mut s = self.0;
+        let mut n = 16;
+        while n > 1 {
+            n /= 2;
+            for i in 0..n {
+                s[i] += s[i + n];
+            }
+        }
+        s[0]
+    }
+}
+
+/// [`SumSquares::add`], a function of its own (compiled also for AVX2):
+/// inlined into the deflation, the compiler packed the lanes into
+/// half-width registers with shuffles.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn add_squares(acc: &mut [f64; 16], xs: &[f32]) {
+    let mut blocks = xs.chunks_exact(16);
+    for q in &mut blocks {
+        for i in 0..16 {
+            acc[i] += (q[i] as f64) * (q[i] as f64);
+        }
+    }
+    for (i, &x) in blocks.remainder().iter().enumerate() {
+        acc[i] += (x as f64) * (x as f64);
     }
 }
 
