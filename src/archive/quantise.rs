@@ -184,11 +184,6 @@ impl Floors {
             .collect();
         // Each view map hashed once (a collision only leaves a map
         // unfloored), then counted per term and channel.
-        let disc_values = |t: &crate::model::Term| {
-            disc.iter()
-                .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0))
-                .collect::<Vec<f32>>()
-        };
         let hashes: Vec<[Vec<u64>; 3]> = model
             .maps
             .par_iter()
@@ -215,7 +210,9 @@ impl Floors {
                         .zip(&h[c])
                         .enumerate()
                         .map(|(k, (t, &x))| ViewStats {
-                            rms: rms(disc_values(t).into_iter()),
+                            rms: rms(disc
+                                .iter()
+                                .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0))),
                             shared: count[&(k, c, x)] > 1,
                         })
                         .collect()

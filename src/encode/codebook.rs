@@ -48,7 +48,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         .zip(&b[n / 8 * 8..])
         .map(|(x, y)| x * y)
         .sum();
-    ((part[0] + part[4]) + (part[1] + part[5])) + ((part[2] + part[6]) + (part[3] + part[7])) + tail
+    super::factor::lanes_total(&part) + tail
 }
 
 fn normalise(v: &mut [f32]) -> bool {

@@ -72,7 +72,7 @@ pub(super) fn factor_element(
             .iter()
             .map(|s| {
                 let mask: Vec<f32> = (0..texels).map(|i| s.usable(i) as u8 as f32).collect();
-                let rgb = to_f32(&s.colour);
+                let rgb = s.colour_f32();
                 let channel = |ch: usize| -> Vec<f32> {
                     rgb.chunks_exact(3)
                         .zip(&mask)
@@ -287,18 +287,6 @@ pub(super) fn factor_element(
         row_seconds,
         basis,
     })
-}
-
-/// Half-float colours as f32, interleaved. A slice at a time: `half`
-/// converts slices with the CPU's instructions, where a value at a time
-/// takes a feature check and a call per value (the assembly's decode was
-/// 5 % of the encode).
-pub(super) fn to_f32(colour: &[[half::f16; 3]]) -> Vec<f32> {
-    use half::slice::HalfFloatSliceExt;
-    let flat = colour.as_flattened();
-    let mut out = vec![0f32; flat.len()];
-    flat.convert_to_f32_slice(&mut out);
-    out
 }
 
 /// Per-texel colour planes and a weight plane: one sample set's masked

@@ -131,8 +131,7 @@ pub(super) fn fill_unobserved(a: &mut [f32], cols: usize, observed: &[f32], swee
             num[i] += x * m * w;
             den[i] += m * w * w;
         }
-        let total = |p: [f32; 8]| ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
-        (total(num), total(den))
+        (lanes_total(&num), lanes_total(&den))
     };
     let ones = vec![1f32; cols];
     // Row means of the observed entries (v = 1).
@@ -454,6 +453,12 @@ fn madd8(p: &mut [f32; 8], x: &[f32], y: &[f32]) {
     for i in 0..8 {
         p[i] += x[i] * y[i];
     }
+}
+
+/// Eight f32 lanes summed pairwise, lane i with lane i + 4 first.
+#[inline(always)]
+pub(super) fn lanes_total(p: &[f32; 8]) -> f32 {
+    ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]))
 }
 
 /// The eight lanes in f64, in lane order.

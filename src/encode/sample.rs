@@ -52,10 +52,7 @@ impl Sampled {
     pub fn texel_median(&self, t: usize) -> Vec<[f32; 3]> {
         let list = &self.samples[t];
         let n = texel_count(self.texels_per_side[t]) as usize;
-        let rgb: Vec<Vec<f32>> = list
-            .iter()
-            .map(|s| super::element::to_f32(&s.colour))
-            .collect();
+        let rgb: Vec<Vec<f32>> = list.iter().map(ViewSample::colour_f32).collect();
         let mut v: Vec<f32> = Vec::with_capacity(list.len());
         (0..n)
             .map(|i| {

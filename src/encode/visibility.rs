@@ -187,6 +187,18 @@ impl ViewSample {
     pub fn usable(&self, i: usize) -> bool {
         self.valid[i] || self.filled.get(i).copied().unwrap_or(false)
     }
+
+    /// The colours as f32, interleaved R, G, B per texel. A slice at a
+    /// time: `half` converts slices with the CPU's instructions, where a
+    /// value at a time takes a feature check and a call per value (the
+    /// encoder's per-value decode was 5 % of its time).
+    pub fn colour_f32(&self) -> Vec<f32> {
+        use half::slice::HalfFloatSliceExt;
+        let flat = self.colour.as_flattened();
+        let mut out = vec![0f32; flat.len()];
+        flat.convert_to_f32_slice(&mut out);
+        out
+    }
 }
 
 /// Samples one triangle's texels (`points`, world space) in one photo.
