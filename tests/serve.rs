@@ -1003,3 +1003,100 @@ fn range_reader_copes_with_a_server_that_ignores_ranges() {
     assert_eq!(ins.bytes_present as usize, bytes.len());
     assert_eq!(remote::fetch_url(&url).unwrap(), bytes);
 }
+
+/// The binary as deployed: two event loops on one socket. Connections are
+/// answered alike whichever loop accepted them, from one router (one
+/// counter of request ids: none repeats), and SIGTERM stops both loops:
+/// the process exits cleanly once the grace period has cut off a stream.
+#[test]
+fn lfm_serve_runs_one_loop_per_worker_and_stops_them_all_on_sigterm() {
+    use std::io::{BufRead, Read, Write};
+    let (_d, root) = folder();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lfm-serve"))
+        .arg(&root)
+        .args([
+            "--addr",
+            "127.0.0.1:0",
+            "--workers",
+            "2",
+            "--shutdown-grace",
+            "1",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let base = line
+        .trim()
+        .rsplit(' ')
+        .next()
+        .unwrap()
+        .trim_end_matches('/')
+        .to_string();
+    let want = fixture(FIXTURE);
+    // Sixteen connections, each asking twice (keep-alive): every answer is
+    // the archive's bytes, and no two responses share an id.
+    let addr = base.trim_start_matches("http://").to_string();
+    let mut ids = std::collections::HashSet::new();
+    for c in 0..16u64 {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        for r in 0..2u64 {
+            let (a, b) = (c * 7 + r, c * 7 + r + 40);
+            write!(
+                s,
+                "GET /archives/tetra.lfm HTTP/1.1\r\nhost: x\r\nrange: bytes={a}-{b}\r\n\r\n"
+            )
+            .unwrap();
+            let mut head = Vec::new();
+            while !head.ends_with(b"\r\n\r\n") {
+                let mut byte = [0u8];
+                s.read_exact(&mut byte).unwrap();
+                head.push(byte[0]);
+            }
+            let head = String::from_utf8(head).unwrap();
+            assert!(head.starts_with("HTTP/1.1 206"), "{head}");
+            let id = head
+                .lines()
+                .find_map(|l| l.strip_prefix("x-request-id: "))
+                .unwrap()
+                .to_string();
+            assert!(ids.insert(id), "an id came twice: {head}");
+            let mut body = vec![0u8; 41];
+            s.read_exact(&mut body).unwrap();
+            assert_eq!(body, want[a as usize..=b as usize]);
+        }
+    }
+    // A stream at 1 KiB/s (about three seconds for the fixture), then SIGTERM.
+    let mut slow = std::net::TcpStream::connect(&addr).unwrap();
+    write!(
+        slow,
+        "GET /api/archives/tetra/stream?rate=1024 HTTP/1.1\r\nhost: x\r\n\r\n"
+    )
+    .unwrap();
+    let mut first = [0u8; 64];
+    assert!(slow.read(&mut first).unwrap() > 0);
+    let killed = std::time::Instant::now();
+    let ok = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            killed.elapsed() < std::time::Duration::from_secs(20),
+            "lfm-serve still running 20 s after SIGTERM"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status}");
+    assert!(killed.elapsed() >= std::time::Duration::from_millis(900));
+    // New connections are refused once it has gone.
+    assert!(std::net::TcpStream::connect(&addr).is_err());
+}

@@ -30,6 +30,10 @@ struct Cli {
     /// MiB of recently read archive bytes kept in memory (0: none).
     #[arg(long, default_value_t = 32)]
     cache_mib: u64,
+    /// Event-loop threads, each serving the connections it accepts
+    /// (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
 }
 
 fn main() -> Result<()> {
@@ -42,10 +46,10 @@ fn main() -> Result<()> {
         stall_timeout: Duration::from_secs(cli.stall_timeout),
         shutdown_grace: Duration::from_secs(cli.shutdown_grace),
         cache_bytes: cli.cache_mib << 20,
+        workers: cli.workers,
     };
-    let rt = tokio::runtime::Runtime::new()?;
-    rt.block_on(lfm::serve::run(config, |url| {
+    lfm::serve::run(config, |url| {
         println!("lfm-serve: {} at {url}", cli.dir.display());
-    }))?;
+    })?;
     Ok(())
 }

@@ -184,15 +184,17 @@ impl AsyncWrite for StallStream {
     }
 }
 
-/// A response's head and the file block right behind it: the head is sent
-/// with `MSG_MORE` (so head and body leave in full segments, as nginx's
-/// `tcp_nopush` does) and the block with `sendfile` from its file
-/// ([`super::sendfile`]). That is the latency-bound case, a small range
-/// answered in one write, where the copy into the socket was the largest
-/// single cost. The blocks after the first in a long body are written as
-/// usual: streaming a whole archive over loopback ran at half the rate with
-/// every block sent from the file (nginx, which sends every block so, shows
-/// the same rate), while the copy costs a long transfer little.
+/// A file block, and the response head before it if there is one, in one
+/// attempt: the head with `MSG_MORE` (so head and body leave in full
+/// segments, as nginx's `tcp_nopush` does), the block with `sendfile` from
+/// its file ([`super::sendfile`]), as nginx's `sendfile on` sends every
+/// block. For a small range the copy into the socket was the largest single
+/// cost; for whole files, copying each block took 1.7 ms of kernel time per
+/// 5 MB archive against 0.7 ms sent from the file, and with 100 clients on
+/// two cores that time is what the clients lack. (One client over loopback
+/// runs faster with copies, 1.3x nginx against 1.0-1.1x, because its
+/// reads then find the bytes in cache; over a network the receiver's copy
+/// is on another machine.)
 #[cfg(target_os = "linux")]
 mod zero_copy {
     use super::super::sendfile;
@@ -203,9 +205,9 @@ mod zero_copy {
     use tokio::io::Interest;
     use tokio::net::TcpStream;
 
-    /// `None` unless `bufs` is a head followed by a file block (the caller
-    /// then writes as usual); otherwise the outcome, counted like a
-    /// `writev`: a prefix of `bufs`.
+    /// `None` unless `bufs` holds a file block, after nothing or after a
+    /// head (the caller then writes as usual); otherwise the outcome,
+    /// counted like a `writev`: a prefix of `bufs`.
     pub(super) fn poll_send(
         s: &TcpStream,
         cx: &mut Context<'_>,
@@ -215,9 +217,6 @@ mod zero_copy {
             .iter()
             .enumerate()
             .find_map(|(i, b)| sendfile::origin(b).map(|(f, o)| (i, f, o)))?;
-        if i == 0 {
-            return None;
-        }
         Some(loop {
             match s.poll_write_ready(cx) {
                 Poll::Pending => break Poll::Pending,
@@ -243,20 +242,23 @@ mod zero_copy {
         offset: u64,
     ) -> io::Result<usize> {
         let head_len: usize = head.iter().map(|b| b.len()).sum();
-        let sent = rustix::net::sendmsg(
-            sock.as_fd(),
-            head,
-            &mut SendAncillaryBuffer::default(),
-            SendFlags::MORE | SendFlags::NOSIGNAL,
-        )?;
+        let sent = if head.is_empty() {
+            0
+        } else {
+            rustix::net::sendmsg(
+                sock.as_fd(),
+                head,
+                &mut SendAncillaryBuffer::default(),
+                SendFlags::MORE | SendFlags::NOSIGNAL,
+            )?
+        };
         if sent < head_len {
             return Ok(sent);
         }
         let mut off = offset;
         match rustix::fs::sendfile(sock.as_fd(), file.as_fd(), Some(&mut off), body.len()) {
             Ok(n) if n > 0 => Ok(sent + n),
-            // The head went; the body waits for the next call (which
-            // writes it from memory: it no longer follows a head).
+            // The head went; the body waits for the next call.
             _ if sent > 0 => Ok(sent),
             Err(e) if io::Error::from(e).kind() == io::ErrorKind::WouldBlock => Err(e.into()),
             // The file ended early (truncated in place) or refuses

@@ -130,21 +130,22 @@ pub(super) async fn stream(
 
 pub(super) async fn raw(
     State(st): State<AppState>,
-    method: Method,
-    headers: HeaderMap,
     UrlPath(file): UrlPath<String>,
+    // The request itself, not the `HeaderMap` extractor, which clones it.
+    req: axum::extract::Request,
 ) -> ApiResult<Response> {
+    let headers = req.headers();
     let Some(name) = file.strip_suffix(".lfm") else {
         return Err(ApiError::not_found(format!("no archive file {file:?}")));
     };
-    let is_head = method == Method::HEAD;
+    let is_head = req.method() == Method::HEAD;
     // The common case, a cached archive and a range in the block cache, is
     // answered without leaving this thread; the rest takes one trip to the
     // blocking pool to open, decide and read: per-request overhead is what
     // limits small-range throughput.
     let (o, plan, small) = match st.library.open_cached(name) {
         Some(o) => {
-            let plan = plan_for(&headers, &o.meta)?;
+            let plan = plan_for(headers, &o.meta)?;
             // The cache first; a miss reads into it on the blocking pool.
             let small = match small_range(&plan, is_head) {
                 Some((start, n)) => Some(
@@ -195,20 +196,14 @@ pub(super) async fn raw(
     let h = res.headers_mut();
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
     add_validators(h, &m);
-    if let Some(c) = &reply.content_type {
-        h.insert(
-            header::CONTENT_TYPE,
-            HeaderValue::from_str(c).map_err(ApiError::internal)?,
-        );
+    if let Some(c) = reply.content_type {
+        h.insert(header::CONTENT_TYPE, c);
     }
     if let Some(n) = reply.content_length {
         h.insert(header::CONTENT_LENGTH, HeaderValue::from(n));
     }
-    if let Some(r) = &reply.content_range {
-        h.insert(
-            header::CONTENT_RANGE,
-            HeaderValue::from_str(r).map_err(ApiError::internal)?,
-        );
+    if let Some(r) = reply.content_range {
+        h.insert(header::CONTENT_RANGE, r);
     }
     Ok(res)
 }
@@ -235,15 +230,17 @@ pub(super) struct RawReply {
     status: StatusCode,
     segments: Vec<Segment>,
     content_length: Option<u64>,
-    content_type: Option<String>,
-    content_range: Option<String>,
+    content_type: Option<HeaderValue>,
+    content_range: Option<HeaderValue>,
 }
 
 impl RawReply {
     fn new(plan: &Plan, m: &Meta) -> RawReply {
         let file = |start: u64, len: u64| Segment::File { start, len };
+        // Built from the String itself: no second copy, no second check.
+        let value = |s: String| HeaderValue::try_from(s).ok();
         let reply =
-            |status, segments, content_length, content_type: Option<String>, content_range| {
+            |status, segments, content_length, content_type: Option<HeaderValue>, content_range| {
                 RawReply {
                     status,
                     segments,
@@ -259,21 +256,21 @@ impl RawReply {
                 vec![],
                 Some(0),
                 None,
-                Some(format!("bytes */{}", m.len)),
+                value(format!("bytes */{}", m.len)),
             ),
             Plan::Full => reply(
                 StatusCode::OK,
                 vec![file(0, m.len)],
                 Some(m.len),
-                Some(ARCHIVE_TYPE.to_string()),
+                Some(HeaderValue::from_static(ARCHIVE_TYPE)),
                 None,
             ),
             Plan::Partial(r) => reply(
                 StatusCode::PARTIAL_CONTENT,
                 vec![file(*r.start(), r.end() - r.start() + 1)],
                 Some(r.end() - r.start() + 1),
-                Some(ARCHIVE_TYPE.to_string()),
-                Some(format!("bytes {}-{}/{}", r.start(), r.end(), m.len)),
+                Some(HeaderValue::from_static(ARCHIVE_TYPE)),
+                value(format!("bytes {}-{}/{}", r.start(), r.end(), m.len)),
             ),
             Plan::Multi(rs) => {
                 let boundary = format!("lfm-{}", m.etag.trim_matches('"'));
@@ -302,7 +299,7 @@ impl RawReply {
                     StatusCode::PARTIAL_CONTENT,
                     segs,
                     Some(len),
-                    Some(format!("multipart/byteranges; boundary={boundary}")),
+                    value(format!("multipart/byteranges; boundary={boundary}")),
                     None,
                 )
             }

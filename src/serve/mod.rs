@@ -11,8 +11,8 @@
 mod body;
 mod cache;
 mod conn;
-mod deadline;
 mod error;
+mod front;
 mod handlers;
 mod library;
 pub mod ranges;
@@ -48,6 +48,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     /// Recently read archive bytes kept in memory (0: none).
     pub cache_bytes: u64,
+    /// Event-loop threads [`run`] starts (0: one per core).
+    pub workers: usize,
 }
 
 impl Default for Config {
@@ -64,6 +66,7 @@ impl Default for Config {
             // 32 MiB holds the heads and first terms of a folder of demo-sized
             // archives and keeps 1,000 throttled streams under 100 MB resident.
             cache_bytes: 32 << 20,
+            workers: 0,
         }
     }
 }

@@ -1,8 +1,10 @@
-//! Running the server: tracing, binding, graceful shutdown on SIGTERM or Ctrl-C.
+//! Running the server: tracing, binding, one event loop per core, graceful
+//! shutdown on SIGTERM or Ctrl-C.
 
 use super::error::ServeError;
 use super::router::router;
 use super::{Config, conn};
+use axum::Router;
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`).
 pub fn init_tracing() {
@@ -17,19 +19,84 @@ pub fn init_tracing() {
 }
 
 /// Binds `config.addr` and serves until SIGTERM or Ctrl-C; `on_ready` gets
-/// the base URL once listening.
-pub async fn run(config: Config, on_ready: impl FnOnce(&str)) -> Result<(), ServeError> {
+/// the base URL once listening. Blocks the calling thread.
+///
+/// Each of `config.workers` threads (default: one per core) runs its own
+/// single-threaded event loop that accepts from the one listening socket
+/// and keeps each connection it accepted, as nginx's workers do. Profiles
+/// of small ranges on a work-stealing runtime showed the hand-offs between
+/// its workers (wake-ups across cores, atomics on every task) costing as
+/// much as the request itself; a connection never moves here. The archives,
+/// their cache and the router are shared by all.
+pub fn run(config: Config, on_ready: impl FnOnce(&str)) -> Result<(), ServeError> {
     let bind = |source| ServeError::Bind {
         addr: config.addr.clone(),
         source,
     };
-    let listener = tokio::net::TcpListener::bind(&config.addr)
-        .await
-        .map_err(bind)?;
+    // One socket, duplicated into each loop (not SO_REUSEPORT: that would
+    // let a second server on the same port start silently and share it).
+    let listener = std::net::TcpListener::bind(&config.addr).map_err(bind)?;
+    listener.set_nonblocking(true).map_err(bind)?;
     let addr = listener.local_addr().map_err(bind)?;
+    let app = router(&config.dir, &config)?;
+    let workers = match config.workers {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
+    let mut loops = Vec::with_capacity(workers);
+    for _ in 0..workers {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        let l = {
+            let _in = rt.enter();
+            tokio::net::TcpListener::from_std(listener.try_clone()?)?
+        };
+        loops.push((rt, l));
+    }
+    drop(listener);
     on_ready(&format!("http://{addr}/"));
-    tracing::info!(%addr, dir = %config.dir.display(), "listening");
-    serve(listener, &config, shutdown_signal()).await
+    tracing::info!(%addr, dir = %config.dir.display(), workers, "listening");
+
+    // The signal is awaited on the calling thread's loop; every loop stops
+    // when it is sent, or when that loop ends for any reason (the sender
+    // is then dropped, which ends the others' wait too).
+    let (tx, rx) = tokio::sync::watch::channel(false);
+    let stop = move || {
+        let mut rx = rx.clone();
+        async move {
+            let _ = rx.wait_for(|&v| v).await;
+        }
+    };
+    let (main_rt, main_l) = loops.remove(0);
+    let mut threads = Vec::with_capacity(loops.len());
+    for (i, (rt, l)) in loops.into_iter().enumerate() {
+        let (app, config, stop) = (app.clone(), config.clone(), stop());
+        let t = std::thread::Builder::new()
+            .name(format!("lfm-serve-{}", i + 1))
+            .spawn(move || rt.block_on(serve_app(l, app, &config, stop)))?;
+        threads.push(t);
+    }
+    let main = main_rt.block_on(async {
+        let signal = tokio::spawn(async move {
+            shutdown_signal().await;
+            tracing::info!("shutting down");
+            let _ = tx.send(true);
+        });
+        let r = serve_app(main_l, app, &config, stop()).await;
+        signal.abort();
+        r
+    });
+    let mut result = main;
+    for t in threads {
+        let r = t
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("a server thread panicked").into()));
+        if result.is_ok() {
+            result = r;
+        }
+    }
+    result
 }
 
 /// Serves on `listener` until `shutdown` completes; responses in flight then
@@ -40,10 +107,22 @@ pub async fn serve(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     let app = router(&config.dir, config)?;
+    let shutdown = async move {
+        shutdown.await;
+        tracing::info!("shutting down");
+    };
+    serve_app(listener, app, config, shutdown).await
+}
+
+async fn serve_app(
+    listener: tokio::net::TcpListener,
+    app: Router,
+    config: &Config,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
     let (tx, mut rx) = tokio::sync::watch::channel(false);
     let signal = async move {
         shutdown.await;
-        tracing::info!("shutting down");
         let _ = tx.send(true);
     };
     let server = axum::serve(

@@ -718,13 +718,12 @@ fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
         ..Default::default()
     };
     lfm::serve::init_tracing();
-    let rt = tokio::runtime::Runtime::new()?;
-    rt.block_on(lfm::serve::run(config, |url| {
+    lfm::serve::run(config, |url| {
         println!("serving {} at {url}  (Ctrl-C stops)", dir.display());
         println!("  {url}api/archives   {url}archives/demo.lfm   {url}api/archives/demo/stream?terms=2&rate=2000000");
         println!("  open it in the viewer: lfm view {url}archives/demo.lfm   (or add --stream --rate 2000000)");
         println!("  or in a browser: {url}?archive=demo   (throttled: {url}?archive=demo&stream=1&rate=2000000)");
-    }))
+    })
     .context("serving the demo folder (--addr picks another address, --no-serve skips serving)")?;
     Ok(())
 }
