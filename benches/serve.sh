@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # lfm-serve against nginx on 127.0.0.1, serving the same folder: whole-file
-# GETs and 64 KiB ranges at 1 and 100 connections (wrk), then lfm-serve's
-# resident memory with 1,000 concurrent throttled streams. Prints a markdown
-# table with ratios from this one run.
+# GETs and 64 KiB ranges at 1 and 100 connections (wrk), the two servers
+# alternating second by second, then lfm-serve's resident memory with 1,000
+# concurrent throttled streams. Prints a markdown table with ratios from
+# this one run.
 #
 #   benches/serve.sh [DIR] [SECONDS]    (default: demo 10; needs wrk, nginx)
 #
@@ -70,16 +71,28 @@ run() { # port conns extra-args...
         END {printf "%.1f %.1f\n", r, m}'
 }
 
+# The machine's speed drifts by tens of percent within a minute (a shared
+# VM), so each row alternates the two servers in one-second runs, SECS of
+# each, and compares their means: a slow minute then costs both alike.
+pair() { # "lfm-req lfm-MB nginx-req nginx-MB" for one row; args: conns extra-args...
+  local c=$1; shift
+  local out="" i
+  for i in $(seq 1 "$SECS"); do
+    out+="$(SECS=1 run $LFM_PORT "$c" "$@") $(SECS=1 run $NGINX_PORT "$c" "$@")"$'\n'
+  done
+  awk 'NF == 4 {a += $1; b += $2; c += $3; d += $4; n++}
+    END {printf "%.1f %.1f %.1f %.1f\n", a / n, b / n, c / n, d / n}' <<<"$out"
+}
+
 SIZE=$(stat -c %s "$DIR/$ARCHIVE")
-echo "## lfm-serve vs nginx, $ARCHIVE ($SIZE bytes), ${SECS} s per row, $(nproc) cores"
+echo "## lfm-serve vs nginx, $ARCHIVE ($SIZE bytes), ${SECS} s of each per row in alternating 1 s runs, $(nproc) cores"
 echo
 echo "| request | connections | lfm-serve req/s | nginx req/s | lfm-serve MB/s | nginx MB/s | ratio |"
 echo "|---|---:|---:|---:|---:|---:|---:|"
 for kind in whole range; do
   for c in 1 100; do
     if [ $kind = whole ]; then args=(); else args=(-H "Range: bytes=65536-131071"); fi
-    read -r lr lm <<<"$(run $LFM_PORT $c "${args[@]}")"
-    read -r nr nm <<<"$(run $NGINX_PORT $c "${args[@]}")"
+    read -r lr lm nr nm <<<"$(pair $c "${args[@]}")"
     ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
     label=$([ $kind = whole ] && echo "whole file" || echo "64 KiB range")
     echo "| $label | $c | $lr | $nr | $lm | $nm | $ratio |"
@@ -103,8 +116,7 @@ if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
   for place in "one core:0" "separate cores:1"; do
     label=${place%%:*}; cpu=${place##*:}
     pin "$cpu" $LFM_PID $NGINX_PID
-    read -r lr lm <<<"$(CLIENT_CPU=0 run $LFM_PORT 1 -H "Range: bytes=65536-131071")"
-    read -r nr nm <<<"$(CLIENT_CPU=0 run $NGINX_PORT 1 -H "Range: bytes=65536-131071")"
+    read -r lr lm nr nm <<<"$(CLIENT_CPU=0 pair 1 -H "Range: bytes=65536-131071")"
     ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
     echo "| 64 KiB range, client and server on $label | 1 | $lr | $nr | $lm | $nm | $ratio |"
   done

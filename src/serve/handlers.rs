@@ -194,6 +194,9 @@ pub(super) async fn raw(
     let mut res = Response::new(body);
     *res.status_mut() = reply.status;
     let h = res.headers_mut();
+    // Room for these and the four the front layer adds: one allocation,
+    // not three as the map grows.
+    h.reserve(12);
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
     add_validators(h, &m);
     if let Some(c) = reply.content_type {

@@ -122,6 +122,12 @@ struct Cached {
 /// The served folder.
 pub struct Library {
     root: PathBuf,
+    /// The folder itself, open: a file in it is looked up from here, one
+    /// path component, where a path from `/` walks every component of the
+    /// root again (that walk was a sixth of a cached range's `lstat`).
+    /// The root is canonical and fixed at start either way.
+    #[cfg(target_os = "linux")]
+    dir: std::os::fd::OwnedFd,
     cache: Mutex<HashMap<String, Cached>>,
     blocks: Arc<BlockCache>,
     next_id: AtomicU64,
@@ -153,8 +159,19 @@ impl Library {
         if !root.is_dir() {
             return Err(std::io::Error::other("not a folder"));
         }
+        #[cfg(target_os = "linux")]
+        let dir = {
+            use rustix::fs::{Mode, OFlags};
+            rustix::fs::open(
+                &root,
+                OFlags::PATH | OFlags::DIRECTORY | OFlags::CLOEXEC,
+                Mode::empty(),
+            )?
+        };
         Ok(Library {
             root,
+            #[cfg(target_os = "linux")]
+            dir,
             cache: Mutex::new(HashMap::new()),
             blocks: Arc::new(BlockCache::new(cache_bytes)),
             next_id: AtomicU64::new(1),
@@ -167,12 +184,46 @@ impl Library {
     /// means "use `open`" (not cached, a link, changed, or not there).
     pub fn open_cached(&self, name: &str) -> Option<Opened> {
         check_name(name).ok()?;
-        let path = self.root.join(format!("{name}.lfm"));
-        let lmd = std::fs::symlink_metadata(&path).ok()?;
-        if !lmd.file_type().is_file() {
+        let file_name = format!("{name}.lfm");
+        let st = self.plain_file_stamp(&file_name)?;
+        let cache = self.lock();
+        let c = cache.get(name)?;
+        // Cached as the plain file in the folder (not through a link).
+        let plain = c.real.parent() == Some(self.root.as_path())
+            && c.real.file_name() == Some(std::ffi::OsStr::new(&file_name));
+        (plain && c.stamp == st).then(|| self.opened(c))
+    }
+
+    /// The identity of `file_name` in the folder if it is a plain file
+    /// (an `lstat`).
+    #[cfg(target_os = "linux")]
+    fn plain_file_stamp(&self, file_name: &str) -> Option<Stamp> {
+        use rustix::fs::{AtFlags, FileType, StatxFlags};
+        let want = StatxFlags::TYPE | StatxFlags::SIZE | StatxFlags::INO | StatxFlags::MTIME;
+        let x = rustix::fs::statx(&self.dir, file_name, AtFlags::SYMLINK_NOFOLLOW, want).ok()?;
+        if FileType::from_raw_mode(x.stx_mode.into()) != FileType::RegularFile {
             return None;
         }
-        self.cached(name, &path, stamp(&lmd))
+        // The same instant std's `Metadata::modified` makes of statx's.
+        let t = x.stx_mtime;
+        let since = std::time::Duration::new(t.tv_sec.unsigned_abs(), 0);
+        let modified = if t.tv_sec >= 0 {
+            SystemTime::UNIX_EPOCH.checked_add(since)
+        } else {
+            SystemTime::UNIX_EPOCH.checked_sub(since)
+        }
+        .and_then(|s| s.checked_add(std::time::Duration::from_nanos(t.tv_nsec.into())));
+        Some(Stamp {
+            len: x.stx_size,
+            modified,
+            inode: x.stx_ino,
+        })
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    fn plain_file_stamp(&self, file_name: &str) -> Option<Stamp> {
+        let lmd = std::fs::symlink_metadata(self.root.join(file_name)).ok()?;
+        lmd.file_type().is_file().then(|| stamp(&lmd))
     }
 
     /// Opens archive `name` (without `.lfm`). A plain file whose inode,
@@ -236,12 +287,16 @@ impl Library {
     fn cached(&self, name: &str, real: &Path, st: Stamp) -> Option<Opened> {
         let cache = self.lock();
         let c = cache.get(name)?;
-        (c.stamp == st && c.real == real).then(|| Opened {
+        (c.stamp == st && c.real == real).then(|| self.opened(c))
+    }
+
+    fn opened(&self, c: &Cached) -> Opened {
+        Opened {
             file: Arc::clone(&c.file),
             meta: Arc::clone(&c.meta),
             id: c.id,
             cache: Arc::clone(&self.blocks),
-        })
+        }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Cached>> {
@@ -337,4 +392,60 @@ pub(super) fn read_at(file: &File, at: u64, n: u64) -> std::io::Result<Vec<u8>> 
     }
     out.truncate(got);
     Ok(out)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The lookup without the blocking pool hits for the version `open`
+    /// cached (its `lstat` from the folder's handle identifies the file as
+    /// std's did) and misses once the file is replaced, rewritten or gone.
+    #[test]
+    fn open_cached_hits_the_version_open_read_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let fixture = |p: &str| {
+            std::fs::read(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("format-spec/fixtures")
+                    .join(p),
+            )
+            .unwrap()
+        };
+        let a = fixture("tetra-edge-v1.0.lfm");
+        let b = fixture("tetra-vertex-v1.0.lfm");
+        let path = dir.path().join("t.lfm");
+        std::fs::write(&path, &a).unwrap();
+        let lib = Library::new(dir.path(), 1 << 20).unwrap();
+        assert!(lib.open_cached("t").is_none(), "nothing cached yet");
+        let first = lib.open("t").unwrap();
+        let hit = lib.open_cached("t").unwrap();
+        assert_eq!(hit.id, first.id);
+        assert_eq!(hit.meta.etag, first.meta.etag);
+        // Replaced by rename, as the encoder writes: a new inode.
+        let tmp = dir.path().join("new.tmp");
+        std::fs::write(&tmp, &b).unwrap();
+        std::fs::rename(&tmp, &path).unwrap();
+        assert!(lib.open_cached("t").is_none());
+        let second = lib.open("t").unwrap();
+        assert_ne!(second.id, first.id);
+        assert_eq!(lib.open_cached("t").unwrap().id, second.id);
+        // Rewritten in place with other bytes of another length.
+        std::fs::write(&path, &a).unwrap();
+        assert!(lib.open_cached("t").is_none());
+        // A link in its place is left to `open`, which resolves it.
+        let third = lib.open("t").unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert!(lib.open_cached("t").is_none());
+        #[cfg(unix)]
+        {
+            std::fs::write(dir.path().join("real.bin"), &a).unwrap();
+            std::os::unix::fs::symlink(dir.path().join("real.bin"), &path).unwrap();
+            assert!(lib.open_cached("t").is_none());
+            assert_ne!(lib.open("t").unwrap().id, third.id);
+            // Cached through the link: still `open`'s, every time.
+            assert!(lib.open_cached("t").is_none());
+        }
+    }
 }
