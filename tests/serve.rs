@@ -837,10 +837,13 @@ fn disconnected_and_stalled_clients_free_their_resources() {
     use std::io::{Read, Write};
     use std::time::{Duration, Instant};
     let (_d, root) = folder();
+    // Longer than the 1 s between a 1 KiB/s stream's pieces: at 600 ms the
+    // streams below were cut as stalled before the count when connecting
+    // twenty took that long (a loaded machine).
     let (base, stop) = spawn_server_with(lfm::serve::Config {
         dir: root.clone(),
         addr: "127.0.0.1:0".into(),
-        stall_timeout: Duration::from_millis(600),
+        stall_timeout: Duration::from_millis(1500),
         ..Default::default()
     });
     let addr = base.trim_start_matches("http://").to_string();

@@ -213,10 +213,7 @@ mod zero_copy {
         cx: &mut Context<'_>,
         bufs: &[io::IoSlice<'_>],
     ) -> Option<Poll<io::Result<usize>>> {
-        let (i, file, offset) = bufs
-            .iter()
-            .enumerate()
-            .find_map(|(i, b)| sendfile::origin(b).map(|(f, o)| (i, f, o)))?;
+        let run = sendfile::run(bufs)?;
         Some(loop {
             match s.poll_write_ready(cx) {
                 Poll::Pending => break Poll::Pending,
@@ -224,7 +221,7 @@ mod zero_copy {
                 Poll::Ready(Ok(())) => {}
             }
             match s.try_io(Interest::WRITABLE, || {
-                send(s, &bufs[..i], &bufs[i], &file, offset)
+                send(s, &bufs[..run.first], &bufs[run.first], &run)
             }) {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => continue,
                 r => break Poll::Ready(r),
@@ -232,14 +229,14 @@ mod zero_copy {
         })
     }
 
-    /// One attempt: `head`, then `body` from `file` at `offset`. Returns
-    /// the bytes sent; `WouldBlock` only when nothing was.
+    /// One attempt: `head`, then the run's bytes from its file (`first` is
+    /// the run's first slice, its bytes in memory). Returns the bytes sent;
+    /// `WouldBlock` only when nothing was.
     fn send(
         sock: &TcpStream,
         head: &[io::IoSlice<'_>],
-        body: &[u8],
-        file: &std::fs::File,
-        offset: u64,
+        first: &[u8],
+        run: &sendfile::Run,
     ) -> io::Result<usize> {
         let head_len: usize = head.iter().map(|b| b.len()).sum();
         let sent = if head.is_empty() {
@@ -255,15 +252,15 @@ mod zero_copy {
         if sent < head_len {
             return Ok(sent);
         }
-        let mut off = offset;
-        match rustix::fs::sendfile(sock.as_fd(), file.as_fd(), Some(&mut off), body.len()) {
+        let mut off = run.offset;
+        match rustix::fs::sendfile(sock.as_fd(), run.file.as_fd(), Some(&mut off), run.len) {
             Ok(n) if n > 0 => Ok(sent + n),
             // The head went; the body waits for the next call.
             _ if sent > 0 => Ok(sent),
             Err(e) if io::Error::from(e).kind() == io::ErrorKind::WouldBlock => Err(e.into()),
             // The file ended early (truncated in place) or refuses
-            // sendfile: the block in memory holds the same bytes.
-            _ => Ok(rustix::net::send(sock.as_fd(), body, SendFlags::NOSIGNAL)?),
+            // sendfile: the first block in memory holds the same bytes.
+            _ => Ok(rustix::net::send(sock.as_fd(), first, SendFlags::NOSIGNAL)?),
         }
     }
 }

@@ -85,14 +85,55 @@ pub fn block(data: Vec<u8>, file: &Arc<File>, offset: u64) -> Bytes {
 
 /// The file and offset `slice` was read from, if it lies inside a live
 /// registered block and is long enough to be worth sending from the file.
+#[cfg(test)]
 pub fn origin(slice: &[u8]) -> Option<(Arc<File>, u64)> {
-    if slice.len() < MIN_SENDFILE {
-        return None;
-    }
-    let p = slice.as_ptr() as usize;
+    run(&[slice]).map(|r| (r.file, r.offset))
+}
+
+/// Slices that can leave in one `sendfile`.
+pub struct Run {
+    /// Index of the first slice sent from the file.
+    pub first: usize,
+    /// The file.
+    pub file: Arc<File>,
+    /// Where the first slice's bytes start in it.
+    pub offset: u64,
+    /// Bytes of the first slice and of those right after it that continue
+    /// it in the file.
+    pub len: usize,
+}
+
+/// The first slice of `slices` that lies in a live registered block (and
+/// is long enough to be worth sending from the file), with the slices right
+/// after it that continue it in the same file: a body's queued blocks then
+/// leave in one call, not one call each. One lock for all.
+pub fn run<S: std::ops::Deref<Target = [u8]>>(slices: &[S]) -> Option<Run> {
     let g = blocks();
-    let (&start, o) = g.range(..=p).next_back()?;
-    (p + slice.len() <= start + o.len).then(|| (Arc::clone(&o.file), o.offset + (p - start) as u64))
+    let find = |s: &[u8]| -> Option<(Arc<File>, u64)> {
+        if s.len() < MIN_SENDFILE {
+            return None;
+        }
+        let p = s.as_ptr() as usize;
+        let (&start, o) = g.range(..=p).next_back()?;
+        (p + s.len() <= start + o.len).then(|| (Arc::clone(&o.file), o.offset + (p - start) as u64))
+    };
+    let (first, (file, offset)) = slices
+        .iter()
+        .enumerate()
+        .find_map(|(i, s)| find(s).map(|o| (i, o)))?;
+    let mut len = slices[first].len();
+    for s in &slices[first + 1..] {
+        match find(s) {
+            Some((f, o)) if Arc::ptr_eq(&f, &file) && o == offset + len as u64 => len += s.len(),
+            _ => break,
+        }
+    }
+    Some(Run {
+        first,
+        file,
+        offset,
+        len,
+    })
 }
 
 #[cfg(all(test, target_os = "linux"))]
