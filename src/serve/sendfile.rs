@@ -5,16 +5,19 @@
 //! cache's slices are verbatim copies of file ranges, so each cached block
 //! records where it came from: a registry maps the block's memory to its
 //! file and offset for as long as the block lives, and the connection
-//! ([`super::conn`]) sends a registered slice that follows a response head
-//! with `sendfile` from the file, which hands the kernel the page-cache
-//! pages (one copy less per byte: profiles showed the copy into the socket
-//! as the largest single cost of a 64 KiB range).
+//! ([`super::conn`]) sends registered slices with `sendfile` from the file
+//! (consecutive ones that continue each other in one call), which hands the
+//! kernel the page-cache pages (one copy less per byte: profiles showed the
+//! copy into the socket as the largest single cost of a 64 KiB range).
 //!
 //! What a client receives is still exactly the block's bytes: the block was
 //! read from this file version (the library gives a replaced or rewritten
 //! file a new version, so its blocks are never served for it), and a file
 //! truncated in place under us makes `sendfile` stop short, at which point
-//! the rest is written from the block in memory. No memory map is involved,
+//! the rest is written from the block in memory. (A file rewritten in place
+//! while a response is in flight sends what it holds by then, as with
+//! nginx; the encoder replaces archives by rename, which leaves the old
+//! file, and every response reading it, intact.) No memory map is involved,
 //! so no client request can raise SIGBUS. Like nginx's `sendfile on`, a page
 //! evicted from the page cache is read back inside the send; the blocks
 //! sent this way are the hot ones, whose pages every send keeps recent.
@@ -163,5 +166,33 @@ mod tests {
                 .get(&(addr as usize))
                 .is_none_or(|o| o.offset != 1000)
         );
+    }
+
+    /// A run starts at the first slice long enough and registered, and takes
+    /// the slices after it while they continue it in the same file.
+    #[test]
+    fn runs_join_slices_that_continue_each_other_in_one_file() {
+        let (f, g) = (
+            Arc::new(tempfile::tempfile().unwrap()),
+            Arc::new(tempfile::tempfile().unwrap()),
+        );
+        let m = MIN_SENDFILE;
+        let a = block(vec![1u8; 2 * m], &f, 0);
+        let b = block(vec![2u8; 2 * m], &f, 2 * m as u64);
+        let c = block(vec![3u8; 2 * m], &g, 4 * m as u64);
+        let head = [0u8; 100];
+        // head, a, b: one run over a and b (b starts where a ends in f).
+        let r = run(&[&head[..], &a[..], &b[..]]).unwrap();
+        assert_eq!((r.first, r.offset, r.len), (1, 0, 4 * m));
+        // a's second half, then b: still contiguous.
+        let r = run(&[&a[m..], &b[..]]).unwrap();
+        assert_eq!((r.offset, r.len), (m as u64, 3 * m));
+        // A gap (b's second half after a) or another file (c) ends the run.
+        assert_eq!(run(&[&a[..], &b[m..]]).unwrap().len, 2 * m);
+        assert_eq!(run(&[&b[..], &c[..]]).unwrap().len, 2 * m);
+        // A short slice after the run is not sent from the file.
+        assert_eq!(run(&[&a[..], &b[..m - 1]]).unwrap().len, 2 * m);
+        // Nothing registered: no run.
+        assert!(run(&[&head[..]]).is_none());
     }
 }
