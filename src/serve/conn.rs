@@ -25,11 +25,9 @@ impl StallListener {
     }
 }
 
-impl axum::serve::Listener for StallListener {
-    type Io = StallStream;
-    type Addr = std::net::SocketAddr;
-
-    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
+impl StallListener {
+    /// The next connection; failures to accept are logged and waited out.
+    pub async fn accept(&mut self) -> (StallStream, std::net::SocketAddr) {
         loop {
             match self.inner.accept().await {
                 Ok((s, a)) => {
@@ -43,10 +41,6 @@ impl axum::serve::Listener for StallListener {
                 }
             }
         }
-    }
-
-    fn local_addr(&self) -> io::Result<Self::Addr> {
-        self.inner.local_addr()
     }
 }
 
@@ -283,7 +277,7 @@ mod tests {
             tokio::time::sleep(Duration::from_secs(10)).await;
             drop(s);
         });
-        let (mut s, _) = axum::serve::Listener::accept(&mut listener).await;
+        let (mut s, _) = listener.accept().await;
         let started = Instant::now();
         let mut buf = [0u8; 16];
         let e = s.read(&mut buf).await.expect_err("read should stall");
@@ -331,7 +325,7 @@ mod tests {
                 got
             });
             let mut listener = StallListener::new(l, Duration::from_secs(10));
-            let (mut s, _) = axum::serve::Listener::accept(&mut listener).await;
+            let (mut s, _) = listener.accept().await;
             let body = block.slice(20_000..90_000);
             let mut bufs = [io::IoSlice::new(&head), io::IoSlice::new(&body)];
             let mut left = &mut bufs[..];

@@ -15,7 +15,7 @@
 
 use super::error::json_error;
 use axum::body::Body;
-use axum::http::{HeaderName, HeaderValue, Method, Request, StatusCode, header};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, Method, Request, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::convert::Infallible;
 use std::future::Future;
@@ -238,8 +238,7 @@ fn finish(
     {
         h.insert(X_REQUEST_ID, id);
     }
-    h.append(header::VARY, VARY);
-    h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, ANY);
+    cors(h);
     h.insert(header::ACCESS_CONTROL_EXPOSE_HEADERS, EXPOSE);
     if let Some(t) = started {
         let latency = format_args!("{} ms", t.elapsed().as_millis());
@@ -258,7 +257,7 @@ fn finish(
 fn preflight() -> Response {
     let mut res = Response::new(Body::empty());
     let h = res.headers_mut();
-    h.insert(header::VARY, VARY);
+    cors(h);
     h.insert(
         header::ACCESS_CONTROL_ALLOW_METHODS,
         HeaderValue::from_static("GET,HEAD,OPTIONS"),
@@ -271,8 +270,14 @@ fn preflight() -> Response {
         header::ACCESS_CONTROL_MAX_AGE,
         HeaderValue::from_static("3600"),
     );
-    h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, ANY);
     res
+}
+
+/// What every answer, preflight or not, says for CORS: any origin may read
+/// it, and it varies with the request's origin headers.
+fn cors(h: &mut HeaderMap) {
+    h.append(header::VARY, VARY);
+    h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, ANY);
 }
 
 /// An error that is not JSON yet (416 keeps its empty body and

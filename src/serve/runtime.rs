@@ -120,23 +120,39 @@ async fn serve_app(
     config: &Config,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let (tx, mut rx) = tokio::sync::watch::channel(false);
-    let signal = async move {
-        shutdown.await;
-        let _ = tx.send(true);
-    };
-    let server = axum::serve(
-        conn::StallListener::new(listener, config.stall_timeout),
-        app,
-    )
-    .with_graceful_shutdown(signal);
-    let grace = config.shutdown_grace;
+    let mut listener = conn::StallListener::new(listener, config.stall_timeout);
+    let mut http = hyper::server::conn::http1::Builder::new();
+    // Vectored writes keep each cached block its own slice, which is what
+    // lets the connection send it from the file (`serve::sendfile`). The
+    // write queue keeps hyper's bound (about 400 KiB, so a whole-file GET
+    // leaves in `sendfile` runs of two blocks): 2 MiB runs, as nginx sends,
+    // were no faster in alternating runs (0.99-1.05x), and would raise the
+    // memory a slow client can hold five times.
+    http.writev(true);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        tokio::select! {
+            (io, _) = listener.accept() => {
+                let service = hyper_util::service::TowerToHyperService::new(app.clone());
+                let conn = graceful.watch(http.serve_connection(hyper_util::rt::TokioIo::new(io), service));
+                tokio::spawn(async move {
+                    if let Err(e) = conn.await {
+                        tracing::trace!(error = %e, "connection ended with an error");
+                    }
+                });
+            }
+            _ = &mut shutdown => break,
+        }
+    }
+    // No new connections; those open finish the response in flight (idle
+    // keep-alive ones close now), for at most the grace period.
+    drop(listener);
     tokio::select! {
-        r = server => r?,
-        _ = async move {
-            let _ = rx.wait_for(|&v| v).await;
-            tokio::time::sleep(grace).await;
-        } => tracing::warn!("grace period over; dropping the responses still in flight"),
+        _ = graceful.shutdown() => {}
+        _ = tokio::time::sleep(config.shutdown_grace) => {
+            tracing::warn!("grace period over; dropping the responses still in flight");
+        }
     }
     Ok(())
 }

@@ -86,13 +86,6 @@ pub fn block(data: Vec<u8>, file: &Arc<File>, offset: u64) -> Bytes {
     Bytes::from_owner(FileBlock { data, registered })
 }
 
-/// The file and offset `slice` was read from, if it lies inside a live
-/// registered block and is long enough to be worth sending from the file.
-#[cfg(test)]
-pub fn origin(slice: &[u8]) -> Option<(Arc<File>, u64)> {
-    run(&[slice]).map(|r| (r.file, r.offset))
-}
-
 /// Slices that can leave in one `sendfile`.
 pub struct Run {
     /// Index of the first slice sent from the file.
@@ -151,11 +144,11 @@ mod tests {
         let file = Arc::new(tempfile::tempfile().unwrap());
         let b = block(vec![7u8; 3 * MIN_SENDFILE], &file, 1000);
         let s = b.slice(MIN_SENDFILE..3 * MIN_SENDFILE);
-        let (_, off) = origin(&s).unwrap();
-        assert_eq!(off, 1000 + MIN_SENDFILE as u64);
-        assert!(origin(&b[..MIN_SENDFILE - 1]).is_none());
+        let r = run(&[&s[..]]).unwrap();
+        assert_eq!((r.first, r.offset), (0, 1000 + MIN_SENDFILE as u64));
+        assert!(run(&[&b[..MIN_SENDFILE - 1]]).is_none());
         let other = vec![7u8; 3 * MIN_SENDFILE];
-        assert!(origin(&other).is_none());
+        assert!(run(&[&other[..]]).is_none());
         let addr = b.as_ptr();
         drop(s);
         drop(b);
