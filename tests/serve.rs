@@ -471,7 +471,7 @@ async fn only_archives_inside_the_folder_are_served() {
 async fn replaced_archives_are_picked_up_without_restart() {
     let (d, root) = folder();
     let app = lfm::serve::app(&root).unwrap();
-    let fetch = |app: axum::Router| async move {
+    let fetch = |app: lfm::serve::App| async move {
         let res = app
             .oneshot(
                 Request::get("/archives/tetra.lfm")

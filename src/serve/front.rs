@@ -81,9 +81,9 @@ pub struct Front<S> {
     shared: Arc<Shared>,
 }
 
-impl<S> tower::Service<Request<Body>> for Front<S>
+impl<S, B> tower::Service<Request<B>> for Front<S>
 where
-    S: tower::Service<Request<Body>, Response = Response, Error = Infallible>,
+    S: tower::Service<Request<B>, Response = Response, Error = Infallible>,
 {
     type Response = Response;
     type Error = Infallible;
@@ -93,7 +93,7 @@ where
         self.inner.poll_ready(cx)
     }
 
-    fn call(&mut self, mut req: Request<Body>) -> Self::Future {
+    fn call(&mut self, mut req: Request<B>) -> Self::Future {
         // Every OPTIONS is a preflight here: no route answers OPTIONS.
         if req.method() == Method::OPTIONS {
             return FrontFuture {

@@ -22,7 +22,8 @@ mod sendfile;
 mod web;
 
 pub use error::ServeError;
-pub use router::{app, router};
+pub use front::Front;
+pub use router::{App, app, router};
 pub use runtime::{init_tracing, run, serve};
 
 use std::path::PathBuf;

@@ -4,7 +4,7 @@
 
 use super::Config;
 use super::error::{ApiError, ServeError};
-use super::front::FrontLayer;
+use super::front::{Front, FrontLayer};
 use super::handlers::{healthz, list, manifest, raw, stream};
 use super::library::Library;
 use super::web;
@@ -13,6 +13,7 @@ use axum::http::StatusCode;
 use axum::routing::get;
 use std::path::Path;
 use std::sync::Arc;
+use tower::Layer;
 
 /// Shared state of the handlers.
 #[derive(Clone)]
@@ -20,13 +21,19 @@ pub struct AppState {
     pub(super) library: Arc<Library>,
 }
 
-/// The router for `dir`, with the default request timeout.
-pub fn app(dir: &Path) -> Result<Router, ServeError> {
+/// The server's service: the router inside the layer every request passes.
+pub type App = Front<Router>;
+
+/// The app for `dir`, with the default request timeout.
+pub fn app(dir: &Path) -> Result<App, ServeError> {
     router(dir, &Config::default())
 }
 
-/// The router for `dir` with `config`'s timeouts.
-pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
+/// The app for `dir` with `config`'s timeouts. The front layer wraps the
+/// whole router once, not each route (`Router::layer` would wrap every
+/// route's boxed service and clone it per request: three boxes and three
+/// clones more per request, measured with a malloc probe).
+pub fn router(dir: &Path, config: &Config) -> Result<App, ServeError> {
     let library = Library::new(dir, config.cache_bytes).map_err(|source| ServeError::Dir {
         path: dir.to_path_buf(),
         source,
@@ -34,7 +41,7 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
     let state = AppState {
         library: Arc::new(library),
     };
-    Ok(Router::new()
+    let routes = Router::new()
         .route("/", get(web::index))
         .route("/{file}", get(web::file))
         .route("/vendor/zstd/{file}", get(web::vendored))
@@ -45,8 +52,8 @@ pub fn router(dir: &Path, config: &Config) -> Result<Router, ServeError> {
         .route("/archives/{file}", get(raw))
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
-        .with_state(state)
-        .layer(FrontLayer::new(config.request_timeout)))
+        .with_state(state);
+    Ok(FrontLayer::new(config.request_timeout).layer(routes))
 }
 
 pub(super) async fn fallback() -> ApiError {

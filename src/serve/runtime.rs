@@ -4,7 +4,6 @@
 use super::error::ServeError;
 use super::router::router;
 use super::{Config, conn};
-use axum::Router;
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`).
 pub fn init_tracing() {
@@ -116,7 +115,7 @@ pub async fn serve(
 
 async fn serve_app(
     listener: tokio::net::TcpListener,
-    app: Router,
+    app: super::App,
     config: &Config,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
