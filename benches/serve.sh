@@ -3,7 +3,7 @@
 # GETs and 64 KiB ranges at 1 and 100 connections (wrk), the two servers
 # alternating second by second, then lfm-serve's resident memory with 1,000
 # concurrent throttled streams. Prints a markdown table with ratios from
-# this one run.
+# this one run, each with a 95 % interval from the paired runs' spread.
 #
 #   benches/serve.sh [DIR] [SECONDS]    (default: demo 10; needs wrk, nginx)
 #
@@ -74,28 +74,35 @@ run() { # port conns extra-args...
 # The machine's speed drifts by tens of percent within a minute (a shared
 # VM), so each row alternates the two servers in one-second runs, SECS of
 # each, and compares their means: a slow minute then costs both alike.
-pair() { # "lfm-req lfm-MB nginx-req nginx-MB" for one row; args: conns extra-args...
+pair() { # "lfm-req lfm-MB nginx-req nginx-MB lo hi" for one row; args: conns extra-args...
   local c=$1; shift
   local out="" i
   for i in $(seq 1 "$SECS"); do
     out+="$(SECS=1 run $LFM_PORT "$c" "$@") $(SECS=1 run $NGINX_PORT "$c" "$@")"$'\n'
   done
-  awk 'NF == 4 {a += $1; b += $2; c += $3; d += $4; n++}
-    END {printf "%.1f %.1f %.1f %.1f\n", a / n, b / n, c / n, d / n}' <<<"$out"
+  # lo..hi: a 95 % interval for the ratio, from the spread of the ratios of
+  # the paired one-second runs (Student's t with n - 1 degrees of freedom).
+  awk 'NF == 4 && $3 > 0 {a += $1; b += $2; c += $3; d += $4; n++; r[n] = $1 / $3; s += r[n]}
+    END {
+      split("12.71 4.30 3.18 2.78 2.57 2.45 2.36 2.31 2.26 2.23 2.20 2.18 2.16 2.14 2.13 2.12 2.11 2.10 2.09 2.09", t, " ")
+      m = s / n; v = 0; for (i = 1; i <= n; i++) v += (r[i] - m) ^ 2
+      h = n > 1 ? (n - 1 <= 20 ? t[n - 1] : 2.0) * sqrt(v / (n - 1) / n) : 0
+      printf "%.1f %.1f %.1f %.1f %.2f %.2f\n", a / n, b / n, c / n, d / n, m - h, m + h
+    }' <<<"$out"
 }
 
 SIZE=$(stat -c %s "$DIR/$ARCHIVE")
 echo "## lfm-serve vs nginx, $ARCHIVE ($SIZE bytes), ${SECS} s of each per row in alternating 1 s runs, $(nproc) cores"
 echo
-echo "| request | connections | lfm-serve req/s | nginx req/s | lfm-serve MB/s | nginx MB/s | ratio |"
-echo "|---|---:|---:|---:|---:|---:|---:|"
+echo "| request | connections | lfm-serve req/s | nginx req/s | lfm-serve MB/s | nginx MB/s | ratio | 95 % interval |"
+echo "|---|---:|---:|---:|---:|---:|---:|---:|"
 for kind in whole range; do
   for c in 1 100; do
     if [ $kind = whole ]; then args=(); else args=(-H "Range: bytes=65536-131071"); fi
-    read -r lr lm nr nm <<<"$(pair $c "${args[@]}")"
+    read -r lr lm nr nm lo hi <<<"$(pair $c "${args[@]}")"
     ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
     label=$([ $kind = whole ] && echo "whole file" || echo "64 KiB range")
-    echo "| $label | $c | $lr | $nr | $lm | $nm | $ratio |"
+    echo "| $label | $c | $lr | $nr | $lm | $nm | $ratio | $lo–$hi |"
   done
 done
 
@@ -116,9 +123,9 @@ if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
   for place in "one core:0" "separate cores:1"; do
     label=${place%%:*}; cpu=${place##*:}
     pin "$cpu" $LFM_PID $NGINX_PID
-    read -r lr lm nr nm <<<"$(CLIENT_CPU=0 pair 1 -H "Range: bytes=65536-131071")"
+    read -r lr lm nr nm lo hi <<<"$(CLIENT_CPU=0 pair 1 -H "Range: bytes=65536-131071")"
     ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
-    echo "| 64 KiB range, client and server on $label | 1 | $lr | $nr | $lm | $nm | $ratio |"
+    echo "| 64 KiB range, client and server on $label | 1 | $lr | $nr | $lm | $nm | $ratio | $lo–$hi |"
   done
   pin "0-$(( $(nproc) - 1 ))" $LFM_PID $NGINX_PID
 fi
