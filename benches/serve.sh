@@ -74,7 +74,7 @@ run() { # port conns extra-args...
 # The machine's speed drifts by tens of percent within a minute (a shared
 # VM), so each row alternates the two servers in one-second runs, SECS of
 # each, and compares their means: a slow minute then costs both alike.
-pair() { # "lfm-req lfm-MB nginx-req nginx-MB lo hi" for one row; args: conns extra-args...
+pair() { # "lfm-req lfm-MB nginx-req nginx-MB ratio lo hi" for one row; args: conns extra-args...
   local c=$1; shift
   local out="" i
   for i in $(seq 1 "$SECS"); do
@@ -87,7 +87,7 @@ pair() { # "lfm-req lfm-MB nginx-req nginx-MB lo hi" for one row; args: conns ex
       split("12.71 4.30 3.18 2.78 2.57 2.45 2.36 2.31 2.26 2.23 2.20 2.18 2.16 2.14 2.13 2.12 2.11 2.10 2.09 2.09", t, " ")
       m = s / n; v = 0; for (i = 1; i <= n; i++) v += (r[i] - m) ^ 2
       h = n > 1 ? (n - 1 <= 20 ? t[n - 1] : 2.0) * sqrt(v / (n - 1) / n) : 0
-      printf "%.1f %.1f %.1f %.1f %.2f %.2f\n", a / n, b / n, c / n, d / n, m - h, m + h
+      printf "%.1f %.1f %.1f %.1f %.2f %.2f %.2f\n", a / n, b / n, c / n, d / n, a / c, m - h, m + h
     }' <<<"$out"
 }
 
@@ -99,8 +99,7 @@ echo "|---|---:|---:|---:|---:|---:|---:|---:|"
 for kind in whole range; do
   for c in 1 100; do
     if [ $kind = whole ]; then args=(); else args=(-H "Range: bytes=65536-131071"); fi
-    read -r lr lm nr nm lo hi <<<"$(pair $c "${args[@]}")"
-    ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
+    read -r lr lm nr nm ratio lo hi <<<"$(pair $c "${args[@]}")"
     label=$([ $kind = whole ] && echo "whole file" || echo "64 KiB range")
     echo "| $label | $c | $lr | $nr | $lm | $nm | $ratio | $lo–$hi |"
   done
@@ -123,8 +122,7 @@ if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
   for place in "one core:0" "separate cores:1"; do
     label=${place%%:*}; cpu=${place##*:}
     pin "$cpu" $LFM_PID $NGINX_PID
-    read -r lr lm nr nm lo hi <<<"$(CLIENT_CPU=0 pair 1 -H "Range: bytes=65536-131071")"
-    ratio=$(awk -v a="$lr" -v b="$nr" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }')
+    read -r lr lm nr nm ratio lo hi <<<"$(CLIENT_CPU=0 pair 1 -H "Range: bytes=65536-131071")"
     echo "| 64 KiB range, client and server on $label | 1 | $lr | $nr | $lm | $nm | $ratio | $lo–$hi |"
   done
   pin "0-$(( $(nproc) - 1 ))" $LFM_PID $NGINX_PID

@@ -23,9 +23,7 @@ impl StallListener {
     pub fn new(inner: TcpListener, limit: Duration) -> StallListener {
         StallListener { inner, limit }
     }
-}
 
-impl StallListener {
     /// The next connection; failures to accept are logged and waited out.
     pub async fn accept(&mut self) -> (StallStream, std::net::SocketAddr) {
         loop {
