@@ -253,6 +253,8 @@ async fn raw_file_head_and_validators() {
         assert_eq!(r.status, StatusCode::NOT_MODIFIED, "{tag}");
         assert!(r.body.is_empty());
         assert_eq!(r.header("etag"), etag);
+        // A length on a 304 would be the archive's (RFC 9110 §8.6), not 0.
+        assert!(!r.headers.contains_key("content-length"), "{tag}");
     }
     let r = get(
         &root,

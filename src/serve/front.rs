@@ -108,9 +108,7 @@ where
         let id = match req.headers().get(X_REQUEST_ID) {
             Some(v) => v.clone(),
             None => {
-                let n = self.shared.next_id.fetch_add(1, Ordering::Relaxed);
-                let v = HeaderValue::try_from(format!("{n:08x}"))
-                    .unwrap_or_else(|_| HeaderValue::from_static("-"));
+                let v = hex_id(self.shared.next_id.fetch_add(1, Ordering::Relaxed));
                 req.headers_mut().insert(X_REQUEST_ID, v.clone());
                 v
             }
@@ -226,13 +224,30 @@ where
     }
 }
 
+/// `n` in lower-case hex, at least eight digits (what `{n:08x}` writes,
+/// without the formatting machinery).
+fn hex_id(n: u64) -> HeaderValue {
+    let digits = (16 - n.leading_zeros() as usize / 4).max(8);
+    let v: Vec<u8> = (0..digits)
+        .rev()
+        .map(|i| b"0123456789abcdef"[(n >> (4 * i)) as usize & 15])
+        .collect();
+    HeaderValue::try_from(v).unwrap_or_else(|_| HeaderValue::from_static("-"))
+}
+
 /// The headers every response gets, and its log line.
 fn finish(
     mut res: Response,
     id: Option<HeaderValue>,
     started: Option<std::time::Instant>,
 ) -> Response {
+    let not_modified = res.status() == StatusCode::NOT_MODIFIED;
     let h = res.headers_mut();
+    if not_modified {
+        // The router sets `content-length: 0` on empty bodies; on a 304 it
+        // would claim the archive is empty (RFC 9110 §8.6).
+        h.remove(header::CONTENT_LENGTH);
+    }
     if let Some(id) = id
         && !h.contains_key(X_REQUEST_ID)
     {
@@ -368,6 +383,22 @@ mod tests {
         let mut cx = Context::from_waker(waker);
         assert!(f.as_mut().poll(&mut cx).is_ready());
         assert!(matches!(f.stage, Stage::Done { .. }));
+    }
+
+    /// The same digits `format!("{n:08x}")` writes.
+    #[test]
+    fn hex_ids_match_the_formatter() {
+        for n in [
+            0,
+            1,
+            0xabc,
+            0xffff_ffff,
+            0x1_0000_0000,
+            0x1234_5678_9abc,
+            u64::MAX,
+        ] {
+            assert_eq!(hex_id(n), format!("{n:08x}").as_str(), "{n}");
+        }
     }
 
     /// Ids are counted unless the client sent one, and come back either way.

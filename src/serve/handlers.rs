@@ -135,17 +135,15 @@ pub(super) async fn raw(
     req: axum::extract::Request,
 ) -> ApiResult<Response> {
     let headers = req.headers();
-    let Some(name) = file.strip_suffix(".lfm") else {
-        return Err(ApiError::not_found(format!("no archive file {file:?}")));
-    };
+    let name = archive_name(&file)?;
     let is_head = req.method() == Method::HEAD;
-    // The common case, a cached archive and a range in the block cache, is
-    // answered without leaving this thread; the rest takes one trip to the
-    // blocking pool to open, decide and read: per-request overhead is what
-    // limits small-range throughput.
+    // Usually answered by `raw_now` before routing; here are the requests
+    // it leaves: the archive not cached yet or changed (one trip to the
+    // blocking pool to open, decide and read), a small range not in the
+    // block cache, a name in percent-encoding.
     let (o, plan, small) = match st.library.open_cached(name) {
         Some(o) => {
-            let plan = plan_for(headers, &o.meta)?;
+            let plan = plan_for(headers, &o.meta);
             // The cache first; a miss reads into it on the blocking pool.
             let small = match small_range(&plan, is_head) {
                 Some((start, n)) => Some(
@@ -163,7 +161,7 @@ pub(super) async fn raw(
             let (name, hdrs) = (name.to_string(), headers.clone());
             blocking(move || {
                 let o = lib.open(&name)?;
-                let plan = plan_for(&hdrs, &o.meta)?;
+                let plan = plan_for(&hdrs, &o.meta);
                 let small = match small_range(&plan, is_head) {
                     Some((start, n)) => Some(
                         o.cache
@@ -177,8 +175,51 @@ pub(super) async fn raw(
             .await?
         }
     };
-    let m = Arc::clone(&o.meta);
-    let reply = RawReply::new(&plan, &m);
+    Ok(raw_reply(&o, &plan, small, is_head))
+}
+
+/// The raw-file route's answer when it takes no waiting: the archive's
+/// version cached and, for a small range, its blocks in the block cache;
+/// `None` leaves the request to the router and [`raw`]. Called for
+/// `/archives/FILE` before routing: the router's matching, its path
+/// parameters (a map and a boxed extension), the extractors and two boxed
+/// futures were about a sixth of the user-space instructions of a cached
+/// 64 KiB range (callgrind).
+pub(super) fn raw_now(
+    st: &AppState,
+    file: &str,
+    method: &Method,
+    headers: &HeaderMap,
+) -> Option<ApiResult<Response>> {
+    let name = match archive_name(file) {
+        Ok(n) => n,
+        Err(e) => return Some(Err(e)),
+    };
+    let o = st.library.open_cached(name)?;
+    let is_head = method == Method::HEAD;
+    let plan = plan_for(headers, &o.meta);
+    let small = match small_range(&plan, is_head) {
+        Some((start, n)) => Some(o.cache.get(o.id, start, n)?),
+        None => None,
+    };
+    Some(Ok(raw_reply(&o, &plan, small, is_head)))
+}
+
+fn archive_name(file: &str) -> ApiResult<&str> {
+    file.strip_suffix(".lfm")
+        .ok_or_else(|| ApiError::not_found(format!("no archive file {file:?}")))
+}
+
+/// The response to a raw-file request: `small` is the range already read
+/// when it is one small range.
+fn raw_reply(
+    o: &library::Opened,
+    plan: &Plan,
+    small: Option<Vec<Bytes>>,
+    is_head: bool,
+) -> Response {
+    let m = &o.meta;
+    let reply = RawReply::new(plan, m);
     let body = if let Some(b) = small {
         match <[Bytes; 1]>::try_from(b) {
             Ok([one]) => axum::body::Body::from(one),
@@ -189,7 +230,7 @@ pub(super) async fn raw(
     } else if is_head || reply.segments.is_empty() {
         axum::body::Body::empty()
     } else {
-        body::body(body::Source::of(&o), reply.segments, None, vec![])
+        body::body(body::Source::of(o), reply.segments, None, vec![])
     };
     let mut res = Response::new(body);
     *res.status_mut() = reply.status;
@@ -198,7 +239,7 @@ pub(super) async fn raw(
     // not three as the map grows.
     h.reserve(12);
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
-    add_validators(h, &m);
+    add_validators(h, m);
     if let Some(c) = reply.content_type {
         h.insert(header::CONTENT_TYPE, c);
     }
@@ -208,12 +249,12 @@ pub(super) async fn raw(
     if let Some(r) = reply.content_range {
         h.insert(header::CONTENT_RANGE, r);
     }
-    Ok(res)
+    res
 }
 
 /// The range plan of a raw-file request.
-fn plan_for(headers: &HeaderMap, m: &Meta) -> ApiResult<Plan> {
-    Ok(ranges::plan(headers, &m.validators.etag, m.modified, m.len))
+fn plan_for(headers: &HeaderMap, m: &Meta) -> Plan {
+    ranges::plan(headers, &m.validators.etag, m.modified, m.len)
 }
 
 /// A single range small enough to answer in one piece: (start, length).
@@ -224,6 +265,21 @@ fn small_range(plan: &Plan, is_head: bool) -> Option<(u64, u64)> {
         }
         _ => None,
     }
+}
+
+/// `bytes FIRST-LAST/LEN`, written without the formatting machinery (a
+/// fifth of the instructions that build a cached range's response).
+fn content_range(first: u64, last: u64, len: u64) -> HeaderValue {
+    let mut v = Vec::with_capacity(6 + 3 * 20);
+    let mut num = itoa::Buffer::new();
+    v.extend_from_slice(b"bytes ");
+    v.extend_from_slice(num.format(first).as_bytes());
+    v.push(b'-');
+    v.extend_from_slice(num.format(last).as_bytes());
+    v.push(b'/');
+    v.extend_from_slice(num.format(len).as_bytes());
+    // Digits, a space, '-' and '/': always a valid value.
+    HeaderValue::try_from(v).unwrap_or_else(|_| HeaderValue::from_static("bytes */0"))
 }
 
 /// What a raw-file request is answered with, decided from its range plan:
@@ -273,7 +329,7 @@ impl RawReply {
                 vec![file(*r.start(), r.end() - r.start() + 1)],
                 Some(r.end() - r.start() + 1),
                 Some(HeaderValue::from_static(ARCHIVE_TYPE)),
-                value(format!("bytes {}-{}/{}", r.start(), r.end(), m.len)),
+                Some(content_range(*r.start(), *r.end(), m.len)),
             ),
             Plan::Multi(rs) => {
                 let boundary = format!("lfm-{}", m.etag.trim_matches('"'));

@@ -109,6 +109,9 @@ fn stamp(md: &std::fs::Metadata) -> Stamp {
 struct Cached {
     /// The resolved path.
     real: PathBuf,
+    /// Whether it was opened as the plain file `NAME.lfm` in the folder,
+    /// not through a link (only those are served by `open_cached`).
+    plain: bool,
     /// The file version it was read at.
     stamp: Stamp,
     /// The head read from it.
@@ -188,10 +191,7 @@ impl Library {
         let st = self.plain_file_stamp(&file_name)?;
         let cache = self.lock();
         let c = cache.get(name)?;
-        // Cached as the plain file in the folder (not through a link).
-        let plain = c.real.parent() == Some(self.root.as_path())
-            && c.real.file_name() == Some(std::ffi::OsStr::new(&file_name));
-        (plain && c.stamp == st).then(|| self.opened(c))
+        (c.plain && c.stamp == st).then(|| self.opened(c))
     }
 
     /// The identity of `file_name` in the folder if it is a plain file
@@ -234,7 +234,8 @@ impl Library {
         let not_found = || ApiError::not_found(format!("no archive named {name:?}"));
         let path = self.root.join(format!("{name}.lfm"));
         let lmd = std::fs::symlink_metadata(&path).map_err(|_| not_found())?;
-        let real = if lmd.file_type().is_file() {
+        let plain = lmd.file_type().is_file();
+        let real = if plain {
             // A plain file in the canonical folder, named by one plain
             // component: its path is already canonical.
             if let Some(hit) = self.cached(name, &path, stamp(&lmd)) {
@@ -269,6 +270,7 @@ impl Library {
             name.to_string(),
             Cached {
                 real,
+                plain,
                 stamp: st,
                 meta: Arc::clone(&meta),
                 file: Arc::clone(&file),

@@ -23,7 +23,7 @@ mod web;
 
 pub use error::ServeError;
 pub use front::Front;
-pub use router::{App, app, router};
+pub use router::{App, Dispatch, app, router};
 pub use runtime::{init_tracing, run, serve};
 
 use std::path::PathBuf;
