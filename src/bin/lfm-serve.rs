@@ -36,13 +36,6 @@ struct Cli {
     workers: usize,
 }
 
-// A response allocates a couple of dozen small blocks (headers, body
-// boxes, futures) freed on another connection's turn; glibc's malloc
-// spends about 13 % of the server's user time on them, consolidating its
-// fast bins each time hyper asks for a larger buffer.
-#[global_allocator]
-static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 fn main() -> Result<()> {
     let cli = Cli::parse();
     lfm::serve::init_tracing();
