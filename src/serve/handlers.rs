@@ -134,47 +134,27 @@ pub(super) async fn raw(
     // The request itself, not the `HeaderMap` extractor, which clones it.
     req: axum::extract::Request,
 ) -> ApiResult<Response> {
-    let headers = req.headers();
     let name = archive_name(&file)?;
     let is_head = req.method() == Method::HEAD;
-    // Usually answered by `raw_now` before routing; here are the requests
-    // it leaves: the archive not cached yet or changed (one trip to the
-    // blocking pool to open, decide and read), a small range not in the
-    // block cache, a name in percent-encoding.
-    let (o, plan, small) = match st.library.open_cached(name) {
-        Some(o) => {
-            let plan = plan_for(headers, &o.meta);
-            // The cache first; a miss reads into it on the blocking pool.
-            let small = match small_range(&plan, is_head) {
-                Some((start, n)) => Some(
-                    body::Source::of(&o)
-                        .read(start, n)
-                        .await
-                        .map_err(ApiError::internal)?,
-                ),
-                None => None,
-            };
-            (o, plan, small)
-        }
-        None => {
-            let lib = Arc::clone(&st.library);
-            let (name, hdrs) = (name.to_string(), headers.clone());
-            blocking(move || {
-                let o = lib.open(&name)?;
-                let plan = plan_for(&hdrs, &o.meta);
-                let small = match small_range(&plan, is_head) {
-                    Some((start, n)) => Some(
-                        o.cache
-                            .fill(o.id, &o.file, o.meta.len, start, n)
-                            .map_err(ApiError::internal)?,
-                    ),
-                    None => None,
-                };
-                Ok((o, plan, small))
-            })
-            .await?
-        }
-    };
+    // What `raw_now` left before routing (an archive not opened yet or
+    // changed, a small range not in the block cache, a percent-encoded
+    // name) takes one trip to the blocking pool to open, decide and read.
+    let lib = Arc::clone(&st.library);
+    let (name, hdrs) = (name.to_string(), req.headers().clone());
+    let (o, plan, small) = blocking(move || {
+        let o = lib.open(&name)?;
+        let plan = plan_for(&hdrs, &o.meta);
+        let small = match small_range(&plan, is_head) {
+            Some((start, n)) => Some(
+                o.cache
+                    .fill(o.id, &o.file, o.meta.len, start, n)
+                    .map_err(ApiError::internal)?,
+            ),
+            None => None,
+        };
+        Ok((o, plan, small))
+    })
+    .await?;
     Ok(raw_reply(&o, &plan, small, is_head))
 }
 
