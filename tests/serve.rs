@@ -816,21 +816,27 @@ fn static_hosting_by_nginx_serves_the_same_archive() {
     assert_eq!(j["bytes_present"].as_u64(), Some(bytes.len() as u64));
 }
 
-/// Server-side connections on `port` that are open (ESTABLISHED) or that
-/// the peer closed but the server still holds (CLOSE_WAIT: the leak a
-/// forgotten connection shows as). Counted from /proc/net/tcp, so other
-/// tests running in this process do not disturb it.
+/// Server-side connections on `port` from the clients at `peers` (their
+/// local ports) that are open (ESTABLISHED) or that the peer closed but the
+/// server still holds (CLOSE_WAIT: the leak a forgotten connection shows
+/// as), from /proc/net/tcp. The file is read in pieces while other tests
+/// open and close sockets, so a socket can be listed twice (20 streams
+/// read as 21-23 about one run in four): each connection counts once.
 #[cfg(target_os = "linux")]
-fn server_connections(port: u16) -> usize {
+fn server_connections(port: u16, peers: &[u16]) -> usize {
+    let port_of = |addr: &str| u16::from_str_radix(addr.rsplit(':').next().unwrap(), 16).ok();
     let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap();
     tcp.lines()
         .skip(1)
-        .filter(|l| {
+        .filter_map(|l| {
             let f: Vec<&str> = l.split_whitespace().collect();
-            let local_port = f[1].rsplit(':').next().unwrap();
-            u16::from_str_radix(local_port, 16).ok() == Some(port) && (f[3] == "01" || f[3] == "08")
+            let ours = port_of(f[1]) == Some(port)
+                && port_of(f[2]).is_some_and(|p| peers.contains(&p))
+                && (f[3] == "01" || f[3] == "08");
+            ours.then(|| (f[1].to_string(), f[2].to_string()))
         })
-        .count()
+        .collect::<std::collections::HashSet<_>>()
+        .len()
 }
 
 #[cfg(target_os = "linux")]
@@ -850,13 +856,15 @@ fn disconnected_and_stalled_clients_free_their_resources() {
     });
     let addr = base.trim_start_matches("http://").to_string();
     let port: u16 = addr.rsplit(':').next().unwrap().parse().unwrap();
-    let held = || server_connections(port);
-    let settle = || {
+    let held = |peers: &[u16]| server_connections(port, peers);
+    // Until the count is `want` or 10 s pass (a read can also miss a socket
+    // the table moved, so one read is not the answer).
+    let settle = |peers: &[u16], want: usize| {
         let t = Instant::now();
-        while held() > 0 && t.elapsed() < Duration::from_secs(10) {
+        while held(peers) != want && t.elapsed() < Duration::from_secs(10) {
             std::thread::sleep(Duration::from_millis(50));
         }
-        held()
+        held(peers)
     };
     let request = "GET /api/archives/tetra/stream?rate=1024 HTTP/1.1\r\nHost: x\r\n\r\n";
     // Twenty throttled streams, each read a little, then dropped mid-stream:
@@ -870,10 +878,14 @@ fn disconnected_and_stalled_clients_free_their_resources() {
         assert!(c.read(&mut buf).unwrap() > 0);
         clients.push(c);
     }
-    let during = held();
+    let peers: Vec<u16> = clients
+        .iter()
+        .map(|c: &std::net::TcpStream| c.local_addr().unwrap().port())
+        .collect();
+    let during = settle(&peers, 20);
     assert_eq!(during, 20);
     drop(clients);
-    let after = settle();
+    let after = settle(&peers, 0);
     assert_eq!(after, 0, "{after} of 20 dropped streams still held");
     // A client that connects and never sends a request is closed by the
     // stall timer.
