@@ -139,3 +139,114 @@ fn simulate_encode_inspect_validate_eval() {
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("magic"), "{}", text(&o));
 }
+
+/// Every subcommand that reads a file, on a set of bad inputs: each fails
+/// with a message that names the input it could not use and says what is
+/// wrong (never `lfm: error: FILE: ` and nothing after it), and no panic.
+#[test]
+fn every_subcommand_names_its_bad_input_and_what_is_wrong() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let capture = util::simulate_into(d, &util::torus_scene(r#""diffuse""#, 16, 12, 3, 1));
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures/tetra-edge-v2.1.lfm");
+    let good = std::fs::read(&fixture).unwrap();
+    let mut flipped = good.clone();
+    flipped[8] ^= 1;
+    let archives: Vec<(&str, Vec<u8>)> = vec![
+        ("empty.lfm", Vec::new()),
+        (
+            "garbage.lfm",
+            b"PK\x03\x04 a zip file, not an archive, long enough for a header..".to_vec(),
+        ),
+        ("head-only.lfm", good[..100].to_vec()),
+        ("flipped-version.lfm", flipped),
+    ];
+    let mut cases: Vec<(Vec<String>, String)> = Vec::new();
+    let s = |p: &Path| p.display().to_string();
+    let out = s(&d.join("out"));
+    let missing = s(&d.join("missing.lfm"));
+    let mut bad_archives = vec![missing];
+    for (name, bytes) in &archives {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        bad_archives.push(s(&p));
+    }
+    for a in &bad_archives {
+        for args in [
+            vec!["inspect", a],
+            vec!["validate", a],
+            vec!["eval", a, &s(&capture)],
+            vec!["eval", "--terms", "0", a, &s(&capture)],
+        ] {
+            cases.push((args.iter().map(|x| x.to_string()).collect(), a.clone()));
+        }
+    }
+    // Bad captures and scenes.
+    let no_capture = d.join("not-a-capture");
+    std::fs::create_dir_all(&no_capture).unwrap();
+    let bad_scene = d.join("bad.toml");
+    std::fs::write(
+        &bad_scene,
+        "effects = [\"diffuse\"]\n[mesh]\nshape = \"klein bottle\"\n",
+    )
+    .unwrap();
+    for (args, input) in [
+        (vec!["capture", "info", &s(&no_capture)], s(&no_capture)),
+        (vec!["encode", &s(&no_capture), "-o", &out], s(&no_capture)),
+        (vec!["eval", &s(&fixture), &s(&no_capture)], s(&no_capture)),
+        (vec!["simulate", &s(&bad_scene), "-o", &out], s(&bad_scene)),
+        (
+            vec!["simulate", &s(&d.join("missing.toml")), "-o", &out],
+            s(&d.join("missing.toml")),
+        ),
+    ] {
+        cases.push((args.iter().map(|x| x.to_string()).collect(), input));
+    }
+    for (args, input) in &cases {
+        let o = lfm(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        let all = text(&o);
+        assert!(!o.status.success(), "{args:?} succeeded: {all}");
+        assert!(!all.contains("panicked"), "{args:?}: {all}");
+        assert!(
+            err.contains(input.as_str()),
+            "{args:?}: the message does not name {input}: {err}"
+        );
+        // Something follows the name: the message says what is wrong.
+        let last = err
+            .lines()
+            .rev()
+            .find(|l| l.contains(input.as_str()))
+            .unwrap();
+        let after = last
+            .rsplit(input.as_str())
+            .next()
+            .unwrap()
+            .trim_matches([':', ' ']);
+        assert!(
+            after.len() >= 8,
+            "{args:?}: says nothing after {input}: {err:?}"
+        );
+    }
+    // K = 0 reads the geometry (and the coarse level) and evaluates it.
+    for f in ["tetra-edge-v2.0.lfm", "tetra-edge-v2.1.lfm"] {
+        let p = fixture.with_file_name(f);
+        let o = lfm(&["eval", "--terms", "0", "--json", &s(&p), &s(&capture)]);
+        assert!(o.status.success(), "{f}: {}", text(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let ks: Vec<u64> = j["terms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["k"].as_u64().unwrap())
+            .collect();
+        assert_eq!(ks, [0], "{f}: {j}");
+    }
+    // A flipped version byte is corruption, not an unknown version.
+    let o = lfm(&["inspect", &s(&d.join("flipped-version.lfm"))]);
+    assert!(text(&o).contains("checksum"), "{}", text(&o));
+    // An https URL is refused at once, saying why.
+    let o = lfm(&["inspect", "https://127.0.0.1:9/a.lfm"]);
+    assert!(text(&o).contains("without TLS"), "{}", text(&o));
+}

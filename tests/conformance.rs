@@ -327,7 +327,115 @@ fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
             with_coarse(disc_model(tetra_model(Partition::Edge))),
             info(),
         ),
+        (
+            "tetra-gap-v2.0",
+            gap_model(disc_model(tetra_model(Partition::Edge))),
+            info(),
+        ),
     ]
+}
+
+/// The model with channels that skip terms: element 2 (three luma terms,
+/// two chroma) loses luma term 2 and Cr term 1, so its luma terms are 1
+/// and 3 and its Cr term is 2. All-zero maps are stored as absent, so the
+/// writer clears those presence bits.
+fn gap_model(mut model: Model) -> Model {
+    let m = &mut model.maps[2];
+    assert_eq!((m.channels[0].len(), m.channels[1].len()), (3, 2));
+    for (c, k) in [(0, 1), (1, 0)] {
+        let t = &mut m.channels[c][k];
+        t.surface.iter_mut().for_each(|v| *v = 0.0);
+        t.view.iter_mut().for_each(|v| *v = 0.0);
+    }
+    model
+}
+
+/// Term numbers are global: a channel that skips a term has zero maps in
+/// its place, so the first K terms of every element are the terms of the
+/// K-term prefix, and every reader counts the presence bits alike.
+#[test]
+fn a_channel_that_skips_a_term_renders_by_term_number() {
+    let bytes = std::fs::read(fixtures_dir().join("tetra-gap-v2.0.lfm")).unwrap();
+    let v = archive::validate(&bytes);
+    assert_eq!(v.outcome(), archive::Outcome::Valid, "{:?}", v.violations);
+    let (full, status) = read_bytes(&bytes, None);
+    assert_eq!(status.stopped, None);
+    let manifest = full.manifest().unwrap().clone();
+    assert_eq!(full.present_counts()[2], [2, 1, 2]);
+    let hist = &manifest.terms_per_element;
+    let mut want = std::collections::BTreeMap::new();
+    for c in full.present_counts() {
+        *want.entry(c[0].to_string()).or_insert(0u64) += 1;
+    }
+    assert_eq!(hist, &want);
+    assert_eq!(hist.get("2"), Some(&3), "{hist:?}");
+    let model = full.into_model().unwrap();
+    let m = &model.maps[2];
+    assert_eq!(
+        (
+            m.channels[0].len(),
+            m.channels[1].len(),
+            m.channels[2].len()
+        ),
+        (3, 2, 2)
+    );
+    let zero = |t: &Term| t.surface.iter().chain(&t.view).all(|&x| x == 0.0);
+    assert!(zero(&m.channels[0][1]) && zero(&m.channels[1][0]));
+    assert!(!zero(&m.channels[0][2]) && !zero(&m.channels[1][1]));
+    // Every prefix of k terms holds, per element and channel, the first k
+    // positions of the whole model's lists (less skipped terms at the end,
+    // which are zero maps in the whole model: the same rendering).
+    for k in 0..=3 {
+        let (a, _) = read_bytes(&bytes, Some(k));
+        let part = a.into_model().unwrap();
+        for (e, (p, w)) in part.maps.iter().zip(&model.maps).enumerate() {
+            for c in 0..3 {
+                let (p, w) = (&p.channels[c], &w.channels[c][..w.channels[c].len().min(k)]);
+                assert!(
+                    p.len() <= w.len() && p[..] == w[..p.len()],
+                    "K={k} e{e} c{c}"
+                );
+                assert!(w[p.len()..].iter().all(zero), "K={k} e{e} c{c}");
+            }
+        }
+    }
+    // Inspect counts the terms as the decoder does.
+    assert_eq!(
+        archive::inspect_bytes(&bytes, true).unwrap().complete_terms,
+        3
+    );
+    // Decoding the fixture's model gives the source model back.
+    let src = gap_model(disc_model(tetra_model(Partition::Edge)));
+    assert_maps_close("tetra-gap-v2.0", &src, &model);
+}
+
+#[test]
+fn a_corrupt_chunk_in_a_full_length_file_is_reported_once() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let toc = archive::inspect_bytes(&bytes, true).unwrap().chunks;
+    let t2 = toc.iter().find(|e| e.kind == 3 && e.term == 2).unwrap();
+    let mut bad = bytes.clone();
+    bad[(t2.offset + t2.stored_len / 2) as usize] ^= 0x08;
+    let v = archive::validate(&bad);
+    assert_eq!(v.violations.len(), 1, "{:?}", v.violations);
+    assert!(v.violations[0].contains(&t2.name()), "{:?}", v.violations);
+}
+
+#[test]
+fn a_flipped_version_byte_reads_as_a_corrupt_header() {
+    let bytes = write_bytes(&tetra_model(Partition::Edge));
+    let mut bad = bytes.clone();
+    bad[8] ^= 0x01; // major 2 -> 3, checksum not resealed
+    let (_, status) = read_bytes(&bad, None);
+    let why = status.stopped.unwrap();
+    assert!(why.contains("checksum"), "{why}");
+    assert!(!why.contains("version 3"), "{why}");
+    let v = archive::validate(&bad);
+    assert!(
+        v.violations.iter().any(|v| v.contains("checksum")),
+        "{:?}",
+        v.violations
+    );
 }
 
 /// The model with a coarse level (2.1): a colour per vertex, chosen to be

@@ -532,7 +532,8 @@ fn faults_keep_the_good_terms_and_say_what_broke() {
     let src = lfm::archive::loader::StreamSource::new(
         &crate::loader::dropping_stream(bytes.clone(), term1_end + 700),
         &format!("{base}/archives/torus.lfm"),
-    );
+    )
+    .unwrap();
     let (terms, err, imgs) = feed_and_render(src);
     let _ = stop.send(());
     assert_eq!((terms, err), (vec![1, 2, 3], None));
@@ -593,6 +594,19 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
         }
     }
     assert!(n >= 5);
+    // The archives crafted from a fixture (tests/crafted.rs): the valid ones
+    // render every term, the others are refused without a panic.
+    let dir = util::tmp();
+    for (name, bytes, expect, _) in crate::crafted::variants() {
+        let p = dir.path().join(format!("{name}.lfm"));
+        std::fs::write(&p, &bytes).unwrap();
+        let (terms, err, _) = feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+        if expect == crate::crafted::Expect::SameModel {
+            assert_eq!((terms, err), (vec![1, 2, 3], None), "{name}");
+        } else {
+            assert!(err.is_some(), "{name}");
+        }
+    }
     // The crafted inputs the fuzzers once crashed on, and an archive with
     // no triangles and no terms: each renders or is refused, no panic.
     let crashes = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-crashes");
@@ -617,7 +631,6 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
         maps: vec![],
         coarse: Vec::new(),
     };
-    let dir = util::tmp();
     let path = dir.path().join("empty.lfm");
     lfm::archive::write(&path, &empty, &Default::default()).unwrap();
     let (terms, err, imgs) =
@@ -757,5 +770,54 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
     assert!(
         text > 100,
         "no display text in the top-left corner ({text} light pixels)"
+    );
+}
+
+/// The gap fixture (element 2 has luma terms 1 and 3, Cr term 2) through
+/// the GPU client's feed, term by term, against the CPU renderer of the
+/// decoded model at the same K: the same pictures, and K = 2 differs from
+/// the same fixture without the gap.
+#[test]
+fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures");
+    let render_all = |name: &str| {
+        let p = fixtures.join(name);
+        let (terms, err, imgs) =
+            feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+        assert_eq!((terms, err), (vec![1, 2, 3], None), "{name}");
+        let (a, _) = lfm::archive::read_bytes(&std::fs::read(&p).unwrap(), None);
+        (a.into_model().unwrap(), imgs)
+    };
+    let (model, imgs) = render_all("tetra-gap-v2.0.lfm");
+    let (_, plain) = render_all("tetra-edge-v2.0.lfm");
+    let g = &model.geometry;
+    let (c, r) = lfm::render::bounding_sphere(g);
+    let cam = lfm::model::Camera::look_at(
+        "t".into(),
+        Default::default(),
+        c + glam::DVec3::Z * 2.5 * r,
+        c,
+        glam::DVec3::Y,
+        1.0,
+        40,
+        30,
+    );
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let gb = lfm::render::GBuffer::new(g, &bvh, &cam);
+    for k in 1..=3 {
+        let terms = vec![[k; 3]; g.elements.len()];
+        let cpu = gb.shade(
+            g,
+            &lfm::model::Truncated {
+                model: &model,
+                terms: &terms,
+            },
+        );
+        let p = render_psnr(&imgs[k], &cpu);
+        assert!(p >= 50.0, "K={k}: GPU against CPU {p:.2} dB");
+    }
+    assert!(
+        render_psnr(&imgs[2], &plain[2]) < 50.0,
+        "the gap changes nothing at K = 2"
     );
 }

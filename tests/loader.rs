@@ -76,7 +76,10 @@ fn serve_strip() -> (
 fn over_http_only_the_asked_for_terms_are_fetched() {
     let (_dir, bytes, base, stop) = serve_strip();
     let url = format!("{base}/archives/strip.lfm");
-    let (a, terms, _, last) = collect(loader::spawn(archive::http::Remote::new(&url), Some(1)));
+    let (a, terms, _, last) = collect(loader::spawn(
+        archive::http::Remote::new(&url).unwrap(),
+        Some(1),
+    ));
     let Progress::Done { bytes: fetched } = last else {
         panic!("{last:?}")
     };
@@ -92,15 +95,29 @@ fn over_http_only_the_asked_for_terms_are_fetched() {
 }
 
 /// An archive in memory whose reads fail, `failures_left` times, when they
-/// reach past `at`: a connection that drops mid-transfer.
+/// reach past `at`: a connection that drops mid-transfer. It records the
+/// ranges asked for.
 struct Flaky {
     bytes: Vec<u8>,
     at: u64,
     failures_left: u32,
+    asked: std::sync::Arc<std::sync::Mutex<Vec<(u64, u64)>>>,
+}
+
+impl Flaky {
+    fn new(bytes: &[u8], at: u64, failures_left: u32) -> Flaky {
+        Flaky {
+            bytes: bytes.to_vec(),
+            at,
+            failures_left,
+            asked: Default::default(),
+        }
+    }
 }
 
 impl Source for Flaky {
     fn read_at(&mut self, offset: u64, len: u64) -> lfm::archive::Result<Vec<u8>> {
+        self.asked.lock().unwrap().push((offset, len));
         let end = (offset + len).min(self.bytes.len() as u64);
         if self.failures_left > 0 && offset < self.at && end > self.at {
             self.failures_left -= 1;
@@ -113,28 +130,103 @@ impl Source for Flaky {
     }
 }
 
+/// Runs the loader on this thread with no pause between retries.
+fn load_now(
+    mut source: impl Source,
+    max_terms: Option<usize>,
+) -> (Assembler, Vec<(usize, u64)>, usize, Progress) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let last = match loader::load(&mut source, max_terms, &tx, |_| std::time::Duration::ZERO) {
+        Ok(bytes) => Progress::Done { bytes },
+        Err(e) => Progress::Failed(e.to_string()),
+    };
+    tx.send(last).unwrap();
+    collect(rx)
+}
+
+#[test]
+fn retries_wait_longer_each_time_and_count_a_streak_of_failures_only() {
+    // 0.5, 1, 2, 4 s: a restart of a few seconds is waited out.
+    let waits: Vec<u64> = (1..=RETRIES)
+        .map(|n| loader::backoff(n).as_millis() as u64)
+        .collect();
+    assert_eq!(waits, [500, 1000, 2000, 4000]);
+    // A source that fails RETRIES times at each of two places, with bytes
+    // delivered in between, loads: each streak stays within the limit.
+    let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
+    let (full, _) = archive::read_bytes(&bytes, None);
+    let t1 = archive::format::prefix_end(full.header().unwrap(), full.toc(), Some(1));
+    struct Twice(Flaky, Flaky);
+    impl Source for Twice {
+        fn read_at(&mut self, offset: u64, len: u64) -> lfm::archive::Result<Vec<u8>> {
+            let a = self.0.read_at(offset, len)?;
+            let b = self.1.read_at(offset, len)?;
+            assert_eq!(a, b);
+            Ok(a)
+        }
+    }
+    let two = Twice(
+        Flaky::new(&bytes, t1 - 10, RETRIES),
+        Flaky::new(&bytes, t1 + 10, RETRIES),
+    );
+    let (a, terms, resumes, last) = load_now(two, None);
+    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert_eq!((resumes, terms.len()), (2 * RETRIES as usize, 2));
+    assert!(a.into_model() == full.into_model());
+}
+
+#[test]
+fn no_terms_reads_the_head_and_the_geometry_only() {
+    for name in ["strip-pages-v1.1.lfm", "tetra-edge-v2.1.lfm"] {
+        let bytes = std::fs::read(fixture(name)).unwrap();
+        let (full, _) = archive::read_bytes(&bytes, None);
+        let toc = full.toc();
+        // Through the geometry, and the coarse chunk where there is one.
+        let need = toc
+            .iter()
+            .filter(|e| e.kind == 2 || e.kind == 4)
+            .map(|e| e.end())
+            .max()
+            .unwrap();
+        let src = Flaky::new(&bytes, u64::MAX, 0);
+        let asked = std::sync::Arc::clone(&src.asked);
+        let (a, terms, _, last) = load_now(src, Some(0));
+        assert!(
+            matches!(last, Progress::Done { bytes } if bytes >= need),
+            "{name}: {last:?}"
+        );
+        assert!(terms.is_empty() && a.geometry().is_some(), "{name}");
+        let first_term = toc.iter().find(|e| e.kind == 3).unwrap().offset;
+        // The head read may take more (it asks for 16 KiB at once); no read
+        // after it starts at or beyond term 1.
+        let asked = asked.lock().unwrap();
+        assert!(
+            asked[1..].iter().all(|&(at, _)| at < first_term),
+            "{name}: {asked:?}"
+        );
+        if bytes.len() > 16 * 1024 {
+            assert!(
+                matches!(last, Progress::Done { bytes: b } if b < bytes.len() as u64),
+                "{name}: {last:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_dropped_connection_is_resumed_and_a_lasting_one_ends_after_the_good_terms() {
     let bytes = std::fs::read(fixture("strip-pages-v1.1.lfm")).unwrap();
     let (full, _) = archive::read_bytes(&bytes, None);
     let term1_end = archive::format::prefix_end(full.header().unwrap(), full.toc(), Some(1));
     // Fails once inside term 2: resumed, same model.
-    let flaky = Flaky {
-        bytes: bytes.clone(),
-        at: term1_end + 100,
-        failures_left: 1,
-    };
-    let (a, terms, resumes, last) = collect(loader::spawn(flaky, None));
+    let flaky = Flaky::new(&bytes, term1_end + 100, 1);
+    let (a, terms, resumes, last) = load_now(flaky, None);
     assert!(matches!(last, Progress::Done { .. }), "{last:?}");
     assert_eq!((resumes, terms.len()), (1, 2));
     assert!(a.into_model() == full.into_model());
     // Fails every time: RETRIES resumes, then Failed, with term 1 delivered.
-    let dead = Flaky {
-        bytes: bytes.clone(),
-        at: term1_end + 100,
-        failures_left: u32::MAX,
-    };
-    let (a, terms, resumes, last) = collect(loader::spawn(dead, None));
+    let dead = Flaky::new(&bytes, term1_end + 100, u32::MAX);
+    let (a, terms, resumes, last) = load_now(dead, None);
     assert!(
         matches!(&last, Progress::Failed(w) if w.contains("connection reset")),
         "{last:?}"
@@ -201,7 +293,8 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
     let src = loader::StreamSource::new(
         &format!("{base}/api/archives/strip/stream?rate=400000"),
         &file_url,
-    );
+    )
+    .unwrap();
     let (a, terms, resumes, last) = collect(loader::spawn(src, None));
     assert!(matches!(last, Progress::Done { .. }), "{last:?}");
     assert_eq!((terms.len(), resumes), (2, 0));
@@ -211,7 +304,8 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
     let src = loader::StreamSource::new(
         &dropping_stream(bytes.clone(), term1_end as usize + 5000),
         &file_url,
-    );
+    )
+    .unwrap();
     let (a, terms, resumes, last) = collect(loader::spawn(src, None));
     assert!(
         matches!(last, Progress::Done { bytes: b } if b == bytes.len() as u64),
@@ -222,4 +316,17 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
     let (want, _) = archive::read_bytes(&bytes, None);
     assert!(a.into_model() == want.into_model());
     let _ = stop.send(());
+}
+
+#[test]
+fn an_https_url_is_refused_at_once_with_the_reason() {
+    let url = "https://example.invalid/a.lfm";
+    for err in [
+        archive::http::Remote::new(url).err().unwrap(),
+        loader::open(url, false, None).err().unwrap(),
+        archive::http::read_url(url, None).err().unwrap(),
+    ] {
+        let msg = err.to_string();
+        assert!(msg.contains(url) && msg.contains("without TLS"), "{msg}");
+    }
 }

@@ -8,6 +8,7 @@ mod bad_input;
 mod cli;
 mod conformance;
 mod conventions;
+mod crafted;
 mod encoder;
 mod factoring;
 mod fidelity;

@@ -73,7 +73,7 @@ export class Loader {
       if (e.term > this.maxTerms) return null;
       return termRanges(toc)[e.term - 1].end;
     }
-    if (e.kind === KIND.geometry && toc[2] && toc[2].kind === KIND.coarse) return toc[2].end;
+    if (e.kind === KIND.geometry && this.decoder.header.major >= 2 && toc[2] && toc[2].kind === KIND.coarse) return toc[2].end;
     return e.end;
   }
 

@@ -122,7 +122,7 @@ export function parseToc(header, bytes) {
   for (let i = 2; i < entries.length; i++) {
     const e = entries[i];
     if (e.kind === KIND.manifest || e.kind === KIND.geometry) throw new FormatError(`a second kind-${e.kind} chunk at ${i}`, 'TOC');
-    if (e.kind === KIND.coarse && (header.major < 2 || i !== 2)) throw new FormatError(`a coarse chunk at entry ${i}`, 'TOC');
+    if (e.kind === KIND.coarse && header.major >= 2 && i !== 2) throw new FormatError(`a coarse chunk at entry ${i}`, 'TOC');
     if (e.kind !== KIND.term) continue;
     const term = Math.floor(next / header.groups) + 1;
     const group = next % header.groups;

@@ -144,14 +144,13 @@ export function coarseVertices(geometry, coarse) {
 /**
  * Term assembly: the chunks of one term are held until all G have parsed
  * (an element's presence sits in its view group's chunk, which may follow
- * its triangles' chunks), then written into the slot arrays; returns the
- * layer uploads that term made.
+ * its triangles' chunks), then written into term k's slot (k − 1); returns
+ * the layer uploads that term made.
  */
 export class TermAssembler {
   constructor(geometry, layout) {
     this.g = geometry;
     this.layout = layout;
-    this.counts = new Uint16Array(geometry.elements.length * 3);
     this.held = new Map();
     this.surface = layout.groups.map(() => []); // per group, per slot: Uint16Array
     this.views = []; // per slot
@@ -193,6 +192,10 @@ export class TermAssembler {
   complete(k, chunks) {
     const { g, layout } = this;
     const slots = layout.slots;
+    // Term numbers are global (spec: *Assembling the model*): term k fills
+    // slot k − 1 for every element that has it; one that skips a term has
+    // zeros in that slot, as if its maps were zero.
+    const slot = k - 1;
     const present = (e, c) => {
       const el = g.elements[e];
       const ch = chunks[el.viewGroup];
@@ -219,7 +222,6 @@ export class TermAssembler {
           if (e === NONE) continue;
           for (let c = 0; c < 3; c++) {
             if (!present(e, c)) continue;
-            const slot = this.counts[3 * e + c];
             if (slot >= slots) continue;
             const a = 2 * ((r * 3 + j) * 3 + c);
             const scale = ch.surfaceAffine[a] / 255;
@@ -253,7 +255,6 @@ export class TermAssembler {
       g.groups[gi].elements.forEach((e, m) => {
         for (let c = 0; c < 3; c++) {
           if (!((ch.presence[m] >> c) & 1)) continue;
-          const slot = this.counts[3 * e + c];
           if (slot >= slots) continue;
           const dst = this.slotArray(this.views, slot, 4 * vpage * V.pages);
           dirty.add(`v:${slot}`);
@@ -272,10 +273,6 @@ export class TermAssembler {
         }
       });
     });
-    // Appended: the counts move on only now, for every (e, c) that has term k.
-    for (let e = 0; e < g.elements.length; e++) {
-      for (let c = 0; c < 3; c++) if (present(e, c)) this.counts[3 * e + c]++;
-    }
     const uploads = [];
     for (const key of dirty) {
       if (key.startsWith('v:')) {
@@ -294,16 +291,32 @@ export class TermAssembler {
     }
     return { term: k, uploads };
   }
-  /** The load is over: no later term can write into a slot again. */
+  /** The load is over: drops the staging arrays. */
   release() {
     this.surface = this.layout.groups.map(() => []);
     this.views = [];
   }
 }
 
+/**
+ * Every texture the renderer allocates for `layout` against the device's
+ * limits: the element records (rows of 1024 texels, three per element), the
+ * view atlas and each group's surface atlas (pages × slots layers). Throws a
+ * FormatError naming each that does not fit, instead of a black render.
+ */
 export function checkLimits(layout, limits) {
-  const size = Math.max(layout.view.width, layout.view.height, ...layout.groups.map((g) => Math.max(g.width, g.height)));
-  if (size > limits.maxTextureSize) {
-    throw new FormatError(`an atlas page is ${size} texels wide; this browser's WebGL2 allows ${limits.maxTextureSize}`);
+  const textures = [
+    { what: 'the element records', width: 1024, height: Math.ceil(Math.max(layout.elements * 3, 1) / 1024), layers: 1 },
+    { what: 'the view atlas', width: layout.view.width, height: layout.view.height, layers: layout.view.pages * layout.slots },
+    ...layout.groups
+      .filter((g) => g.pages)
+      .map((g, i) => ({ what: `size group ${i}'s atlas`, width: g.width, height: g.height, layers: g.pages * layout.slots })),
+  ];
+  const bad = [];
+  for (const t of textures) {
+    const size = Math.max(t.width, t.height);
+    if (size > limits.maxTextureSize) bad.push(`${t.what} is ${t.width} × ${t.height} texels (the limit is ${limits.maxTextureSize})`);
+    if (t.layers > limits.maxLayers) bad.push(`${t.what} needs ${t.layers} layers (the limit is ${limits.maxLayers})`);
   }
+  if (bad.length) throw new FormatError(`this archive does not fit this browser's WebGL2: ${bad.join('; ')}`);
 }

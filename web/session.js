@@ -67,7 +67,8 @@ export class DecodeSession {
         out.push({ type: 'geometry', layout: this.layout });
         break;
       }
-      case KIND.coarse: {
+      // Kind 4 is the coarse level from 2.1 on (any 2.x file); 1.x knows no such kind and skips it.
+      case this.header.major >= 2 ? KIND.coarse : -1: {
         if (!this.geometry) throw new FormatError('before the geometry', chunkName(entry));
         const colours = parseCoarse(raw, this.geometry);
         out.push({ type: 'coarse', groups: coarseVertices(this.geometry, colours) });

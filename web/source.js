@@ -72,9 +72,28 @@ export class FetchSource {
       if (offset > 0 && !(len > 0)) throw new FetchError(`${this.url}: the host does not serve byte ranges`, false);
       return { data: await readUpTo(res, offset, length), etag };
     }
+    // A 206 must hold the range asked for: a cache or CDN that answers with
+    // another one would feed the decoder bytes from the wrong place. The
+    // header is readable cross-origin only when the host exposes it (lfm-serve
+    // does); without it the bytes are taken as asked.
+    const range = parseContentRange(res.headers.get('Content-Range'));
+    if (range && range.start !== offset) {
+      this.mustReload = true;
+      throw new FetchError(`${this.url}: asked for bytes ${offset}-${offset + length - 1}, the host answered ${res.headers.get('Content-Range')}`, true);
+    }
     const data = new Uint8Array(await res.arrayBuffer());
+    if (range && data.length !== range.end - range.start + 1) {
+      throw new FetchError(`${this.url}: Content-Range ${res.headers.get('Content-Range')} but ${data.length} bytes came`, true);
+    }
     return { data: data.subarray(0, length), etag };
   }
+}
+
+/** `bytes START-END/TOTAL` (TOTAL may be `*`) as numbers; null when absent or another form. */
+export function parseContentRange(value) {
+  const m = /^\s*bytes\s+(\d+)-(\d+)\/(\d+|\*)\s*$/i.exec(value || '');
+  if (!m) return null;
+  return { start: Number(m[1]), end: Number(m[2]), total: m[3] === '*' ? null : Number(m[3]) };
 }
 
 // The bytes [offset, offset + length) of a whole-file 200 response, then abort.

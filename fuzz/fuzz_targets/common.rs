@@ -36,7 +36,8 @@ pub fn reseal(data: &[u8]) -> Vec<u8> {
 
 /// Everything a tool does with an archive, past decoding: validate, inspect
 /// (verifying), decode, assemble the model, build its BVH and render one small
-/// view on the CPU at every term count, as `lfm eval` does.
+/// view on the CPU at every term count, as `lfm eval` does, and pack every term
+/// slot for the GPU renderer.
 pub fn exercise(b: &[u8]) {
     let _ = lfm::archive::validate(b);
     let _ = lfm::archive::inspect_bytes(b, true);
@@ -63,4 +64,67 @@ pub fn exercise(b: &[u8]) {
         };
         let _ = gb.shade(g, &field);
     }
+    gpu_packing(&model, kmax);
+}
+
+/// The GPU renderer's path without a device: its texture layout at WebGPU's
+/// default limits and every term slot packed as f16 texels, as the feed
+/// packs them for upload. Term k sits in slot k − 1 for every element that
+/// has it (list position k − 1 of the model), zero for the others.
+fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
+    use lfm::render::atlas::{GpuLayout, pack_slot};
+    let g = &model.geometry;
+    let Ok(layout) = GpuLayout::new(g, kmax as u32, &Default::default()) else {
+        return;
+    };
+    // Inputs of a few KiB can declare atlases of hundreds of MB.
+    if layout.texture_bytes() > 256 << 20 {
+        return;
+    }
+    let (vw, vh) = layout.view_size();
+    for slot in 0..kmax {
+        let (copies, bytes) = pack_slot(&layout, g, &model.maps, slot, 8);
+        // Each element's first view cell, luma, is its term slot + 1's.
+        for (e, m) in model.maps.iter().enumerate() {
+            let (page, x, y) = layout.view_cell(e as u32);
+            let c = copies
+                .iter()
+                .filter(|c| c.group.is_none())
+                .nth(page as usize)
+                .unwrap();
+            assert_eq!((c.width, c.height), (vw, vh));
+            let at = (c.offset + y as u64 * c.bytes_per_row as u64 + x as u64 * 8) as usize;
+            let got = half_at(&bytes, at);
+            let want = m.channels[0]
+                .get(slot)
+                .and_then(|t| t.view.first())
+                .copied()
+                .unwrap_or(0.0);
+            // Within half a binary16 step (finite values below its range).
+            if want.is_finite() && want.abs() < 65504.0 {
+                let tol = want.abs() * 2f32.powi(-11) + 2f32.powi(-25);
+                assert!(
+                    (got - want).abs() <= tol,
+                    "element {e} slot {slot}: packed {got}, the model {want}"
+                );
+            }
+        }
+    }
+}
+
+fn half_at(b: &[u8], at: usize) -> f32 {
+    let h = u16::from_le_bytes([b[at], b[at + 1]]);
+    // IEEE binary16 to f32 by hand (the crate's f16 type is not a dependency here).
+    let (sign, exp, frac) = (
+        (h >> 15) as u32,
+        ((h >> 10) & 0x1f) as i32,
+        (h & 0x3ff) as u32,
+    );
+    let v = match exp {
+        0 => frac as f32 * 2f32.powi(-24),
+        31 if frac == 0 => f32::INFINITY,
+        31 => f32::NAN,
+        _ => (1.0 + frac as f32 / 1024.0) * 2f32.powi(exp - 15),
+    };
+    if sign == 1 { -v } else { v }
 }

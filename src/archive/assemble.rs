@@ -33,6 +33,9 @@ pub struct Assembler {
     groups: Vec<Vec<u32>>,
     group_elements: Vec<Vec<u32>>,
     maps: Vec<ElementMaps>,
+    /// Terms each element has per channel (presence bits set so far); a
+    /// list in `maps` is longer where a channel skipped a term.
+    present: Vec<[u32; 3]>,
     coarse: Vec<[f32; 3]>,
     /// Term under assembly: per element and channel, surface values and presence.
     pending: Vec<[Option<Term>; 3]>,
@@ -125,6 +128,7 @@ impl Assembler {
                     }
                 }
                 self.maps = vec![ElementMaps::default(); g.elements.len()];
+                self.present = vec![[0; 3]; g.elements.len()];
                 self.pending = vec![Default::default(); g.elements.len()];
                 self.groups = groups;
                 self.group_elements = ge;
@@ -182,7 +186,10 @@ impl Assembler {
             let t = self.groups[group][rank] as usize;
             for (slot, chans) in patch.into_iter().enumerate() {
                 let e = g.triangle_elements[t][slot];
-                if e == u32::MAX {
+                // A degenerate triangle names an element in two slots; its
+                // rows come from the lowest slot's patch, the one the
+                // renderers evaluate (spec: *Assembling the model*).
+                if e == u32::MAX || g.triangle_elements[t][..slot].contains(&e) {
                     continue;
                 }
                 let el = &g.elements[e as usize];
@@ -200,12 +207,25 @@ impl Assembler {
         }
         self.pending_groups += 1;
         if self.pending_groups == g.size_classes.len() {
-            // The term is complete: keep the channels whose view maps were present.
+            // The term is complete: keep the channels whose view maps were
+            // present. Term numbers are global (spec: *Assembling the
+            // model*): a channel that skipped earlier terms gets zero maps
+            // in their places, so that list position k − 1 is term k.
+            let k = self.complete_terms + 1;
             for (e, pend) in self.pending.iter_mut().enumerate() {
                 for ch in 0..3 {
                     if let Some(t) = pend[ch].take() {
                         if t.view.len() == n2 {
-                            self.maps[e].channels[ch].push(t);
+                            let list = &mut self.maps[e].channels[ch];
+                            let rows = g.elements[e].rows as usize;
+                            while list.len() + 1 < k {
+                                list.push(Term {
+                                    surface: vec![0.0; rows],
+                                    view: vec![0.0; n2],
+                                });
+                            }
+                            list.push(t);
+                            self.present[e][ch] += 1;
                         }
                     }
                 }
@@ -226,9 +246,17 @@ impl Assembler {
         &self.coarse
     }
 
-    /// Each element's complete terms so far, indexed like the geometry's elements.
+    /// Each element's complete terms so far, indexed like the geometry's
+    /// elements: position k − 1 of a channel's list is term k (zero maps
+    /// where the channel lacks term k but has a later one).
     pub fn maps(&self) -> &[ElementMaps] {
         &self.maps
+    }
+
+    /// Terms each element has so far per channel (its presence bits set):
+    /// what the manifest's `terms_per_element` counts.
+    pub fn present_counts(&self) -> &[[u32; 3]] {
+        &self.present
     }
 
     /// The model with the complete terms so far (`None` before the geometry).

@@ -327,7 +327,8 @@ impl Decoder {
                 .map_err(|why| ArchiveError::corrupt(e.name(), why))?;
                 Ok(Event::Term(Box::new(t)))
             }
-            KIND_COARSE => {
+            // Kind 4 is the coarse level in 2.x; 1.x skips it as an unknown kind.
+            KIND_COARSE if self.header.is_some_and(|h| h.major >= 2) => {
                 if self.classes.is_empty() {
                     return Err(ArchiveError::corrupt(
                         e.name(),

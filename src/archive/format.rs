@@ -117,18 +117,25 @@ impl Header {
         if b[..8] != MAGIC {
             return Err(ArchiveError::BadMagic);
         }
+        // Every major version keeps the magic, the version at 8..12 and the
+        // header checksum at 60..64 (spec: *Header*), so the checksum is
+        // checked first: a flipped version byte reads as corruption, not
+        // as a version this reader does not know.
         let major = u16_at(b, 8);
-        if !(MIN_MAJOR..=MAJOR).contains(&major) {
-            return Err(ArchiveError::UnsupportedVersion {
-                major,
-                minor: u16_at(b, 10),
-            });
-        }
         let crc = u32_at(b, 60);
         if crc32c::crc32c(&b[..60]) != crc {
             return Err(ArchiveError::Corrupt {
                 what: "header".into(),
-                why: "header checksum mismatch".into(),
+                why: format!(
+                    "header checksum mismatch (bytes 0..60 give {:#010x}, byte 60 says {crc:#010x})",
+                    crc32c::crc32c(&b[..60])
+                ),
+            });
+        }
+        if !(MIN_MAJOR..=MAJOR).contains(&major) {
+            return Err(ArchiveError::UnsupportedVersion {
+                major,
+                minor: u16_at(b, 10),
             });
         }
         let h = Header {
@@ -275,7 +282,8 @@ pub fn chunk_order(h: &Header, toc: &[TocEntry]) -> std::result::Result<(), Stri
             KIND_MANIFEST | KIND_GEOMETRY => {
                 return Err(format!("entry {i}: a second manifest or geometry chunk"));
             }
-            KIND_COARSE if i != 2 => {
+            // Kind 4 is the coarse level in 2.x; to 1.x it is an unknown kind.
+            KIND_COARSE if h.major >= 2 && i != 2 => {
                 return Err(format!(
                     "entry {i}: a coarse chunk must come right after the geometry"
                 ));

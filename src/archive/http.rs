@@ -26,21 +26,39 @@ pub struct Remote {
     len: Option<u64>,
 }
 
+/// Refuses at once what this client cannot fetch: it is built without TLS
+/// (a TLS stack is most of an HTTP client's build time, and lfm-serve and
+/// local hosts speak plain HTTP), so an `https://` URL would fail only after
+/// the connection, with a TLS error that does not say why.
+pub fn check_url(url: &str) -> Result<()> {
+    if url.to_ascii_lowercase().starts_with("https://") {
+        return Err(ArchiveError::Http {
+            url: url.to_string(),
+            why: "https:// is not supported: this lfm is built without TLS; fetch the file first \
+                  (curl -O URL) and open it as a file, or reach the host over http://"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 impl Remote {
-    /// A reader for `url` (nothing is fetched yet).
-    pub fn new(url: &str) -> Remote {
+    /// A reader for `url` (nothing is fetched yet); an `https://` URL is
+    /// refused (see [`check_url`]).
+    pub fn new(url: &str) -> Result<Remote> {
+        check_url(url)?;
         let config = ureq::Agent::config_builder()
             .http_status_as_error(false)
             .timeout_connect(Some(Duration::from_secs(10)))
             // A stalled server fails the read instead of hanging it.
             .timeout_recv_response(Some(Duration::from_secs(30)))
             .build();
-        Remote {
+        Ok(Remote {
             agent: ureq::Agent::new_with_config(config),
             url: url.to_string(),
             fetched: 0,
             len: None,
-        }
+        })
     }
 
     /// Body bytes received so far.
@@ -164,7 +182,7 @@ impl<R: Read> Read for Counting<'_, R> {
 /// head and the bytes those terms need. Returns what [`super::read_file`]
 /// does and the body bytes fetched.
 pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Status, u64)> {
-    let mut remote = Remote::new(url);
+    let mut remote = Remote::new(url)?;
     let head = remote.head()?;
     let insp = inspect_bytes(&head, false)?;
     let end = prefix_end(&insp.header, &insp.chunks, max_terms);
@@ -188,7 +206,7 @@ pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Statu
 /// every chunk checked; without, only the head, with the file's length from
 /// the server.
 pub fn inspect_url(url: &str, verify: bool) -> Result<Inspection> {
-    let mut remote = Remote::new(url);
+    let mut remote = Remote::new(url)?;
     if verify {
         let all = remote.all()?;
         return inspect_bytes(&all, true);
@@ -207,5 +225,5 @@ pub fn inspect_url(url: &str, verify: bool) -> Result<Inspection> {
 
 /// The whole archive at `url` (for `lfm validate`, which checks every byte).
 pub fn fetch_url(url: &str) -> Result<Vec<u8>> {
-    Remote::new(url).all()
+    Remote::new(url)?.all()
 }

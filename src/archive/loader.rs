@@ -4,11 +4,12 @@
 //! each complete term. The head comes first (one small read), then one read
 //! per term, so a client that stops at term k has fetched only what k terms
 //! need. A read that fails is retried from the first byte not yet received
-//! (the decoder keeps what it has), a few times, before the loader gives up;
+//! (the decoder keeps what it has), after a growing pause, a few times in a
+//! row before the loader gives up;
 //! whatever was sent before stays valid.
 
 use super::decode::{Decoder, Event};
-use super::format::{KIND_COARSE, KIND_TERM, TocEntry};
+use super::format::{KIND_COARSE, KIND_GEOMETRY, KIND_TERM, TocEntry};
 use super::validate::read_head;
 use super::{ArchiveError, Result};
 use std::path::{Path, PathBuf};
@@ -102,10 +103,10 @@ pub fn open(archive: &str, stream: bool, rate: Option<u64>) -> Result<Box<dyn So
                     .into(),
             });
         };
-        return Ok(Box::new(StreamSource::new(&s, archive)));
+        return Ok(Box::new(StreamSource::new(&s, archive)?));
     }
     let inner: Box<dyn Source> = if is_url {
-        Box::new(super::http::Remote::new(archive))
+        Box::new(super::http::Remote::new(archive)?)
     } else {
         Box::new(FileSource::open(Path::new(archive))?)
     };
@@ -172,13 +173,14 @@ pub struct StreamSource {
 
 impl StreamSource {
     /// Reads `stream_url`, falling back to ranges of `file_url`.
-    pub fn new(stream_url: &str, file_url: &str) -> StreamSource {
-        StreamSource {
+    pub fn new(stream_url: &str, file_url: &str) -> Result<StreamSource> {
+        super::http::check_url(stream_url)?;
+        Ok(StreamSource {
             stream_url: stream_url.to_string(),
             stream: None,
             pos: Some(0),
-            ranges: super::http::Remote::new(file_url),
-        }
+            ranges: super::http::Remote::new(file_url)?,
+        })
     }
 }
 
@@ -188,7 +190,7 @@ impl Source for StreamSource {
             return self.ranges.read_at(offset, len);
         }
         if self.stream.is_none() {
-            let (start, body) = super::http::Remote::new(&self.stream_url).range(0, None)?;
+            let (start, body) = super::http::Remote::new(&self.stream_url)?.range(0, None)?;
             if start != 0 {
                 self.pos = None;
                 return self.ranges.read_at(offset, len);
@@ -250,8 +252,15 @@ pub enum Progress {
     },
 }
 
-/// Retries of one read before the loader gives up.
-pub const RETRIES: u32 = 3;
+/// Failed reads in a row before the loader gives up; a read that delivers
+/// bytes ends the streak. With [`backoff`]'s waits the four span 7.5 s,
+/// enough for a server restart or a brief outage (the web loader's rule).
+pub const RETRIES: u32 = 4;
+
+/// The wait before retry `n` (1-based) of a streak: 0.5, 1, 2, 4 s.
+pub fn backoff(n: u32) -> std::time::Duration {
+    std::time::Duration::from_millis(250 << n.min(8))
+}
 
 /// Loads up to `max_terms` terms (all with `None`) from `source` on a new
 /// thread; the receiver gets [`Progress`] in order and ends after `Done` or
@@ -262,7 +271,7 @@ pub fn spawn(
 ) -> mpsc::Receiver<Progress> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
-        let last = match load(&mut source, max_terms, &tx) {
+        let last = match load(&mut source, max_terms, &tx, backoff) {
             Ok(bytes) => Progress::Done { bytes },
             Err(e) => Progress::Failed(e.to_string()),
         };
@@ -272,10 +281,13 @@ pub fn spawn(
 }
 
 /// The loader's body: returns the bytes received.
+/// `wait(n)` is the pause before retry `n` of a streak ([`backoff`] in
+/// [`spawn`]).
 pub fn load(
     source: &mut dyn Source,
     max_terms: Option<usize>,
     tx: &mpsc::Sender<Progress>,
+    wait: impl Fn(u32) -> std::time::Duration,
 ) -> Result<u64> {
     let head = read_head(|at, n| source.read_at(at, n))?;
     let mut d = Decoder::new();
@@ -289,7 +301,9 @@ pub fn load(
                 Event::Term(t) => Some((t.term as usize, t.group as usize)),
                 _ => None,
             };
-            if end {
+            // The end, or a term beyond those asked for (a head read may
+            // hold a small file whole): nothing more is sent.
+            if end || term.is_some_and(|(k, _)| max_terms.is_some_and(|m| k > m)) {
                 return Ok(false);
             }
             if tx.send(Progress::Event(ev)).is_err() {
@@ -314,17 +328,26 @@ pub fn load(
     let want = max_terms.unwrap_or(h.terms as usize).min(h.terms as usize);
     // One read per term: through its last chunk (and any chunk of an
     // unknown kind before the next term).
-    let mut ends: Vec<u64> = (1..=want).map(|k| term_end(&toc, k)).collect();
+    let mut ends: Vec<u64> = Vec::new();
+    // A load of no terms needs the geometry (and the coarse level) only.
+    if want == 0
+        && max_terms.is_some()
+        && let Some(g) = toc.iter().find(|e| e.kind == KIND_GEOMETRY)
+    {
+        ends.push(g.end());
+    }
     // The coarse level (2.1) in a read of its own, so a client shows it
     // before term 1's bytes arrive.
     if let Some(c) = toc.iter().find(|e| e.kind == KIND_COARSE) {
-        ends.insert(0, c.end());
+        ends.push(c.end());
     }
-    if want == 0 || max_terms.is_none() {
+    ends.extend((1..=want).map(|k| term_end(&toc, k)));
+    if max_terms.is_none() {
         ends.push(h.file_len);
     }
+    // Failed reads in a row: a read that delivers bytes ends the streak.
+    let mut tries = 0;
     for end in ends {
-        let mut tries = 0;
         while fed < end {
             match source.read_at(fed, end - fed) {
                 // The data ends at a chunk boundary: a valid prefix (spec:
@@ -338,6 +361,7 @@ pub fn load(
                     });
                 }
                 Ok(b) => {
+                    tries = 0;
                     fed += b.len() as u64;
                     d.push(&b);
                     if !drain(&mut d, fed)? {
@@ -350,6 +374,7 @@ pub fn load(
                         from: fed,
                         why: e.to_string(),
                     });
+                    std::thread::sleep(wait(tries));
                 }
                 Err(e) => return Err(e),
             }

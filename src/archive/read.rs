@@ -46,7 +46,9 @@ pub fn read_stream(
     let mut read = 0u64;
     'outer: loop {
         loop {
-            if max_terms.is_some_and(|k| a.complete_terms() >= k) {
+            // Enough terms; a read of none stops where the term chunks begin
+            // (it still takes the geometry and the coarse level).
+            if max_terms.is_some_and(|k| a.complete_terms() >= k && (k > 0 || at_terms(&d))) {
                 break 'outer;
             }
             match d.next_event() {
@@ -91,4 +93,12 @@ pub fn read_stream(
         status.declared_bytes = h.file_len;
     }
     Ok((a, status))
+}
+
+/// Whether the decoder has read its TOC and its next chunk is a term chunk
+/// (or nothing is left).
+fn at_terms(d: &Decoder) -> bool {
+    !d.toc().is_empty()
+        && d.next_chunk()
+            .is_none_or(|i| d.toc().get(i).is_none_or(|e| e.kind == KIND_TERM))
 }

@@ -94,11 +94,27 @@ pub fn validate(bytes: &[u8]) -> Validation {
     };
     r.declared_bytes = h.file_len;
     r.declared_terms = h.terms as usize;
-    if h.flags != 0 {
-        v.push(format!("header: flags are {:#x}, must be 0", h.flags));
+    // Flags and reserved bytes MUST be zero up to the minor this validator
+    // knows; a newer minor may give them a meaning, so there they are notes
+    // (spec: *Header*). No reader refuses a file for them.
+    let newer = h.major == MAJOR && h.minor > MINOR;
+    let (flags, reserved) = (h.flags != 0, !Header::reserved_zero(bytes));
+    let what = |w: &str| format!("header: {w}");
+    if flags && newer {
+        r.notes.push(what(&format!(
+            "flags {:#x} in a {}.{} file (this validator knows 2.{MINOR}; a reader ignores them)",
+            h.flags, h.major, h.minor
+        )));
+    } else if flags {
+        v.push(what(&format!("flags are {:#x}, must be 0", h.flags)));
     }
-    if !Header::reserved_zero(bytes) {
-        v.push("header: reserved bytes 36..60 are not zero".into());
+    if reserved && newer {
+        r.notes.push(what(&format!(
+            "reserved bytes 36..60 are not zero in a {}.{} file (a reader ignores them)",
+            h.major, h.minor
+        )));
+    } else if reserved {
+        v.push(what("reserved bytes 36..60 are not zero"));
     }
     let toc_end = h.body_start() as usize;
     if bytes.len() < toc_end {
@@ -118,6 +134,13 @@ pub fn validate(bytes: &[u8]) -> Validation {
         .map(TocEntry::parse)
         .collect();
     v.extend(toc_violations(&h, &toc));
+    if (h.major, h.minor) == (2, 0) && toc.iter().any(|e| e.kind == KIND_COARSE) {
+        r.notes.push(
+            "a coarse chunk in a 2.0 file: 2.1 readers use it, 2.0 readers skip it; \
+             a writer marks such a file 2.1"
+                .into(),
+        );
+    }
     let len = bytes.len() as u64;
     if len > h.file_len {
         v.push(format!(
@@ -141,6 +164,7 @@ pub fn validate(bytes: &[u8]) -> Validation {
     let mut d = Decoder::new();
     d.push(bytes);
     let mut a = Assembler::default();
+    let mut failed = false;
     loop {
         match d.next_event() {
             Ok(Some(Event::End)) | Ok(None) => break,
@@ -150,21 +174,27 @@ pub fn validate(bytes: &[u8]) -> Validation {
             Ok(Some(ev)) => {
                 if let Err(e) = a.apply(ev) {
                     v.push(e.to_string());
+                    failed = true;
                     break;
                 }
             }
             Err(e) => {
                 v.push(e.to_string());
+                failed = true;
                 break;
             }
         }
     }
     r.complete_terms = a.complete_terms();
-    let complete = len == h.file_len;
+    // The decoded terms can be held against the manifest's histogram only
+    // when every one of them decoded: a corrupt chunk is reported once, by
+    // itself, not again as a histogram that the missing terms cannot match.
+    let complete = len == h.file_len && !failed && a.complete_terms() == h.terms as usize;
+    let luma: Vec<u32> = a.present_counts().iter().map(|c| c[0]).collect();
     // The manifest is small; the model is taken, not copied.
     let manifest = a.manifest().cloned();
     if let (Some(m), Some(model)) = (manifest, a.into_model()) {
-        v.extend(manifest_violations(&h, &m, &model, complete));
+        v.extend(manifest_violations(&h, &m, &model, &luma, complete));
     }
     r
 }
@@ -176,6 +206,7 @@ fn manifest_violations(
     h: &Header,
     m: &Manifest,
     model: &crate::model::Model,
+    luma_terms: &[u32],
     complete: bool,
 ) -> Vec<String> {
     let mut v = Vec::new();
@@ -229,8 +260,8 @@ fn manifest_violations(
     }
     if complete {
         let mut hist = std::collections::BTreeMap::new();
-        for e in &model.maps {
-            *hist.entry(e.channels[0].len().to_string()).or_insert(0u64) += 1;
+        for n in luma_terms {
+            *hist.entry(n.to_string()).or_insert(0u64) += 1;
         }
         if hist != m.terms_per_element {
             v.push(format!(

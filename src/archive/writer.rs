@@ -53,6 +53,48 @@ fn put_f32(b: &mut Vec<u8>, v: f32) {
     b.extend_from_slice(&v.to_le_bytes());
 }
 
+/// Which terms each element stores per channel: `[e][c][k]`. A term whose
+/// maps are all zero adds nothing to any pixel, so it is stored as absent
+/// (its presence bit clear); term numbers are global (spec: *Assembling the
+/// model*), so a reader puts zero maps in its place and renders the same.
+struct Stored(Vec<[Vec<bool>; 3]>);
+
+impl Stored {
+    fn new(model: &Model) -> Stored {
+        let zero = |v: &[f32]| v.iter().all(|&x| x == 0.0);
+        Stored(
+            model
+                .maps
+                .iter()
+                .map(|m| {
+                    m.channels.each_ref().map(|ts| {
+                        ts.iter()
+                            .map(|t| !(zero(&t.surface) && zero(&t.view)))
+                            .collect()
+                    })
+                })
+                .collect(),
+        )
+    }
+
+    /// Element `e`'s term `k` (0-based) in channel `ch`, when it is stored.
+    fn get<'m>(
+        &self,
+        model: &'m Model,
+        e: usize,
+        ch: usize,
+        k: usize,
+    ) -> Option<&'m crate::model::Term> {
+        let stored = self.0.get(e)?[ch].get(k).copied().unwrap_or(false);
+        stored.then(|| &model.maps[e].channels[ch][k])
+    }
+
+    /// Terms stored per element in luma: the manifest's histogram.
+    fn luma_counts(&self) -> impl Iterator<Item = usize> + '_ {
+        self.0.iter().map(|c| c[0].iter().filter(|&&b| b).count())
+    }
+}
+
 /// The number of terms stored: the most any element has in any channel.
 pub(crate) fn term_count(model: &Model) -> usize {
     model
@@ -124,6 +166,7 @@ pub fn write_to<W: Write + Seek>(
     let g = &model.geometry;
     let layout = Layout::new(g);
     let floors = Floors::new(model, info.quantum);
+    let stored = Stored::new(model);
     let terms = term_count(model);
     let groups = g.size_classes.len();
     let coarse = !model.coarse.is_empty();
@@ -149,7 +192,7 @@ pub fn write_to<W: Write + Seek>(
             .map(|(kind, term, group, raw)| {
                 let raw = match raw {
                     Raw::Bytes(b) => b,
-                    Raw::Term(k, grp) => encode_term(model, &layout, &floors, k, grp),
+                    Raw::Term(k, grp) => encode_term(model, &stored, &layout, &floors, k, grp),
                 };
                 let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
                 let raw_len = raw.len() as u64;
@@ -178,7 +221,7 @@ pub fn write_to<W: Write + Seek>(
         }
         Ok(())
     };
-    let manifest = manifest(model, info, terms);
+    let manifest = manifest(model, &stored, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
     let mut head = vec![
         (KIND_MANIFEST, 0, 0, Raw::Bytes(json)),
@@ -229,11 +272,11 @@ pub fn write_to<W: Write + Seek>(
     Ok(toc)
 }
 
-fn manifest(model: &Model, info: &WriteInfo, terms: usize) -> Manifest {
+fn manifest(model: &Model, stored: &Stored, info: &WriteInfo, terms: usize) -> Manifest {
     let g = &model.geometry;
     let mut hist = std::collections::BTreeMap::new();
-    for m in &model.maps {
-        *hist.entry(m.channels[0].len().to_string()).or_insert(0u64) += 1;
+    for n in stored.luma_counts() {
+        *hist.entry(n.to_string()).or_insert(0u64) += 1;
     }
     Manifest {
         generator: format!("lfm {}", env!("CARGO_PKG_VERSION")),
@@ -314,7 +357,14 @@ fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
     b
 }
 
-fn encode_term(model: &Model, layout: &Layout, floors: &Floors, k: usize, group: usize) -> Vec<u8> {
+fn encode_term(
+    model: &Model,
+    stored: &Stored,
+    layout: &Layout,
+    floors: &Floors,
+    k: usize,
+    group: usize,
+) -> Vec<u8> {
     let g = &model.geometry;
     let grp = &layout.groups[group];
     let s = grp.s;
@@ -344,8 +394,8 @@ fn encode_term(model: &Model, layout: &Layout, floors: &Floors, k: usize, group:
                         let el = &g.elements[e as usize];
                         let off =
                             el.texel_offsets[g.triangle_slots[t as usize][slot] as usize] as usize;
-                        model.maps[e as usize].channels[ch]
-                            .get(k)
+                        stored
+                            .get(model, e as usize, ch, k)
                             .map(|term| &term.surface[off..off + tex])
                     })
                     .flatten();
@@ -383,7 +433,7 @@ fn encode_term(model: &Model, layout: &Layout, floors: &Floors, k: usize, group:
     for &e in &grp.elements {
         let mut mask = 0u8;
         for ch in 0..3 {
-            match model.maps[e as usize].channels[ch].get(k) {
+            match stored.get(model, e as usize, ch, k) {
                 Some(term) => {
                     mask |= 1 << ch;
                     let (q, scale, bias) = quantise(

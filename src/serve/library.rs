@@ -251,7 +251,13 @@ impl Library {
             }
             real
         };
-        let file = File::open(&real).map_err(|e| {
+        // The open itself is confined: it follows no link and stays beneath
+        // the folder, so a link swapped in after the checks above fails it
+        // instead of leading it out (nginx's `disable_symlinks` makes the
+        // check and the open one step the same way). A link inside the
+        // folder is opened by the path it resolved to.
+        let rel = real.strip_prefix(&self.root).map_err(|_| not_found())?;
+        let file = self.open_beneath(rel).map_err(|e| {
             tracing::warn!(name, error = %e, "cannot open archive");
             not_found()
         })?;
@@ -283,6 +289,31 @@ impl Library {
             id,
             cache: Arc::clone(&self.blocks),
         })
+    }
+
+    /// Opens `rel` (a path inside the folder) for reading with no link
+    /// followed in any component and no step out of the folder (`openat2`
+    /// with `RESOLVE_NO_SYMLINKS | RESOLVE_BENEATH`). Kernels without
+    /// `openat2` (before 5.6) get `O_NOFOLLOW`, which guards the last
+    /// component only.
+    #[cfg(target_os = "linux")]
+    fn open_beneath(&self, rel: &Path) -> std::io::Result<File> {
+        use rustix::fs::{Mode, OFlags, ResolveFlags};
+        let flags = OFlags::RDONLY | OFlags::CLOEXEC | OFlags::NOCTTY;
+        let resolve = ResolveFlags::NO_SYMLINKS | ResolveFlags::BENEATH;
+        let fd = match rustix::fs::openat2(&self.dir, rel, flags, Mode::empty(), resolve) {
+            Err(rustix::io::Errno::NOSYS) => {
+                rustix::fs::openat(&self.dir, rel, flags | OFlags::NOFOLLOW, Mode::empty())?
+            }
+            r => r?,
+        };
+        Ok(File::from(fd))
+    }
+
+    /// Elsewhere the check and the open stay two steps.
+    #[cfg(not(target_os = "linux"))]
+    fn open_beneath(&self, rel: &Path) -> std::io::Result<File> {
+        File::open(self.root.join(rel))
     }
 
     /// The cached handle and head of `name` if they are of this file version.
@@ -449,5 +480,80 @@ mod tests {
             // Cached through the link: still `open`'s, every time.
             assert!(lib.open_cached("t").is_none());
         }
+    }
+
+    /// A file swapped for a link to outside the folder, and back, while
+    /// requests open it: every open that succeeds has the inside file's
+    /// bytes, never the outside one's (a check-then-open in two steps let
+    /// the open follow a link that arrived in between).
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_link_swapped_in_under_an_open_never_leads_outside() {
+        use std::os::unix::fs::FileExt;
+        let fixture = |p: &str| {
+            std::fs::read(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("format-spec/fixtures")
+                    .join(p),
+            )
+            .unwrap()
+        };
+        let (inside, outside) = (
+            fixture("tetra-edge-v1.0.lfm"),
+            fixture("tetra-vertex-v1.0.lfm"),
+        );
+        assert_ne!(inside.len(), outside.len());
+        let top = tempfile::tempdir().unwrap();
+        let root = top.path().join("served");
+        std::fs::create_dir(&root).unwrap();
+        let secret = top.path().join("secret.lfm");
+        std::fs::write(&secret, &outside).unwrap();
+        let path = root.join("t.lfm");
+        std::fs::write(&path, &inside).unwrap();
+        let lib = Arc::new(Library::new(&root, 1 << 20).unwrap());
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let swapper = {
+            let (root, stop, inside) = (root.clone(), Arc::clone(&stop), inside.clone());
+            std::thread::spawn(move || {
+                let (tmp, mut swaps) = (root.join(".swap"), 0u32);
+                while !stop.load(Ordering::Relaxed) {
+                    // Each replacement is one rename: a new plain file (a
+                    // new inode, so no cached hit), then a link to outside.
+                    std::fs::write(&tmp, &inside).unwrap();
+                    std::fs::rename(&tmp, root.join("t.lfm")).unwrap();
+                    std::os::unix::fs::symlink(&secret, &tmp).unwrap();
+                    std::fs::rename(&tmp, root.join("t.lfm")).unwrap();
+                    swaps += 1;
+                }
+                swaps
+            })
+        };
+        let readers: Vec<_> = (0..2)
+            .map(|_| {
+                let (lib, want) = (Arc::clone(&lib), inside.clone());
+                std::thread::spawn(move || {
+                    let (mut served, mut refused) = (0u32, 0u32);
+                    for _ in 0..4000 {
+                        match lib.open("t") {
+                            Ok(o) => {
+                                let mut buf = vec![0u8; o.file.metadata().unwrap().len() as usize];
+                                o.file.read_exact_at(&mut buf, 0).unwrap();
+                                assert_eq!(o.meta.len as usize, buf.len());
+                                assert!(buf == want, "served {} bytes from outside", buf.len());
+                                served += 1;
+                            }
+                            Err(_) => refused += 1,
+                        }
+                    }
+                    (served, refused)
+                })
+            })
+            .collect();
+        let counts: Vec<(u32, u32)> = readers.into_iter().map(|r| r.join().unwrap()).collect();
+        stop.store(true, Ordering::Relaxed);
+        let swaps = swapper.join().unwrap();
+        // Both cases happened: opens of the plain file, and refusals of the link.
+        assert!(swaps > 100, "{swaps} swaps");
+        assert!(counts.iter().all(|&(s, r)| s > 0 && r > 0), "{counts:?}");
     }
 }

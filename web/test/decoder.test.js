@@ -11,10 +11,10 @@ import { readFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import { dirname, join } from 'node:path';
 import { PushDecoder, crc32c, openChunk, parseGeometry, parseManifest, parseTerm, parseHeader, KIND } from '../decoder.js';
-import { TermAssembler, layoutModel, fromHalf, toHalf } from '../model.js';
+import { TermAssembler, checkLimits, layoutModel, fromHalf, toHalf } from '../model.js';
 import { DecodeSession, decompress } from '../session.js';
 import { Loader } from '../archive.js';
-import { FetchSource, MemorySource } from '../source.js';
+import { FetchSource, MemorySource, parseContentRange } from '../source.js';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const fixture = (name) => new Uint8Array(readFileSync(join(here, '../../format-spec/fixtures', name)));
@@ -60,7 +60,7 @@ test('half floats round trip within half an ulp', () => {
 });
 
 test('every fixture decodes, whole and split into 7-byte pieces', async () => {
-  for (const name of ['tetra-edge-v1.0.lfm', 'tetra-edge-v1.1.lfm', 'tetra-edge-v2.0.lfm', 'tetra-edge-v2.1.lfm', 'tetra-vertex-v2.0.lfm', 'strip-pages-v2.0.lfm']) {
+  for (const name of ['tetra-edge-v1.0.lfm', 'tetra-edge-v1.1.lfm', 'tetra-edge-v2.0.lfm', 'tetra-edge-v2.1.lfm', 'tetra-gap-v2.0.lfm', 'tetra-vertex-v2.0.lfm', 'strip-pages-v2.0.lfm']) {
     const bytes = fixture(name);
     const a = await decodeAll(bytes);
     const b = await decodeAll(bytes, 7);
@@ -301,4 +301,56 @@ test('a stream cut mid-chunk is resumed by a range from the last complete chunk'
   } finally {
     globalThis.fetch = saved;
   }
+});
+
+// Term numbers are global: in the gap fixture element 2 has luma terms 1
+// and 3 (not 2) and Cr term 2 (not 1); the maps it has sit in the slots of
+// their term numbers and the skipped slots stay zero, so the slot arrays
+// equal those of the fixture without the gap except at those maps.
+test('a channel that skips a term leaves that term slot at zero', async () => {
+  const gap = await decodeAll(fixture('tetra-gap-v2.0.lfm'));
+  const full = await decodeAll(fixture('tetra-edge-v2.0.lfm'));
+  assert.deepEqual(gap.terms, [1, 2, 3]);
+  const { layout, geometry: g } = gap;
+  const V = layout.view;
+  const cell = layout.elementData.subarray(12 * 2 + 8, 12 * 2 + 11);
+  const R = g.viewRes;
+  const at = (slot, c, u, v) => fromHalf(gap.asm.views[slot][4 * (cell[2] * V.width * V.height + (cell[1] + v) * V.width + cell[0] + u) + c]);
+  const want = (slot, c, u, v) => fromHalf(full.asm.views[slot][4 * (cell[2] * V.width * V.height + (cell[1] + v) * V.width + cell[0] + u) + c]);
+  for (let v = 0; v < R; v++) {
+    for (let u = 0; u < R; u++) {
+      assert.equal(at(1, 0, u, v), 0, 'luma term 2 skipped');
+      assert.equal(at(0, 1, u, v), 0, 'Cr term 1 skipped');
+      assert.equal(at(2, 0, u, v), want(2, 0, u, v), 'luma term 3 in slot 2');
+      assert.equal(at(1, 1, u, v), want(1, 1, u, v), 'Cr term 2 in slot 1');
+    }
+  }
+});
+
+test('a 206 with another range than the one asked for is refused', async () => {
+  assert.deepEqual(parseContentRange('bytes 10-19/100'), { start: 10, end: 19, total: 100 });
+  assert.deepEqual(parseContentRange('bytes 0-0/*'), { start: 0, end: 0, total: null });
+  assert.equal(parseContentRange(null), null);
+  const bytes = fixture('tetra-edge-v2.0.lfm');
+  // A cache that always answers from byte 0.
+  const wrong = async (url, opts) => {
+    const m = /bytes=(\d+)-(\d+)/.exec(opts.headers.Range);
+    const n = Number(m[2]) - Number(m[1]) + 1;
+    return new Response(bytes.slice(0, n), { status: 206, headers: { 'Content-Range': `bytes 0-${n - 1}/${bytes.length}` } });
+  };
+  const src = new FetchSource('http://x/a.lfm', { fetchImpl: wrong });
+  await assert.rejects(src.getBytes(100, 50), /asked for bytes 100-149, the host answered bytes 0-49/);
+  // From byte 0 it is the range asked for.
+  const got = await src.getBytes(0, 50);
+  assert.equal(got.data.length, 50);
+});
+
+test('textures beyond the device limits are named, not drawn black', async () => {
+  const m = await decodeAll(fixture('strip-pages-v2.0.lfm'));
+  const roomy = { maxTextureSize: 16384, maxLayers: 2048 };
+  checkLimits(m.layout, roomy);
+  // 100,000 elements need 293 rows of element records.
+  const many = { ...m.layout, elements: 100000 };
+  assert.throws(() => checkLimits(many, { ...roomy, maxTextureSize: 256 }), /the element records is 1024 × 293 texels/);
+  assert.throws(() => checkLimits(m.layout, { ...roomy, maxLayers: 1 }), /needs \d+ layers \(the limit is 1\)/);
 });

@@ -145,14 +145,17 @@ impl App {
             .with_title(format!("lfm view {}", self.args.archive))
             .with_inner_size(winit::dpi::PhysicalSize::new(w, h));
         let window = Arc::new(el.create_window(attrs).context("opening a window")?);
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(
-                Box::new(el.owned_display_handle()),
-            ));
-        let surface = instance
-            .create_surface(window.clone())
-            .context("creating the window's surface")?;
-        let ctx = Context::with_instance(instance, Some(&surface))?;
+        let (surface, ctx) = lfm::render::gpu::context::without_display_probe_noise(|| {
+            let instance =
+                wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(
+                    Box::new(el.owned_display_handle()),
+                ));
+            let surface = instance
+                .create_surface(window.clone())
+                .context("creating the window's surface")?;
+            let ctx = Context::with_instance(instance, Some(&surface))?;
+            anyhow::Ok((surface, ctx))
+        })?;
         let size = window.inner_size();
         let mut config = surface
             .get_default_config(&ctx.adapter, size.width.max(1), size.height.max(1))

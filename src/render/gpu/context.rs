@@ -35,6 +35,59 @@ fn check(adapter: &wgpu::Adapter) -> Result<(), GpuError> {
     Ok(())
 }
 
+/// What libwayland prints when a Vulkan layer probes for a Wayland display
+/// on a machine without one (Mesa's device-select layer does, on every
+/// adapter enumeration of an instance with the Wayland surface extension).
+/// It is not an error of ours, and rendering goes on correctly.
+const WAYLAND_NOISE: &str = "XDG_RUNTIME_DIR is invalid or not set in the environment";
+
+/// Runs `f` (instance creation, adapter enumeration) with stderr caught,
+/// then writes back everything it caught except libwayland's complaint
+/// about a missing Wayland session, which reads as a failure but is none.
+#[cfg(target_os = "linux")]
+pub fn without_display_probe_noise<T>(f: impl FnOnce() -> T) -> T {
+    use std::io::{Read, Seek, Write};
+    use std::os::fd::AsFd;
+    /// Puts the saved stderr back, also if `f` panics.
+    struct Restore(std::os::fd::OwnedFd);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let _ = rustix::stdio::dup2_stderr(&self.0);
+        }
+    }
+    // One at a time: two overlapping redirections would restore each
+    // other's sinks and lose stderr for good.
+    static ONE: Mutex<()> = Mutex::new(());
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+    let (Ok(saved), Ok(mut sink)) = (
+        rustix::io::dup(std::io::stderr().as_fd()),
+        tempfile::tempfile(),
+    ) else {
+        return f();
+    };
+    if rustix::stdio::dup2_stderr(&sink).is_err() {
+        return f();
+    }
+    let out = {
+        let _restore = Restore(saved);
+        f()
+    };
+    let mut caught = String::new();
+    if sink.rewind().is_ok() && sink.read_to_string(&mut caught).is_ok() {
+        let mut err = std::io::stderr().lock();
+        for line in caught.lines().filter(|l| !l.contains(WAYLAND_NOISE)) {
+            let _ = writeln!(err, "{line}");
+        }
+    }
+    out
+}
+
+/// Elsewhere there is no such probe: `f` runs as it is.
+#[cfg(not(target_os = "linux"))]
+pub fn without_display_probe_noise<T>(f: impl FnOnce() -> T) -> T {
+    f()
+}
+
 impl Context {
     /// A context with no surface (for `lfm render` and tests).
     pub fn headless() -> Result<Context, GpuError> {
@@ -45,9 +98,12 @@ impl Context {
     /// (tests use it to run the fallbacks a device without float32
     /// blending or filtering takes).
     pub fn headless_with(allow: wgpu::Features) -> Result<Context, GpuError> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        Self::open(instance, None, allow)
+        without_display_probe_noise(|| {
+            let instance = wgpu::Instance::new(
+                wgpu::InstanceDescriptor::new_without_display_handle_from_env(),
+            );
+            Self::open(instance, None, allow)
+        })
     }
 
     /// A context on `instance` whose adapter can present to `surface`.

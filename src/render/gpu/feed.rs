@@ -28,8 +28,8 @@ pub enum Update {
         /// Bytes received so far.
         bytes: u64,
     },
-    /// Term `k` is complete; its slot (and any slot a later term filled in)
-    /// packed for upload.
+    /// Term `k` is complete; its slot (k − 1) packed for upload (none when
+    /// the load holds fewer slots).
     Term {
         /// The term, 1-based.
         k: usize,
@@ -74,8 +74,6 @@ pub fn spawn(
         };
         let mut asm = Assembler::default();
         let mut layout = None;
-        // Terms per element and channel already packed.
-        let mut counts: Vec<[usize; 3]> = Vec::new();
         let mut packed: Vec<bool> = Vec::new();
         // The geometry waits for the coarse chunk after it.
         let mut held = false;
@@ -87,7 +85,6 @@ pub fn spawn(
                     held = false;
                     match geometry_update(&asm, g, &[], max_terms, &limits) {
                         Ok((data, bounds, bytes)) => {
-                            counts = vec![[0; 3]; g.elements.len()];
                             packed = vec![false; data.layout.layers as usize];
                             layout = Some(data.layout.clone());
                             if !send(Update::Geometry {
@@ -138,7 +135,6 @@ pub fn spawn(
                         held = false;
                         match geometry_update(&asm, g, asm.coarse(), max_terms, &limits) {
                             Ok((data, bounds, bytes)) => {
-                                counts = vec![[0; 3]; g.elements.len()];
                                 packed = vec![false; data.layout.layers as usize];
                                 layout = Some(data.layout.clone());
                                 if !send(Update::Geometry {
@@ -162,35 +158,19 @@ pub fn spawn(
                         send(Update::Failed(format!("term {k} before the geometry")));
                         return;
                     };
-                    // Slots to pack: this term's, and any earlier slot a
-                    // later term filled in (an element whose channel skipped
-                    // a term has its next map in an earlier slot).
-                    let mut slots: Vec<usize> = Vec::new();
+                    // Term k fills slot k − 1 and no other: the assembler
+                    // keeps list position k − 1 for term k (zero maps where
+                    // a channel skips a term), so no later term reaches back.
+                    let mut uploads = Vec::with_capacity(1);
                     if k >= 1 && k - 1 < packed.len() && !packed[k - 1] {
-                        slots.push(k - 1);
-                    }
-                    for (e, m) in asm.maps().iter().enumerate() {
-                        for c in 0..3 {
-                            let n = m.channels[c].len();
-                            for j in counts[e][c]..n {
-                                if j < packed.len() && !slots.contains(&j) {
-                                    slots.push(j);
-                                }
-                            }
-                            counts[e][c] = n;
-                        }
-                    }
-                    slots.sort_unstable();
-                    let mut uploads = Vec::with_capacity(slots.len());
-                    for j in slots {
-                        match pack_term(&device, l, g, asm.maps(), j) {
+                        match pack_term(&device, l, g, asm.maps(), k - 1) {
                             Ok(u) => uploads.push(u),
                             Err(e) => {
                                 send(Update::Failed(e.to_string()));
                                 return;
                             }
                         }
-                        packed[j] = true;
+                        packed[k - 1] = true;
                     }
                     send(Update::Term { k, uploads, bytes })
                 }

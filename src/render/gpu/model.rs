@@ -205,10 +205,8 @@ impl GpuModel {
         }
     }
 
-    /// Records the copies of a packed term slot. The feed packs each slot
-    /// once, when its term completes; it packs a slot again only for an
-    /// archive where an element's channel skips a term, whose later maps
-    /// then fill an earlier slot (see [`Self::uploads`]).
+    /// Records the copies of a packed term slot. The feed packs slot k − 1
+    /// once, when term k completes.
     pub fn apply(
         &mut self,
         encoder: &mut wgpu::CommandEncoder,
@@ -270,8 +268,7 @@ impl GpuModel {
         self.uploaded.iter().take_while(|&&u| u).count()
     }
 
-    /// Slot uploads recorded so far (one per term for an archive whose
-    /// channels never skip a term).
+    /// Slot uploads recorded so far (one per term).
     pub fn uploads(&self) -> usize {
         self.uploads
     }
