@@ -209,12 +209,14 @@ fn every_subcommand_names_its_bad_input_and_what_is_wrong() {
         let all = text(&o);
         assert!(!o.status.success(), "{args:?} succeeded: {all}");
         assert!(!all.contains("panicked"), "{args:?}: {all}");
+        // validate reports on stdout (the report is its output), the others on stderr.
+        let msg = if args[0] == "validate" { &all } else { &err };
         assert!(
-            err.contains(input.as_str()),
-            "{args:?}: the message does not name {input}: {err}"
+            msg.contains(input.as_str()),
+            "{args:?}: the message does not name {input}: {all}"
         );
         // Something follows the name: the message says what is wrong.
-        let last = err
+        let last = msg
             .lines()
             .rev()
             .find(|l| l.contains(input.as_str()))
@@ -226,7 +228,7 @@ fn every_subcommand_names_its_bad_input_and_what_is_wrong() {
             .trim_matches([':', ' ']);
         assert!(
             after.len() >= 8,
-            "{args:?}: says nothing after {input}: {err:?}"
+            "{args:?}: says nothing after {input}: {all:?}"
         );
     }
     // K = 0 reads the geometry (and the coarse level) and evaluates it.

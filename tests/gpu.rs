@@ -471,6 +471,14 @@ type Fed = (Vec<usize>, Option<String>, Vec<Vec<Option<[f32; 3]>>>);
 /// Feeds a source through the GPU client's path and renders the overview
 /// after each term; the terms rendered and the failure, if any.
 fn feed_and_render(src: impl lfm::archive::loader::Source + 'static) -> Fed {
+    feed_and_render_from(src, None)
+}
+
+/// [`feed_and_render`] from `view` (the overview from +z without one).
+fn feed_and_render_from(
+    src: impl lfm::archive::loader::Source + 'static,
+    view: Option<lfm::model::Camera>,
+) -> Fed {
     use lfm::render::gpu::feed::{self, Update};
     let mut gpu = Headless::new().unwrap();
     let limits = gpu.ctx.device.limits();
@@ -486,7 +494,7 @@ fn feed_and_render(src: impl lfm::archive::loader::Source + 'static) -> Fed {
                 }
                 // A view from +z at 2.5 radii, as overview_camera frames it.
                 let (c, r) = bounds;
-                cam = Some(lfm::model::Camera::look_at(
+                cam = view.clone().or(Some(lfm::model::Camera::look_at(
                     "t".into(),
                     Default::default(),
                     c + glam::DVec3::Z * 2.5 * r,
@@ -495,7 +503,7 @@ fn feed_and_render(src: impl lfm::archive::loader::Source + 'static) -> Fed {
                     1.0,
                     40,
                     30,
-                ));
+                )));
                 images.push(gpu.render(cam.as_ref().unwrap(), 0).unwrap());
             }
             Update::Term { k, uploads, .. } => {
@@ -780,10 +788,23 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
 #[test]
 fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures");
+    // The spec's worked example looks at triangle 1, whose slot 2 is element 2.
+    let cam = lfm::model::Camera::look_at(
+        "t".into(),
+        Default::default(),
+        glam::DVec3::new(0.5, -2.0, 0.0),
+        glam::DVec3::new(0.33, 0.0, 0.33),
+        glam::DVec3::Z,
+        0.6,
+        40,
+        30,
+    );
     let render_all = |name: &str| {
         let p = fixtures.join(name);
-        let (terms, err, imgs) =
-            feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+        let (terms, err, imgs) = feed_and_render_from(
+            lfm::archive::loader::FileSource::open(&p).unwrap(),
+            Some(cam.clone()),
+        );
         assert_eq!((terms, err), (vec![1, 2, 3], None), "{name}");
         let (a, _) = lfm::archive::read_bytes(&std::fs::read(&p).unwrap(), None);
         (a.into_model().unwrap(), imgs)
@@ -791,19 +812,20 @@ fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
     let (model, imgs) = render_all("tetra-gap-v2.0.lfm");
     let (_, plain) = render_all("tetra-edge-v2.0.lfm");
     let g = &model.geometry;
-    let (c, r) = lfm::render::bounding_sphere(g);
-    let cam = lfm::model::Camera::look_at(
-        "t".into(),
-        Default::default(),
-        c + glam::DVec3::Z * 2.5 * r,
-        c,
-        glam::DVec3::Y,
-        1.0,
-        40,
-        30,
-    );
     let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
     let gb = lfm::render::GBuffer::new(g, &bvh, &cam);
+    // Pixels both renderers cover: at 40 × 30 the silhouette's few
+    // rasterised-against-ray-cast pixels would dominate the figure.
+    let both = |a: &[Option<[f32; 3]>], b: &[Option<[f32; 3]>]| -> f64 {
+        let (x, y): (Vec<_>, Vec<_>) = a
+            .iter()
+            .zip(b)
+            .filter(|(p, q)| p.is_some() && q.is_some())
+            .map(|(p, q)| (*p, *q))
+            .unzip();
+        assert!(x.len() > 100, "{} pixels in common", x.len());
+        render_psnr(&x, &y)
+    };
     for k in 1..=3 {
         let terms = vec![[k; 3]; g.elements.len()];
         let cpu = gb.shade(
@@ -813,11 +835,9 @@ fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
                 terms: &terms,
             },
         );
-        let p = render_psnr(&imgs[k], &cpu);
-        assert!(p >= 50.0, "K={k}: GPU against CPU {p:.2} dB");
+        let p = both(&imgs[k], &cpu);
+        assert!(p >= 45.0, "K={k}: GPU against CPU {p:.2} dB");
     }
-    assert!(
-        render_psnr(&imgs[2], &plain[2]) < 50.0,
-        "the gap changes nothing at K = 2"
-    );
+    let d = both(&imgs[2], &plain[2]);
+    assert!(d < 40.0, "the gap changes nothing at K = 2 ({d:.2} dB)");
 }

@@ -1,5 +1,5 @@
-//! The worked example of `format-spec/v1/spec.md` (*Worked example*): one
-//! pixel of the `tetra-edge-v1.1` fixture computed from the spec's formulas
+//! The worked examples of `format-spec/v2/spec.md` (*Worked example*): one
+//! pixel of the `tetra-edge-v1.1` and `tetra-edge-v2.0` fixtures computed from the spec's formulas
 //! alone (its own texel taps, view coordinates, bilinear view lookup and
 //! colour transforms, none of `lfm::model`'s), checked against the numbers
 //! the spec prints and against the CPU reference renderer.
@@ -114,14 +114,51 @@ fn by_the_spec(model: &lfm::model::Model, t: usize, b: [f32; 3], eye: Vec3) -> T
     }
 }
 
+/// The same pixel of the 2.0 fixture, whose view maps keep only their disc
+/// cells (the spec's second worked example, for a 2.x-only reader).
+const SPEC2_YCRCB: [f32; 3] = [0.397_1, -0.215_8, -0.627_6];
+const SPEC2_RGB: [f32; 3] = [0.094_5, 0.767_3, -0.714_9];
+const SPEC2_SRGB8: [u8; 3] = [87, 227, 0];
+
 #[test]
 fn the_worked_example_pixel_matches_the_spec_and_the_renderer() {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures/tetra-edge-v1.1.lfm");
+    check_example("tetra-edge-v1.1.lfm", SPEC_YCRCB, SPEC_RGB, SPEC_SRGB8);
+}
+
+#[test]
+fn the_version_2_worked_example_pixel_matches_the_spec_and_the_renderer() {
+    check_example("tetra-edge-v2.0.lfm", SPEC2_YCRCB, SPEC2_RGB, SPEC2_SRGB8);
+}
+
+fn check_example(fixture: &str, want_ycrcb: [f32; 3], want_rgb: [f32; 3], want_srgb8: [u8; 3]) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("format-spec/fixtures")
+        .join(fixture);
     let (asm, status) = lfm::archive::read_bytes(&std::fs::read(path).unwrap(), None);
     assert_eq!(status.stopped, None);
+    let major = asm.header().unwrap().major;
     let model = asm.into_model().unwrap();
     let g = &model.geometry;
+    if major >= 2 {
+        // *Disc cells*, integer rule: outside the disc a cell reads the
+        // nearest disc cell of its row.
+        let n = g.view_res as i64;
+        let inside = |u: i64, v: i64| (2 * u + 1 - n).pow(2) + (2 * v + 1 - n).pow(2) <= n * n;
+        for m in &model.maps {
+            for term in m.channels.iter().flatten() {
+                for v in 0..n {
+                    let row: Vec<i64> = (0..n).filter(|&u| inside(u, v)).collect();
+                    for u in 0..n {
+                        let src = u.clamp(row[0], *row.last().unwrap());
+                        assert_eq!(
+                            term.view[(v * n + u) as usize],
+                            term.view[(v * n + src) as usize]
+                        );
+                    }
+                }
+            }
+        }
+    }
     let t = TRIANGLE;
     let corners = g.triangles[t].map(|v| g.positions[v as usize]);
     let p = corners[0] * BARY[0] + corners[1] * BARY[1] + corners[2] * BARY[2];
@@ -162,10 +199,10 @@ fn the_worked_example_pixel_matches_the_spec_and_the_renderer() {
     }
     println!("YCrCb {:?} RGB {:?} sRGB8 {:?}", tr.ycrcb, tr.rgb, tr.srgb8);
     for c in 0..3 {
-        assert!((tr.ycrcb[c] - SPEC_YCRCB[c]).abs() < 1e-4, "{:?}", tr.ycrcb);
-        assert!((tr.rgb[c] - SPEC_RGB[c]).abs() < 1e-4, "{:?}", tr.rgb);
+        assert!((tr.ycrcb[c] - want_ycrcb[c]).abs() < 1e-4, "{:?}", tr.ycrcb);
+        assert!((tr.rgb[c] - want_rgb[c]).abs() < 1e-4, "{:?}", tr.rgb);
     }
-    assert_eq!(tr.srgb8, SPEC_SRGB8);
+    assert_eq!(tr.srgb8, want_srgb8);
 
     // The CPU reference renderer: a 1 × 1 camera at the eye looking at p.
     let cam = lfm::capture::Camera::look_at(

@@ -346,7 +346,7 @@ test('a 206 with another range than the one asked for is refused', async () => {
 });
 
 test('textures beyond the device limits are named, not drawn black', async () => {
-  const m = await decodeAll(fixture('strip-pages-v2.0.lfm'));
+  const m = await decodeAll(fixture('tetra-edge-v2.0.lfm'));
   const roomy = { maxTextureSize: 16384, maxLayers: 2048 };
   checkLimits(m.layout, roomy);
   // 100,000 elements need 293 rows of element records.
