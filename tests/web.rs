@@ -230,12 +230,34 @@ fn web_unit_tests_pass_under_node() {
     if browser().is_none() {
         return;
     }
+    // The archives crafted from a fixture (tests/crafted.rs), for the web
+    // reader to take as the native one does.
+    let dir = util::tmp();
+    let mut list = Vec::new();
+    for (name, bytes, expect, _) in crate::crafted::variants() {
+        std::fs::write(dir.path().join(format!("{name}.lfm")), &bytes).unwrap();
+        list.push(serde_json::json!([
+            name,
+            expect == crate::crafted::Expect::SameModel
+        ]));
+    }
+    std::fs::write(
+        dir.path().join("list.json"),
+        serde_json::to_vec(&list).unwrap(),
+    )
+    .unwrap();
     let o = Command::new("node")
         .arg("--test")
         .current_dir(root().join("web"))
+        .env("LFM_CRAFTED_DIR", dir.path())
         .arg("test/")
         .output()
         .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("# pass") && out.contains("crafted archives"),
+        "{out}"
+    );
     assert!(
         o.status.success(),
         "{}\n{}",

@@ -511,11 +511,13 @@ mod tests {
         let path = root.join("t.lfm");
         std::fs::write(&path, &inside).unwrap();
         let lib = Arc::new(Library::new(&root, 1 << 20).unwrap());
+        let swaps = Arc::new(std::sync::atomic::AtomicU32::new(0));
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let swapper = {
-            let (root, stop, inside) = (root.clone(), Arc::clone(&stop), inside.clone());
+            let (root, stop, swaps) = (root.clone(), Arc::clone(&stop), Arc::clone(&swaps));
+            let inside = inside.clone();
             std::thread::spawn(move || {
-                let (tmp, mut swaps) = (root.join(".swap"), 0u32);
+                let tmp = root.join(".swap");
                 while !stop.load(Ordering::Relaxed) {
                     // Each replacement is one rename: a new plain file (a
                     // new inode, so no cached hit), then a link to outside.
@@ -523,17 +525,21 @@ mod tests {
                     std::fs::rename(&tmp, root.join("t.lfm")).unwrap();
                     std::os::unix::fs::symlink(&secret, &tmp).unwrap();
                     std::fs::rename(&tmp, root.join("t.lfm")).unwrap();
-                    swaps += 1;
+                    swaps.fetch_add(1, Ordering::Relaxed);
                 }
-                swaps
             })
         };
+        // Until 500 swaps have happened and each reader has seen both
+        // outcomes (a busy machine slows either side), for at most a minute.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
         let readers: Vec<_> = (0..2)
             .map(|_| {
-                let (lib, want) = (Arc::clone(&lib), inside.clone());
+                let (lib, want, swaps) = (Arc::clone(&lib), inside.clone(), Arc::clone(&swaps));
                 std::thread::spawn(move || {
                     let (mut served, mut refused) = (0u32, 0u32);
-                    for _ in 0..4000 {
+                    while (swaps.load(Ordering::Relaxed) < 500 || served == 0 || refused == 0)
+                        && std::time::Instant::now() < deadline
+                    {
                         match lib.open("t") {
                             Ok(o) => {
                                 let mut buf = vec![0u8; o.file.metadata().unwrap().len() as usize];
@@ -551,9 +557,10 @@ mod tests {
             .collect();
         let counts: Vec<(u32, u32)> = readers.into_iter().map(|r| r.join().unwrap()).collect();
         stop.store(true, Ordering::Relaxed);
-        let swaps = swapper.join().unwrap();
+        swapper.join().unwrap();
         // Both cases happened: opens of the plain file, and refusals of the link.
-        assert!(swaps > 100, "{swaps} swaps");
+        let swaps = swaps.load(Ordering::Relaxed);
+        assert!(swaps >= 500, "{swaps} swaps");
         assert!(counts.iter().all(|&(s, r)| s > 0 && r > 0), "{counts:?}");
     }
 }

@@ -354,3 +354,36 @@ test('textures beyond the device limits are named, not drawn black', async () =>
   assert.throws(() => checkLimits(many, { ...roomy, maxTextureSize: 256 }), /the element records is 1024 × 293 texels/);
   assert.throws(() => checkLimits(m.layout, { ...roomy, maxLayers: 1 }), /needs \d+ layers \(the limit is 1\)/);
 });
+
+// The archives tests/crafted.rs makes from tetra-edge-v2.1 (chunks out of
+// order or apart, flags in a newer minor, two zstd frames, a stored chunk,
+// unknown kinds and codecs, a coarse chunk in a 2.0 file), handed over by
+// tests/web.rs in LFM_CRAFTED_DIR: the valid ones decode to the base
+// fixture's slot arrays, the others are refused with a FormatError.
+test('crafted archives are read or refused as the native reader does', async (t) => {
+  const dir = process.env.LFM_CRAFTED_DIR;
+  if (!dir) return t.skip('LFM_CRAFTED_DIR not set (tests/web.rs sets it)');
+  const list = JSON.parse(readFileSync(join(dir, 'list.json'), 'utf8'));
+  assert.ok(list.length >= 7);
+  const base = await decodeAll(fixture('tetra-edge-v2.1.lfm'));
+  for (const [name, valid] of list) {
+    const bytes = new Uint8Array(readFileSync(join(dir, `${name}.lfm`)));
+    let m = null;
+    let error = null;
+    try {
+      m = await decodeAll(bytes);
+    } catch (err) {
+      error = err;
+    }
+    if (valid) {
+      assert.equal(error, null, `${name}: ${error}`);
+      assert.deepEqual(m.terms, [1, 2, 3], name);
+      for (const [g, list2] of base.asm.surface.entries()) {
+        list2.forEach((arr, slot) => assert.deepEqual(m.asm.surface[g][slot], arr, `${name} group ${g} slot ${slot}`));
+      }
+      base.asm.views.forEach((arr, slot) => assert.deepEqual(m.asm.views[slot], arr, `${name} views slot ${slot}`));
+    } else {
+      assert.ok(error && error.name === 'FormatError', `${name}: ${error}`);
+    }
+  }
+});
