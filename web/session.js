@@ -12,7 +12,20 @@ export async function decompress(bytes, rawLength) {
     const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('zstd'));
     return new Uint8Array(await new Response(stream).arrayBuffer());
   }
-  return fzstd(bytes, new Uint8Array(rawLength));
+  try {
+    // One frame (what lfm writes) decodes straight into a buffer of the
+    // declared length.
+    return fzstd(bytes, new Uint8Array(rawLength));
+  } catch (err) {
+    // fzstd writes every frame from the start of a given buffer, so a chunk
+    // of several frames (the spec allows them) is decoded into fresh ones;
+    // openChunk then checks the length.
+    try {
+      return fzstd(bytes);
+    } catch {
+      throw err;
+    }
+  }
 }
 
 let native;
