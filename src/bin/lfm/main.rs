@@ -738,7 +738,10 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
         lfm::archive::read_file(Path::new(archive), terms)?
     };
     if asm.header().is_none() {
-        anyhow::bail!("{archive}: {}", status.stopped.unwrap_or_default());
+        let why = status
+            .stopped
+            .unwrap_or_else(|| "no archive header in the bytes read".into());
+        anyhow::bail!("{archive}: {why}");
     }
     if let Some(why) = &status.stopped {
         eprintln!(
