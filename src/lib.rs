@@ -1,11 +1,12 @@
 //! lfm: edge-based non-uniform light field mapping.
 //!
 //! The crate is laid out one module per pipeline stage, and data only flows
-//! forward (the README's *Layout* has the map): [`capture`] reads meshes,
+//! forward (`docs/architecture.md` has the map): [`capture`] reads meshes,
 //! cameras and photos; [`simulate`] renders a synthetic capture with exactly
 //! the effects a scene file names; [`encode`] turns a capture into a
-//! [`model::Model`]; [`archive`] writes, reads, validates and fetches the
-//! progressive archive; [`render`] is the CPU reference renderer; [`eval`]
+//! [`model::Model`]; [`archive`] writes, reads and validates the progressive
+//! archive, [`client`] fetches it (files, HTTP ranges, the stream) by the
+//! URL scheme in [`routes`]; [`render`] holds the renderers; [`eval`]
 //! measures a model's error against photos; [`mod@bench`] is the encoder's report
 //! and the accuracy bench; [`serve`] is `lfm-serve`.
 //!
@@ -19,7 +20,8 @@
 //!   public for tests and benchmarks of each stage;
 //! - the archive: [`archive::write`], [`archive::Decoder`] (push) with
 //!   [`archive::Assembler`], [`archive::read_file`] / [`archive::read_bytes`],
-//!   [`archive::validate`], [`archive::inspect_bytes`], [`archive::http`];
+//!   [`archive::validate`], [`archive::inspect_bytes`];
+//! - fetching: [`client::loader::open`], [`client::loader::spawn`], [`client::http`];
 //! - rendering: [`render::render`], [`render::GBuffer`], [`render::overview_camera`];
 //! - figures: [`eval::eval_model`], [`bench::report`], [`bench::accuracy::run`];
 //! - serving: [`serve::run`], [`serve::router`].
@@ -33,6 +35,7 @@
 pub mod archive;
 pub mod bench;
 pub mod capture;
+pub mod client;
 pub mod encode;
 pub mod eval;
 pub mod fsio;
@@ -40,5 +43,6 @@ pub mod model;
 pub mod png;
 pub mod raycast;
 pub mod render;
+pub mod routes;
 pub mod serve;
 pub mod simulate;

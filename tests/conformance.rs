@@ -824,7 +824,9 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     let mut reads = 0;
     let head = archive::read_head(|at, n| {
         reads += 1;
-        Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+        Ok::<_, archive::ArchiveError>(
+            bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec(),
+        )
     })
     .unwrap();
     assert_eq!(reads, 1);
@@ -837,7 +839,9 @@ fn the_prefetch_budget_holds_as_the_spec_states_it() {
     let mut reads = 0;
     let head = archive::read_head(|at, n| {
         reads += 1;
-        Ok(bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec())
+        Ok::<_, archive::ArchiveError>(
+            bytes[at as usize..(at + n).min(bytes.len() as u64) as usize].to_vec(),
+        )
     })
     .unwrap();
     assert!(

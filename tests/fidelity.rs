@@ -43,7 +43,7 @@ fn decoded(bytes: &[u8]) -> Model {
 /// views) the defaults give more image PSNR for fewer bytes than the 0.1
 /// rules: one term of the defaults against two of 0.1. Measured: 27.95
 /// against 27.28 dB in 1.23 against 3.07 MB of archive (the whole
-/// comparison in the README's *Fidelity per byte*); the test asks for
+/// comparison in `docs/fidelity.md`, *Fidelity per byte*); the test asks for
 /// +0.4 dB in at most half the bytes.
 #[test]
 fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {

@@ -470,13 +470,13 @@ type Fed = (Vec<usize>, Option<String>, Vec<Vec<Option<[f32; 3]>>>);
 
 /// Feeds a source through the GPU client's path and renders the overview
 /// after each term; the terms rendered and the failure, if any.
-fn feed_and_render(src: impl lfm::archive::loader::Source + 'static) -> Fed {
+fn feed_and_render(src: impl lfm::client::loader::Source + 'static) -> Fed {
     feed_and_render_from(src, None)
 }
 
 /// [`feed_and_render`] from `view` (the overview from +z without one).
 fn feed_and_render_from(
-    src: impl lfm::archive::loader::Source + 'static,
+    src: impl lfm::client::loader::Source + 'static,
     view: Option<lfm::model::Camera>,
 ) -> Fed {
     use lfm::render::gpu::feed::{self, Update};
@@ -529,7 +529,7 @@ fn faults_keep_the_good_terms_and_say_what_broke() {
     let (h, toc) = (*a.header().unwrap(), a.toc().to_vec());
     let term1_end = lfm::archive::format::prefix_end(&h, &toc, Some(1)) as usize;
     let (full_terms, full_err, full) =
-        feed_and_render(lfm::archive::loader::FileSource::open(&archive).unwrap());
+        feed_and_render(lfm::client::loader::FileSource::open(&archive).unwrap());
     assert_eq!((full_terms.clone(), full_err), (vec![1, 2, 3], None));
 
     // A stream cut inside term 2, resumed by ranges: the same renders.
@@ -537,7 +537,7 @@ fn faults_keep_the_good_terms_and_say_what_broke() {
     std::fs::create_dir_all(&serve_dir).unwrap();
     std::fs::write(serve_dir.join("torus.lfm"), &bytes).unwrap();
     let (base, stop) = crate::serve::spawn_server(&serve_dir);
-    let src = lfm::archive::loader::StreamSource::new(
+    let src = lfm::client::loader::StreamSource::new(
         &crate::loader::dropping_stream(bytes.clone(), term1_end + 700),
         &format!("{base}/archives/torus.lfm"),
     )
@@ -559,7 +559,7 @@ fn faults_keep_the_good_terms_and_say_what_broke() {
     let bad_path = dir.path().join("flipped.lfm");
     std::fs::write(&bad_path, &bad).unwrap();
     let (terms, err, imgs) =
-        feed_and_render(lfm::archive::loader::FileSource::open(&bad_path).unwrap());
+        feed_and_render(lfm::client::loader::FileSource::open(&bad_path).unwrap());
     assert_eq!(terms, vec![1]);
     let err = err.expect("the flip is reported");
     assert!(err.contains("term 2"), "{err}");
@@ -595,7 +595,7 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
             let (a, _) = lfm::archive::read_bytes(&bytes, None);
             let declared = a.header().unwrap().terms as usize;
             let (terms, err, imgs) =
-                feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+                feed_and_render(lfm::client::loader::FileSource::open(&p).unwrap());
             assert_eq!((terms.len(), err), (declared, None), "{}", p.display());
             assert_eq!(imgs.len(), declared + 1);
             n += 1;
@@ -608,7 +608,7 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
     for (name, bytes, expect, _) in crate::crafted::variants() {
         let p = dir.path().join(format!("{name}.lfm"));
         std::fs::write(&p, &bytes).unwrap();
-        let (terms, err, _) = feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+        let (terms, err, _) = feed_and_render(lfm::client::loader::FileSource::open(&p).unwrap());
         if expect == crate::crafted::Expect::SameModel {
             assert_eq!((terms, err), (vec![1, 2, 3], None), "{name}");
         } else {
@@ -620,7 +620,7 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
     let crashes = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-crashes");
     for e in std::fs::read_dir(&crashes).unwrap() {
         let p = e.unwrap().path();
-        let _ = feed_and_render(lfm::archive::loader::FileSource::open(&p).unwrap());
+        let _ = feed_and_render(lfm::client::loader::FileSource::open(&p).unwrap());
     }
     let empty = lfm::model::Model {
         geometry: lfm::model::Geometry {
@@ -641,8 +641,7 @@ fn every_fixture_and_crafted_archive_renders_or_is_refused_without_a_panic() {
     };
     let path = dir.path().join("empty.lfm");
     lfm::archive::write(&path, &empty, &Default::default()).unwrap();
-    let (terms, err, imgs) =
-        feed_and_render(lfm::archive::loader::FileSource::open(&path).unwrap());
+    let (terms, err, imgs) = feed_and_render(lfm::client::loader::FileSource::open(&path).unwrap());
     assert_eq!((terms.len(), err), (0, None));
     assert!(imgs[0].iter().all(Option::is_none));
 }
@@ -802,7 +801,7 @@ fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
     let render_all = |name: &str| {
         let p = fixtures.join(name);
         let (terms, err, imgs) = feed_and_render_from(
-            lfm::archive::loader::FileSource::open(&p).unwrap(),
+            lfm::client::loader::FileSource::open(&p).unwrap(),
             Some(cam.clone()),
         );
         assert_eq!((terms, err), (vec![1, 2, 3], None), "{name}");

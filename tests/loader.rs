@@ -4,8 +4,9 @@
 //! resumed from the first byte not received, and a corrupt chunk ends the
 //! load after the terms before it.
 
-use lfm::archive::loader::{self, FileSource, Progress, RETRIES, Source};
-use lfm::archive::{self, ArchiveError, Assembler};
+use lfm::archive::{self, Assembler};
+use lfm::client::ClientError;
+use lfm::client::loader::{self, FileSource, Progress, RETRIES, Source};
 use std::path::Path;
 
 fn fixture(name: &str) -> std::path::PathBuf {
@@ -77,7 +78,7 @@ fn over_http_only_the_asked_for_terms_are_fetched() {
     let (_dir, bytes, base, stop) = serve_strip();
     let url = format!("{base}/archives/strip.lfm");
     let (a, terms, _, last) = collect(loader::spawn(
-        archive::http::Remote::new(&url).unwrap(),
+        lfm::client::http::Remote::new(&url).unwrap(),
         Some(1),
     ));
     let Progress::Done { bytes: fetched } = last else {
@@ -116,12 +117,12 @@ impl Flaky {
 }
 
 impl Source for Flaky {
-    fn read_at(&mut self, offset: u64, len: u64) -> lfm::archive::Result<Vec<u8>> {
+    fn read_at(&mut self, offset: u64, len: u64) -> lfm::client::Result<Vec<u8>> {
         self.asked.lock().unwrap().push((offset, len));
         let end = (offset + len).min(self.bytes.len() as u64);
         if self.failures_left > 0 && offset < self.at && end > self.at {
             self.failures_left -= 1;
-            return Err(ArchiveError::Http {
+            return Err(ClientError::Http {
                 url: "memory".into(),
                 why: format!("connection reset after byte {}", self.at),
             });
@@ -158,7 +159,7 @@ fn retries_wait_longer_each_time_and_count_a_streak_of_failures_only() {
     let t1 = archive::format::prefix_end(full.header().unwrap(), full.toc(), Some(1));
     struct Twice(Flaky, Flaky);
     impl Source for Twice {
-        fn read_at(&mut self, offset: u64, len: u64) -> lfm::archive::Result<Vec<u8>> {
+        fn read_at(&mut self, offset: u64, len: u64) -> lfm::client::Result<Vec<u8>> {
             let a = self.0.read_at(offset, len)?;
             let b = self.1.read_at(offset, len)?;
             assert_eq!(a, b);
@@ -322,9 +323,9 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
 fn an_https_url_is_refused_at_once_with_the_reason() {
     let url = "https://example.invalid/a.lfm";
     for err in [
-        archive::http::Remote::new(url).err().unwrap(),
+        lfm::client::http::Remote::new(url).err().unwrap(),
         loader::open(url, false, None).err().unwrap(),
-        archive::http::read_url(url, None).err().unwrap(),
+        lfm::client::http::read_url(url, None).err().unwrap(),
     ] {
         let msg = err.to_string();
         assert!(msg.contains(url) && msg.contains("without TLS"), "{msg}");

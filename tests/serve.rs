@@ -5,7 +5,8 @@
 use crate::util;
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use lfm::archive::{self, http as remote};
+use lfm::archive;
+use lfm::client::http as remote;
 use std::path::{Path, PathBuf};
 use tower::ServiceExt;
 
@@ -91,6 +92,7 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
         "decoder.js",
         "model.js",
         "renderer.js",
+        "routes.js",
         "session.js",
         "source.js",
         "worker.js",

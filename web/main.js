@@ -10,6 +10,7 @@ import { Loader } from './archive.js';
 import { FetchSource, FileSource } from './source.js';
 import { Renderer } from './renderer.js';
 import { Orbit } from './controls.js';
+import { route } from './routes.js';
 import { DecodeSession, nativeZstd } from './session.js';
 
 const params = new URLSearchParams(location.search);
@@ -48,7 +49,7 @@ const state = {
 
 function showList() {
   $('list').hidden = false;
-  fetch('api/archives').then((r) => {
+  fetch(route('list')).then((r) => {
     if (!r.ok) throw new Error(`HTTP ${r.status}`);
     return r.json();
   }).then((j) => {
@@ -338,9 +339,9 @@ function main() {
   const name = params.get('archive');
   const url = params.get('url');
   if (name) {
-    const stream = params.get('stream') === '1' ? `api/archives/${encodeURIComponent(name)}/stream${params.get('rate') ? `?rate=${encodeURIComponent(params.get('rate'))}` : ''}` : null;
+    const stream = params.get('stream') === '1' ? `${route('stream', name)}${params.get('rate') ? `?rate=${encodeURIComponent(params.get('rate'))}` : ''}` : null;
     $('title').textContent = name;
-    startViewer(new FetchSource(new URL(`archives/${encodeURIComponent(name)}.lfm`, location.href).href), stream);
+    startViewer(new FetchSource(new URL(route('file', name), location.href).href), stream);
   } else if (url) {
     $('title').textContent = url;
     startViewer(new FetchSource(new URL(url, location.href).href), null);

@@ -5,14 +5,14 @@
 //! [`write()`] streams a [`Model`](crate::model::Model) to a file atomically. [`Decoder`] is the one
 //! push decoder: bytes go in, in any slicing, and the manifest, the geometry
 //! and each term's chunks come out as they complete; [`read_file`] and the
-//! HTTP range reader ([`http`]) and the clients are thin wrappers over it.
+//! clients ([`crate::client`]: files in pieces, HTTP ranges, the stream) are
+//! thin wrappers over it. Nothing here speaks HTTP.
 
 mod assemble;
 mod decode;
 pub mod format;
-pub mod http;
+mod head;
 mod layout;
-pub mod loader;
 mod parse;
 mod quantise;
 mod read;
@@ -22,11 +22,10 @@ mod writer;
 pub use assemble::{Assembler, Status};
 pub use decode::{AtlasPlace, Decoder, Event, GeometryChunk, TermChunk, ViewPlace};
 pub use format::{Header, TocEntry};
+pub use head::read_head;
 pub use layout::{GroupLayout, Layout};
 pub use read::{read_bytes, read_file, read_stream};
-pub use validate::{
-    Inspection, Outcome, Validation, inspect_bytes, read_head, validate, validate_bytes,
-};
+pub use validate::{Inspection, Outcome, Validation, inspect_bytes, validate, validate_bytes};
 pub use writer::{WriteInfo, write, write_to};
 
 use std::path::PathBuf;
@@ -85,14 +84,6 @@ pub enum ArchiveError {
         /// The operating system's reason.
         #[source]
         source: std::io::Error,
-    },
-    /// An HTTP read failed.
-    #[error("{url}: {why}")]
-    Http {
-        /// The URL.
-        url: String,
-        /// What went wrong (status, connection, a bad Content-Range).
-        why: String,
     },
     /// The model cannot be stored as it is (a non-finite value, a size out of range).
     #[error("{path}: not written: {why}")]

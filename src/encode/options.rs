@@ -58,7 +58,7 @@ pub const HIGHLIGHT_SHARE: f64 = 0.25;
 /// for 0.6 MB (19 %) fewer bytes.
 pub const BACK_SIDE_TERMS: usize = 1;
 
-/// Encoder settings; `Default` gives the values the README states.
+/// Encoder settings; `Default` gives the values `docs/encoder.md` states.
 #[derive(Debug, Clone)]
 pub struct Options {
     /// Edge (paper) or vertex (Chen et al.) partition.

@@ -38,8 +38,8 @@ pub(super) async fn list(State(st): State<AppState>) -> ApiResult<Response> {
                 "terms": m.header.terms,
                 "triangles": m.manifest.as_ref().map(|x| x.capture.triangles),
                 "etag": m.etag,
-                "url": format!("/archives/{}.lfm", m.name),
-                "stream": format!("/api/archives/{}/stream", m.name),
+                "url": crate::routes::file(&m.name),
+                "stream": crate::routes::stream(&m.name),
             })
         })
         .collect();

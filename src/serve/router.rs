@@ -8,6 +8,7 @@ use super::front::{Front, FrontLayer};
 use super::handlers::{healthz, list, manifest, raw, raw_now, stream};
 use super::library::Library;
 use super::web;
+use crate::routes;
 use axum::Router;
 use axum::http::{Method, Request, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -70,7 +71,7 @@ impl Dispatch {
         }
         // One plain path segment: what the router's `{file}` would match,
         // less percent-encoding (the router decodes it).
-        let file = req.uri().path().strip_prefix("/archives/")?;
+        let file = req.uri().path().strip_prefix(crate::routes::FILE_PREFIX)?;
         if file.is_empty() || file.contains(['/', '%']) {
             return None;
         }
@@ -106,11 +107,11 @@ fn dispatch(dir: &Path, config: &Config) -> Result<Dispatch, ServeError> {
         .route("/", get(web::index))
         .route("/{file}", get(web::file))
         .route("/vendor/zstd/{file}", get(web::vendored))
-        .route("/healthz", get(healthz))
-        .route("/api/archives", get(list))
-        .route("/api/archives/{name}", get(manifest))
-        .route("/api/archives/{name}/stream", get(stream))
-        .route("/archives/{file}", get(raw))
+        .route(routes::HEALTH, get(healthz))
+        .route(routes::LIST, get(list))
+        .route(routes::pattern::MANIFEST, get(manifest))
+        .route(routes::pattern::STREAM, get(stream))
+        .route(routes::pattern::FILE, get(raw))
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .with_state(state.clone());

@@ -21,6 +21,7 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("decoder.js", JS, include_str!("../../web/decoder.js")),
     ("model.js", JS, include_str!("../../web/model.js")),
     ("renderer.js", JS, include_str!("../../web/renderer.js")),
+    ("routes.js", JS, include_str!("../../web/routes.js")),
     ("session.js", JS, include_str!("../../web/session.js")),
     ("source.js", JS, include_str!("../../web/source.js")),
     ("worker.js", JS, include_str!("../../web/worker.js")),

@@ -87,10 +87,8 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
     }
     // Over a throttled read: first byte to first frame (geometry), to the
     // first frame with term 1, and to the last term's frame.
-    let src = lfm::archive::loader::Throttled::new(
-        lfm::archive::loader::FileSource::open(archive)?,
-        rate,
-    );
+    let src =
+        lfm::client::loader::Throttled::new(lfm::client::loader::FileSource::open(archive)?, rate);
     let mut client = Headless::new()?;
     let limits = client.ctx.device.limits();
     let start = Instant::now();

@@ -435,7 +435,7 @@ fn run(cli: Cli) -> Result<()> {
             no_verify,
         } => {
             let ins = if is_url(&archive) {
-                lfm::archive::http::inspect_url(&archive, !no_verify)?
+                lfm::client::http::inspect_url(&archive, !no_verify)?
             } else {
                 let bytes = read_archive_bytes(Path::new(&archive))?;
                 lfm::archive::inspect_bytes(&bytes, !no_verify).with_context(|| archive.clone())?
@@ -445,7 +445,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Validate { archive, json } => {
             let bytes = if is_url(&archive) {
-                lfm::archive::http::fetch_url(&archive)?
+                lfm::client::http::fetch_url(&archive)?
             } else {
                 read_archive_bytes(Path::new(&archive))?
             };
@@ -707,7 +707,7 @@ fn warn_partial(capture: &Path, share: f64) {
 }
 
 fn is_url(s: &str) -> bool {
-    lfm::archive::http::is_url(s)
+    lfm::client::http::is_url(s)
 }
 
 /// Serves `dir` with lfm-serve's router until Ctrl-C or SIGTERM.
@@ -719,9 +719,12 @@ fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
     };
     lfm::serve::init_tracing();
     lfm::serve::run(config, |url| {
+        use lfm::routes;
         println!("serving {} at {url}  (Ctrl-C stops)", dir.display());
-        println!("  {url}api/archives   {url}archives/demo.lfm   {url}api/archives/demo/stream?terms=2&rate=2000000");
-        println!("  open it in the viewer: lfm view {url}archives/demo.lfm   (or add --stream --rate 2000000)");
+        let base = url.trim_end_matches('/');
+        let (list, file, stream) = (routes::LIST, routes::file("demo"), routes::stream("demo"));
+        println!("  {base}{list}   {base}{file}   {base}{stream}?terms=2&rate=2000000");
+        println!("  open it in the viewer: lfm view {base}{file}   (or add --stream --rate 2000000)");
         println!("  or in a browser: {url}?archive=demo   (throttled: {url}?archive=demo&stream=1&rate=2000000)");
     })
     .context("serving the demo folder (--addr picks another address, --no-serve skips serving)")?;
@@ -731,7 +734,7 @@ fn serve_folder(dir: &Path, addr: &str) -> Result<()> {
 fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool) -> Result<()> {
     let capture = Capture::open(capture_dir)?;
     let (asm, status) = if is_url(archive) {
-        let (asm, status, fetched) = lfm::archive::http::read_url(archive, terms)?;
+        let (asm, status, fetched) = lfm::client::http::read_url(archive, terms)?;
         eprintln!("{archive}: fetched {fetched} bytes");
         (asm, status)
     } else {

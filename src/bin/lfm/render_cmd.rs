@@ -99,7 +99,7 @@ pub fn run(a: RenderArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create", a.out.display()))?;
-    let source = lfm::archive::loader::open(&a.archive, a.stream, a.rate)?;
+    let source = lfm::client::loader::open(&a.archive, a.stream, a.rate)?;
     let mut gpu = Headless::new()?;
     eprintln!("lfm render: {}", gpu.ctx.describe());
     let limits = gpu.ctx.device.limits();

@@ -176,7 +176,7 @@ impl App {
         );
         let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, view_format, Default::default());
         let source =
-            lfm::archive::loader::open(&self.args.archive, self.args.stream, self.args.rate)?;
+            lfm::client::loader::open(&self.args.archive, self.args.stream, self.args.rate)?;
         let proxy = self.proxy.clone();
         self.updates = Some(feed::spawn(
             source,

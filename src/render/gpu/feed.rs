@@ -1,12 +1,12 @@
 //! The progressive feed the clients share: the archive loader
-//! ([`crate::archive::loader`]: a file in pieces, HTTP ranges, or the stream
+//! ([`crate::client::loader`]: a file in pieces, HTTP ranges, or the stream
 //! route with range fallback) on one thread, and on another the assembler
 //! and the packing of each completed term into a staging buffer. The render
 //! thread receives [`Update`]s and only records copies between frames.
 
 use super::upload::{GeometryData, TermUpload, pack_term};
-use crate::archive::loader::{self, Progress, Source};
 use crate::archive::{Assembler, Event};
+use crate::client::loader::{self, Progress, Source};
 use std::sync::mpsc;
 
 /// What the feed sends, in order.
@@ -81,25 +81,16 @@ pub fn spawn(
             if held && !matches!(p, Progress::Event(_)) {
                 // The coarse chunk never came (the load stopped after the
                 // geometry): send the geometry alone.
-                if let Some(g) = asm.geometry() {
-                    held = false;
-                    match geometry_update(&asm, g, &[], max_terms, &limits) {
-                        Ok((data, bounds, bytes)) => {
-                            packed = vec![false; data.layout.layers as usize];
-                            layout = Some(data.layout.clone());
-                            if !send(Update::Geometry {
-                                data: Box::new(data),
-                                bounds,
-                                bytes,
-                            }) {
-                                return;
-                            }
-                        }
-                        Err(e) => {
-                            send(Update::Failed(e));
-                            return;
-                        }
-                    }
+                held = false;
+                if !send_geometry(
+                    &asm,
+                    false,
+                    max_terms,
+                    &limits,
+                    (&mut packed, &mut layout),
+                    &send,
+                ) {
+                    return;
                 }
             }
             let ok = match p {
@@ -110,10 +101,11 @@ pub fn spawn(
                     };
                     // The geometry goes out with the coarse level when the
                     // archive has one (the chunk right after it).
-                    let coarse_next = asm
-                        .toc()
-                        .get(2)
-                        .is_some_and(|e| e.kind == crate::archive::format::KIND_COARSE);
+                    let coarse_next = asm.header().is_some_and(|h| h.major >= 2)
+                        && asm
+                            .toc()
+                            .get(2)
+                            .is_some_and(|e| e.kind == crate::archive::format::KIND_COARSE);
                     let geometry = match &ev {
                         Event::Geometry(_) => !coarse_next,
                         Event::Coarse(_) => true,
@@ -131,24 +123,17 @@ pub fn spawn(
                     {
                         return;
                     }
-                    if geometry && let Some(g) = asm.geometry() {
+                    if geometry {
                         held = false;
-                        match geometry_update(&asm, g, asm.coarse(), max_terms, &limits) {
-                            Ok((data, bounds, bytes)) => {
-                                packed = vec![false; data.layout.layers as usize];
-                                layout = Some(data.layout.clone());
-                                if !send(Update::Geometry {
-                                    data: Box::new(data),
-                                    bounds,
-                                    bytes,
-                                }) {
-                                    return;
-                                }
-                            }
-                            Err(e) => {
-                                send(Update::Failed(e));
-                                return;
-                            }
+                        if !send_geometry(
+                            &asm,
+                            true,
+                            max_terms,
+                            &limits,
+                            (&mut packed, &mut layout),
+                            &send,
+                        ) {
+                            return;
                         }
                     }
                     true
@@ -184,6 +169,38 @@ pub fn spawn(
         }
     });
     rx
+}
+
+/// Sends the geometry's update (with the coarse level when `coarse`) and
+/// keeps its layout and an empty slot table in `kept`; false when the feed
+/// must stop (the receiver is gone, or the model does not fit the device).
+fn send_geometry(
+    asm: &Assembler,
+    coarse: bool,
+    max_terms: Option<usize>,
+    limits: &wgpu::Limits,
+    kept: (&mut Vec<bool>, &mut Option<super::layout::GpuLayout>),
+    send: &impl Fn(Update) -> bool,
+) -> bool {
+    let Some(g) = asm.geometry() else {
+        return true;
+    };
+    let colours = if coarse { asm.coarse() } else { &[] };
+    match geometry_update(asm, g, colours, max_terms, limits) {
+        Ok((data, bounds, bytes)) => {
+            *kept.0 = vec![false; data.layout.layers as usize];
+            *kept.1 = Some(data.layout.clone());
+            send(Update::Geometry {
+                data: Box::new(data),
+                bounds,
+                bytes,
+            })
+        }
+        Err(e) => {
+            send(Update::Failed(e));
+            false
+        }
+    }
 }
 
 /// A bounding sphere: centre, radius.

@@ -8,10 +8,11 @@
 //! row before the loader gives up;
 //! whatever was sent before stays valid.
 
-use super::decode::{Decoder, Event};
-use super::format::{KIND_COARSE, KIND_GEOMETRY, KIND_TERM, TocEntry};
-use super::validate::read_head;
-use super::{ArchiveError, Result};
+use super::{ClientError, Result};
+use crate::archive::ArchiveError;
+use crate::archive::format::{KIND_COARSE, KIND_GEOMETRY, KIND_TERM, TocEntry};
+use crate::archive::read_head;
+use crate::archive::{Decoder, Event};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 
@@ -71,12 +72,8 @@ impl<S: Source> Source for Throttled<S> {
 /// (`…/archives/NAME.lfm` → `…/api/archives/NAME/stream`, with `rate=`
 /// bytes per second when given), or `None` for a URL of another shape.
 pub fn stream_url(file_url: &str, rate: Option<u64>) -> Option<String> {
-    let (base, file) = file_url.rsplit_once("/archives/")?;
-    let name = file.strip_suffix(".lfm")?;
-    if name.is_empty() || name.contains(['/', '?', '#']) {
-        return None;
-    }
-    let mut url = format!("{base}/api/archives/{name}/stream");
+    let (base, name) = crate::routes::split_file_url(file_url)?;
+    let mut url = format!("{base}{}", crate::routes::stream(name));
     if let Some(r) = rate {
         url.push_str(&format!("?rate={r}"));
     }
@@ -91,13 +88,13 @@ pub fn open(archive: &str, stream: bool, rate: Option<u64>) -> Result<Box<dyn So
     let is_url = super::http::is_url(archive);
     if stream {
         if !is_url {
-            return Err(ArchiveError::Http {
+            return Err(ClientError::Http {
                 url: archive.to_string(),
                 why: "--stream needs an lfm-serve URL (http://HOST/archives/NAME.lfm)".into(),
             });
         }
         let Some(s) = stream_url(archive, rate) else {
-            return Err(ArchiveError::Http {
+            return Err(ClientError::Http {
                 url: archive.to_string(),
                 why: "--stream needs an lfm-serve URL of the form http://HOST/archives/NAME.lfm"
                     .into(),
@@ -215,7 +212,7 @@ impl Source for StreamSource {
             Err(e) => {
                 self.pos = None;
                 self.stream = None;
-                Err(ArchiveError::Http {
+                Err(ClientError::Http {
                     url: self.stream_url.clone(),
                     why: format!("stream broke at byte {offset}+: {e}"),
                 })
@@ -323,7 +320,11 @@ pub fn load(
         return Ok(fed);
     }
     let (Some(h), toc) = (d.header().copied(), d.toc().to_vec()) else {
-        return Err(ArchiveError::corrupt("header", "no header in the head"));
+        return Err(ArchiveError::Corrupt {
+            what: "header".into(),
+            why: "no header in the head".into(),
+        }
+        .into());
     };
     let want = max_terms.unwrap_or(h.terms as usize).min(h.terms as usize);
     // One read per term: through its last chunk (and any chunk of an
@@ -354,11 +355,11 @@ pub fn load(
                 // *Validation*), which ends the load with the terms it holds.
                 Ok(b) if b.is_empty() && d.position() == fed => return Ok(fed),
                 Ok(b) if b.is_empty() => {
-                    return Err(ArchiveError::Truncated {
+                    return Err(ClientError::from(ArchiveError::Truncated {
                         what: "archive".into(),
                         have: fed,
                         need: end,
-                    });
+                    }));
                 }
                 Ok(b) => {
                     tries = 0;

@@ -4,11 +4,11 @@
 //! through the push decoder. Servers that ignore `Range` (200 with the whole
 //! file) still work; only more bytes travel.
 
-use super::assemble::{Assembler, Status};
-use super::format::prefix_end;
-use super::read::read_stream;
-use super::validate::{Inspection, inspect_bytes, read_head};
-use super::{ArchiveError, Result};
+use super::{ClientError, Result};
+use crate::archive::format::prefix_end;
+use crate::archive::read_stream;
+use crate::archive::{Assembler, Status};
+use crate::archive::{Inspection, inspect_bytes, read_head};
 use std::io::Read;
 use std::time::Duration;
 
@@ -32,7 +32,7 @@ pub struct Remote {
 /// the connection, with a TLS error that does not say why.
 pub fn check_url(url: &str) -> Result<()> {
     if url.to_ascii_lowercase().starts_with("https://") {
-        return Err(ArchiveError::Http {
+        return Err(ClientError::Http {
             url: url.to_string(),
             why: "https:// is not supported: this lfm is built without TLS; fetch the file first \
                   (curl -O URL) and open it as a file, or reach the host over http://"
@@ -71,8 +71,8 @@ impl Remote {
         self.len
     }
 
-    fn err(&self, why: impl Into<String>) -> ArchiveError {
-        ArchiveError::Http {
+    fn err(&self, why: impl Into<String>) -> ClientError {
+        ClientError::Http {
             url: self.url.clone(),
             why: why.into(),
         }
@@ -159,7 +159,7 @@ impl Remote {
         let url = self.url.clone();
         Counting(r, &mut self.fetched)
             .read_to_end(&mut out)
-            .map_err(|e| ArchiveError::Http {
+            .map_err(|e| ClientError::Http {
                 url,
                 why: e.to_string(),
             })?;
@@ -179,7 +179,7 @@ impl<R: Read> Read for Counting<'_, R> {
 }
 
 /// Decodes the archive at `url` up to `max_terms` terms, fetching only the
-/// head and the bytes those terms need. Returns what [`super::read_file`]
+/// head and the bytes those terms need. Returns what [`crate::archive::read_file`]
 /// does and the body bytes fetched.
 pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Status, u64)> {
     let mut remote = Remote::new(url)?;
@@ -194,7 +194,7 @@ pub fn read_url(url: &str, max_terms: Option<usize>) -> Result<(Assembler, Statu
     };
     let mut fetched = remote.fetched;
     let mut reader = std::io::Cursor::new(head).chain(Counting(rest, &mut fetched));
-    let (asm, status) = read_stream(&mut reader, max_terms).map_err(|e| ArchiveError::Http {
+    let (asm, status) = read_stream(&mut reader, max_terms).map_err(|e| ClientError::Http {
         url: url.to_string(),
         why: e.to_string(),
     })?;
@@ -209,7 +209,7 @@ pub fn inspect_url(url: &str, verify: bool) -> Result<Inspection> {
     let mut remote = Remote::new(url)?;
     if verify {
         let all = remote.all()?;
-        return inspect_bytes(&all, true);
+        return Ok(inspect_bytes(&all, true)?);
     }
     let head = remote.head()?;
     let mut insp = inspect_bytes(&head, false)?;
