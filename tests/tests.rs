@@ -16,6 +16,7 @@ mod formats;
 mod golden;
 #[cfg(feature = "gpu")]
 mod gpu;
+mod layering;
 mod loader;
 mod partition;
 mod serve;

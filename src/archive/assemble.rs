@@ -2,7 +2,8 @@
 //! each complete term exactly the terms complete so far (spec: *Assembling
 //! the model*).
 
-use super::decode::{Event, GeometryChunk, TermChunk};
+use super::chunks::{GeometryChunk, TermChunk};
+use super::decode::Event;
 use super::format::*;
 use super::{ArchiveError, Manifest, Result};
 use crate::model::{ElementMaps, Geometry, Model, Term};

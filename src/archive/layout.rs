@@ -1,7 +1,7 @@
 //! Where each triangle's surface patches sit in its group's atlas, and which
 //! group stores each element's view maps (spec: *Atlas*, *View groups*).
 
-use super::decode::{AtlasPlace, ViewPlace};
+use super::chunks::{AtlasPlace, ViewPlace};
 use crate::model::Geometry;
 
 /// Largest atlas page side, in texels: a safe texture size on every GPU.

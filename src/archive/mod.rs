@@ -9,6 +9,7 @@
 //! thin wrappers over it. Nothing here speaks HTTP.
 
 mod assemble;
+mod chunks;
 mod decode;
 pub mod format;
 mod head;
@@ -20,7 +21,8 @@ mod validate;
 mod writer;
 
 pub use assemble::{Assembler, Status};
-pub use decode::{AtlasPlace, Decoder, Event, GeometryChunk, TermChunk, ViewPlace};
+pub use chunks::{AtlasPlace, GeometryChunk, TermChunk, ViewPlace};
+pub use decode::{Decoder, Event};
 pub use format::{Header, TocEntry};
 pub use head::read_head;
 pub use layout::{GroupLayout, Layout};

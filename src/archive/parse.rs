@@ -1,7 +1,7 @@
 //! The chunk parsers: the geometry chunk and term chunks, bytes to values,
 //! every count checked against the bytes present before anything is allocated.
 
-use super::decode::{AtlasPlace, GeometryChunk, TermChunk, ViewPlace};
+use super::chunks::{AtlasPlace, GeometryChunk, TermChunk, ViewPlace};
 use super::format::*;
 use crate::model::{
     Element, Geometry, Partition, disc_cells, disc_sources, expand_disc, texel_count,

@@ -1,21 +1,17 @@
 //! Response bodies read from disk in bounded pieces: at most one piece
-//! ([`PIECE`], or less when throttled) is in memory per response, whatever
+//! ([`super::disk::PIECE`], or less when throttled) is in memory per response, whatever
 //! the archive's size. Each piece is one positioned read on the blocking
 //! pool straight into the buffer hyper sends (no seek, no second copy), so
 //! responses can share one handle per archive. A client that stops reading stops the reads (the body is
 //! polled only as the socket drains); one that disconnects drops the body
 //! and with it the file.
 
+use super::disk::PIECE;
 use axum::body::Body;
 use bytes::Bytes;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::time::Instant;
-
-/// Largest piece read and sent at once: 256 KiB makes a quarter of the
-/// blocking-pool trips of 64 KiB on whole-file GETs and keeps 1,000
-/// unthrottled clients under 256 MiB of buffers.
-pub const PIECE: u64 = 256 * 1024;
 
 /// One part of a body.
 #[derive(Debug, Clone)]
@@ -156,17 +152,4 @@ async fn pace(s: &mut State, n: u64) {
         tokio::time::sleep_until(due).await;
     }
     s.sent += n;
-}
-
-/// Exactly `n` bytes at `at`, by a positioned read (the handle is shared
-/// between responses); a file that shrank under us is an error.
-pub fn read_exact_at(file: &std::fs::File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
-    let buf = super::library::read_at(file, at, n)?;
-    if (buf.len() as u64) < n {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::UnexpectedEof,
-            "the archive shrank while it was being sent",
-        ));
-    }
-    Ok(buf)
 }

@@ -16,7 +16,7 @@ use std::fs::File;
 use std::sync::{Arc, Mutex};
 
 /// Block size: the body's piece size, so a whole-file GET streams blocks.
-pub const BLOCK: u64 = super::body::PIECE;
+pub const BLOCK: u64 = super::disk::PIECE;
 
 struct Entry {
     bytes: Bytes,
@@ -91,7 +91,7 @@ impl BlockCache {
     ) -> std::io::Result<Vec<Bytes>> {
         if self.capacity == 0 || len > self.capacity / 2 {
             // Off, or a request too big to keep: read it through.
-            return Ok(vec![Bytes::from(super::body::read_exact_at(
+            return Ok(vec![Bytes::from(super::disk::read_exact_at(
                 file, start, len,
             )?)]);
         }
@@ -102,13 +102,13 @@ impl BlockCache {
             }
             let at = b * BLOCK;
             let n = BLOCK.min(file_len.saturating_sub(at));
-            let bytes = super::sendfile::block(super::body::read_exact_at(file, at, n)?, file, at);
+            let bytes = super::sendfile::block(super::disk::read_exact_at(file, at, n)?, file, at);
             self.insert(id, b, bytes);
         }
         match self.get(id, start, len) {
             Some(v) => Ok(v),
             // Evicted meanwhile by other requests: read it through.
-            None => Ok(vec![Bytes::from(super::body::read_exact_at(
+            None => Ok(vec![Bytes::from(super::disk::read_exact_at(
                 file, start, len,
             )?)]),
         }

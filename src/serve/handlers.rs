@@ -5,7 +5,7 @@ use super::body::{self, Segment};
 use super::error::{ApiError, ApiResult};
 use super::library::{self, Meta};
 use super::ranges::{self, Plan};
-use super::router::AppState;
+use super::state::AppState;
 use super::{ARCHIVE_TYPE, MIN_RATE};
 use axum::extract::{Path as UrlPath, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
@@ -240,7 +240,7 @@ fn plan_for(headers: &HeaderMap, m: &Meta) -> Plan {
 /// A single range small enough to answer in one piece: (start, length).
 fn small_range(plan: &Plan, is_head: bool) -> Option<(u64, u64)> {
     match plan {
-        Plan::Partial(r) if !is_head && r.end() - r.start() < body::PIECE => {
+        Plan::Partial(r) if !is_head && r.end() - r.start() < super::disk::PIECE => {
             Some((*r.start(), r.end() - r.start() + 1))
         }
         _ => None,

@@ -3,6 +3,7 @@
 //! archive is seen at once and an unchanged one is parsed once.
 
 use super::cache::BlockCache;
+use super::disk::read_at;
 use super::error::ApiError;
 use crate::archive::{Header, Manifest, TocEntry, inspect_bytes, read_head};
 use std::collections::HashMap;
@@ -404,27 +405,6 @@ fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, Ap
         toc: insp.chunks,
         manifest: insp.manifest,
     })
-}
-
-/// Reads up to `n` bytes at `at` (fewer at the end of the file) without
-/// moving the handle's offset, so one handle serves many readers.
-pub(super) fn read_at(file: &File, at: u64, n: u64) -> std::io::Result<Vec<u8>> {
-    let mut out = vec![0u8; n as usize];
-    let mut got = 0;
-    while got < out.len() {
-        #[cfg(unix)]
-        let r = std::os::unix::fs::FileExt::read_at(file, &mut out[got..], at + got as u64);
-        #[cfg(not(unix))]
-        let r = std::os::windows::fs::FileExt::seek_read(file, &mut out[got..], at + got as u64);
-        match r {
-            Ok(0) => break,
-            Ok(k) => got += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    out.truncate(got);
-    Ok(out)
 }
 
 #[cfg(test)]

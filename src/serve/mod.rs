@@ -11,6 +11,7 @@
 mod body;
 mod cache;
 mod conn;
+mod disk;
 mod error;
 mod front;
 mod handlers;
@@ -19,6 +20,7 @@ pub mod ranges;
 mod router;
 mod runtime;
 mod sendfile;
+mod state;
 mod web;
 
 pub use error::ServeError;

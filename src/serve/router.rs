@@ -7,6 +7,7 @@ use super::error::{ApiError, ServeError};
 use super::front::{Front, FrontLayer};
 use super::handlers::{healthz, list, manifest, raw, raw_now, stream};
 use super::library::Library;
+use super::state::AppState;
 use super::web;
 use crate::routes;
 use axum::Router;
@@ -21,12 +22,6 @@ use std::path::Path;
 use std::sync::Arc;
 use std::task::{Context, Poll};
 use tower::{Layer, Service};
-
-/// Shared state of the handlers.
-#[derive(Clone)]
-pub struct AppState {
-    pub(super) library: Arc<Library>,
-}
 
 /// The server's service: the router, with the raw-file route's fast path
 /// in front of it, inside the layer every request passes.

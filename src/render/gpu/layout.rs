@@ -1,5 +1,5 @@
 //! The GPU layout ([`crate::render::atlas`], which needs no device) against
-//! a device's limits.
+//! a device: its limits and the map textures' format.
 
 pub use crate::render::atlas::*;
 
@@ -14,5 +14,28 @@ pub fn texture_limits(limits: &wgpu::Limits) -> TextureLimits {
 impl From<TooLarge> for super::GpuError {
     fn from(e: TooLarge) -> super::GpuError {
         super::GpuError::TooLarge(e.0)
+    }
+}
+
+/// Format of the map textures: RGBA32F where the device filters it
+/// (float32-filterable), else RGBA16F (1e-3 relative, finer than the
+/// archive's 8-bit maps).
+pub fn map_format(device: &wgpu::Device) -> wgpu::TextureFormat {
+    if device
+        .features()
+        .contains(wgpu::Features::FLOAT32_FILTERABLE)
+    {
+        wgpu::TextureFormat::Rgba32Float
+    } else {
+        wgpu::TextureFormat::Rgba16Float
+    }
+}
+
+/// Bytes per texel of a map format (RGBA32F or RGBA16F).
+pub fn texel_bytes(f: wgpu::TextureFormat) -> u32 {
+    if f == wgpu::TextureFormat::Rgba32Float {
+        16
+    } else {
+        8
     }
 }

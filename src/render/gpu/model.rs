@@ -2,25 +2,10 @@
 //! arrays allocated once at full size, and each term slot copied in once.
 
 use super::GpuError;
-use super::layout::{GpuLayout, GroupUniform, array_layers};
+use super::layout::{GpuLayout, GroupUniform, array_layers, map_format, texel_bytes};
 use super::pipelines::Layouts;
 use super::upload::{GeometryData, TermUpload};
 use wgpu::util::DeviceExt;
-
-/// Format of the map textures.
-/// Format of the map textures: RGBA32F where the device filters it
-/// (float32-filterable), else RGBA16F (1e-3 relative, finer than the
-/// archive's 8-bit maps).
-pub fn map_format(device: &wgpu::Device) -> wgpu::TextureFormat {
-    if device
-        .features()
-        .contains(wgpu::Features::FLOAT32_FILTERABLE)
-    {
-        wgpu::TextureFormat::Rgba32Float
-    } else {
-        wgpu::TextureFormat::Rgba16Float
-    }
-}
 
 /// One size group's textures.
 #[derive(Debug)]
@@ -189,7 +174,7 @@ impl GpuModel {
                 GroupGpu { texture, bind }
             })
             .collect();
-        let bytes = l.texture_bytes() / 16 * super::upload::texel_bytes(map_format(device)) as u64
+        let bytes = l.texture_bytes() / 16 * texel_bytes(map_format(device)) as u64
             + (std::mem::size_of_val(data.positions.as_slice())
                 + std::mem::size_of_val(data.triangles.as_slice())
                 + std::mem::size_of_val(data.elements.as_slice())) as u64;

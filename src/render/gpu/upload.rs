@@ -8,7 +8,9 @@
 //! element. The buffer is dropped after the copies are submitted.
 
 use super::GpuError;
-use super::layout::{ElementGpu, GpuLayout, PageCopy, pack_slot, texture_limits};
+use super::layout::{
+    ElementGpu, GpuLayout, PageCopy, map_format, pack_slot, texel_bytes, texture_limits,
+};
 use crate::model::{ElementMaps, Geometry};
 
 const _: () = assert!(crate::render::atlas::ROW_ALIGN == wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
@@ -82,15 +84,6 @@ impl GeometryData {
     }
 }
 
-/// Bytes per texel of a map format (RGBA32F or RGBA16F).
-pub fn texel_bytes(f: wgpu::TextureFormat) -> u32 {
-    if f == wgpu::TextureFormat::Rgba32Float {
-        16
-    } else {
-        8
-    }
-}
-
 /// Packs term slot `slot` of a model (its geometry and each element's
 /// terms) into a new staging buffer on `device` (any thread).
 pub fn pack_term(
@@ -100,7 +93,7 @@ pub fn pack_term(
     maps: &[ElementMaps],
     slot: usize,
 ) -> Result<TermUpload, GpuError> {
-    let texel = texel_bytes(super::model::map_format(device));
+    let texel = texel_bytes(map_format(device));
     // Mapped memory may be write-combined: pack into ordinary memory, then
     // copy it in with one write.
     let (copies, mut bytes) = pack_slot(layout, g, maps, slot, texel);
