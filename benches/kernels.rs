@@ -7,10 +7,11 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::{DVec3, Vec3};
-use lfm::capture::{Camera, LinearImage};
+use lfm::capture::LinearImage;
 use lfm::encode::factor::{PowerOptions, exact_svd, power_iteration};
 use lfm::encode::partition::weight_table;
 use lfm::encode::visibility::{DepthBuffer, SampleRule, sample_triangle};
+use lfm::model::Camera;
 use lfm::model::{Partition, texel_barycentrics};
 use lfm::raycast::Bvh;
 use std::hint::black_box;

@@ -5,7 +5,8 @@
 use crate::util::{self, write};
 use glam::{DMat3, DVec2, DVec3};
 use lfm::capture::Photo;
-use lfm::capture::{Camera, Capture, colmap, nerf};
+use lfm::capture::{Capture, colmap, nerf};
+use lfm::model::Camera;
 use std::fmt::Write as _;
 use std::path::Path;
 

@@ -205,7 +205,7 @@ fn check_example(fixture: &str, want_ycrcb: [f32; 3], want_rgb: [f32; 3], want_s
     assert_eq!(tr.srgb8, want_srgb8);
 
     // The CPU reference renderer: a 1 × 1 camera at the eye looking at p.
-    let cam = lfm::capture::Camera::look_at(
+    let cam = lfm::model::Camera::look_at(
         "example".into(),
         Default::default(),
         eye.as_dvec3(),

@@ -4,8 +4,9 @@
 //! triangle's visible share is known exactly from the geometry alone.
 
 use glam::{DVec3, Vec3};
-use lfm::capture::{Camera, LinearImage};
+use lfm::capture::LinearImage;
 use lfm::encode::visibility::{DepthBuffer, SampleRule, sample_triangle};
+use lfm::model::Camera;
 use lfm::model::texel_barycentrics;
 use lfm::raycast::Bvh;
 

@@ -8,7 +8,7 @@
 //! unless LFM_REQUIRE_BROWSER is set (CI sets it).
 
 use crate::util;
-use lfm::capture::Camera;
+use lfm::model::Camera;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;

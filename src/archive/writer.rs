@@ -19,8 +19,8 @@ const ZSTD_LEVEL: i32 = 9;
 pub struct WriteInfo {
     /// The coarsest quantisation step a map may take, as the error it makes
     /// in the displayed image (sRGB units, 1/255 = one 8-bit level; see
-    /// `archive::quantise`). 0: every map at its range / 255 (archive 2.1's
-    /// writer, and what `Default` gives, so fixtures keep their bytes).
+    /// `archive::quantise`). 0: every map at its range / 255 (what `Default`
+    /// gives, so fixtures keep their bytes).
     pub quantum: f32,
     /// How terms were chosen (`uniform`, `brightness`, `psnr=DB`).
     pub terms_rule: String,

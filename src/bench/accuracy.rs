@@ -77,7 +77,7 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ),
         v("edge-uniform-8bit", &|_| {}, Quantise::Archive8),
-        // Archive 2.1's writer: every map at its range / 255, no floor.
+        // Every map at its range / 255, no floor.
         v(
             "edge-uniform-8bit-range",
             &|o| o.quant_step = 0.0,
@@ -100,8 +100,8 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         out.push(v("edge-view16", &|o| o.view_res = 16, Quantise::None));
         out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
-        // The 2.0 encoder's levers, each switched back to 0.1 alone (each
-        // with its own sampling pass, charged to its encode time).
+        // The encoder's levers, each switched off alone (each with its own
+        // sampling pass, charged to its encode time).
         out.push(v(
             "edge-strict-sampling",
             &|o| o.sampling = crate::encode::visibility::SampleRule::Strict,
@@ -228,7 +228,7 @@ pub fn run(
 ) -> Result<(Accuracy, Vec<NamedFile>)> {
     let mut base = base.clone();
     base.terms = if a.quick { a.k_max.min(2) } else { a.k_max };
-    let test: Vec<&crate::capture::Camera> = capture
+    let test: Vec<&crate::model::Camera> = capture
         .test
         .iter()
         .take(if a.quick { 4 } else { usize::MAX })
@@ -473,8 +473,8 @@ mod tests {
 
     #[test]
     fn a_failed_archive_round_trip_is_an_error_not_the_unquantised_model() {
-        // A NaN map cannot be stored; the 8-bit row used to measure the
-        // float model instead, silently.
+        // A NaN map cannot be stored: the 8-bit row is an error, not a
+        // silent measurement of the float model.
         let mut g = crate::model::Geometry {
             positions: vec![glam::Vec3::ZERO, glam::Vec3::X, glam::Vec3::Y],
             normals: vec![glam::Vec3::Z; 3],
@@ -521,7 +521,7 @@ mod tests {
 
     #[test]
     fn an_image_that_cannot_be_encoded_is_an_error() {
-        // A zero-sized sheet has no PNG; it used to be written as an empty file.
+        // A zero-sized sheet has no PNG: an error, not an empty file.
         assert!(contact_sheet(0, 0, &[], &[]).is_err());
     }
 }

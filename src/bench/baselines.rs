@@ -5,7 +5,8 @@
 //! ULR's angular weights; its bytes are the photos' own).
 
 use crate::capture::Photo;
-use crate::capture::{Camera, Capture, CaptureError};
+use crate::capture::{Capture, CaptureError};
+use crate::model::Camera;
 use crate::model::{Geometry, texel_taps};
 use crate::raycast::Bvh;
 use crate::render::GBuffer;

@@ -5,7 +5,8 @@
 //! photos in `images/` or the folder itself. COLMAP has no split, so every
 //! [`HOLDOUT_EVERY`](super::HOLDOUT_EVERY)-th image by name is a test view.
 
-use super::{Camera, CaptureError, Result};
+use super::{CaptureError, Result};
+use crate::model::Camera;
 use glam::{DMat3, DQuat, DVec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -13,7 +13,6 @@ mod obj;
 mod ply;
 mod topology;
 
-pub use crate::model::Camera;
 pub use crate::model::{linear_to_srgb, srgb_to_linear};
 pub use camera::Photo;
 pub use image::LinearImage;
@@ -21,6 +20,8 @@ pub use info::CaptureInfo;
 pub use mesh::{Aabb, Mesh, area_weighted_normals};
 pub use obj::write_obj;
 pub use topology::{EdgeTable, NO_EDGE};
+
+use crate::model::Camera;
 
 use std::path::{Path, PathBuf};
 

@@ -6,7 +6,8 @@
 //! a `file_path` (extension optional) and a 4×4 camera-to-world
 //! `transform_matrix`; the camera looks down −Z with +Y up and +X right.
 
-use super::{Camera, CaptureError, Result};
+use super::{CaptureError, Result};
+use crate::model::Camera;
 use glam::{DMat4, DVec4};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

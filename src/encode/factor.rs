@@ -3,7 +3,7 @@
 //! positive "average" term.
 
 /// Power-iteration settings.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PowerOptions {
     /// Stop iterating a term when the view vector moves by less than
     /// √tolerance: σ, a Rayleigh quotient, is then right to about `tolerance`

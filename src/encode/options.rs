@@ -23,7 +23,7 @@ pub enum TermsRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TexelRule {
     /// Its longest side in the photo that shows it largest, rounded up
-    /// (v0.1's rule: sized for the closest view).
+    /// (sized for the closest view).
     Sharpest,
     /// The median over the photos that show it of its mean side, rounded:
     /// sized for the typical view, which is what the renders are compared
@@ -59,7 +59,7 @@ pub const HIGHLIGHT_SHARE: f64 = 0.25;
 pub const BACK_SIDE_TERMS: usize = 1;
 
 /// Encoder settings; `Default` gives the values `docs/encoder.md` states.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Options {
     /// Edge (paper) or vertex (Chen et al.) partition.
     pub partition: Partition,
@@ -105,11 +105,11 @@ pub struct Options {
     /// an element's views, against 1 for the cells inside (see
     /// `encode::element`): those cells only repeat the border views, so at
     /// full weight the fit spends its terms on copies of the most grazing
-    /// views. 1 weighs every cell alike (v0.1 to archive 2.1's rule).
+    /// views. 1 weighs every cell alike.
     pub outside_weight: f32,
     /// Give the luma entries that no view observes (a view cell whose views
     /// all miss a texel) the best rank-one fit to the observed entries before
-    /// factoring, instead of the texel's mean (archive 2.1's rule).
+    /// factoring, instead of the texel's mean.
     pub fit_unobserved: bool,
     /// Give the triangles that photos see from behind a back side of their
     /// own (see `encode::sides`), instead of showing their front's light
@@ -129,7 +129,7 @@ pub struct Options {
     pub chroma_codebook: usize,
     /// The coarsest step the archive's 8-bit maps may take, in levels of
     /// the 8-bit display it makes in the image (see `archive::quantise`;
-    /// 0: every map at its range / 255, archive 2.1's writer). The budget
+    /// 0: every map at its range / 255). The budget
     /// is for all the roundings that meet at a pixel together: at 2 levels
     /// their noise has an RMS of 0.58 levels (53 dB alone), which costs
     /// 0.02 dB at 29 dB, predicted and measured (teapot K = 4); 1 level

@@ -4,8 +4,9 @@
 use super::views::ViewSet;
 use super::visibility::{self, DepthBuffer, SampleRule, ViewSample};
 use super::{EncodeError, Options, Result, TexelRule, progress};
-use crate::capture::{Camera, Mesh};
+use crate::capture::Mesh;
 use crate::capture::{Capture, Photo};
+use crate::model::Camera;
 use crate::model::{texel_barycentrics, texel_count};
 use glam::Vec3;
 use half::f16;

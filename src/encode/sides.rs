@@ -18,7 +18,8 @@
 //! triangles, so archives, renderers and viewers need no new rule.
 
 use super::visibility::DepthBuffer;
-use crate::capture::{Camera, Mesh, area_weighted_normals};
+use crate::capture::{Mesh, area_weighted_normals};
+use crate::model::Camera;
 use glam::Vec3;
 use rayon::prelude::*;
 

@@ -36,7 +36,7 @@ pub(super) struct ElementView {
 pub(super) fn resample_views(
     el: &Element,
     samples: &[Vec<ViewSample>],
-    cams: &[crate::capture::Camera],
+    cams: &[crate::model::Camera],
     opts: &Options,
 ) -> ResampledViews {
     let [fx, fy, fz] = el.frame;

@@ -9,7 +9,8 @@
 //! triangle's projected area, is the share of its (area-uniform) texels that
 //! are valid. Valid texels are sampled bilinearly in linear colour.
 
-use crate::capture::{Camera, LinearImage};
+use crate::capture::LinearImage;
+use crate::model::Camera;
 use crate::raycast::Bvh;
 use glam::Vec3;
 use half::f16;

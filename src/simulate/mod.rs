@@ -216,7 +216,7 @@ pub fn simulate(
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let write_ns = AtomicU64::new(0);
-    let all: Vec<&capture::Camera> = train.iter().chain(&test).collect();
+    let all: Vec<&crate::model::Camera> = train.iter().chain(&test).collect();
     // Views in parallel: each is rendered and written by one thread, so the
     // bytes do not depend on scheduling, and at most one image per thread is in memory.
     let results: Vec<Result<RenderStats>> = all

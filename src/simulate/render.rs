@@ -2,7 +2,8 @@
 //! effects the scene lists.
 
 use super::scene::{Effect, GlossyModel, Light, PatternKind, Scene};
-use crate::capture::{Camera, Mesh, linear_to_srgb};
+use crate::capture::{Mesh, linear_to_srgb};
+use crate::model::Camera;
 use crate::raycast::{Bvh, Hit};
 use glam::Vec3;
 use std::f32::consts::PI;

@@ -2,7 +2,7 @@
 //! seeded random rotation); test views use a second, independently rotated lattice.
 
 use super::Scene;
-use crate::capture::Camera;
+use crate::model::Camera;
 use glam::{DQuat, DVec3};
 use std::path::Path;
 

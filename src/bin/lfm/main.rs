@@ -186,7 +186,7 @@ struct EncodeArgs {
 #[derive(Args, Clone)]
 struct EncodeOptions {
     /// K: terms for luma (chroma gets ceil(K/2)); the mean K under --terms-rule brightness.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().terms)]
     terms: usize,
     /// uniform, brightness (the paper's rule) or psnr=DB (stop when the luma residual meets DB).
     #[arg(long, default_value = "uniform")]
@@ -204,7 +204,7 @@ struct EncodeOptions {
     #[arg(long)]
     k_part: Option<f32>,
     /// Eq. 5 threshold (mean absolute linear error) for adding a part-visible view.
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().part_threshold)]
     part_threshold: f32,
     /// Texels per pixel of a triangle's projected size as --texel-rule measures it
     /// [default: 0.667, a texel every 1.5 pixels].
@@ -223,10 +223,10 @@ struct EncodeOptions {
     /// Weight in the factoring's fit of the view cells outside the hull of an
     /// element's views (they repeat its border views), against 1 inside; 1 weighs
     /// all cells alike
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().outside_weight)]
     outside_weight: f32,
     /// Start the factoring with the entries no view observes at the texel's mean
-    /// (archive 2.1's rule) instead of the best rank-one fit to the observed ones
+    /// instead of the best rank-one fit to the observed ones
     #[arg(long)]
     mean_unobserved: bool,
     /// Leave open surfaces one-sided: no back side for the triangles that photos
@@ -238,14 +238,14 @@ struct EncodeOptions {
     #[arg(long, value_enum, default_value_t = TexelRuleArg::Median)]
     texel_rule: TexelRuleArg,
     /// Share luma view maps among elements: codewords per term (0: each element its own).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().luma_codebook)]
     luma_codebook: usize,
     /// Share chroma view maps among elements: codewords per term and channel (0: each its own).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = lfm::encode::Options::default().chroma_codebook)]
     chroma_codebook: usize,
     /// The coarsest quantisation step of a map, as the error it makes in the displayed
     /// image, all of a pixel's maps together, in 8-bit levels (0: every map at its
-    /// range / 255, archive 2.1's writer).
+    /// range / 255).
     #[arg(long, default_value_t = lfm::encode::Options::default().quant_step)]
     quant_step: f32,
     /// Texels per side of each size class, increasing (comma-separated).
@@ -255,7 +255,7 @@ struct EncodeOptions {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum TexelRuleArg {
-    /// Longest side in the sharpest view, rounded up (v0.1's rule).
+    /// Longest side in the sharpest view, rounded up.
     Sharpest,
     /// Mean side in the median view, rounded.
     Median,
@@ -263,7 +263,7 @@ enum TexelRuleArg {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum SamplingArg {
-    /// All four bilinear taps on the texel's surface and fully covered (v0.1's rule).
+    /// All four bilinear taps on the texel's surface and fully covered.
     Strict,
     /// Taps on the texel's surface or the background, weighted by the photo's alpha.
     Coverage,
@@ -774,4 +774,30 @@ fn run_eval(archive: &str, capture_dir: &Path, terms: Option<usize>, json: bool)
     let report = lfm::eval::eval_model(&capture, &model, &rows, manifest.as_ref())?;
     emit(json, &report)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `lfm encode` with no options encodes with the library's defaults:
+    /// the two cannot drift apart.
+    #[test]
+    fn encode_defaults_are_the_library_defaults() {
+        let Ok(Cli {
+            command: Command::Encode(a),
+        }) = Cli::try_parse_from(["lfm", "encode", "capture"])
+        else {
+            panic!("lfm encode capture does not parse");
+        };
+        let got = a.enc.to_options().expect("defaults convert");
+        let want = lfm::encode::Options::default();
+        assert_eq!(
+            lfm::encode::Options {
+                progress: want.progress,
+                ..got
+            },
+            want
+        );
+    }
 }
