@@ -196,7 +196,7 @@ fn no_folder_has_an_import_circle_among_its_files() {
     }
     // Depth-first search for a path back to the start.
     let mut circles = Vec::new();
-    for ((dir, start), _) in &graph {
+    for (dir, start) in graph.keys() {
         let mut stack = vec![(start.clone(), vec![start.clone()])];
         while let Some((at, path)) = stack.pop() {
             for next in graph.get(&(dir.clone(), at.clone())).into_iter().flatten() {
