@@ -412,20 +412,17 @@ fn read_meta(name: &str, file: &File, md: &std::fs::Metadata) -> Result<Meta, Ap
 mod tests {
     use super::*;
 
+    fn fixture(name: &str) -> Vec<u8> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("format-spec/fixtures");
+        std::fs::read(dir.join(name)).unwrap()
+    }
+
     /// The lookup without the blocking pool hits for the version `open`
     /// cached (its `lstat` from the folder's handle identifies the file as
     /// std's did) and misses once the file is replaced, rewritten or gone.
     #[test]
     fn open_cached_hits_the_version_open_read_and_nothing_else() {
         let dir = tempfile::tempdir().unwrap();
-        let fixture = |p: &str| {
-            std::fs::read(
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("format-spec/fixtures")
-                    .join(p),
-            )
-            .unwrap()
-        };
         let a = fixture("tetra-edge-v1.0.lfm");
         let b = fixture("tetra-vertex-v1.0.lfm");
         let path = dir.path().join("t.lfm");
@@ -470,14 +467,6 @@ mod tests {
     #[test]
     fn a_link_swapped_in_under_an_open_never_leads_outside() {
         use std::os::unix::fs::FileExt;
-        let fixture = |p: &str| {
-            std::fs::read(
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("format-spec/fixtures")
-                    .join(p),
-            )
-            .unwrap()
-        };
         let (inside, outside) = (
             fixture("tetra-edge-v1.0.lfm"),
             fixture("tetra-vertex-v1.0.lfm"),
