@@ -513,7 +513,7 @@ fn feed_and_render_from(
                 terms.push(k);
                 images.push(gpu.render(cam.as_ref().unwrap(), k).unwrap());
             }
-            Update::Failed(e) => failed = Some(e),
+            Update::Status(lfm::client::LoadStatus::Failed(e)) => failed = Some(e),
             _ => {}
         }
     }

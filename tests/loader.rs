@@ -6,7 +6,7 @@
 
 use lfm::archive::{self, Assembler};
 use lfm::client::ClientError;
-use lfm::client::loader::{self, FileSource, Progress, RETRIES, Source};
+use lfm::client::loader::{self, FileSource, LoadStatus, Progress, RETRIES, Source};
 use std::path::Path;
 
 fn fixture(name: &str) -> std::path::PathBuf {
@@ -33,8 +33,9 @@ fn collect(
                 );
                 terms.push((k, bytes));
             }
-            Progress::Resumed { .. } => resumes += 1,
-            last @ (Progress::Done { .. } | Progress::Failed(_)) => {
+            Progress::Status(LoadStatus::Resumed { .. }) => resumes += 1,
+            last @ (Progress::Status(LoadStatus::Done { .. })
+            | Progress::Status(LoadStatus::Failed(_))) => {
                 return (a, terms, resumes, last);
             }
         }
@@ -48,7 +49,7 @@ fn a_file_loads_term_by_term_to_the_same_model() {
     let bytes = std::fs::read(&path).unwrap();
     let (a, terms, resumes, last) = collect(loader::spawn(FileSource::open(&path).unwrap(), None));
     assert!(
-        matches!(last, Progress::Done { bytes: b } if b == bytes.len() as u64),
+        matches!(last, Progress::Status(LoadStatus::Done { bytes: b }) if b == bytes.len() as u64),
         "{last:?}"
     );
     assert_eq!(resumes, 0);
@@ -81,7 +82,7 @@ fn over_http_only_the_asked_for_terms_are_fetched() {
         lfm::client::http::Remote::new(&url).unwrap(),
         Some(1),
     ));
-    let Progress::Done { bytes: fetched } = last else {
+    let Progress::Status(LoadStatus::Done { bytes: fetched }) = last else {
         panic!("{last:?}")
     };
     let (full, _) = archive::read_bytes(&bytes, None);
@@ -138,8 +139,8 @@ fn load_now(
 ) -> (Assembler, Vec<(usize, u64)>, usize, Progress) {
     let (tx, rx) = std::sync::mpsc::channel();
     let last = match loader::load(&mut source, max_terms, &tx, |_| std::time::Duration::ZERO) {
-        Ok(bytes) => Progress::Done { bytes },
-        Err(e) => Progress::Failed(e.to_string()),
+        Ok(bytes) => Progress::Status(LoadStatus::Done { bytes }),
+        Err(e) => Progress::Status(LoadStatus::Failed(e.to_string())),
     };
     tx.send(last).unwrap();
     collect(rx)
@@ -171,7 +172,10 @@ fn retries_wait_longer_each_time_and_count_a_streak_of_failures_only() {
         Flaky::new(&bytes, t1 + 10, RETRIES),
     );
     let (a, terms, resumes, last) = load_now(two, None);
-    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert!(
+        matches!(last, Progress::Status(LoadStatus::Done { .. })),
+        "{last:?}"
+    );
     assert_eq!((resumes, terms.len()), (2 * RETRIES as usize, 2));
     assert!(a.into_model() == full.into_model());
 }
@@ -193,7 +197,7 @@ fn no_terms_reads_the_head_and_the_geometry_only() {
         let asked = std::sync::Arc::clone(&src.asked);
         let (a, terms, _, last) = load_now(src, Some(0));
         assert!(
-            matches!(last, Progress::Done { bytes } if bytes >= need),
+            matches!(last, Progress::Status(LoadStatus::Done { bytes }) if bytes >= need),
             "{name}: {last:?}"
         );
         assert!(terms.is_empty() && a.geometry().is_some(), "{name}");
@@ -207,7 +211,7 @@ fn no_terms_reads_the_head_and_the_geometry_only() {
         );
         if bytes.len() > 16 * 1024 {
             assert!(
-                matches!(last, Progress::Done { bytes: b } if b < bytes.len() as u64),
+                matches!(last, Progress::Status(LoadStatus::Done { bytes: b }) if b < bytes.len() as u64),
                 "{name}: {last:?}"
             );
         }
@@ -222,14 +226,17 @@ fn a_dropped_connection_is_resumed_and_a_lasting_one_ends_after_the_good_terms()
     // Fails once inside term 2: resumed, same model.
     let flaky = Flaky::new(&bytes, term1_end + 100, 1);
     let (a, terms, resumes, last) = load_now(flaky, None);
-    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert!(
+        matches!(last, Progress::Status(LoadStatus::Done { .. })),
+        "{last:?}"
+    );
     assert_eq!((resumes, terms.len()), (1, 2));
     assert!(a.into_model() == full.into_model());
     // Fails every time: RETRIES resumes, then Failed, with term 1 delivered.
     let dead = Flaky::new(&bytes, term1_end + 100, u32::MAX);
     let (a, terms, resumes, last) = load_now(dead, None);
     assert!(
-        matches!(&last, Progress::Failed(w) if w.contains("connection reset")),
+        matches!(&last, Progress::Status(LoadStatus::Failed(w)) if w.contains("connection reset")),
         "{last:?}"
     );
     assert_eq!(resumes, RETRIES as usize);
@@ -252,7 +259,7 @@ fn a_corrupt_term_ends_the_load_after_the_terms_before_it() {
     std::fs::write(&path, &bytes).unwrap();
     let (a, terms, _, last) = collect(loader::spawn(FileSource::open(&path).unwrap(), None));
     assert!(
-        matches!(&last, Progress::Failed(w) if w.contains(&t2.name())),
+        matches!(&last, Progress::Status(LoadStatus::Failed(w)) if w.contains(&t2.name())),
         "{last:?}"
     );
     assert_eq!(terms.iter().map(|t| t.0).collect::<Vec<_>>(), vec![1]);
@@ -297,7 +304,10 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
     )
     .unwrap();
     let (a, terms, resumes, last) = collect(loader::spawn(src, None));
-    assert!(matches!(last, Progress::Done { .. }), "{last:?}");
+    assert!(
+        matches!(last, Progress::Status(LoadStatus::Done { .. })),
+        "{last:?}"
+    );
     assert_eq!((terms.len(), resumes), (2, 0));
     assert!(a.into_model() == want.into_model());
     // A stream that drops inside term 2: resumed once, by a range request
@@ -309,7 +319,7 @@ fn the_stream_route_loads_and_a_dropped_stream_resumes_by_ranges() {
     .unwrap();
     let (a, terms, resumes, last) = collect(loader::spawn(src, None));
     assert!(
-        matches!(last, Progress::Done { bytes: b } if b == bytes.len() as u64),
+        matches!(last, Progress::Status(LoadStatus::Done { bytes: b }) if b == bytes.len() as u64),
         "{last:?}"
     );
     assert_eq!(resumes, 1);

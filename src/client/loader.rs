@@ -233,6 +233,14 @@ pub enum Progress {
         /// Bytes received from the source.
         bytes: u64,
     },
+    /// A retry, or the end of the load.
+    Status(LoadStatus),
+}
+
+/// How a load goes on or ends, beside the data: what the loader reports
+/// and the clients' feeds pass on as they are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LoadStatus {
     /// A read failed and was retried from byte `from`.
     Resumed {
         /// Where the retry started.
@@ -269,8 +277,8 @@ pub fn spawn(
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let last = match load(&mut source, max_terms, &tx, backoff) {
-            Ok(bytes) => Progress::Done { bytes },
-            Err(e) => Progress::Failed(e.to_string()),
+            Ok(bytes) => Progress::Status(LoadStatus::Done { bytes }),
+            Err(e) => Progress::Status(LoadStatus::Failed(e.to_string())),
         };
         let _ = tx.send(last);
     });
@@ -371,10 +379,10 @@ pub fn load(
                 }
                 Err(e) if tries < RETRIES => {
                     tries += 1;
-                    let _ = tx.send(Progress::Resumed {
+                    let _ = tx.send(Progress::Status(LoadStatus::Resumed {
                         from: fed,
                         why: e.to_string(),
-                    });
+                    }));
                     std::thread::sleep(wait(tries));
                 }
                 Err(e) => return Err(e),

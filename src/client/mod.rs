@@ -8,7 +8,7 @@
 pub mod http;
 pub mod loader;
 
-pub use loader::{FileSource, Progress, Source, StreamSource, Throttled};
+pub use loader::{FileSource, LoadStatus, Progress, Source, StreamSource, Throttled};
 
 use crate::archive::ArchiveError;
 

@@ -3,6 +3,7 @@
 //! first frame and to the last term over a throttled read. Figures, not tests.
 
 use anyhow::{Context, Result};
+use lfm::client::LoadStatus;
 use lfm::render::gpu::Headless;
 use lfm::render::gpu::feed::{self, Update};
 use std::time::Instant;
@@ -112,7 +113,7 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
                 }
                 last = Some((k, start.elapsed()));
             }
-            Update::Failed(e) => anyhow::bail!("{}: {e}", archive.display()),
+            Update::Status(LoadStatus::Failed(e)) => anyhow::bail!("{}: {e}", archive.display()),
             _ => {}
         }
     }

@@ -4,6 +4,7 @@
 
 use anyhow::{Context, Result, bail};
 use lfm::capture::{Capture, Photo};
+use lfm::client::LoadStatus;
 use lfm::eval::{Sse, image_sse};
 use lfm::model::Camera;
 use lfm::render::gpu::Headless;
@@ -178,9 +179,11 @@ pub fn run(a: RenderArgs) -> Result<()> {
                     rendered_k = Some(k);
                 }
             }
-            Update::Resumed { from, why } => eprintln!("lfm render: resumed at byte {from}: {why}"),
-            Update::Failed(why) => failure = Some(why),
-            Update::Done { bytes } => last_bytes = last_bytes.max(bytes),
+            Update::Status(LoadStatus::Resumed { from, why }) => {
+                eprintln!("lfm render: resumed at byte {from}: {why}")
+            }
+            Update::Status(LoadStatus::Failed(why)) => failure = Some(why),
+            Update::Status(LoadStatus::Done { bytes }) => last_bytes = last_bytes.max(bytes),
         }
     }
     if !have_geometry {

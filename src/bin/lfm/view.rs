@@ -4,6 +4,7 @@
 //! most one term's copies, so a frame never waits on decoding.
 
 use anyhow::{Context as _, Result};
+use lfm::client::LoadStatus;
 use lfm::model::Camera;
 use lfm::render::gpu::feed::{self, Update};
 use lfm::render::gpu::{Context, GpuModel, Output, Renderer};
@@ -248,15 +249,15 @@ impl App {
                     // One term per frame: the next waits for the next frame.
                     break;
                 }
-                Update::Resumed { from, why } => {
+                Update::Status(LoadStatus::Resumed { from, why }) => {
                     self.status.note = Some(format!("resumed at byte {from} ({why})"));
                 }
-                Update::Failed(why) => {
+                Update::Status(LoadStatus::Failed(why)) => {
                     say!("error: {why}");
                     self.status.error = Some(why);
                     self.status.done_at.get_or_insert_with(Instant::now);
                 }
-                Update::Done { bytes } => {
+                Update::Status(LoadStatus::Done { bytes }) => {
                     self.status.bytes = self.status.bytes.max(bytes);
                     say!(
                         "loaded: {} of {} terms, {bytes} bytes",

@@ -6,7 +6,7 @@
 
 use super::upload::{GeometryData, TermUpload, pack_term};
 use crate::archive::{Assembler, Event};
-use crate::client::loader::{self, Progress, Source};
+use crate::client::loader::{self, LoadStatus, Progress, Source};
 use std::sync::mpsc;
 
 /// What the feed sends, in order.
@@ -38,20 +38,14 @@ pub enum Update {
         /// Bytes received so far.
         bytes: u64,
     },
-    /// A read failed and was retried from `from`.
-    Resumed {
-        /// Where the retry started.
-        from: u64,
-        /// What failed.
-        why: String,
-    },
-    /// Loading stopped on an error; what was sent before stays valid.
-    Failed(String),
-    /// Everything asked for has arrived.
-    Done {
-        /// Bytes received.
-        bytes: u64,
-    },
+    /// The loader's retries and end, as it reported them (a failure of the
+    /// feed's own, such as a model too large for the device, as `Failed`).
+    Status(LoadStatus),
+}
+
+/// The feed's own failure, reported as the loader's are.
+fn failed(why: impl Into<String>) -> Update {
+    Update::Status(LoadStatus::Failed(why.into()))
 }
 
 /// Starts the feed: up to `max_terms` terms (all with `None`) from `source`,
@@ -115,7 +109,7 @@ pub fn spawn(
                         held = true;
                     }
                     if let Err(e) = asm.apply(ev) {
-                        send(Update::Failed(e.to_string()));
+                        send(failed(e.to_string()));
                         return;
                     }
                     if let Some((terms, bytes)) = head
@@ -140,7 +134,7 @@ pub fn spawn(
                 }
                 Progress::TermComplete { k, bytes } => {
                     let (Some(l), Some(g)) = (layout.as_ref(), asm.geometry()) else {
-                        send(Update::Failed(format!("term {k} before the geometry")));
+                        send(failed(format!("term {k} before the geometry")));
                         return;
                     };
                     // Term k fills slot k − 1 and no other: the assembler
@@ -151,7 +145,7 @@ pub fn spawn(
                         match pack_term(&device, l, g, asm.maps(), k - 1) {
                             Ok(u) => uploads.push(u),
                             Err(e) => {
-                                send(Update::Failed(e.to_string()));
+                                send(failed(e.to_string()));
                                 return;
                             }
                         }
@@ -159,9 +153,7 @@ pub fn spawn(
                     }
                     send(Update::Term { k, uploads, bytes })
                 }
-                Progress::Resumed { from, why } => send(Update::Resumed { from, why }),
-                Progress::Failed(why) => send(Update::Failed(why)),
-                Progress::Done { bytes } => send(Update::Done { bytes }),
+                Progress::Status(st) => send(Update::Status(st)),
             };
             if !ok {
                 return;
@@ -197,7 +189,7 @@ fn send_geometry(
             })
         }
         Err(e) => {
-            send(Update::Failed(e));
+            send(failed(e));
             false
         }
     }
