@@ -81,9 +81,19 @@ fn temp_prefix() -> String {
 const TEMP_PREFIX: &str = ".lfm-tmp-";
 
 /// Removes `.lfm-tmp-PID-*` files in `dir` whose process no longer runs
-/// (a crash's leftovers). Best effort: a folder that cannot be listed, or a
-/// file that cannot be removed, is left as it is.
+/// (a crash's leftovers), once per folder and process: leftovers come from
+/// other processes, and the simulator writes hundreds of photos into one
+/// folder, each of which would list it again. Best effort: a folder that
+/// cannot be listed, or a file that cannot be removed, is left as it is.
 fn remove_stale_temporaries(dir: &Path) {
+    static SWEPT: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+    {
+        let mut swept = SWEPT.lock().unwrap_or_else(|e| e.into_inner());
+        if swept.iter().any(|d| d == dir) {
+            return;
+        }
+        swept.push(dir.to_path_buf());
+    }
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };

@@ -7,10 +7,17 @@
 pub const TEMPLATES: [(&str, &str); 5] = [
     ("health", HEALTH),
     ("list", LIST),
-    ("file", "/archives/{name}.lfm"),
-    ("manifest", "/api/archives/{name}"),
-    ("stream", "/api/archives/{name}/stream"),
+    ("file", FILE),
+    ("manifest", MANIFEST),
+    ("stream", STREAM),
 ];
+
+/// An archive's file, as plain bytes with ranges.
+const FILE: &str = "/archives/{name}.lfm";
+/// An archive's manifest (JSON).
+const MANIFEST: &str = "/api/archives/{name}";
+/// An archive's progressive stream.
+const STREAM: &str = "/api/archives/{name}/stream";
 
 /// Health check: 200 while the server runs.
 pub const HEALTH: &str = "/healthz";
@@ -32,27 +39,19 @@ pub mod pattern {
     pub const STREAM: &str = "/api/archives/{name}/stream";
 }
 
-fn fill(kind: &str, name: &str) -> String {
-    let t = TEMPLATES
-        .iter()
-        .find(|(k, _)| *k == kind)
-        .map_or("", |(_, t)| *t);
-    t.replace("{name}", name)
-}
-
 /// The path of archive `name`'s file.
 pub fn file(name: &str) -> String {
-    fill("file", name)
+    FILE.replace("{name}", name)
 }
 
 /// The path of archive `name`'s manifest.
 pub fn manifest(name: &str) -> String {
-    fill("manifest", name)
+    MANIFEST.replace("{name}", name)
 }
 
 /// The path of archive `name`'s progressive stream.
 pub fn stream(name: &str) -> String {
-    fill("stream", name)
+    STREAM.replace("{name}", name)
 }
 
 /// A file URL `BASE/archives/NAME.lfm` split into `BASE` and `NAME`

@@ -113,18 +113,5 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
 }
 
 fn half_at(b: &[u8], at: usize) -> f32 {
-    let h = u16::from_le_bytes([b[at], b[at + 1]]);
-    // IEEE binary16 to f32 by hand (the crate's f16 type is not a dependency here).
-    let (sign, exp, frac) = (
-        (h >> 15) as u32,
-        ((h >> 10) & 0x1f) as i32,
-        (h & 0x3ff) as u32,
-    );
-    let v = match exp {
-        0 => frac as f32 * 2f32.powi(-24),
-        31 if frac == 0 => f32::INFINITY,
-        31 => f32::NAN,
-        _ => (1.0 + frac as f32 / 1024.0) * 2f32.powi(exp - 15),
-    };
-    if sign == 1 { -v } else { v }
+    half::f16::from_le_bytes([b[at], b[at + 1]]).to_f32()
 }
