@@ -190,7 +190,10 @@ fn renderer(cr: &mut Criterion) {
     lfm::simulate::simulate(&parsed, &scene, dir.path(), &out, &Default::default()).unwrap();
     let cap = lfm::capture::Capture::open(&out).unwrap();
     let opts = lfm::encode::Options {
-        terms: 3,
+        terms: lfm::encode::TermOptions {
+            k: 3,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let enc = lfm::encode::encode(&cap, &opts).unwrap();

@@ -6,7 +6,9 @@
 use crate::util::{self, write};
 use lfm::capture::Capture;
 use lfm::encode::views::ViewSet;
-use lfm::encode::{Options, TermsRule, encode};
+use lfm::encode::{
+    FactorOptions, Options, SampleOptions, TermOptions, TermsRule, ViewOptions, encode,
+};
 use lfm::model::Partition;
 
 fn tiny_capture(dir: &std::path::Path) -> Capture {
@@ -29,7 +31,10 @@ fn tiny_capture_encodes_finite_and_deterministic() {
     let dir = util::tmp();
     let cap = tiny_capture(dir.path());
     let opts = Options {
-        terms: 3,
+        terms: TermOptions {
+            k: 3,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let a = encode(&cap, &opts).unwrap();
@@ -66,10 +71,10 @@ fn tiny_capture_encodes_finite_and_deterministic() {
     );
     // Per-K factoring time: one row per K, growing with K, within the
     // measured wall time (the report's error rows are not encoding).
-    let t = &a.timings.row_factoring_seconds;
+    let t = &a.report.timings.row_factoring_seconds;
     assert_eq!(t.len(), 3);
     assert!(t[0] > 0.0 && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
-    assert!(t[2] <= a.timings.factoring.as_secs_f64() + 1e-9);
+    assert!(t[2] <= a.report.timings.factoring.as_secs_f64() + 1e-9);
     let b = encode(&cap, &opts).unwrap();
     assert!(
         a.model == b.model,
@@ -80,7 +85,10 @@ fn tiny_capture_encodes_finite_and_deterministic() {
     let quiet = encode(
         &cap,
         &Options {
-            approximation_errors: false,
+            factor: FactorOptions {
+                approximation_errors: false,
+                ..opts.factor.clone()
+            },
             ..opts.clone()
         },
     )
@@ -89,9 +97,15 @@ fn tiny_capture_encodes_finite_and_deterministic() {
         quiet.model == a.model,
         "skipping the errors changed the model"
     );
-    assert!(a.row_error.iter().all(|r| r.n_normal + r.n_highlight > 0));
+    assert!(
+        a.report
+            .row_error
+            .iter()
+            .all(|r| r.n_normal + r.n_highlight > 0)
+    );
     assert!(
         quiet
+            .report
             .row_error
             .iter()
             .all(|r| r.n_normal + r.n_highlight == 0)
@@ -139,10 +153,16 @@ fn every_rule_and_partition_stays_finite() {
         (Partition::Edge, TermsRule::Psnr(40.0)),
     ] {
         let opts = Options {
-            terms: 2,
             partition,
-            rule,
-            view_res: 8,
+            terms: TermOptions {
+                k: 2,
+                rule,
+                ..Default::default()
+            },
+            views: ViewOptions {
+                res: 8,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let enc = encode(&cap, &opts).unwrap();
@@ -152,9 +172,10 @@ fn every_rule_and_partition_stays_finite() {
         }
         if let TermsRule::Psnr(_) = rule {
             assert!(
-                enc.psnr_terms
+                enc.report
+                    .psnr_terms
                     .iter()
-                    .all(|&k| (1..=opts.max_terms).contains(&k))
+                    .all(|&k| (1..=opts.terms.max).contains(&k))
             );
         }
     }
@@ -218,8 +239,11 @@ fn open_and_non_manifold_meshes_encode() {
         let enc = encode(
             &cap,
             &Options {
-                terms: 2,
                 partition,
+                terms: TermOptions {
+                    k: 2,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
         )
@@ -252,7 +276,7 @@ fn open_and_non_manifold_meshes_encode() {
             let gb = lfm::render::GBuffer::new(g, &bvh, cam);
             for f in gb.fragments.iter().filter(|f| f.triangle >= 48) {
                 let a = lfm::render::shade_fragment(g, &field, f);
-                let b = lfm::render::shade_fragment(g, &enc.raw, f);
+                let b = lfm::render::shade_fragment(g, &enc.report.raw, f);
                 sse += (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum::<f64>();
                 n += 3;
             }
@@ -316,7 +340,10 @@ fn reduced_demo_meets_the_papers_claims() {
     let dir = util::tmp();
     let cap = Capture::open(&util::simulate_into(dir.path(), &reduced_demo())).unwrap();
     let uniform = Options {
-        terms: 3,
+        terms: TermOptions {
+            k: 3,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let enc = encode(&cap, &uniform).unwrap();
@@ -330,7 +357,10 @@ fn reduced_demo_meets_the_papers_claims() {
     );
     // Non-uniform at the same mean K gives highlight/shadow areas more PSNR.
     let brightness = Options {
-        rule: TermsRule::Brightness,
+        terms: TermOptions {
+            rule: TermsRule::Brightness,
+            ..uniform.terms.clone()
+        },
         ..uniform.clone()
     };
     let enc_b = encode(&cap, &brightness).unwrap();
@@ -358,15 +388,24 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
     let dir = util::tmp();
     let cap = tiny_capture(dir.path());
     let opts = Options {
-        terms: 2,
-        factoring: lfm::encode::Factoring::Nmf,
-        view_res: 8,
+        terms: TermOptions {
+            k: 2,
+            ..Default::default()
+        },
+        factor: FactorOptions {
+            method: lfm::encode::Factoring::Nmf,
+            ..Default::default()
+        },
+        views: ViewOptions {
+            res: 8,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let enc = encode(&cap, &opts).unwrap();
     assert_finite(&enc);
     assert_eq!(enc.model.geometry.colour, lfm::model::ColourSpace::Rgb);
-    assert_eq!(enc.row_k, vec![2]);
+    assert_eq!(enc.report.row_k, vec![2]);
     // Non-negative factors in every channel, K terms for R, G and B alike
     // (fewer only in a channel that is all zero).
     let full = enc
@@ -392,7 +431,10 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
     assert!(rep.terms[0].image_psnr_db > 15.0, "{:?}", rep.terms[0]);
     // Brightness or PSNR rules with NMF are refused.
     let bad = Options {
-        rule: TermsRule::Brightness,
+        terms: TermOptions {
+            rule: TermsRule::Brightness,
+            ..opts.terms.clone()
+        },
         ..opts.clone()
     };
     assert!(
@@ -436,12 +478,21 @@ fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
         encode(
             &cap,
             &Options {
-                terms: 1,
-                part_threshold: threshold,
-                // The paper's thresholds, which leave Eq. 5 thousands of
-                // part-visible views to judge (the defaults leave a few dozen).
-                k_full: 0.9,
-                k_part: 0.3,
+                terms: TermOptions {
+                    k: 1,
+                    ..Default::default()
+                },
+                views: ViewOptions {
+                    part_threshold: threshold,
+                    // The paper's thresholds, which leave Eq. 5 thousands of
+                    // part-visible views to judge (the defaults leave a few dozen).
+                    k_full: 0.9,
+                    ..Default::default()
+                },
+                sample: SampleOptions {
+                    k_part: 0.3,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
         )
@@ -449,24 +500,26 @@ fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
     };
     let glossy = encode_with(r#""diffuse", "glossy""#, "g", 0.02);
     let diffuse = encode_with(r#""diffuse""#, "d", 0.02);
-    assert!(glossy.part_views_tried > 0);
+    assert!(glossy.report.part_views_tried > 0);
     assert_eq!(
-        glossy.part_views_tried, diffuse.part_views_tried,
+        glossy.report.part_views_tried, diffuse.report.part_views_tried,
         "same geometry, same views"
     );
     assert!(
-        glossy.part_views_added > 2 * diffuse.part_views_added.max(1),
+        glossy.report.part_views_added > 2 * diffuse.report.part_views_added.max(1),
         "glossy {} vs diffuse {} of {} tried",
-        glossy.part_views_added,
-        diffuse.part_views_added,
-        glossy.part_views_tried
+        glossy.report.part_views_added,
+        diffuse.report.part_views_added,
+        glossy.report.part_views_tried
     );
     eprintln!(
         "eq5: glossy {} diffuse {} of {} tried",
-        glossy.part_views_added, diffuse.part_views_added, glossy.part_views_tried
+        glossy.report.part_views_added,
+        diffuse.report.part_views_added,
+        glossy.report.part_views_tried
     );
     let none = encode_with(r#""diffuse", "glossy""#, "n", f32::INFINITY);
-    assert_eq!(none.part_views_added, 0);
+    assert_eq!(none.report.part_views_added, 0);
     let all = encode_with(r#""diffuse", "glossy""#, "a", 0.0);
-    assert!(all.part_views_added > glossy.part_views_added);
+    assert!(all.report.part_views_added > glossy.report.part_views_added);
 }

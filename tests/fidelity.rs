@@ -5,24 +5,42 @@
 use crate::util;
 use lfm::capture::Capture;
 use lfm::encode::visibility::SampleRule;
-use lfm::encode::{Options, TexelRule, encode};
+use lfm::encode::{
+    FactorOptions, Options, SampleOptions, StoreOptions, TermOptions, TexelRule, ViewOptions,
+    encode,
+};
 use lfm::eval::eval_model;
 use lfm::model::Model;
 
 /// The 0.1 encoder's rules, each 2.0 lever switched back.
 fn rules_0_1(terms: usize) -> Options {
     Options {
-        terms,
-        sampling: SampleRule::Strict,
-        k_full: 0.9,
-        k_part: 0.3,
-        texel_rule: TexelRule::Sharpest,
-        texel_density: 0.5,
-        size_classes: vec![2, 4, 8, 16, 32],
-        chroma_codebook: 0,
-        two_sided: false,
-        outside_weight: 1.0,
-        fit_unobserved: false,
+        terms: TermOptions {
+            k: terms,
+            ..Default::default()
+        },
+        sample: SampleOptions {
+            rule: SampleRule::Strict,
+            k_part: 0.3,
+            texel_rule: TexelRule::Sharpest,
+            texel_density: 0.5,
+            size_classes: vec![2, 4, 8, 16, 32],
+            two_sided: false,
+            ..Default::default()
+        },
+        views: ViewOptions {
+            k_full: 0.9,
+            ..Default::default()
+        },
+        factor: FactorOptions {
+            outside_weight: 1.0,
+            fit_unobserved: false,
+            ..Default::default()
+        },
+        store: StoreOptions {
+            chroma_codebook: 0,
+            ..Default::default()
+        },
         ..Default::default()
     }
 }
@@ -54,12 +72,15 @@ fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
     let run = |opts: &Options| {
         let model = decoded(&archive(&encode(&cap, opts).unwrap().model));
         let bytes = archive(&model).len();
-        let k = opts.terms;
+        let k = opts.terms.k;
         let psnr = eval_model(&cap, &model, &[(k, 0)], None).unwrap().terms[0].image_psnr_db;
         (psnr, bytes)
     };
     let (new_db, new_bytes) = run(&Options {
-        terms: 1,
+        terms: TermOptions {
+            k: 1,
+            ..Default::default()
+        },
         ..Default::default()
     });
     let (old_db, old_bytes) = run(&rules_0_1(2));
@@ -90,8 +111,14 @@ fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
         let enc = encode(
             &cap,
             &Options {
-                terms: 2,
-                two_sided,
+                terms: TermOptions {
+                    k: 2,
+                    ..Default::default()
+                },
+                sample: SampleOptions {
+                    two_sided,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
         )
@@ -101,9 +128,9 @@ fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
     };
     let (one_db, one) = run(false);
     let (two_db, two) = run(true);
-    let twins = two.back_sides;
+    let twins = two.report.back_sides;
     eprintln!("teapot K=1: one-sided {one_db:.2} dB, with {twins} back sides {two_db:.2} dB");
-    assert_eq!(one.back_sides, 0);
+    assert_eq!(one.report.back_sides, 0);
     assert_eq!(one.model.geometry.triangles.len(), n);
     assert!(
         twins > 100 && two.model.geometry.triangles.len() == n + twins,
@@ -141,14 +168,20 @@ fn the_fit_weighs_what_views_cover_on_the_teapot() {
     };
     let cap = Capture::open(&dir).unwrap();
     let base = Options {
-        terms: 2,
+        terms: TermOptions {
+            k: 2,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let sampled = lfm::encode::sample(&cap, &base).unwrap();
     let run = |outside_weight: f32, fit_unobserved: bool| {
         let opts = Options {
-            outside_weight,
-            fit_unobserved,
+            factor: FactorOptions {
+                outside_weight,
+                fit_unobserved,
+                ..base.factor.clone()
+            },
             ..base.clone()
         };
         let enc = lfm::encode::encode_sampled(&cap, &sampled, &opts).unwrap();
@@ -158,8 +191,8 @@ fn the_fit_weighs_what_views_cover_on_the_teapot() {
         [t[0].image_psnr_db, t[1].image_psnr_db]
     };
     let flat = run(1.0, false);
-    let weighted = run(base.outside_weight, false);
-    let both = run(base.outside_weight, base.fit_unobserved);
+    let weighted = run(base.factor.outside_weight, false);
+    let both = run(base.factor.outside_weight, base.factor.fit_unobserved);
     eprintln!("teapot K=1/2: {flat:.2?}, weighted {weighted:.2?}, and filled {both:.2?} dB");
     for (new, old) in [(weighted, flat), (both, weighted)] {
         assert!(new[0] >= old[0] + 0.08, "{new:?} against {old:?}");
@@ -182,8 +215,14 @@ fn shared_chroma_view_maps_round_trip_and_cost_little() {
     let shared = encode(
         &cap,
         &Options {
-            terms: 2,
-            chroma_codebook: 4,
+            terms: TermOptions {
+                k: 2,
+                ..Default::default()
+            },
+            store: StoreOptions {
+                chroma_codebook: 4,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )
@@ -192,8 +231,14 @@ fn shared_chroma_view_maps_round_trip_and_cost_little() {
     let own = encode(
         &cap,
         &Options {
-            terms: 2,
-            chroma_codebook: 0,
+            terms: TermOptions {
+                k: 2,
+                ..Default::default()
+            },
+            store: StoreOptions {
+                chroma_codebook: 0,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )
@@ -267,7 +312,10 @@ fn the_coarse_level_decodes_alone_and_shows_the_object() {
     let model = encode(
         &cap,
         &Options {
-            terms: 2,
+            terms: TermOptions {
+                k: 2,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )
@@ -351,11 +399,17 @@ fn the_quantisation_floor_pays_for_a_finer_view_grid_on_the_teapot() {
         (psnr, bytes.len())
     };
     let new = Options {
-        terms: k,
+        terms: TermOptions {
+            k,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let old = Options {
-        view_res: 16,
+        views: ViewOptions {
+            res: 16,
+            ..new.views.clone()
+        },
         ..new.clone()
     };
     let fine = encode(&cap, &new).unwrap().model;

@@ -7,7 +7,7 @@
 
 use crate::util;
 use lfm::capture::Capture;
-use lfm::encode::{Options, encode};
+use lfm::encode::{Options, TermOptions, encode};
 use std::path::Path;
 
 #[test]
@@ -21,7 +21,10 @@ fn a_small_capture_renders_as_its_golden_image() {
     let enc = encode(
         &cap,
         &Options {
-            terms: 2,
+            terms: TermOptions {
+                k: 2,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )

@@ -3,7 +3,7 @@
 
 use crate::util;
 use lfm::capture::Capture;
-use lfm::encode::{Options, encode};
+use lfm::encode::{Options, TermOptions, encode};
 use lfm::render::gpu::Headless;
 use std::path::{Path, PathBuf};
 
@@ -59,7 +59,10 @@ fn gpu_matches_cpu_on_a_small_capture() {
     let enc = encode(
         &cap,
         &Options {
-            terms: 3,
+            terms: TermOptions {
+                k: 3,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )

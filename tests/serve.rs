@@ -632,7 +632,10 @@ fn encoded_capture(dir: &Path) -> (PathBuf, PathBuf) {
     );
     let cap = lfm::capture::Capture::open(&cap_dir).unwrap();
     let opts = lfm::encode::Options {
-        terms: 3,
+        terms: lfm::encode::TermOptions {
+            k: 3,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let enc = lfm::encode::encode(&cap, &opts).unwrap();

@@ -73,14 +73,14 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         ),
         v(
             "edge-brightness",
-            &|o| o.rule = TermsRule::Brightness,
+            &|o| o.terms.rule = TermsRule::Brightness,
             Quantise::None,
         ),
         v("edge-uniform-8bit", &|_| {}, Quantise::Archive8),
         // Every map at its range / 255, no floor.
         v(
             "edge-uniform-8bit-range",
-            &|o| o.quant_step = 0.0,
+            &|o| o.store.quant_step = 0.0,
             Quantise::Archive8,
         ),
     ];
@@ -88,70 +88,70 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         let t = a.psnr_target;
         out.push(v(
             &format!("edge-psnr={t}"),
-            &|o| o.rule = TermsRule::Psnr(t),
+            &|o| o.terms.rule = TermsRule::Psnr(t),
             Quantise::None,
         ));
         out.push(v(
             "edge-svd",
-            &|o| o.factoring = Factoring::Svd,
+            &|o| o.factor.method = Factoring::Svd,
             Quantise::None,
         ));
-        out.push(v("edge-view8", &|o| o.view_res = 8, Quantise::None));
-        out.push(v("edge-view16", &|o| o.view_res = 16, Quantise::None));
-        out.push(v("edge-view32", &|o| o.view_res = 32, Quantise::None));
+        out.push(v("edge-view8", &|o| o.views.res = 8, Quantise::None));
+        out.push(v("edge-view16", &|o| o.views.res = 16, Quantise::None));
+        out.push(v("edge-view32", &|o| o.views.res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
         // The encoder's levers, each switched off alone (each with its own
         // sampling pass, charged to its encode time).
         out.push(v(
             "edge-strict-sampling",
-            &|o| o.sampling = crate::encode::visibility::SampleRule::Strict,
+            &|o| o.sample.rule = crate::encode::visibility::SampleRule::Strict,
             Quantise::None,
         ));
         out.push(v(
             "edge-paper-k",
             &|o| {
-                o.k_full = 0.9;
-                o.k_part = 0.3;
+                o.views.k_full = 0.9;
+                o.sample.k_part = 0.3;
             },
             Quantise::None,
         ));
         out.push(v(
             "edge-sharpest-texels",
             &|o| {
-                o.texel_rule = crate::encode::TexelRule::Sharpest;
-                o.texel_density = 0.5;
-                o.size_classes = vec![2, 4, 8, 16, 32];
+                o.sample.texel_rule = crate::encode::TexelRule::Sharpest;
+                o.sample.texel_density = 0.5;
+                o.sample.size_classes = vec![2, 4, 8, 16, 32];
             },
             Quantise::None,
         ));
-        out.push(v("edge-fill", &|o| o.fill = true, Quantise::None));
+        out.push(v("edge-fill", &|o| o.sample.fill = true, Quantise::None));
         out.push(v(
             "edge-unweighted-cells",
-            &|o| o.outside_weight = 1.0,
+            &|o| o.factor.outside_weight = 1.0,
             Quantise::None,
         ));
         out.push(v(
             "edge-mean-unobserved",
-            &|o| o.fit_unobserved = false,
+            &|o| o.factor.fit_unobserved = false,
             Quantise::None,
         ));
         out.push(v(
             "edge-one-sided",
-            &|o| o.two_sided = false,
+            &|o| o.sample.two_sided = false,
             Quantise::None,
         ));
         out.push(v(
             "edge-own-chroma-views",
-            &|o| o.chroma_codebook = 0,
+            &|o| o.store.chroma_codebook = 0,
             Quantise::None,
         ));
         // NMF terms are not nested: one encode per K.
-        for k in 1..=base.terms {
+        for k in 1..=base.terms.k {
             out.push(v(
                 "edge-nmf",
                 &|o| {
-                    o.factoring = Factoring::Nmf;
-                    o.terms = k;
+                    o.factor.method = Factoring::Nmf;
+                    o.terms.k = k;
                 },
                 Quantise::None,
             ));
@@ -227,7 +227,7 @@ pub fn run(
     a: &AccuracyOptions,
 ) -> Result<(Accuracy, Vec<NamedFile>)> {
     let mut base = base.clone();
-    base.terms = if a.quick { a.k_max.min(2) } else { a.k_max };
+    base.terms.k = if a.quick { a.k_max.min(2) } else { a.k_max };
     let test: Vec<&crate::model::Camera> = capture
         .test
         .iter()
@@ -248,13 +248,7 @@ pub fn run(
     for var in variants(&base, a) {
         let t = Instant::now();
         let o = &var.opts;
-        let shares_sampling = o.sampling == base.sampling
-            && o.fill == base.fill
-            && o.two_sided == base.two_sided
-            && o.texel_rule == base.texel_rule
-            && o.texel_density == base.texel_density
-            && o.size_classes == base.size_classes
-            && o.k_part == base.k_part;
+        let shares_sampling = o.sample == base.sample;
         let (enc, own_sampling): (Encoded, f64) = if shares_sampling {
             (encode::encode_sampled(capture, &sampled, o)?, sampling)
         } else {
@@ -263,7 +257,7 @@ pub fn run(
         // What encoding to this row's K alone costs: the whole encode less the
         // factoring time that only larger K needed.
         let whole = own_sampling + t.elapsed().as_secs_f64();
-        let full_factoring = enc.timings.factoring.as_secs_f64();
+        let full_factoring = enc.report.timings.factoring.as_secs_f64();
         let model = quantised(&enc.model, var.quantise, var.opts.quantum())?;
         let prefixes = archive_prefixes(&enc.model, var.opts.quantum())?;
         let geom = &model.geometry;
@@ -272,12 +266,12 @@ pub fn run(
         if var.quantise == Quantise::None && !raw.iter().any(|(n, _)| *n == var.name) {
             let mut sse = Sse::default();
             for (gb, photo) in gbs.iter().zip(&photos) {
-                image_sse(&gb.shade(geom, &enc.raw), photo, &mut sse);
+                image_sse(&gb.shade(geom, &enc.report.raw), photo, &mut sse);
             }
             raw.push((var.name.clone(), sse.psnr()));
         }
         let raw_bytes = geom.raw_resampled_bytes();
-        for (k, terms) in enc.row_terms.iter().enumerate() {
+        for (k, terms) in enc.report.row_terms.iter().enumerate() {
             let field = Truncated {
                 model: &model,
                 terms,
@@ -300,14 +294,14 @@ pub fn run(
                 }
             }
             let (_, bytes) = model.map_bytes(|e| terms[e]);
-            let err = &enc.row_error[k];
+            let err = &enc.report.row_error[k];
             rows.push(Row {
                 variant: var.name.clone(),
-                k: match var.opts.rule {
+                k: match var.opts.terms.rule {
                     TermsRule::Psnr(_) => (terms.iter().map(|t| t[0]).sum::<usize>() as f64
                         / terms.len().max(1) as f64)
                         .ceil() as usize,
-                    _ => enc.row_k[k],
+                    _ => enc.report.row_k[k],
                 },
                 mean_y_terms: terms.iter().map(|t| t[0] as f64).sum::<f64>()
                     / terms.len().max(1) as f64,
@@ -318,13 +312,14 @@ pub fn run(
                 bytes,
                 compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
                 archive_bytes: prefixes
-                    .get(enc.row_k[k].saturating_sub(1))
+                    .get(enc.report.row_k[k].saturating_sub(1))
                     .or(prefixes.last())
                     .copied()
                     .unwrap_or(0),
-                encode_seconds: whole - full_factoring + enc.timings.row_factoring_seconds[k],
-                view_resampling_seconds: enc.timings.view_resampling.as_secs_f64(),
-                factoring_seconds: enc.timings.row_factoring_seconds[k],
+                encode_seconds: whole - full_factoring
+                    + enc.report.timings.row_factoring_seconds[k],
+                view_resampling_seconds: enc.report.timings.view_resampling.as_secs_f64(),
+                factoring_seconds: enc.report.timings.row_factoring_seconds[k],
                 render_ms_per_frame: 1e3 * shade_s / n_views,
             });
         }

@@ -134,14 +134,14 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
     let t0 = Instant::now();
     let geom = &enc.model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
-    let rows = enc.row_terms.len();
+    let rows = enc.report.row_terms.len();
     let mut raw_sse = Sse::default();
     let mut row_sse = vec![Sse::default(); rows];
     for cam in &capture.test {
         let photo = cam.load_image()?;
         let gb = GBuffer::new(geom, &bvh, cam);
-        image_sse(&gb.shade(geom, &enc.raw), &photo, &mut raw_sse);
-        for (k, terms) in enc.row_terms.iter().enumerate() {
+        image_sse(&gb.shade(geom, &enc.report.raw), &photo, &mut raw_sse);
+        for (k, terms) in enc.report.row_terms.iter().enumerate() {
             let field = Truncated {
                 model: &enc.model,
                 terms,
@@ -152,14 +152,14 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
     let evaluation = t0.elapsed();
     let terms = (0..rows)
         .map(|k| {
-            let t = &enc.row_terms[k];
+            let t = &enc.report.row_terms[k];
             let (bytes_f32, bytes) = enc.model.map_bytes(|e| t[e]);
-            let err = &enc.row_error[k];
+            let err = &enc.report.row_error[k];
             let mean_y = t.iter().map(|x| x[0] as f64).sum::<f64>() / t.len().max(1) as f64;
             TermRow {
-                k: match opts.rule {
+                k: match opts.terms.rule {
                     TermsRule::Psnr(_) => mean_y.ceil() as usize,
-                    _ => enc.row_k[k],
+                    _ => enc.report.row_k[k],
                 },
                 mean_y_terms: mean_y,
                 image_psnr_db: row_sse[k].psnr(),
@@ -173,7 +173,7 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
     let secs = |d: Duration| d.as_secs_f64();
     Ok(Report {
         partition: format!("{:?}", geom.partition).to_lowercase(),
-        terms_rule: match opts.rule {
+        terms_rule: match opts.terms.rule {
             TermsRule::Uniform => "uniform".into(),
             TermsRule::Brightness => "brightness".into(),
             TermsRule::Psnr(db) => format!("psnr={db}"),
@@ -182,6 +182,7 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         triangles: geom.triangles.len(),
         elements: geom.elements.len(),
         highlight_elements: enc
+            .report
             .class
             .iter()
             .filter(|&&c| c == crate::encode::ElementClass::HighlightOrShadow)
@@ -193,16 +194,16 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         test_views: capture.test.len(),
         raw_image_psnr_db: raw_sse.psnr(),
         terms,
-        view_samples: enc.view_samples,
-        part_views_tried: enc.part_views_tried,
-        part_views_added: enc.part_views_added,
-        seen_area_share: enc.seen_area_share,
-        back_sides: enc.back_sides,
+        view_samples: enc.report.view_samples,
+        part_views_tried: enc.report.part_views_tried,
+        part_views_added: enc.report.part_views_added,
+        seen_area_share: enc.report.seen_area_share,
+        back_sides: enc.report.back_sides,
         seconds: StageSeconds {
-            setup: secs(enc.timings.setup),
-            visibility: secs(enc.timings.visibility),
-            view_resampling: secs(enc.timings.view_resampling),
-            factoring: secs(enc.timings.factoring),
+            setup: secs(enc.report.timings.setup),
+            visibility: secs(enc.report.timings.visibility),
+            view_resampling: secs(enc.report.timings.view_resampling),
+            factoring: secs(enc.report.timings.factoring),
             evaluation: secs(evaluation),
         },
     })
@@ -283,10 +284,10 @@ pub fn render_test_views(capture: &Capture, enc: &Encoded) -> Result<Vec<(String
             format!("{}_raw.png", cam.name),
             png(
                 &format!("{}_raw.png", cam.name),
-                rendered_png(cam.width, cam.height, &gb.shade(geom, &enc.raw)),
+                rendered_png(cam.width, cam.height, &gb.shade(geom, &enc.report.raw)),
             )?,
         ));
-        for (k, terms) in enc.row_terms.iter().enumerate() {
+        for (k, terms) in enc.report.row_terms.iter().enumerate() {
             let field = Truncated {
                 model: &enc.model,
                 terms,

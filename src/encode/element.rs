@@ -48,7 +48,7 @@ pub(super) fn factor_element(
     let started = Instant::now();
     let kmax = row_k.iter().copied().max().unwrap_or(1);
     // Columns: the view map's disc cells, the ones an archive stores.
-    let disc = disc_cells(opts.view_res);
+    let disc = disc_cells(opts.views.res);
     let n2 = disc.len();
     let rows = el.rows as usize;
     let mut mats = [
@@ -95,7 +95,7 @@ pub(super) fn factor_element(
         };
         let mut out: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0f32; texels]);
         let mut ok = vec![false; texels];
-        let ycc = opts.factoring != Factoring::Nmf;
+        let ycc = opts.factor.method != Factoring::Nmf;
         // The triangle's sample set per camera, looked up once per blend
         // entry (a search per entry was a third of the assembly's time).
         let cameras = list
@@ -135,7 +135,7 @@ pub(super) fn factor_element(
         }
     }
     // The report's approximation errors need the matrices as assembled.
-    let originals = opts.approximation_errors.then(|| mats.clone());
+    let originals = opts.factor.approximation_errors.then(|| mats.clone());
     // The fit weighs the cells outside the hull of the element's views by
     // `outside_weight`: they repeat the border views (the blend takes the
     // nearest hull point there), so at full weight the most grazing views
@@ -147,14 +147,15 @@ pub(super) fn factor_element(
             if inside {
                 1.0
             } else {
-                opts.outside_weight.sqrt()
+                opts.factor.outside_weight.sqrt()
             }
         })
         .collect();
     // All cells alike (weight 1, or every cell on one side of the hull):
     // the plain fit.
     let hull = &raw.hull[e];
-    let weighted = opts.outside_weight != 1.0 && hull.contains(&true) && hull.contains(&false);
+    let weighted =
+        opts.factor.outside_weight != 1.0 && hull.contains(&true) && hull.contains(&false);
     if weighted {
         for m in mats.iter_mut() {
             factor::scale_columns(m, n2, &col_scale);
@@ -167,9 +168,9 @@ pub(super) fn factor_element(
     // view dependence instead. Luma only: filling the chroma matrices too
     // changed no image PSNR by 0.01 dB on the teapot. NMF's matrices are R,
     // G and B, alike, so all three.
-    if opts.fit_unobserved {
+    if opts.factor.fit_unobserved {
         let observed: Vec<f32> = valid.iter().map(|&ok| ok as u8 as f32).collect();
-        let filled = if opts.factoring == Factoring::Nmf {
+        let filled = if opts.factor.method == Factoring::Nmf {
             3
         } else {
             1
@@ -182,21 +183,23 @@ pub(super) fn factor_element(
     // Terms needed: the most any report row (or the rule) asks for.
     // A back side keeps its one term whatever the rule: factor no more.
     let back = class == ElementClass::BackSide;
-    let need_y = match opts.rule {
+    let need_y = match opts.terms.rule {
         _ if back => BACK_SIDE_TERMS,
         TermsRule::Uniform => kmax,
         TermsRule::Brightness => kmax + 1,
-        TermsRule::Psnr(_) => opts.max_terms,
+        TermsRule::Psnr(_) => opts.terms.max,
     };
-    let target = match opts.rule {
+    let target = match opts.terms.rule {
         TermsRule::Psnr(db) => Some(10f64.powf(-db / 10.0) * (rows * n2) as f64),
         _ => None,
     };
     let [my, mcr, mcb] = &mut mats;
     let run = |m: &mut [f32], k: usize, stop: &dyn Fn(f64) -> bool| -> Result<Factors> {
-        Ok(match opts.factoring {
-            Factoring::Power => power_iteration(m, rows, n2, k, &opts.power, |_, res| stop(res)),
-            Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.power.seed),
+        Ok(match opts.factor.method {
+            Factoring::Power => {
+                power_iteration(m, rows, n2, k, &opts.factor.power, |_, res| stop(res))
+            }
+            Factoring::Nmf => factor::nmf(m, rows, n2, k, opts.factor.power.seed),
             Factoring::Svd => {
                 let mut f = factor::exact_svd(m, rows, n2, k)
                     .map_err(|why| EncodeError::Input(format!("element {e}: {why}")))?;
@@ -218,7 +221,7 @@ pub(super) fn factor_element(
         target.is_some_and(|t| res <= t)
     })?;
     let psnr_terms = fy.sigma.len().max(1);
-    let need_c = match (opts.factoring, opts.rule) {
+    let need_c = match (opts.factor.method, opts.terms.rule) {
         _ if back => BACK_SIDE_TERMS,
         (Factoring::Nmf, _) => need_y,
         (_, TermsRule::Psnr(_)) => psnr_terms.div_ceil(2),
@@ -256,10 +259,10 @@ pub(super) fn factor_element(
         errors = approximation_errors(resid, &factors, &valid, row_k, class, psnr_terms, opts);
     }
 
-    // The model keeps the rule's terms at K = opts.terms, view maps
+    // The model keeps the rule's terms at K = opts.terms.k, view maps
     // expanded to the full grid as a reader expands them.
-    let keep = opts.terms_for(opts.terms, class, psnr_terms);
-    let sources = disc_sources(opts.view_res);
+    let keep = opts.terms_for(opts.terms.k, class, psnr_terms);
+    let sources = disc_sources(opts.views.res);
     let basis = sizes.iter().any(|&s| s > 0).then(|| {
         std::array::from_fn(|ch| Basis {
             surface: factors[ch].surface.clone(),
@@ -353,7 +356,7 @@ fn resolve(
 }
 
 pub(super) fn raw_tps(raw: &RawField, t: usize, opts: &Options) -> u32 {
-    opts.size_classes[raw.triangle_class[t] as usize]
+    opts.sample.size_classes[raw.triangle_class[t] as usize]
 }
 
 /// Splits elements by how far their mean Y lies from the median: the top
@@ -392,7 +395,7 @@ fn approximation_errors(
     psnr_terms: usize,
     opts: &Options,
 ) -> Vec<RowError> {
-    let n2 = disc_cells(opts.view_res).len();
+    let n2 = disc_cells(opts.views.res).len();
     let mut applied = [0usize; 3];
     let mut errors = Vec::with_capacity(row_k.len());
     for &k in row_k {
@@ -406,7 +409,7 @@ fn approximation_errors(
             }
         }
         let [r0, r1, r2] = &resid;
-        let nmf = opts.factoring == Factoring::Nmf;
+        let nmf = opts.factor.method == Factoring::Nmf;
         // Zipped slices, not indices: no bounds checks in the hot loop; four
         // partial sums, each entry's by its index mod 4, so the f64 adds do
         // not wait on each other; invalid entries add zero.

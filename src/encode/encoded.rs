@@ -1,4 +1,4 @@
-//! What an encode produces: the model, the unfactored field, per-element
+//! What an encode produces: the model, and a report with the unfactored field, per-element
 //! classes and term counts, the report rows' bookkeeping, stage times.
 
 use super::{ElementClass, RawField};
@@ -36,10 +36,17 @@ pub struct RowError {
     pub n_highlight: u64,
 }
 
-/// Everything an encode produces.
+/// Everything an encode produces: the model, and the report of how it was made.
 pub struct Encoded {
-    /// The model, with the rule's terms at K = `options.terms`.
+    /// The model, with the rule's terms at K = `options.terms.k`.
     pub model: Model,
+    /// What the report and the accuracy bench show of the encode.
+    pub report: EncodeReport,
+}
+
+/// How an encode went: the unfactored field it factored, per-element
+/// classes and terms, the report rows' bookkeeping, stage times, counts.
+pub struct EncodeReport {
     /// The unfactored resampled light field, for the upper-bound render.
     pub raw: RawField,
     /// Per element, its brightness class.

@@ -22,10 +22,11 @@ pub mod views;
 pub mod visibility;
 
 use element::{FactoredElement, classify, factor_element};
-pub use encoded::{Encoded, RowError, Timings};
+pub use encoded::{EncodeReport, Encoded, RowError, Timings};
 pub use options::{
-    BACK_SIDE_TERMS, ElementClass, Factoring, HIGHLIGHT_SHARE, Options, SEEN_SHARE_WARNING,
-    TermsRule, TexelRule,
+    BACK_SIDE_TERMS, ElementClass, FactorOptions, Factoring, HIGHLIGHT_SHARE, Options,
+    SEEN_SHARE_WARNING, SampleOptions, StoreOptions, TermOptions, TermsRule, TexelRule,
+    ViewOptions,
 };
 pub use raw::RawField;
 pub use sample::{Sampled, sample};
@@ -124,27 +125,18 @@ pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
 }
 
 /// Encodes from shared samples: partition, view resampling and factoring.
-/// `opts` must agree with the options the samples were made with on size
-/// classes, texel density and `k_part`.
+/// `opts.sample` must be the options the samples were made with.
 pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> Result<Encoded> {
     opts.check()?;
-    if opts.size_classes != sampled.size_classes
-        || opts.texel_density != sampled.texel_density
-        || opts.texel_rule != sampled.texel_rule
-        || opts.k_part != sampled.k_part
-        || opts.sampling != sampled.sampling
-        || opts.fill != sampled.fill
-        || opts.two_sided != sampled.two_sided
-    {
+    if opts.sample != sampled.options {
         return Err(EncodeError::Options(
-            "size classes, texel density, k_part, the sample rule and back sides must match the sampling's"
-                .into(),
+            "the sample options must be the ones the samples were made with".into(),
         ));
     }
     let t_el = Instant::now();
     let mesh = &sampled.mesh;
     let cams = &capture.train;
-    let classes = &opts.size_classes;
+    let classes = &opts.sample.size_classes;
     let tps = &sampled.texels_per_side;
     let triangle_class = &sampled.triangle_class;
     let samples = &sampled.samples;
@@ -164,12 +156,12 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
 
     // View resampling per element.
     let t2 = Instant::now();
-    let n = opts.view_res;
+    let n = opts.views.res;
     let bar = progress(opts.progress, elements.len() as u64, "view resampling");
     let resampled: Vec<view_resample::ResampledViews> = elements
         .par_iter()
         .map(|el| {
-            let r = resample_views(el, samples, cams, opts);
+            let r = resample_views(el, samples, cams, &opts.views);
             bar.inc(1);
             r
         })
@@ -220,10 +212,11 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     // Report rows K = 1..=terms. The PSNR rule has no K to vary, and NMF's
     // terms are not nested (a K-term NMF is not a prefix of a K+1-term
     // one): one row, at K = terms.
-    let single = matches!(opts.rule, TermsRule::Psnr(_)) || opts.factoring == Factoring::Nmf;
-    let kmax = if single { 1 } else { opts.terms };
+    let single =
+        matches!(opts.terms.rule, TermsRule::Psnr(_)) || opts.factor.method == Factoring::Nmf;
+    let kmax = if single { 1 } else { opts.terms.k };
     let row_k: Vec<usize> = if single {
-        vec![opts.terms]
+        vec![opts.terms.k]
     } else {
         (1..=kmax).collect()
     };
@@ -283,8 +276,13 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             .iter()
             .map(|m| std::array::from_fn(|c| m.channels[c].len()))
             .collect();
-        let (books, shared) =
-            codebook::share_views(&bases, &keep, opts.codebook_sizes(), 12, opts.power.seed);
+        let (books, shared) = codebook::share_views(
+            &bases,
+            &keep,
+            opts.codebook_sizes(),
+            12,
+            opts.factor.power.seed,
+        );
         let sources = crate::model::disc_sources(n);
         for (m, sh) in maps.iter_mut().zip(&shared) {
             for c in 0..3 {
@@ -310,7 +308,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         size_classes: classes.clone(),
         triangle_class: triangle_class.clone(),
         view_res: n,
-        colour: if opts.factoring == Factoring::Nmf {
+        colour: if opts.factor.method == Factoring::Nmf {
             crate::model::ColourSpace::Rgb
         } else {
             crate::model::ColourSpace::YCrCb
@@ -320,29 +318,31 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         model: Model {
             geometry,
             maps,
-            coarse: if opts.coarse {
+            coarse: if opts.store.coarse {
                 coarse_colours(sampled)
             } else {
                 Vec::new()
             },
         },
-        raw,
-        class,
-        psnr_terms,
-        row_terms,
-        row_k,
-        row_error,
-        timings: Timings {
-            setup,
-            visibility: visibility_time,
-            view_resampling,
-            factoring,
-            row_factoring_seconds,
+        report: EncodeReport {
+            raw,
+            class,
+            psnr_terms,
+            row_terms,
+            row_k,
+            row_error,
+            timings: Timings {
+                setup,
+                visibility: visibility_time,
+                view_resampling,
+                factoring,
+                row_factoring_seconds,
+            },
+            view_samples,
+            part_views_added: part_added,
+            part_views_tried: part_tried,
+            seen_area_share: sampled.seen_area_share,
+            back_sides: sampled.back_sides,
         },
-        view_samples,
-        part_views_added: part_added,
-        part_views_tried: part_tried,
-        seen_area_share: sampled.seen_area_share,
-        back_sides: sampled.back_sides,
     })
 }

@@ -19,6 +19,32 @@ pub enum TermsRule {
     Psnr(f64),
 }
 
+impl std::fmt::Display for TermsRule {
+    /// The names `lfm encode --terms-rule` takes and the archive's notes record.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TermsRule::Uniform => f.write_str("uniform"),
+            TermsRule::Brightness => f.write_str("brightness"),
+            TermsRule::Psnr(db) => write!(f, "psnr={db}"),
+        }
+    }
+}
+
+impl std::str::FromStr for TermsRule {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "uniform" => Ok(TermsRule::Uniform),
+            "brightness" => Ok(TermsRule::Brightness),
+            _ => match s.strip_prefix("psnr=").map(str::parse::<f64>) {
+                Some(Ok(db)) => Ok(TermsRule::Psnr(db)),
+                _ => Err(format!("{s:?}: expected uniform, brightness or psnr=DB")),
+            },
+        }
+    }
+}
+
 /// How a triangle's texels per side follow from its projected size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TexelRule {
@@ -58,38 +84,35 @@ pub const HIGHLIGHT_SHARE: f64 = 0.25;
 /// for 0.6 MB (19 %) fewer bytes.
 pub const BACK_SIDE_TERMS: usize = 1;
 
-/// Encoder settings; `Default` gives the values `docs/encoder.md` states.
-#[derive(Debug, Clone, PartialEq)]
+/// Encoder settings, one group per stage; `Default` gives the values
+/// `docs/encoder.md` states.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Options {
     /// Edge (paper) or vertex (Chen et al.) partition.
     pub partition: Partition,
-    /// K above this: full-visible (paper: 0.9; default 0.3: with the
-    /// coverage rule a view's valid texels are measurements wherever the
-    /// rest of the triangle is hidden, and the views that see a triangle
-    /// only in part are the grazing ones, which hold the view-dependent
-    /// colour near silhouettes that test views show; measured +0.2 dB).
-    pub k_full: f32,
-    /// K above this (and up to `k_full`): part-visible (paper: 0.3; default 0.1).
+    /// Visibility and surface resampling ([`super::sample`]); the samples
+    /// carry these, so an encode can reuse them.
+    pub sample: SampleOptions,
+    /// View resampling: the view grid and which views an element keeps.
+    pub views: ViewOptions,
+    /// How element matrices are factored.
+    pub factor: FactorOptions,
+    /// How many terms each element gets.
+    pub terms: TermOptions,
+    /// What the archive stores: shared view maps, the coarse level, the
+    /// quantisation step.
+    pub store: StoreOptions,
+    /// Progress bars on stderr.
+    pub progress: bool,
+}
+
+/// Visibility and surface resampling: which photo samples count, and how
+/// many texels a triangle gets.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleOptions {
+    /// K above this: a view is kept for the triangle at all, part-visible
+    /// up to `ViewOptions::k_full` (paper: 0.3; default 0.1).
     pub k_part: f32,
-    /// View maps are `view_res × view_res`. 20: 16 beat 8 by about 1.5 dB
-    /// on glossy data, and 20 beats 16 by 0.2 dB at K = 4 on the teapot,
-    /// teapottex and the demo alike (the grid then resolves the Delaunay
-    /// blend of cameras some 14° apart more finely); with the quantisation
-    /// floor a cell costs less, and 24 adds ≤ 0.02 dB on the teapots for
-    /// 15 % more bytes and a fifth more factoring time.
-    pub view_res: u32,
-    /// K: uniform terms, or the mean under the brightness rule; also the
-    /// largest K the report shows.
-    pub terms: usize,
-    /// How K varies per element.
-    pub rule: TermsRule,
-    /// Cap for the PSNR rule.
-    pub max_terms: usize,
-    /// Eq. 5 threshold: a part-visible view whose valid texels the current
-    /// views mispredict by more than this mean absolute linear difference is
-    /// added. 0.02 is about five 8-bit levels in mid-tones: above photo noise
-    /// and quantisation, below the change a highlight makes.
-    pub part_threshold: f32,
     /// Texels per pixel of a triangle's projected size, as `texel_rule` measures it.
     pub texel_density: f32,
     /// Which projected size of a triangle sets its texels per side.
@@ -97,24 +120,137 @@ pub struct Options {
     /// Available texels-per-side classes, increasing.
     pub size_classes: Vec<u32>,
     /// Which photo samples of a texel are valid.
-    pub sampling: SampleRule,
+    pub rule: SampleRule,
     /// Fill a view's invalid texels from the views valid there (see
     /// `encode::sample`), rather than leaving them out of its cells' blends.
     pub fill: bool,
-    /// Weight in the factoring's fit of the view cells outside the hull of
-    /// an element's views, against 1 for the cells inside (see
-    /// `encode::element`): those cells only repeat the border views, so at
-    /// full weight the fit spends its terms on copies of the most grazing
-    /// views. 1 weighs every cell alike.
+    /// Give the triangles that photos see from behind a back side of their
+    /// own (see `encode::sides`), instead of showing their front's light
+    /// field from behind.
+    pub two_sided: bool,
+}
+
+impl Default for SampleOptions {
+    fn default() -> Self {
+        SampleOptions {
+            k_part: 0.1,
+            // A texel every 1.5 pixels of the typical view: the photo is
+            // sampled bilinearly and the render interpolates texels again,
+            // so detail finer than that is already gone (measured: doubling
+            // the density gains < 0.05 dB for 1.6x the bytes).
+            texel_density: 1.0 / 1.5,
+            texel_rule: TexelRule::Median,
+            // Every size from 2 to 16: rounding up to powers of two stores up
+            // to 4x the texels a triangle needs. Not 1: its only texel sits
+            // on an edge's midpoint, shared with the neighbour, and makes K
+            // all or nothing. Past 16 a triangle is big enough in the photos
+            // for the bilinear taps to stay smooth.
+            size_classes: (2..=16).collect(),
+            rule: SampleRule::Coverage,
+            fill: false,
+            two_sided: true,
+        }
+    }
+}
+
+/// View resampling.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewOptions {
+    /// K above this: full-visible (paper: 0.9; default 0.3: with the
+    /// coverage rule a view's valid texels are measurements wherever the
+    /// rest of the triangle is hidden, and the views that see a triangle
+    /// only in part are the grazing ones, which hold the view-dependent
+    /// colour near silhouettes that test views show; measured +0.2 dB).
+    pub k_full: f32,
+    /// View maps are `res × res`. 20: 16 beat 8 by about 1.5 dB on glossy
+    /// data, and 20 beats 16 by 0.2 dB at K = 4 on the teapot, teapottex
+    /// and the demo alike (the grid then resolves the Delaunay blend of
+    /// cameras some 14° apart more finely); with the quantisation floor a
+    /// cell costs less, and 24 adds ≤ 0.02 dB on the teapots for 15 % more
+    /// bytes and a fifth more factoring time.
+    pub res: u32,
+    /// Eq. 5 threshold: a part-visible view whose valid texels the current
+    /// views mispredict by more than this mean absolute linear difference is
+    /// added. 0.02 is about five 8-bit levels in mid-tones: above photo noise
+    /// and quantisation, below the change a highlight makes.
+    pub part_threshold: f32,
+}
+
+impl Default for ViewOptions {
+    fn default() -> Self {
+        ViewOptions {
+            k_full: 0.3,
+            res: 20,
+            part_threshold: 0.02,
+        }
+    }
+}
+
+/// Factoring element matrices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FactorOptions {
+    /// Power iteration, the exact SVD, or NMF.
+    pub method: Factoring,
+    /// Power iteration.
+    pub power: PowerOptions,
+    /// Weight in the fit of the view cells outside the hull of an element's
+    /// views, against 1 for the cells inside (see `encode::element`): those
+    /// cells only repeat the border views, so at full weight the fit spends
+    /// its terms on copies of the most grazing views. 1 weighs every cell
+    /// alike.
     pub outside_weight: f32,
     /// Give the luma entries that no view observes (a view cell whose views
     /// all miss a texel) the best rank-one fit to the observed entries before
     /// factoring, instead of the texel's mean.
     pub fit_unobserved: bool,
-    /// Give the triangles that photos see from behind a back side of their
-    /// own (see `encode::sides`), instead of showing their front's light
-    /// field from behind.
-    pub two_sided: bool,
+    /// Measure the approximation error per report row (the report's
+    /// approximation PSNR). Off, `EncodeReport::row_error` stays zero and
+    /// the encode skips a pass over every matrix per row (the demo: 1.6 s
+    /// of 10 s); `lfm encode` turns it off unless `--report` asks.
+    pub approximation_errors: bool,
+}
+
+impl Default for FactorOptions {
+    fn default() -> Self {
+        FactorOptions {
+            method: Factoring::Power,
+            power: PowerOptions::default(),
+            // Small enough that the result is within 0.01 dB of leaving the
+            // cells out of the fit (1e-4 gives the same on the teapot), large
+            // enough to keep their view-map values the fitted basis's best
+            // match without dividing by a vanishing scale.
+            outside_weight: 0.01,
+            fit_unobserved: true,
+            approximation_errors: true,
+        }
+    }
+}
+
+/// Terms per element.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TermOptions {
+    /// K: uniform terms, or the mean under the brightness rule; also the
+    /// largest K the report shows.
+    pub k: usize,
+    /// How K varies per element.
+    pub rule: TermsRule,
+    /// Cap for the PSNR rule.
+    pub max: usize,
+}
+
+impl Default for TermOptions {
+    fn default() -> Self {
+        TermOptions {
+            k: 4,
+            rule: TermsRule::Uniform,
+            max: 8,
+        }
+    }
+}
+
+/// What the archive stores beyond the factored maps, and at what precision.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoreOptions {
     /// Store the coarse level (a colour per vertex, shown before term 1).
     pub coarse: bool,
     /// Codewords per term of the shared luma view maps (0: every element
@@ -136,112 +272,73 @@ pub struct Options {
     /// costs 16 % more bytes for 0.01 dB back, 3 levels saves 10 % for
     /// 0.02 dB more.
     pub quant_step: f32,
-    /// Power iteration, the exact SVD, or NMF.
-    pub factoring: Factoring,
-    /// Power iteration.
-    pub power: PowerOptions,
-    /// Measure the approximation error per report row (the report's
-    /// approximation PSNR). Off, `Encoded::row_error` stays zero and the
-    /// encode skips a pass over every matrix per row (the demo: 1.6 s of
-    /// 10 s); `lfm encode` turns it off unless `--report` asks.
-    pub approximation_errors: bool,
-    /// Progress bars on stderr.
-    pub progress: bool,
 }
 
-impl Default for Options {
+impl Default for StoreOptions {
     fn default() -> Self {
-        Options {
-            partition: Partition::Edge,
-            k_full: 0.3,
-            k_part: 0.1,
-            view_res: 20,
-            terms: 4,
-            rule: TermsRule::Uniform,
-            max_terms: 8,
-            part_threshold: 0.02,
-            // A texel every 1.5 pixels of the typical view: the photo is
-            // sampled bilinearly and the render interpolates texels again,
-            // so detail finer than that is already gone (measured: doubling
-            // the density gains < 0.05 dB for 1.6x the bytes).
-            texel_density: 1.0 / 1.5,
-            texel_rule: TexelRule::Median,
-            // Every size from 2 to 16: rounding up to powers of two stores up
-            // to 4x the texels a triangle needs. Not 1: its only texel sits
-            // on an edge's midpoint, shared with the neighbour, and makes K
-            // all or nothing. Past 16 a triangle is big enough in the photos
-            // for the bilinear taps to stay smooth.
-            size_classes: (2..=16).collect(),
-            sampling: SampleRule::Coverage,
-            fill: false,
-            // Small enough that the result is within 0.01 dB of leaving the
-            // cells out of the fit (1e-4 gives the same on the teapot), large
-            // enough to keep their view-map values the fitted basis's best
-            // match without dividing by a vanishing scale.
-            outside_weight: 0.01,
-            fit_unobserved: true,
-            two_sided: true,
+        StoreOptions {
             coarse: true,
             luma_codebook: 0,
             chroma_codebook: 16,
             quant_step: 2.0,
-            factoring: Factoring::Power,
-            power: PowerOptions::default(),
-            approximation_errors: true,
-            progress: false,
         }
     }
 }
 
-impl Options {
+impl StoreOptions {
     /// The writer's quantum: `quant_step` in sRGB units.
     pub fn quantum(&self) -> f32 {
         self.quant_step / 255.0
+    }
+}
+
+impl Options {
+    /// The writer's quantum: `store.quant_step` in sRGB units.
+    pub fn quantum(&self) -> f32 {
+        self.store.quantum()
     }
 
     /// Codewords per channel (Y, Cr, Cb); none under NMF, whose RGB terms
     /// are not ordered and are not refitted.
     pub(super) fn codebook_sizes(&self) -> [usize; 3] {
-        if self.factoring == Factoring::Nmf {
+        if self.factor.method == Factoring::Nmf {
             return [0; 3];
         }
-        [
-            self.luma_codebook,
-            self.chroma_codebook,
-            self.chroma_codebook,
-        ]
+        let s = &self.store;
+        [s.luma_codebook, s.chroma_codebook, s.chroma_codebook]
     }
 
     pub(super) fn check(&self) -> Result<()> {
         let bad = |m: &str| Err(EncodeError::Options(m.to_string()));
-        if !(0.0..1.0).contains(&self.k_part) || !(self.k_part..=1.0).contains(&self.k_full) {
+        let (sample, views, terms) = (&self.sample, &self.views, &self.terms);
+        if !(0.0..1.0).contains(&sample.k_part) || !(sample.k_part..=1.0).contains(&views.k_full) {
             return bad("visibility thresholds need 0 <= k_part < 1 and k_part <= k_full <= 1");
         }
-        if !(self.quant_step.is_finite() && self.quant_step >= 0.0) {
+        if !(self.store.quant_step.is_finite() && self.store.quant_step >= 0.0) {
             return bad("the quantisation step must be a finite number of levels >= 0");
         }
-        if !(2..=128).contains(&self.view_res) {
+        if !(2..=128).contains(&views.res) {
             return bad("view resolution must be in 2..=128");
         }
-        if self.terms == 0 || self.terms > 64 || self.max_terms == 0 || self.max_terms > 64 {
+        if terms.k == 0 || terms.k > 64 || terms.max == 0 || terms.max > 64 {
             return bad("terms must be in 1..=64");
         }
-        if self.size_classes.is_empty()
-            || self.size_classes.windows(2).any(|w| w[0] >= w[1])
-            || self.size_classes[0] == 0
+        if sample.size_classes.is_empty()
+            || sample.size_classes.windows(2).any(|w| w[0] >= w[1])
+            || sample.size_classes[0] == 0
         {
             return bad("size classes must be positive and increasing");
         }
-        if !(self.texel_density > 0.0 && self.texel_density.is_finite()) {
+        if !(sample.texel_density > 0.0 && sample.texel_density.is_finite()) {
             return bad("texel density must be positive");
         }
-        if !(self.outside_weight > 0.0 && self.outside_weight <= 1.0) {
+        if !(self.factor.outside_weight > 0.0 && self.factor.outside_weight <= 1.0) {
             return bad("the outside-hull weight must be in (0, 1]");
         }
-        if self.factoring == Factoring::Nmf && self.rule != TermsRule::Uniform {
+        if self.factor.method == Factoring::Nmf && terms.rule != TermsRule::Uniform {
             return bad("NMF takes uniform terms (its factors are not ordered by energy)");
         }
-        if let TermsRule::Psnr(db) = self.rule {
+        if let TermsRule::Psnr(db) = terms.rule {
             if !(db.is_finite() && db > 0.0) {
                 return bad("the PSNR target must be a positive number of dB");
             }
@@ -249,13 +346,13 @@ impl Options {
         Ok(())
     }
 
-    /// Terms [Y, Cr, Cb] for an element of `class` under `rule` with mean `k`.
+    /// Terms [Y, Cr, Cb] for an element of `class` under the terms rule with mean `k`.
     pub fn terms_for(&self, k: usize, class: ElementClass, psnr_terms: usize) -> [usize; 3] {
         if class == ElementClass::BackSide {
             let y = k.clamp(1, BACK_SIDE_TERMS);
             return [y; 3];
         }
-        let y = match self.rule {
+        let y = match self.terms.rule {
             TermsRule::Uniform => k,
             TermsRule::Brightness => match class {
                 ElementClass::HighlightOrShadow => k + 1,
@@ -265,7 +362,7 @@ impl Options {
             TermsRule::Psnr(_) => psnr_terms,
         };
         // NMF factors R, G and B alike; YCrCb chroma gets half the terms.
-        if self.factoring == Factoring::Nmf {
+        if self.factor.method == Factoring::Nmf {
             return [y, y, y];
         }
         let c = y.div_ceil(2);
@@ -306,7 +403,10 @@ mod tests {
             TermsRule::Psnr(40.0),
         ] {
             let o = Options {
-                rule,
+                terms: TermOptions {
+                    rule,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
             assert_eq!(o.terms_for(4, ElementClass::BackSide, 6), [1, 1, 1]);

@@ -2,8 +2,8 @@
 //! every texel (paper §3.1, Eq. 3), shared by encoder variants.
 
 use super::views::ViewSet;
-use super::visibility::{self, DepthBuffer, SampleRule, ViewSample};
-use super::{EncodeError, Options, Result, TexelRule, progress};
+use super::visibility::{self, DepthBuffer, ViewSample};
+use super::{EncodeError, Options, Result, SampleOptions, TexelRule, progress};
 use crate::capture::Mesh;
 use crate::capture::{Capture, Photo};
 use crate::model::Camera;
@@ -30,13 +30,8 @@ pub struct Sampled {
     pub triangle_class: Vec<u8>,
     /// Each triangle's texels per side.
     pub texels_per_side: Vec<u32>,
-    pub(super) size_classes: Vec<u32>,
-    pub(super) texel_density: f32,
-    pub(super) texel_rule: TexelRule,
-    pub(super) k_part: f32,
-    pub(super) sampling: SampleRule,
-    pub(super) fill: bool,
-    pub(super) two_sided: bool,
+    /// The options the samples were made with.
+    pub options: SampleOptions,
     pub(super) samples: Arc<Vec<Vec<ViewSample>>>,
     pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
     /// Triangle × photo sample sets kept.
@@ -93,7 +88,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         return Err(EncodeError::Input("too many cameras".into()));
     }
     let t0 = Instant::now();
-    let (mesh, back_sides) = if opts.two_sided {
+    let (mesh, back_sides) = if opts.sample.two_sided {
         super::sides::with_back_sides(&capture.mesh, cams)
     } else {
         (capture.mesh.clone(), 0)
@@ -135,16 +130,16 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
             mean_sides[t].push(((sides[0] + sides[1] + sides[2]) / 3.0) as f32);
         }
     }
-    let classes = &opts.size_classes;
+    let classes = &opts.sample.size_classes;
     let triangle_class: Vec<u8> = (0..n_tris)
         .map(|t| {
-            let want = match opts.texel_rule {
-                TexelRule::Sharpest => (longest[t] * opts.texel_density as f64).ceil(),
+            let want = match opts.sample.texel_rule {
+                TexelRule::Sharpest => (longest[t] * opts.sample.texel_density as f64).ceil(),
                 TexelRule::Median => {
                     let m = &mut mean_sides[t];
                     m.sort_by(f32::total_cmp);
                     let l = m.get(m.len() / 2).copied().unwrap_or(0.0) as f64;
-                    (l * opts.texel_density as f64).round()
+                    (l * opts.sample.texel_density as f64).round()
                 }
             } as u32;
             classes
@@ -186,9 +181,9 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
                     &buf,
                     face_normals[t],
                     &texel_points[t],
-                    opts.sampling,
+                    opts.sample.rule,
                 ) {
-                    if s.k > opts.k_part {
+                    if s.k > opts.sample.k_part {
                         out.push((t as u32, s));
                     }
                 }
@@ -206,7 +201,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
             view_samples += 1;
         }
     }
-    if opts.fill {
+    if opts.sample.fill {
         samples.par_iter_mut().enumerate().for_each(|(t, list)| {
             let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
             fill_invalid(list, cams, (a + b + c) / 3.0, b - a, face_normals[t]);
@@ -272,13 +267,7 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         seen_area_share,
         triangle_class,
         texels_per_side: tps,
-        size_classes: classes.clone(),
-        texel_density: opts.texel_density,
-        texel_rule: opts.texel_rule,
-        k_part: opts.k_part,
-        sampling: opts.sampling,
-        fill: opts.fill,
-        two_sided: opts.two_sided,
+        options: opts.sample.clone(),
         samples: Arc::new(samples),
         fallback: Arc::new(fallback),
         view_samples,

@@ -2,7 +2,7 @@
 //! full-visible views, then part-visible ones that Eq. 5 finds carry
 //! something new, blended onto the regular view grid.
 
-use super::Options;
+use super::ViewOptions;
 use super::views::{Blend, ViewSet};
 use super::visibility::ViewSample;
 use crate::model::{Element, disc_cells, disc_sources, rgb_to_ycrcb};
@@ -37,7 +37,7 @@ pub(super) fn resample_views(
     el: &Element,
     samples: &[Vec<ViewSample>],
     cams: &[crate::model::Camera],
-    opts: &Options,
+    opts: &ViewOptions,
 ) -> ResampledViews {
     let [fx, fy, fz] = el.frame;
     let mut views: Vec<ElementView> = Vec::new();
@@ -92,7 +92,7 @@ pub(super) fn resample_views(
     }
     // The disc cells are the ones stored; every other cell repeats its
     // nearest disc cell, as a reader fills it.
-    let n = opts.view_res;
+    let n = opts.res;
     // One location per cell gives its blend and whether the views' hull
     // covers it.
     let (disc, hull): (Vec<Blend>, Vec<bool>) = disc_cells(n)

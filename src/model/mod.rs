@@ -13,10 +13,11 @@ pub use camera::Camera;
 use glam::Vec3;
 
 /// How the surface light field is split into independently factored parts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Partition {
     /// Wang et al.: one element per mesh edge (its bi-triangle), weights b_i·b_j / Σ.
+    #[default]
     Edge,
     /// Chen et al.: one element per vertex (its ring), hat weights b_v.
     Vertex,

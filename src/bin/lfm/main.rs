@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
+use encode_args::EncodeOptions;
 use lfm::capture::{Capture, CaptureInfo};
 use lfm::simulate::{self, DEMO_SCENE, Scene};
 use std::io::Write;
@@ -10,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 #[cfg(feature = "gpu")]
 mod bench_render;
+mod encode_args;
 #[cfg(feature = "gpu")]
 mod render_cmd;
 #[cfg(feature = "gpu")]
@@ -183,167 +185,6 @@ struct EncodeArgs {
     renders: Option<PathBuf>,
 }
 
-#[derive(Args, Clone)]
-struct EncodeOptions {
-    /// K: terms for luma (chroma gets ceil(K/2)); the mean K under --terms-rule brightness.
-    #[arg(long, default_value_t = lfm::encode::Options::default().terms)]
-    terms: usize,
-    /// uniform, brightness (the paper's rule) or psnr=DB (stop when the luma residual meets DB).
-    #[arg(long, default_value = "uniform")]
-    terms_rule: String,
-    /// How the light field is split.
-    #[arg(long, value_enum, default_value_t = PartitionArg::Edge)]
-    partition: PartitionArg,
-    /// View maps are N x N.
-    #[arg(long, default_value_t = lfm::encode::Options::default().view_res)]
-    view_res: u32,
-    /// Full-visible threshold on K (visible / projected area) [default: 0.3].
-    #[arg(long)]
-    k_full: Option<f32>,
-    /// Part-visible threshold on K [default: 0.1].
-    #[arg(long)]
-    k_part: Option<f32>,
-    /// Eq. 5 threshold (mean absolute linear error) for adding a part-visible view.
-    #[arg(long, default_value_t = lfm::encode::Options::default().part_threshold)]
-    part_threshold: f32,
-    /// Texels per pixel of a triangle's projected size as --texel-rule measures it
-    /// [default: 0.667, a texel every 1.5 pixels].
-    #[arg(long)]
-    texel_density: Option<f32>,
-    /// How element matrices are factored.
-    #[arg(long, value_enum, default_value_t = FactorArg::Power)]
-    factor: FactorArg,
-    /// Which photo samples of a texel are valid.
-    #[arg(long, value_enum, default_value_t = SamplingArg::Coverage)]
-    sampling: SamplingArg,
-    /// Fill a view's invalid texels from the views valid there (per texel, by
-    /// Delaunay interpolation) instead of leaving them out of its cells' blends.
-    #[arg(long)]
-    fill: bool,
-    /// Weight in the factoring's fit of the view cells outside the hull of an
-    /// element's views (they repeat its border views), against 1 inside; 1 weighs
-    /// all cells alike
-    #[arg(long, default_value_t = lfm::encode::Options::default().outside_weight)]
-    outside_weight: f32,
-    /// Start the factoring with the entries no view observes at the texel's mean
-    /// instead of the best rank-one fit to the observed ones
-    #[arg(long)]
-    mean_unobserved: bool,
-    /// Leave open surfaces one-sided: no back side for the triangles that photos
-    /// see from behind (they show their front's light field from behind).
-    #[arg(long)]
-    one_sided: bool,
-    /// Which projected size sets a triangle's texels: sharpest (longest side in the
-    /// closest view, rounded up) or median (mean side in the median view, rounded).
-    #[arg(long, value_enum, default_value_t = TexelRuleArg::Median)]
-    texel_rule: TexelRuleArg,
-    /// Share luma view maps among elements: codewords per term (0: each element its own).
-    #[arg(long, default_value_t = lfm::encode::Options::default().luma_codebook)]
-    luma_codebook: usize,
-    /// Share chroma view maps among elements: codewords per term and channel (0: each its own).
-    #[arg(long, default_value_t = lfm::encode::Options::default().chroma_codebook)]
-    chroma_codebook: usize,
-    /// The coarsest quantisation step of a map, as the error it makes in the displayed
-    /// image, all of a pixel's maps together, in 8-bit levels (0: every map at its
-    /// range / 255).
-    #[arg(long, default_value_t = lfm::encode::Options::default().quant_step)]
-    quant_step: f32,
-    /// Texels per side of each size class, increasing (comma-separated).
-    #[arg(long, value_delimiter = ',')]
-    size_classes: Option<Vec<u32>>,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum TexelRuleArg {
-    /// Longest side in the sharpest view, rounded up.
-    Sharpest,
-    /// Mean side in the median view, rounded.
-    Median,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum SamplingArg {
-    /// All four bilinear taps on the texel's surface and fully covered.
-    Strict,
-    /// Taps on the texel's surface or the background, weighted by the photo's alpha.
-    Coverage,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum PartitionArg {
-    /// The paper's: one element per edge (its bi-triangle).
-    Edge,
-    /// Chen et al.'s: one element per vertex (its ring).
-    Vertex,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum FactorArg {
-    /// Power iteration with deflation (the paper's).
-    Power,
-    /// The exact truncated SVD (the slow reference).
-    Svd,
-    /// Lee-Seung NMF on R, G, B (uniform terms; one report row).
-    Nmf,
-}
-
-impl EncodeOptions {
-    fn to_options(&self) -> Result<lfm::encode::Options> {
-        use lfm::encode::TermsRule;
-        let rule = match self.terms_rule.as_str() {
-            "uniform" => TermsRule::Uniform,
-            "brightness" => TermsRule::Brightness,
-            s => match s.strip_prefix("psnr=").map(str::parse::<f64>) {
-                Some(Ok(db)) => TermsRule::Psnr(db),
-                _ => anyhow::bail!("--terms-rule {s:?}: expected uniform, brightness or psnr=DB"),
-            },
-        };
-        let partition = match self.partition {
-            PartitionArg::Edge => lfm::model::Partition::Edge,
-            PartitionArg::Vertex => lfm::model::Partition::Vertex,
-        };
-        let factoring = match self.factor {
-            FactorArg::Power => lfm::encode::Factoring::Power,
-            FactorArg::Svd => lfm::encode::Factoring::Svd,
-            FactorArg::Nmf => lfm::encode::Factoring::Nmf,
-        };
-        let defaults = lfm::encode::Options::default();
-        let sampling = match self.sampling {
-            SamplingArg::Strict => lfm::encode::visibility::SampleRule::Strict,
-            SamplingArg::Coverage => lfm::encode::visibility::SampleRule::Coverage,
-        };
-        Ok(lfm::encode::Options {
-            partition,
-            factoring,
-            sampling,
-            fill: self.fill,
-            outside_weight: self.outside_weight,
-            fit_unobserved: !self.mean_unobserved,
-            two_sided: !self.one_sided,
-            luma_codebook: self.luma_codebook,
-            chroma_codebook: self.chroma_codebook,
-            quant_step: self.quant_step,
-            texel_rule: match self.texel_rule {
-                TexelRuleArg::Sharpest => lfm::encode::TexelRule::Sharpest,
-                TexelRuleArg::Median => lfm::encode::TexelRule::Median,
-            },
-            size_classes: self
-                .size_classes
-                .clone()
-                .unwrap_or_else(|| defaults.size_classes.clone()),
-            k_full: self.k_full.unwrap_or(defaults.k_full),
-            k_part: self.k_part.unwrap_or(defaults.k_part),
-            view_res: self.view_res,
-            terms: self.terms,
-            rule,
-            part_threshold: self.part_threshold,
-            texel_density: self.texel_density.unwrap_or(defaults.texel_density),
-            progress: true,
-            ..Default::default()
-        })
-    }
-}
-
 #[derive(Args)]
 struct SimulateArgs {
     /// The scene file (TOML).
@@ -415,10 +256,10 @@ fn run(cli: Cli) -> Result<()> {
             };
             eprintln!(
                 "lfm demo: encoding (edge partition, uniform K = 1..{})",
-                opts.terms
+                opts.terms.k
             );
             let enc = lfm::encode::encode(&capture, &opts)?;
-            warn_partial(&out, enc.seen_area_share);
+            warn_partial(&out, enc.report.seen_area_share);
             let report = lfm::bench::report(&capture, &enc, &opts)?;
             println!("{report}\n");
             let archive = out.join("demo.lfm");
@@ -560,16 +401,20 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Encode(a) => {
-            let opts = lfm::encode::Options {
-                // Only the report shows them.
-                approximation_errors: a.report || a.json,
-                ..a.enc.to_options()?
-            };
+            let mut opts = a.enc.to_options();
+            // Only the report shows them.
+            opts.factor.approximation_errors = a.report || a.json;
             let capture = Capture::open(&a.capture)?;
             let enc = lfm::encode::encode(&capture, &opts)?;
-            warn_partial(&a.capture, enc.seen_area_share);
+            warn_partial(&a.capture, enc.report.seen_area_share);
             if let Some(out) = &a.out {
-                write_archive(out, &capture, &enc.model, &a.enc.terms_rule, opts.quantum())?;
+                write_archive(
+                    out,
+                    &capture,
+                    &enc.model,
+                    &opts.terms.rule.to_string(),
+                    opts.quantum(),
+                )?;
             }
             if let Some(dir) = &a.renders {
                 std::fs::create_dir_all(dir)
@@ -790,7 +635,7 @@ mod tests {
         else {
             panic!("lfm encode capture does not parse");
         };
-        let got = a.enc.to_options().expect("defaults convert");
+        let got = a.enc.to_options();
         let want = lfm::encode::Options::default();
         assert_eq!(
             lfm::encode::Options {
