@@ -53,7 +53,7 @@ pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
         &image_root,
     )?;
     cams.sort_by(|a, b| a.name.cmp(&b.name));
-    Ok(Some(super::holdout_split(cams)))
+    Ok(Some(super::split::holdout_split(cams)))
 }
 
 /// Reads `cameras.txt` and `images.txt`; photos are resolved under `image_root`.

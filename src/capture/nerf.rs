@@ -128,7 +128,7 @@ pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
     if single.is_file() {
         let mut cams = read_file(&single)?;
         cams.sort_by(|a, b| a.image_path.cmp(&b.image_path));
-        return Ok(Some(super::holdout_split(cams)));
+        return Ok(Some(super::split::holdout_split(cams)));
     }
     Ok(None)
 }

@@ -7,7 +7,7 @@
 //! and Chen et al.'s vector quantisation, with the refit done in each
 //! element's low-rank factor space rather than on its full matrix).
 
-use super::factor::Lcg;
+use super::rng::Lcg;
 use rayon::prelude::*;
 
 /// One element's factors in one channel: surface maps (σ included) and

@@ -1,9 +1,10 @@
 //! Visibility and surface resampling: every training photo sampled onto
 //! every texel (paper §3.1, Eq. 3), shared by encoder variants.
 
+use super::progress::progress;
 use super::views::ViewSet;
 use super::visibility::{self, DepthBuffer, ViewSample};
-use super::{EncodeError, Options, Result, SampleOptions, TexelRule, progress};
+use super::{EncodeError, Options, Result, SampleOptions, TexelRule};
 use crate::capture::Mesh;
 use crate::capture::{Capture, Photo};
 use crate::model::Camera;

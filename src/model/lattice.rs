@@ -1,0 +1,82 @@
+//! A triangle's texel grid: which texels it has, where they sit, and the
+//! bilinear taps between them.
+
+/// Texels of a triangle with `s` texels per side: texel `(i, j)` for
+/// `i + j ≤ s − 1`, centred at barycentrics `b1 = (i + ½)/s`, `b2 = (j + ½)/s`,
+/// the lower-left half of an `s × s` square (so a GPU atlas can filter it
+/// bilinearly). No centre sits on a vertex; the diagonal ones sit on side (1, 2).
+pub fn texel_count(s: u32) -> u32 {
+    s * (s + 1) / 2
+}
+
+/// Index of texel `(i, j)`: rows of constant `j`, each `s − j` long.
+pub fn texel_index(s: u32, i: u32, j: u32) -> u32 {
+    // Σ_{j' < j} (s − j') = j·s − j(j − 1)/2
+    j * s - j * j.saturating_sub(1) / 2 + i
+}
+
+/// Barycentrics (b0, b1, b2) of every texel centre of a size class, in index order.
+pub fn texel_barycentrics(s: u32) -> Vec<[f32; 3]> {
+    let mut out = Vec::with_capacity(texel_count(s) as usize);
+    for j in 0..s {
+        for i in 0..s - j {
+            let b1 = (i as f32 + 0.5) / s as f32;
+            let b2 = (j as f32 + 0.5) / s as f32;
+            out.push([(1.0 - b1 - b2).max(0.0), b1, b2]);
+        }
+    }
+    out
+}
+
+/// Bilinear taps (texel index, weight) for barycentrics (b1, b2), clamped to
+/// the texels that exist.
+pub fn texel_taps(s: u32, b1: f32, b2: f32) -> [(u32, f32); 4] {
+    let x = (b1 * s as f32 - 0.5).clamp(0.0, (s - 1) as f32);
+    let y = (b2 * s as f32 - 0.5).clamp(0.0, (s - 1) as f32);
+    let (i0, j0) = (x.floor() as u32, y.floor() as u32);
+    let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+    let tap = |i: u32, j: u32| {
+        let (mut i, mut j) = (i.min(s - 1), j.min(s - 1));
+        // Outside the triangle's half of the square: step back onto it.
+        while i + j > s - 1 {
+            if i >= j { i -= 1 } else { j -= 1 }
+        }
+        texel_index(s, i, j)
+    };
+    [
+        (tap(i0, j0), (1.0 - fx) * (1.0 - fy)),
+        (tap(i0 + 1, j0), fx * (1.0 - fy)),
+        (tap(i0, j0 + 1), (1.0 - fx) * fy),
+        (tap(i0 + 1, j0 + 1), fx * fy),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn texel_indices_are_dense_and_ordered() {
+        for s in [1, 2, 3, 4, 8, 16] {
+            let mut k = 0;
+            for j in 0..s {
+                for i in 0..s - j {
+                    assert_eq!(texel_index(s, i, j), k, "s={s} i={i} j={j}");
+                    k += 1;
+                }
+            }
+            assert_eq!(k, texel_count(s));
+            assert_eq!(texel_barycentrics(s).len() as u32, k);
+        }
+    }
+
+    #[test]
+    fn texel_taps_reproduce_texel_centres() {
+        let s = 8;
+        for (k, b) in texel_barycentrics(s).iter().enumerate() {
+            let taps = texel_taps(s, b[1], b[2]);
+            let w: f32 = taps.iter().filter(|t| t.0 == k as u32).map(|t| t.1).sum();
+            assert!((w - 1.0).abs() < 1e-5, "texel {k}: {taps:?}");
+        }
+    }
+}
