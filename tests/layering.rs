@@ -80,6 +80,52 @@ fn paths_after(text: &str, word: &str) -> BTreeSet<String> {
     out
 }
 
+/// What `dir/mod.rs` re-exports from its files: item name → file stem.
+fn reexports(dir: &Path, siblings: &BTreeSet<String>) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    let Ok(text) = std::fs::read_to_string(dir.join("mod.rs")) else {
+        return out;
+    };
+    let text: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    for stmt in text.split(';') {
+        let stmt = stmt.trim();
+        let Some(at) = stmt.find("use ") else {
+            continue;
+        };
+        let head = stmt[..at].trim();
+        if !(head.is_empty() || head.starts_with("pub")) {
+            continue;
+        }
+        let path = stmt[at + 4..].trim();
+        let Some((file, rest)) = path.split_once("::") else {
+            continue;
+        };
+        if !siblings.contains(file) {
+            continue;
+        }
+        let rest = rest.trim();
+        let items: Vec<&str> = match rest.strip_prefix('{') {
+            Some(group) => group.trim_end_matches('}').split(',').collect(),
+            None => vec![rest],
+        };
+        for item in items {
+            let item = item.trim();
+            let name = match item.split_once(" as ") {
+                Some((_, alias)) => alias.trim(),
+                None => item.rsplit("::").next().unwrap_or(item),
+            };
+            if !name.is_empty() && name != "self" && name != "*" {
+                out.insert(name.to_string(), file.to_string());
+            }
+        }
+    }
+    out
+}
+
 /// The table of `docs/architecture.md`: module → the modules it may use
 /// (`None`: any).
 fn allowed() -> Vec<(String, Option<BTreeSet<String>>)> {
@@ -188,9 +234,18 @@ fn no_folder_has_an_import_circle_among_its_files() {
                 .then_some(s)
             })
             .collect();
+        // A name the folder's mod.rs re-exports stands for the file it comes from.
+        let exports = reexports(&dir, &siblings);
         let used: BTreeSet<String> = paths_after(&code(&f), "super")
             .into_iter()
-            .filter(|n| siblings.contains(n))
+            .filter_map(|n| {
+                if siblings.contains(&n) {
+                    Some(n)
+                } else {
+                    exports.get(&n).cloned()
+                }
+            })
+            .filter(|n| *n != stem)
             .collect();
         graph.insert((dir, stem), used);
     }
@@ -218,5 +273,64 @@ fn no_folder_has_an_import_circle_among_its_files() {
         circles.is_empty(),
         "import circles:\n{}",
         circles.join("\n")
+    );
+}
+
+/// The public modules, from `src/lib.rs` down its `pub mod` declarations.
+fn public_modules(file: &Path, prefix: &str, out: &mut Vec<String>) {
+    let text = std::fs::read_to_string(file).unwrap();
+    let dir = if file.ends_with("lib.rs") || file.ends_with("mod.rs") {
+        file.parent().unwrap().to_path_buf()
+    } else {
+        file.with_extension("")
+    };
+    for line in text.lines() {
+        let Some(rest) = line.strip_prefix("pub mod ") else {
+            continue;
+        };
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let path = if prefix.is_empty() {
+            name.clone()
+        } else {
+            format!("{prefix}::{name}")
+        };
+        out.push(path.clone());
+        for child in [
+            dir.join(format!("{name}.rs")),
+            dir.join(&name).join("mod.rs"),
+        ] {
+            if child.is_file() {
+                public_modules(&child, &path, out);
+            }
+        }
+    }
+}
+
+/// The API `src/lib.rs` describes is the API there is: every public module
+/// is named (as `` `path` ``) in its crate documentation, so a module made
+/// public in passing shows up here.
+#[test]
+fn every_public_module_is_named_in_the_crate_docs() {
+    let lib = root().join("src/lib.rs");
+    let mut modules = Vec::new();
+    public_modules(&lib, "", &mut modules);
+    assert!(modules.len() > 10, "found only {modules:?}");
+    let docs: String = std::fs::read_to_string(&lib)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("//!"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let named: BTreeSet<&str> = docs.split('`').skip(1).step_by(2).collect();
+    let missing: Vec<&String> = modules
+        .iter()
+        .filter(|m| !named.contains(m.as_str()) && !named.contains(format!("mod@{m}").as_str()))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "public modules src/lib.rs does not name: {missing:?}"
     );
 }

@@ -7,9 +7,9 @@
 //! `baselines`, `results` (its table) and `plots`; `error` what stops them.
 
 pub mod accuracy;
-pub mod baselines;
+mod baselines;
 mod error;
-pub mod plots;
+mod plots;
 mod report;
 mod results;
 

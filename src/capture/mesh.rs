@@ -32,24 +32,6 @@ impl Aabb {
 }
 
 impl Mesh {
-    /// Reads an OBJ or PLY file (chosen by extension) and validates it.
-    pub fn read(path: &Path) -> Result<Mesh> {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase);
-        let bytes = std::fs::read(path).map_err(|e| CaptureError::io(path, e))?;
-        match ext.as_deref() {
-            Some("obj") => super::obj::parse(path, &bytes),
-            Some("ply") => super::ply::parse(path, &bytes),
-            _ => Err(CaptureError::parse(
-                path,
-                0,
-                "unknown mesh format: expected a .obj or .ply file",
-            )),
-        }
-    }
-
     /// Builds a mesh from positions and triangles, checking it and computing
     /// area-weighted normals where `normals` is `None`.
     pub fn new(

@@ -5,7 +5,7 @@
 //!
 //! `open` finds a capture's files, `split` divides views without a named split; `nerf` and `colmap`
 //! read the camera files, `obj` and `ply` the meshes, `image` the photos;
-//! `mesh` and `topology` hold the mesh and its edges; `info` the summary
+//! `mesh` and `topology` hold the mesh and its edges, `mesh_file` reads one; `info` the summary
 //! `lfm capture info` prints; `error` what can be wrong.
 
 mod camera;
@@ -14,6 +14,7 @@ mod error;
 mod image;
 mod info;
 mod mesh;
+mod mesh_file;
 pub mod nerf;
 mod obj;
 mod open;

@@ -11,7 +11,7 @@
 //! goes in and comes out.
 
 mod coarse;
-pub mod codebook;
+mod codebook;
 mod element;
 mod encoded;
 mod error;
@@ -23,7 +23,7 @@ mod progress;
 mod raw;
 mod rng;
 mod sample;
-pub mod sides;
+mod sides;
 mod view_resample;
 pub mod views;
 pub mod visibility;

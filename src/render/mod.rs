@@ -6,7 +6,7 @@
 //! device (the fuzzers run it).
 
 pub mod atlas;
-pub mod cpu;
+mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 

@@ -13,13 +13,13 @@ pub mod context;
 mod error;
 pub mod feed;
 mod headless;
-pub mod layout;
-pub mod model;
-pub mod pipelines;
-pub mod readback;
+mod layout;
+mod model;
+mod pipelines;
+mod readback;
 pub mod renderer;
 pub mod shaders;
-pub mod upload;
+mod upload;
 
 pub use context::Context;
 pub use error::GpuError;

@@ -123,8 +123,6 @@ pub struct Pipelines {
     /// The direct path: every term of a group in one draw, converted and
     /// written to the output.
     pub term_direct: wgpu::RenderPipeline,
-    /// The output format.
-    pub output: wgpu::TextureFormat,
 }
 
 impl Pipelines {
@@ -286,7 +284,6 @@ impl Pipelines {
             depth_only,
             coarse_direct,
             term_direct,
-            output,
         }
     }
 }
