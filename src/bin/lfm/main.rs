@@ -2,8 +2,8 @@
 //! surface light fields. Argument parsing and wiring only.
 
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use encode_args::EncodeOptions;
+use clap::Parser;
+use cli::{BenchCommand, CaptureCommand, Cli, Command, EncodeArgs};
 use lfm::capture::{Capture, CaptureInfo};
 use lfm::simulate::{self, DEMO_SCENE, Scene};
 use std::io::Write;
@@ -11,210 +11,12 @@ use std::path::{Path, PathBuf};
 
 #[cfg(feature = "gpu")]
 mod bench_render;
+mod cli;
 mod encode_args;
 #[cfg(feature = "gpu")]
 mod render_cmd;
 #[cfg(feature = "gpu")]
 mod view;
-
-#[derive(Parser)]
-#[command(
-    name = "lfm",
-    version,
-    about = "Edge-based non-uniform light field mapping"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Run the main job on the built-in demo scene: simulate its capture.
-    Demo {
-        /// Output folder.
-        #[arg(short, long, default_value = "demo")]
-        out: PathBuf,
-        /// Print the time spent per effect.
-        #[arg(short, long)]
-        verbose: bool,
-        /// Exit after the evaluation instead of serving the folder.
-        #[arg(long)]
-        no_serve: bool,
-        /// Where to serve the demo's folder.
-        #[arg(long, default_value = "127.0.0.1:8080")]
-        addr: String,
-    },
-    /// Render a capture (NeRF layout) from a scene file.
-    Simulate(SimulateArgs),
-    /// Read captures.
-    #[command(subcommand)]
-    Capture(CaptureCommand),
-    /// Encode a capture into surface and view maps, and report the error per term.
-    Encode(EncodeArgs),
-    /// Measure what accuracy costs: encoder variants and baselines, per K.
-    #[command(subcommand)]
-    Bench(BenchCommand),
-    /// Show an archive's header, manifest, chunk table and bytes per term,
-    /// after checking every chunk's checksum and contents.
-    Inspect {
-        /// The archive: a file or an http:// URL.
-        archive: String,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-        /// Skip decoding the chunks: read only the header, TOC and manifest
-        /// (for a URL, one small range instead of the whole file).
-        #[arg(long)]
-        no_verify: bool,
-    },
-    /// Check every MUST of the format spec. Exit 0: a complete valid archive;
-    /// 3: a valid prefix (it ends at a chunk boundary, k of T terms); 1: a
-    /// violation, one line each.
-    Validate {
-        /// The archive: a file or an http:// URL.
-        archive: String,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Render an archive on the GPU, offscreen: one PNG per camera (per
-    /// completed term with --every-term); with a capture, psnr.csv against
-    /// its test photos, computed as `lfm eval` does.
-    #[cfg(feature = "gpu")]
-    Render {
-        /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
-        archive: String,
-        /// A capture folder (its test views and photos) or a transforms.json.
-        #[arg(long)]
-        cameras: PathBuf,
-        /// Output folder.
-        #[arg(short, long)]
-        out: PathBuf,
-        /// Render with the first K terms (default: all).
-        #[arg(long)]
-        terms: Option<usize>,
-        /// Render every camera after each term as it arrives (NAME-kK.png).
-        #[arg(long)]
-        every_term: bool,
-        /// Image size WxH (default: each camera's own).
-        #[arg(long, value_parser = render_cmd::parse_size)]
-        size: Option<(u32, u32)>,
-        /// Read lfm-serve's progressive stream instead of byte ranges.
-        #[arg(long)]
-        stream: bool,
-        /// Bytes per second (the stream's rate=, or a throttle on ranges and files).
-        #[arg(long)]
-        rate: Option<u64>,
-    },
-    /// Open an archive in a window, refining as its terms arrive: drag to
-    /// orbit, wheel to zoom, R to reset the view, Esc to quit.
-    #[cfg(feature = "gpu")]
-    View(view::ViewArgs),
-    /// Image PSNR of a capture's test views rendered from an archive's first K terms.
-    Eval {
-        /// The archive: a file or an http:// URL (only the bytes the terms need are fetched).
-        archive: String,
-        /// The capture whose test views to compare against.
-        capture: PathBuf,
-        /// Largest K (default: all terms in the archive).
-        #[arg(long)]
-        terms: Option<usize>,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
-}
-
-#[derive(Subcommand)]
-enum BenchCommand {
-    /// Image PSNR, SSIM, approximation PSNR, bytes and time for every variant
-    /// and K, and two baselines; writes report.md, results.csv and images.
-    Accuracy {
-        /// The capture folder.
-        capture: PathBuf,
-        /// Report folder.
-        #[arg(short, long)]
-        out: PathBuf,
-        /// Fewer variants, K <= 2, at most 4 test views.
-        #[arg(long)]
-        quick: bool,
-        /// Largest K.
-        #[arg(long, default_value_t = 6)]
-        terms_max: usize,
-        /// Target of the psnr=DB variant.
-        #[arg(long, default_value_t = 45.0)]
-        psnr_target: f64,
-    },
-    /// GPU frames per second per size and K beside the CPU reference
-    /// renderer, and first byte to first frame and last term over a
-    /// throttled read (a table; figures, not a test).
-    #[cfg(feature = "gpu")]
-    Render {
-        /// The archive file.
-        archive: PathBuf,
-        /// Square image sides.
-        #[arg(long, value_delimiter = ',', default_value = "512,1024")]
-        sizes: Vec<u32>,
-        /// Frames timed per row.
-        #[arg(long, default_value_t = 30)]
-        frames: usize,
-        /// Bytes per second of the throttled read.
-        #[arg(long, default_value_t = 4_000_000)]
-        rate: u64,
-    },
-}
-
-#[derive(Args)]
-struct EncodeArgs {
-    /// The capture folder.
-    capture: PathBuf,
-    /// Write the archive here (e.g. model.lfm).
-    #[arg(short, long)]
-    out: Option<PathBuf>,
-    #[command(flatten)]
-    enc: EncodeOptions,
-    /// Print the report table (image PSNR of the test views per K, and more).
-    #[arg(long)]
-    report: bool,
-    /// Print the report as JSON instead of a table (implies --report).
-    #[arg(long)]
-    json: bool,
-    /// Write the test views rendered from the unfactored field and at each K into this folder.
-    #[arg(long)]
-    renders: Option<PathBuf>,
-}
-
-#[derive(Args)]
-struct SimulateArgs {
-    /// The scene file (TOML).
-    #[arg(required_unless_present = "demo", conflicts_with = "demo")]
-    scene: Option<PathBuf>,
-    /// Use the built-in demo scene.
-    #[arg(long)]
-    demo: bool,
-    /// Output folder; it appears only once complete.
-    #[arg(short, long)]
-    out: PathBuf,
-    /// Print the time spent per effect (adds a clock read per effect and sample).
-    #[arg(short, long)]
-    verbose: bool,
-    /// Replace the output folder if it exists.
-    #[arg(short, long)]
-    force: bool,
-}
-
-#[derive(Subcommand)]
-enum CaptureCommand {
-    /// Summarise a capture: mesh topology, cameras, image size, convention check.
-    Info {
-        /// The capture folder (NeRF transforms*.json or COLMAP text model).
-        dir: PathBuf,
-        /// Print one JSON object instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
-}
 
 fn main() {
     let cli = Cli::parse();
@@ -241,98 +43,13 @@ fn run(cli: Cli) -> Result<()> {
             verbose,
             no_serve,
             addr,
-        } => {
-            eprintln!(
-                "lfm demo: simulating the built-in demo capture into {}",
-                out.display()
-            );
-            run_simulate(None, &out, verbose, true)?;
-            let capture =
-                Capture::open(&out).with_context(|| format!("reading back {}", out.display()))?;
-            println!("{}\n", CaptureInfo::new(&capture));
-            let opts = lfm::encode::Options {
-                progress: true,
-                ..Default::default()
-            };
-            eprintln!(
-                "lfm demo: encoding (edge partition, uniform K = 1..{})",
-                opts.terms.k
-            );
-            let enc = lfm::encode::encode(&capture, &opts)?;
-            warn_partial(&out, enc.report.seen_area_share);
-            let report = lfm::bench::report(&capture, &enc, &opts)?;
-            println!("{report}\n");
-            let archive = out.join("demo.lfm");
-            write_archive(&archive, &capture, &enc.model, "uniform", opts.quantum())?;
-            run_eval(&archive.display().to_string(), &out, None, false)?;
-            if no_serve {
-                return Ok(());
-            }
-            serve_folder(&out, &addr)
-        }
+        } => run_demo(&out, verbose, no_serve, &addr),
         Command::Inspect {
             archive,
             json,
             no_verify,
-        } => {
-            let ins = if is_url(&archive) {
-                lfm::client::http::inspect_url(&archive, !no_verify)?
-            } else {
-                let bytes = read_archive_bytes(Path::new(&archive))?;
-                lfm::archive::inspect_bytes(&bytes, !no_verify).with_context(|| archive.clone())?
-            };
-            emit(json, &ins)?;
-            Ok(())
-        }
-        Command::Validate { archive, json } => {
-            let bytes = if is_url(&archive) {
-                lfm::client::http::fetch_url(&archive)?
-            } else {
-                read_archive_bytes(Path::new(&archive))?
-            };
-            let report = lfm::archive::validate(&bytes);
-            let outcome = report.outcome();
-            let mut stdout = std::io::stdout().lock();
-            if json {
-                let v = serde_json::json!({
-                    "outcome": outcome,
-                    "valid": outcome != lfm::archive::Outcome::Invalid,
-                    "complete": outcome == lfm::archive::Outcome::Valid,
-                    "violations": report.violations,
-                    "notes": report.notes,
-                    "bytes": report.bytes,
-                    "declared_bytes": report.declared_bytes,
-                    "complete_terms": report.complete_terms,
-                    "declared_terms": report.declared_terms,
-                });
-                serde_json::to_writer_pretty(&mut stdout, &v)?;
-                writeln!(stdout)?;
-            } else {
-                for v in &report.violations {
-                    writeln!(stdout, "{archive}: {v}")?;
-                }
-                for n in &report.notes {
-                    writeln!(stdout, "{archive}: note: {n}")?;
-                }
-                match outcome {
-                    lfm::archive::Outcome::Valid => writeln!(stdout, "{archive}: valid")?,
-                    lfm::archive::Outcome::Prefix => writeln!(
-                        stdout,
-                        "{archive}: valid prefix: {} of {} terms, {} of {} bytes",
-                        report.complete_terms,
-                        report.declared_terms,
-                        report.bytes,
-                        report.declared_bytes
-                    )?,
-                    lfm::archive::Outcome::Invalid => {}
-                }
-            }
-            drop(stdout);
-            if outcome != lfm::archive::Outcome::Valid {
-                std::process::exit(outcome.exit_code());
-            }
-            Ok(())
-        }
+        } => run_inspect(&archive, json, no_verify),
+        Command::Validate { archive, json } => run_validate(&archive, json),
         Command::Eval {
             archive,
             capture,
@@ -374,78 +91,183 @@ fn run(cli: Cli) -> Result<()> {
             quick,
             terms_max,
             psnr_target,
-        }) => {
-            let cap = Capture::open(&capture)?;
-            let base = lfm::encode::Options {
-                progress: true,
-                ..Default::default()
-            };
-            let a = lfm::bench::accuracy::AccuracyOptions {
+        }) => run_bench_accuracy(
+            &capture,
+            &out,
+            lfm::bench::accuracy::AccuracyOptions {
                 quick,
                 k_max: terms_max,
                 psnr_target,
-            };
-            let (acc, images) = lfm::bench::accuracy::run(&cap, &base, &a)?;
-            std::fs::create_dir_all(&out)
-                .with_context(|| format!("{}: cannot create", out.display()))?;
-            lfm::fsio::write_atomic(&out.join("report.md"), acc.markdown().as_bytes())?;
-            lfm::fsio::write_atomic(&out.join("results.csv"), acc.csv().as_bytes())?;
-            lfm::fsio::write_atomic(
-                &out.join("results.json"),
-                serde_json::to_string_pretty(&acc)?.as_bytes(),
-            )?;
-            for (name, png) in images {
-                lfm::fsio::write_atomic(&out.join(name), &png)?;
-            }
-            println!("{}", acc.markdown());
-            Ok(())
-        }
-        Command::Encode(a) => {
-            let mut opts = a.enc.to_options();
-            // Only the report shows them.
-            opts.factor.approximation_errors = a.report || a.json;
-            let capture = Capture::open(&a.capture)?;
-            let enc = lfm::encode::encode(&capture, &opts)?;
-            warn_partial(&a.capture, enc.report.seen_area_share);
-            if let Some(out) = &a.out {
-                write_archive(
-                    out,
-                    &capture,
-                    &enc.model,
-                    &opts.terms.rule.to_string(),
-                    opts.quantum(),
-                )?;
-            }
-            if let Some(dir) = &a.renders {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("{}: cannot create", dir.display()))?;
-                for (name, png) in lfm::bench::render_test_views(&capture, &enc)? {
-                    lfm::fsio::write_atomic(&dir.join(name), &png)?;
-                }
-            }
-            if a.report || a.json {
-                emit(a.json, &lfm::bench::report(&capture, &enc, &opts)?)?;
-            }
-            Ok(())
-        }
+            },
+        ),
+        Command::Encode(a) => run_encode(&a),
         Command::Simulate(a) => run_simulate(a.scene.as_deref(), &a.out, a.verbose, a.force),
-        Command::Capture(CaptureCommand::Info { dir, json }) => {
-            let capture = Capture::open(&dir)?;
-            let info = CaptureInfo::with_coverage(&capture)?;
-            if info
-                .mask_coverage
-                .is_some_and(|c| c < lfm::encode::SEEN_SHARE_WARNING)
-            {
-                eprintln!(
-                    "lfm: warning: {}: the masks cover only {:.1}% of the mesh's surface: empty masks or a misregistered mesh",
-                    dir.display(),
-                    100.0 * info.mask_coverage.unwrap_or(0.0)
-                );
-            }
-            emit(json, &info)?;
-            Ok(())
+        Command::Capture(CaptureCommand::Info { dir, json }) => run_capture_info(&dir, json),
+    }
+}
+
+/// `lfm demo`: simulate, encode with the report, write, evaluate, serve.
+fn run_demo(out: &Path, verbose: bool, no_serve: bool, addr: &str) -> Result<()> {
+    eprintln!(
+        "lfm demo: simulating the built-in demo capture into {}",
+        out.display()
+    );
+    run_simulate(None, out, verbose, true)?;
+    let capture = Capture::open(out).with_context(|| format!("reading back {}", out.display()))?;
+    println!("{}\n", CaptureInfo::new(&capture));
+    let opts = lfm::encode::Options {
+        progress: true,
+        ..Default::default()
+    };
+    eprintln!(
+        "lfm demo: encoding (edge partition, uniform K = 1..{})",
+        opts.terms.k
+    );
+    let enc = lfm::encode::encode(&capture, &opts)?;
+    warn_partial(out, enc.report.seen_area_share);
+    let report = lfm::bench::report(&capture, &enc, &opts)?;
+    println!("{report}\n");
+    let archive = out.join("demo.lfm");
+    write_archive(&archive, &capture, &enc.model, "uniform", opts.quantum())?;
+    run_eval(&archive.display().to_string(), out, None, false)?;
+    if no_serve {
+        return Ok(());
+    }
+    serve_folder(out, addr)
+}
+
+/// `lfm inspect`: a file or a URL.
+fn run_inspect(archive: &str, json: bool, no_verify: bool) -> Result<()> {
+    let ins = if is_url(archive) {
+        lfm::client::http::inspect_url(archive, !no_verify)?
+    } else {
+        let bytes = read_archive_bytes(Path::new(archive))?;
+        lfm::archive::inspect_bytes(&bytes, !no_verify).with_context(|| archive.to_string())?
+    };
+    emit(json, &ins)?;
+    Ok(())
+}
+
+/// `lfm validate`: every violation on a line, the outcome as the exit status.
+fn run_validate(archive: &str, json: bool) -> Result<()> {
+    let bytes = if is_url(archive) {
+        lfm::client::http::fetch_url(archive)?
+    } else {
+        read_archive_bytes(Path::new(archive))?
+    };
+    let report = lfm::archive::validate(&bytes);
+    let outcome = report.outcome();
+    let mut stdout = std::io::stdout().lock();
+    if json {
+        let v = serde_json::json!({
+            "outcome": outcome,
+            "valid": outcome != lfm::archive::Outcome::Invalid,
+            "complete": outcome == lfm::archive::Outcome::Valid,
+            "violations": report.violations,
+            "notes": report.notes,
+            "bytes": report.bytes,
+            "declared_bytes": report.declared_bytes,
+            "complete_terms": report.complete_terms,
+            "declared_terms": report.declared_terms,
+        });
+        serde_json::to_writer_pretty(&mut stdout, &v)?;
+        writeln!(stdout)?;
+    } else {
+        for v in &report.violations {
+            writeln!(stdout, "{archive}: {v}")?;
+        }
+        for n in &report.notes {
+            writeln!(stdout, "{archive}: note: {n}")?;
+        }
+        match outcome {
+            lfm::archive::Outcome::Valid => writeln!(stdout, "{archive}: valid")?,
+            lfm::archive::Outcome::Prefix => writeln!(
+                stdout,
+                "{archive}: valid prefix: {} of {} terms, {} of {} bytes",
+                report.complete_terms, report.declared_terms, report.bytes, report.declared_bytes
+            )?,
+            lfm::archive::Outcome::Invalid => {}
         }
     }
+    drop(stdout);
+    if outcome != lfm::archive::Outcome::Valid {
+        std::process::exit(outcome.exit_code());
+    }
+    Ok(())
+}
+
+/// `lfm bench accuracy`: the variants and baselines, written into `out`.
+fn run_bench_accuracy(
+    capture: &Path,
+    out: &Path,
+    a: lfm::bench::accuracy::AccuracyOptions,
+) -> Result<()> {
+    let cap = Capture::open(capture)?;
+    let base = lfm::encode::Options {
+        progress: true,
+        ..Default::default()
+    };
+    let (acc, images) = lfm::bench::accuracy::run(&cap, &base, &a)?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    lfm::fsio::write_atomic(&out.join("report.md"), acc.markdown().as_bytes())?;
+    lfm::fsio::write_atomic(&out.join("results.csv"), acc.csv().as_bytes())?;
+    lfm::fsio::write_atomic(
+        &out.join("results.json"),
+        serde_json::to_string_pretty(&acc)?.as_bytes(),
+    )?;
+    for (name, png) in images {
+        lfm::fsio::write_atomic(&out.join(name), &png)?;
+    }
+    println!("{}", acc.markdown());
+    Ok(())
+}
+
+/// `lfm encode`: the archive, the renders and the report, as asked.
+fn run_encode(a: &EncodeArgs) -> Result<()> {
+    let mut opts = a.enc.to_options();
+    // Only the report shows them.
+    opts.factor.approximation_errors = a.report || a.json;
+    let capture = Capture::open(&a.capture)?;
+    let enc = lfm::encode::encode(&capture, &opts)?;
+    warn_partial(&a.capture, enc.report.seen_area_share);
+    if let Some(out) = &a.out {
+        write_archive(
+            out,
+            &capture,
+            &enc.model,
+            &opts.terms.rule.to_string(),
+            opts.quantum(),
+        )?;
+    }
+    if let Some(dir) = &a.renders {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+        for (name, png) in lfm::bench::render_test_views(&capture, &enc)? {
+            lfm::fsio::write_atomic(&dir.join(name), &png)?;
+        }
+    }
+    if a.report || a.json {
+        emit(a.json, &lfm::bench::report(&capture, &enc, &opts)?)?;
+    }
+    Ok(())
+}
+
+/// `lfm capture info`, with a warning when the masks miss most of the mesh.
+fn run_capture_info(dir: &Path, json: bool) -> Result<()> {
+    let capture = Capture::open(dir)?;
+    let info = CaptureInfo::with_coverage(&capture)?;
+    if info
+        .mask_coverage
+        .is_some_and(|c| c < lfm::encode::SEEN_SHARE_WARNING)
+    {
+        eprintln!(
+            "lfm: warning: {}: the masks cover only {:.1}% of the mesh's surface: empty masks or a misregistered mesh",
+            dir.display(),
+            100.0 * info.mask_coverage.unwrap_or(0.0)
+        );
+    }
+    emit(json, &info)?;
+    Ok(())
 }
 
 fn run_simulate(scene_path: Option<&Path>, out: &Path, verbose: bool, force: bool) -> Result<()> {

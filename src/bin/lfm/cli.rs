@@ -1,0 +1,206 @@
+//! `lfm`'s command line: the commands and their arguments.
+
+use crate::encode_args::EncodeOptions;
+#[cfg(feature = "gpu")]
+use crate::{render_cmd, view};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "lfm",
+    version,
+    about = "Edge-based non-uniform light field mapping"
+)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// Run the main job on the built-in demo scene: simulate its capture.
+    Demo {
+        /// Output folder.
+        #[arg(short, long, default_value = "demo")]
+        out: PathBuf,
+        /// Print the time spent per effect.
+        #[arg(short, long)]
+        verbose: bool,
+        /// Exit after the evaluation instead of serving the folder.
+        #[arg(long)]
+        no_serve: bool,
+        /// Where to serve the demo's folder.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: String,
+    },
+    /// Render a capture (NeRF layout) from a scene file.
+    Simulate(SimulateArgs),
+    /// Read captures.
+    #[command(subcommand)]
+    Capture(CaptureCommand),
+    /// Encode a capture into surface and view maps, and report the error per term.
+    Encode(EncodeArgs),
+    /// Measure what accuracy costs: encoder variants and baselines, per K.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Show an archive's header, manifest, chunk table and bytes per term,
+    /// after checking every chunk's checksum and contents.
+    Inspect {
+        /// The archive: a file or an http:// URL.
+        archive: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Skip decoding the chunks: read only the header, TOC and manifest
+        /// (for a URL, one small range instead of the whole file).
+        #[arg(long)]
+        no_verify: bool,
+    },
+    /// Check every MUST of the format spec. Exit 0: a complete valid archive;
+    /// 3: a valid prefix (it ends at a chunk boundary, k of T terms); 1: a
+    /// violation, one line each.
+    Validate {
+        /// The archive: a file or an http:// URL.
+        archive: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render an archive on the GPU, offscreen: one PNG per camera (per
+    /// completed term with --every-term); with a capture, psnr.csv against
+    /// its test photos, computed as `lfm eval` does.
+    #[cfg(feature = "gpu")]
+    Render {
+        /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
+        archive: String,
+        /// A capture folder (its test views and photos) or a transforms.json.
+        #[arg(long)]
+        cameras: PathBuf,
+        /// Output folder.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Render with the first K terms (default: all).
+        #[arg(long)]
+        terms: Option<usize>,
+        /// Render every camera after each term as it arrives (NAME-kK.png).
+        #[arg(long)]
+        every_term: bool,
+        /// Image size WxH (default: each camera's own).
+        #[arg(long, value_parser = render_cmd::parse_size)]
+        size: Option<(u32, u32)>,
+        /// Read lfm-serve's progressive stream instead of byte ranges.
+        #[arg(long)]
+        stream: bool,
+        /// Bytes per second (the stream's rate=, or a throttle on ranges and files).
+        #[arg(long)]
+        rate: Option<u64>,
+    },
+    /// Open an archive in a window, refining as its terms arrive: drag to
+    /// orbit, wheel to zoom, R to reset the view, Esc to quit.
+    #[cfg(feature = "gpu")]
+    View(view::ViewArgs),
+    /// Image PSNR of a capture's test views rendered from an archive's first K terms.
+    Eval {
+        /// The archive: a file or an http:// URL (only the bytes the terms need are fetched).
+        archive: String,
+        /// The capture whose test views to compare against.
+        capture: PathBuf,
+        /// Largest K (default: all terms in the archive).
+        #[arg(long)]
+        terms: Option<usize>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum BenchCommand {
+    /// Image PSNR, SSIM, approximation PSNR, bytes and time for every variant
+    /// and K, and two baselines; writes report.md, results.csv and images.
+    Accuracy {
+        /// The capture folder.
+        capture: PathBuf,
+        /// Report folder.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Fewer variants, K <= 2, at most 4 test views.
+        #[arg(long)]
+        quick: bool,
+        /// Largest K.
+        #[arg(long, default_value_t = 6)]
+        terms_max: usize,
+        /// Target of the psnr=DB variant.
+        #[arg(long, default_value_t = 45.0)]
+        psnr_target: f64,
+    },
+    /// GPU frames per second per size and K beside the CPU reference
+    /// renderer, and first byte to first frame and last term over a
+    /// throttled read (a table; figures, not a test).
+    #[cfg(feature = "gpu")]
+    Render {
+        /// The archive file.
+        archive: PathBuf,
+        /// Square image sides.
+        #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+        sizes: Vec<u32>,
+        /// Frames timed per row.
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        /// Bytes per second of the throttled read.
+        #[arg(long, default_value_t = 4_000_000)]
+        rate: u64,
+    },
+}
+
+#[derive(Args)]
+pub(crate) struct EncodeArgs {
+    /// The capture folder.
+    pub(crate) capture: PathBuf,
+    /// Write the archive here (e.g. model.lfm).
+    #[arg(short, long)]
+    pub(crate) out: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) enc: EncodeOptions,
+    /// Print the report table (image PSNR of the test views per K, and more).
+    #[arg(long)]
+    pub(crate) report: bool,
+    /// Print the report as JSON instead of a table (implies --report).
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Write the test views rendered from the unfactored field and at each K into this folder.
+    #[arg(long)]
+    pub(crate) renders: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub(crate) struct SimulateArgs {
+    /// The scene file (TOML).
+    #[arg(required_unless_present = "demo", conflicts_with = "demo")]
+    pub(crate) scene: Option<PathBuf>,
+    /// Use the built-in demo scene.
+    #[arg(long)]
+    pub(crate) demo: bool,
+    /// Output folder; it appears only once complete.
+    #[arg(short, long)]
+    pub(crate) out: PathBuf,
+    /// Print the time spent per effect (adds a clock read per effect and sample).
+    #[arg(short, long)]
+    pub(crate) verbose: bool,
+    /// Replace the output folder if it exists.
+    #[arg(short, long)]
+    pub(crate) force: bool,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum CaptureCommand {
+    /// Summarise a capture: mesh topology, cameras, image size, convention check.
+    Info {
+        /// The capture folder (NeRF transforms*.json or COLMAP text model).
+        dir: PathBuf,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
