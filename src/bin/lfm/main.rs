@@ -14,6 +14,8 @@ mod bench_render;
 mod cli;
 mod encode_args;
 #[cfg(feature = "gpu")]
+mod hud;
+#[cfg(feature = "gpu")]
 mod render_cmd;
 #[cfg(feature = "gpu")]
 mod view;

@@ -1,5 +1,5 @@
 //! `lfm view`: a window (winit) on the shared GPU renderer, with an orbit
-//! camera and a heads-up display (egui). The archive arrives through the
+//! camera and a heads-up display (`hud`). The archive arrives through the
 //! progressive feed on other threads; between frames the loop records at
 //! most one term's copies, so a frame never waits on decoding.
 
@@ -16,6 +16,8 @@ use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
+
+use crate::hud::{self, Hud};
 
 /// Prints a progress line; a closed stdout (the reader went away) is not
 /// worth stopping the window for.
@@ -119,9 +121,7 @@ struct Gpu {
     renderer: Renderer,
     model: Option<GpuModel>,
     bounds: (glam::DVec3, f64),
-    egui_ctx: egui::Context,
-    egui_state: egui_winit::State,
-    egui_renderer: egui_wgpu::Renderer,
+    hud: Hud,
 }
 
 struct App {
@@ -136,6 +136,10 @@ struct App {
     started: Instant,
     last_frame: Option<Instant>,
     frame_ms: f64,
+    /// The frame time the display shows, and when it last took `frame_ms`:
+    /// four times a second, so the panel is redrawn at that rate, not per frame.
+    shown_frame_ms: f64,
+    shown_at: Option<Instant>,
     failure: Option<anyhow::Error>,
 }
 
@@ -166,16 +170,7 @@ impl App {
         config.view_formats = vec![view_format];
         surface.configure(&ctx.device, &config);
         let renderer = Renderer::new(&ctx.device, view_format, Output::Display(BACKGROUND));
-        let egui_ctx = egui::Context::default();
-        let egui_state = egui_winit::State::new(
-            egui_ctx.clone(),
-            egui::ViewportId::ROOT,
-            &window,
-            Some(window.scale_factor() as f32),
-            None,
-            Some(ctx.device.limits().max_texture_dimension_2d as usize),
-        );
-        let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, view_format, Default::default());
+        let hud = Hud::new(&ctx.device, view_format);
         let source =
             lfm::client::loader::open(&self.args.archive, self.args.stream, self.args.rate)?;
         let proxy = self.proxy.clone();
@@ -198,9 +193,7 @@ impl App {
             renderer,
             model: None,
             bounds: (glam::DVec3::ZERO, 1.0),
-            egui_ctx,
-            egui_state,
-            egui_renderer,
+            hud,
         });
         Ok(())
     }
@@ -270,30 +263,33 @@ impl App {
         }
     }
 
-    fn hud(&self, ui: &mut egui::Ui, gpu_bytes: u64, adapter: &str) {
+    /// The display's lines: the archive, the terms and bytes received, the
+    /// frame time, GPU memory, the adapter, any note or error, the keys.
+    fn hud_lines(&self, gpu_bytes: u64, adapter: &str) -> Vec<(String, [u8; 3])> {
         let s = &self.status;
         let mb = |b: u64| b as f64 / 1e6;
-        ui.label(egui::RichText::new(&self.args.archive).strong());
-        ui.label(format!("terms {} / {}", s.terms, s.declared_terms));
-        ui.label(format!(
-            "received {:.2} / {:.2} MB",
-            mb(s.bytes),
-            mb(s.total)
-        ));
-        ui.label(format!(
-            "frame {:.1} ms, {:.0} fps",
-            self.frame_ms,
-            1e3 / self.frame_ms.max(1e-3)
-        ));
-        ui.label(format!("GPU memory {:.1} MB", mb(gpu_bytes)));
-        ui.label(adapter);
-        if let Some(n) = &s.note {
-            ui.label(n);
-        }
+        let mut lines = vec![
+            self.args.archive.clone(),
+            format!("terms {} / {}", s.terms, s.declared_terms),
+            format!("received {:.2} / {:.2} MB", mb(s.bytes), mb(s.total)),
+            format!(
+                "frame {:.1} ms, {:.0} fps",
+                self.shown_frame_ms,
+                1e3 / self.shown_frame_ms.max(1e-3)
+            ),
+            format!("GPU memory {:.1} MB", mb(gpu_bytes)),
+            adapter.to_string(),
+        ];
+        lines.extend(s.note.clone());
+        let mut out: Vec<(String, [u8; 3])> = lines.into_iter().map(|l| (l, hud::TEXT)).collect();
         if let Some(e) = &s.error {
-            ui.colored_label(egui::Color32::from_rgb(255, 110, 90), format!("error: {e}"));
+            out.push((format!("error: {e}"), hud::ERROR));
         }
-        ui.small("drag: orbit · wheel: zoom · R: reset · U: up axis · Esc: quit");
+        out.push((
+            "drag: orbit · wheel: zoom · R: reset · U: up axis · Esc: quit".into(),
+            hud::TEXT,
+        ));
+        out
     }
 
     fn frame(&mut self) -> Result<()> {
@@ -341,66 +337,19 @@ impl App {
         let gpu_bytes =
             gpu.model.as_ref().map_or(0, |m| m.gpu_bytes()) + size.0 as u64 * size.1 as u64 * 24;
         let adapter = gpu.ctx.describe();
-        let input = gpu.egui_state.take_egui_input(&gpu.window);
-        let egui_ctx = gpu.egui_ctx.clone();
-        let mut out = egui_ctx.run_ui(input, |ui| {
-            egui::Area::new(egui::Id::unique("hud"))
-                .fixed_pos(egui::pos2(8.0, 8.0))
-                .show(ui.ctx(), |ui| {
-                    egui::Frame::popup(ui.style()).show(ui, |ui| self.hud(ui, gpu_bytes, &adapter));
-                });
-        });
+        let lines = self.hud_lines(gpu_bytes, &adapter);
         let gpu = self.gpu.as_mut().expect("checked above");
-        gpu.egui_state
-            .handle_platform_output(&gpu.window, out.platform_output);
-        let jobs = gpu.egui_ctx.tessellate(out.shapes, out.pixels_per_point);
-        let screen = egui_wgpu::ScreenDescriptor {
-            size_in_pixels: [size.0, size.1],
-            pixels_per_point: out.pixels_per_point,
-        };
-        // Every delta of every texture (egui 0.38 lists several per texture).
-        let mut textures = std::mem::take(&mut out.textures_delta);
-        for (id, deltas) in &textures.set {
-            for delta in deltas {
-                gpu.egui_renderer
-                    .update_texture(&gpu.ctx.device, &gpu.ctx.queue, *id, delta);
-            }
-        }
-        let extra = gpu.egui_renderer.update_buffers(
+        let scale = gpu.window.scale_factor().round().max(1.0) as u32;
+        gpu.hud.draw(
             &gpu.ctx.device,
             &gpu.ctx.queue,
             &mut encoder,
-            &jobs,
-            &screen,
+            &view,
+            size,
+            scale,
+            lines,
         );
-        {
-            let pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("lfm display"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Load,
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            gpu.egui_renderer
-                .render(&mut pass.forget_lifetime(), &jobs, &screen);
-        }
-        for id in &textures.free {
-            gpu.egui_renderer.free_texture(id);
-        }
-        // Applied above; egui checks that deltas were handled.
-        textures.clear();
-        gpu.ctx
-            .queue
-            .submit(extra.into_iter().chain([encoder.finish()]));
+        gpu.ctx.queue.submit([encoder.finish()]);
         gpu.window.pre_present_notify();
         gpu.ctx.queue.present(frame);
         if let Some(e) = gpu.ctx.take_error() {
@@ -417,6 +366,13 @@ impl App {
             };
         }
         self.last_frame = Some(now);
+        if self
+            .shown_at
+            .is_none_or(|t| now - t >= Duration::from_millis(250))
+        {
+            self.shown_frame_ms = self.frame_ms;
+            self.shown_at = Some(now);
+        }
         Ok(())
     }
 }
@@ -441,7 +397,6 @@ impl ApplicationHandler<()> for App {
         let Some(gpu) = self.gpu.as_mut() else {
             return;
         };
-        let used = gpu.egui_state.on_window_event(&gpu.window, &event).consumed;
         match event {
             WindowEvent::CloseRequested => el.exit(),
             WindowEvent::Resized(s) => {
@@ -466,9 +421,7 @@ impl ApplicationHandler<()> for App {
                     g.window.request_redraw();
                 }
             }
-            WindowEvent::KeyboardInput { event, .. }
-                if !used && event.state == ElementState::Pressed =>
-            {
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
                 match event.logical_key {
                     Key::Named(NamedKey::Escape) => el.exit(),
                     Key::Character(c) if c.eq_ignore_ascii_case("r") => {
@@ -485,7 +438,7 @@ impl ApplicationHandler<()> for App {
                 button: MouseButton::Left,
                 ..
             } => {
-                self.dragging = (state == ElementState::Pressed && !used).then_some(self.cursor);
+                self.dragging = (state == ElementState::Pressed).then_some(self.cursor);
             }
             WindowEvent::CursorMoved { position, .. } => {
                 self.cursor = (position.x, position.y);
@@ -497,7 +450,7 @@ impl ApplicationHandler<()> for App {
                     self.dragging = Some(self.cursor);
                 }
             }
-            WindowEvent::MouseWheel { delta, .. } if !used => {
+            WindowEvent::MouseWheel { delta, .. } => {
                 let lines = match delta {
                     MouseScrollDelta::LineDelta(_, y) => y as f64,
                     MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
@@ -526,6 +479,8 @@ pub fn run(args: ViewArgs) -> Result<()> {
         started: Instant::now(),
         last_frame: None,
         frame_ms: 0.0,
+        shown_frame_ms: 0.0,
+        shown_at: None,
         failure: None,
     };
     event_loop.run_app(&mut app).context("running the window")?;
