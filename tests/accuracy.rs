@@ -60,6 +60,32 @@ fn quick_accuracy_report_is_complete_and_in_range() {
             assert!(r.encode_seconds > 0.0, "{r:?}");
         }
     }
+    // The photos through each codec: fewer bytes than the photos' PNG files,
+    // and, being lossy, no better a lumigraph than the PNGs give (a margin
+    // for the blend's own rounding).
+    let ulr = acc.rows.iter().find(|r| r.variant == "ulr").unwrap();
+    for codec in ["avif-q50", "webp-q50", "jpeg-q80"] {
+        let name = format!("ulr-{codec}");
+        let Some(r) = acc.rows.iter().find(|r| r.variant == name) else {
+            assert!(
+                std::env::var_os("LFM_REQUIRE_CODECS").is_none(),
+                "{name} missing and LFM_REQUIRE_CODECS is set: {:?}",
+                acc.notes
+            );
+            eprintln!("note: {name} skipped: {:?}", acc.notes);
+            continue;
+        };
+        assert!(r.bytes < ulr.bytes, "{r:?} against {ulr:?}");
+        assert_eq!(r.archive_bytes, r.bytes);
+        assert!(
+            r.image_psnr_db < ulr.image_psnr_db + 0.05,
+            "{r:?} against {ulr:?}"
+        );
+        assert!(
+            r.image_psnr_db > ulr.image_psnr_db - 6.0,
+            "{r:?} against {ulr:?}"
+        );
+    }
     // 8-bit quantisation costs well under a dB here.
     let get = |v: &str, k: usize| {
         acc.rows
@@ -94,7 +120,13 @@ fn quick_accuracy_report_is_complete_and_in_range() {
         floor.image_psnr_db > range.image_psnr_db - 0.1,
         "{floor:?} {range:?}"
     );
-    assert!(acc.rows.iter().all(|r| (r.k > 0) == (r.archive_bytes > 0)));
+    // Archive bytes are what a reader fetches: the variants' archives and
+    // the lumigraphs' files; a texture has no file.
+    assert!(
+        acc.rows
+            .iter()
+            .all(|r| (r.k > 0 || r.variant.starts_with("ulr")) == (r.archive_bytes > 0))
+    );
     let md = acc.markdown();
     assert!(
         md.contains("Table 1") && md.contains("| edge-uniform | 2 |"),

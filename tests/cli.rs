@@ -81,6 +81,18 @@ fn simulate_encode_inspect_validate_eval() {
         assert!((x - y).abs() < 0.3, "archive {x} dB vs model {y} dB");
     }
     assert!(ev["compression_ratio"]["raw_resampled"].as_f64().unwrap() > 1.0);
+    // The ratio against the photos is against their files, summed here from
+    // the folder: the training views are the capture's `train/` images.
+    let files: u64 = std::fs::read_dir(cap.join("train"))
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    assert_eq!(ev["photo_file_bytes"].as_u64().unwrap(), files);
+    for r in rows {
+        let want = files as f64 / r["bytes"].as_f64().unwrap();
+        let got = r["ratio_photo_files"].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-9 * want, "{got} vs {want}");
+    }
 
     // A truncated copy: validate fails, inspect and eval still work on the complete terms.
     let bytes = std::fs::read(&archive).unwrap();

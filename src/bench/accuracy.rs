@@ -4,6 +4,7 @@
 //! scored (PSNR, SSIM), beside two baselines (view-independent texture, ULR).
 
 use super::baselines::{Lumigraph, render_texture};
+use super::photo_codecs::{PhotoCodec, ship_photos};
 use super::{Accuracy, BenchError, Result, Row, png};
 use crate::capture::Capture;
 use crate::capture::Photo;
@@ -200,6 +201,18 @@ fn quantised(model: &Model, q: Quantise, quantum: f32) -> Result<Model> {
 
 /// The archive's byte count through each term, as `lfm encode` writes it
 /// with the writer's `quantum`.
+/// Stored bytes of the geometry chunk of `model`'s archive.
+fn geometry_chunk_bytes(model: &Model) -> Result<u64> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    let toc = crate::archive::write_to(&mut cur, model, &Default::default())
+        .map_err(|e| BenchError::RoundTrip(format!("writing: {e}")))?;
+    Ok(toc
+        .iter()
+        .filter(|e| e.kind == crate::archive::format::KIND_GEOMETRY)
+        .map(|e| e.stored_len)
+        .sum())
+}
+
 fn archive_prefixes(model: &Model, quantum: f32) -> Result<Vec<u64>> {
     let mut cur = std::io::Cursor::new(Vec::new());
     let info = crate::archive::WriteInfo {
@@ -333,27 +346,60 @@ pub fn run(
         .map(|t| sampled.texel_median(t))
         .collect();
     let tex_bytes: u64 = texels.iter().map(|t| t.len() as u64 * 3).sum();
-    let ulr = Lumigraph::new(capture, 4)?;
-    for (name, bytes) in [("texture", tex_bytes), ("ulr", ulr.bytes())] {
+    // The mesh as the archive carries it (its geometry chunk): a lumigraph
+    // needs it as much as the light field does.
+    let mesh_bytes = geometry_chunk_bytes(&enc.model)?;
+    let photo_files: u64 = capture
+        .train
+        .iter()
+        .map(|c| std::fs::metadata(&c.image_path).map_or(0, |m| m.len()))
+        .sum();
+    let mut notes = Vec::new();
+    let mut lumigraphs: Vec<(String, u64, Lumigraph)> = vec![(
+        "ulr".into(),
+        photo_files + mesh_bytes,
+        Lumigraph::new(capture, 4)?,
+    )];
+    for codec in PhotoCodec::ALL {
+        if !codec.available() {
+            notes.push(format!(
+                "{}: its tools are not on PATH; no {} photo baseline",
+                codec.name(),
+                codec.name()
+            ));
+            continue;
+        }
+        for &q in codec.qualities(a.quick) {
+            let (bytes, decoded) = ship_photos(capture, codec, q)?;
+            lumigraphs.push((
+                format!("ulr-{}-q{q}", codec.name()),
+                bytes + mesh_bytes,
+                Lumigraph::from_photos(&capture.train, &decoded, 4),
+            ));
+        }
+    }
+    let mut baselines: Vec<(String, u64, Option<&Lumigraph>)> =
+        vec![("texture".into(), tex_bytes, None)];
+    baselines.extend(lumigraphs.iter().map(|(n, b, l)| (n.clone(), *b, Some(l))));
+    for (name, bytes, ulr) in baselines {
         let (mut sse, mut ssim) = (Sse::default(), Sse::default());
         let mut shade_s = 0.0;
         for (i, (cam, photo)) in test.iter().zip(&photos).enumerate() {
             let gb = GBuffer::new(geom, &bvh, cam);
             let t = Instant::now();
-            let img = if name == "texture" {
-                render_texture(&gb, geom, &texels)
-            } else {
-                ulr.render(&gb, geom, &bvh, cam)
+            let img = match ulr {
+                None => render_texture(&gb, geom, &texels),
+                Some(ulr) => ulr.render(&gb, geom, &bvh, cam),
             };
             shade_s += t.elapsed().as_secs_f64();
             image_sse(&img, photo, &mut sse);
             image_ssim(&img, photo, &mut ssim);
-            if i == 0 {
+            if i == 0 && (name == "texture" || name == "ulr") {
                 images.push((name.to_string(), img));
             }
         }
         rows.push(Row {
-            variant: name.into(),
+            variant: name.clone(),
             k: 0,
             mean_y_terms: 0.0,
             image_psnr_db: sse.psnr(),
@@ -362,7 +408,9 @@ pub fn run(
             approx_psnr_highlight_db: f64::NAN,
             bytes,
             compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
-            archive_bytes: 0,
+            // What a reader fetches: the photos' files (ulr), their encoded
+            // files (ulr-CODEC-qQ), with the mesh; a texture has no file.
+            archive_bytes: if ulr.is_some() { bytes } else { 0 },
             encode_seconds: if name == "texture" { sampling } else { 0.0 },
             view_resampling_seconds: 0.0,
             factoring_seconds: 0.0,
@@ -401,6 +449,7 @@ pub fn run(
         sampling_seconds: sampling,
         test_views: test.len(),
         quick: a.quick,
+        notes,
     };
     for (name, plot) in [
         ("rate_distortion.png", super::plots::rate_distortion(&acc)),

@@ -5,7 +5,7 @@
 //! ULR's angular weights; its bytes are the photos' own).
 
 use crate::capture::Photo;
-use crate::capture::{Capture, CaptureError};
+use crate::capture::{Capture, CaptureError, LinearImage};
 use crate::model::Camera;
 use crate::model::{Geometry, texel_taps};
 use crate::raycast::Bvh;
@@ -48,27 +48,28 @@ impl<'a> Lumigraph<'a> {
         let photos = capture
             .train
             .par_iter()
-            .map(|c| {
-                Ok(c.load_image()?
-                    .pixels
-                    .iter()
-                    .map(|p| [p[0], p[1], p[2]].map(f16::from_f32))
-                    .collect())
-            })
+            .map(|c| c.load_image())
             .collect::<Result<Vec<_>, CaptureError>>()?;
-        Ok(Lumigraph {
-            cams: &capture.train,
-            photos,
-            k: k.max(1),
-        })
+        Ok(Self::from_photos(&capture.train, &photos, k))
     }
 
-    /// Bytes of the photos at 8-bit RGB, the baseline's storage.
-    pub fn bytes(&self) -> u64 {
-        self.cams
+    /// From photos already decoded (e.g. through an image codec), one per
+    /// camera of `cams`, in its order.
+    pub fn from_photos(cams: &'a [Camera], photos: &[LinearImage], k: usize) -> Lumigraph<'a> {
+        let photos = photos
             .iter()
-            .map(|c| c.width as u64 * c.height as u64 * 3)
-            .sum()
+            .map(|p| {
+                p.pixels
+                    .iter()
+                    .map(|p| [p[0], p[1], p[2]].map(f16::from_f32))
+                    .collect()
+            })
+            .collect();
+        Lumigraph {
+            cams,
+            photos,
+            k: k.max(1),
+        }
     }
 
     fn sample(&self, i: usize, px: glam::DVec2) -> [f32; 3] {

@@ -29,6 +29,14 @@ pub enum BenchError {
         /// The plotting library's reason.
         why: String,
     },
+    /// A photo codec's tool failed or is missing.
+    #[error("photo baseline {codec}: {why}")]
+    PhotoCodec {
+        /// The codec.
+        codec: &'static str,
+        /// What failed.
+        why: String,
+    },
     /// The 8-bit variant's model did not survive the archive round trip
     /// (measuring the unquantised model instead would be silent and wrong).
     #[error("8-bit archive round trip: {0}")]

@@ -4,11 +4,13 @@
 //! their images and plots. Error figures themselves come from `eval`.
 //!
 //! `report` is `lfm encode --report`; `accuracy` the bench, with
-//! `baselines`, `results` (its table) and `plots`; `error` what stops them.
+//! `baselines`, `photo_codecs` (the photos through AVIF, WebP, JPEG), `results` (its table) and
+//! `plots`; `error` what stops them.
 
 pub mod accuracy;
 mod baselines;
 mod error;
+mod photo_codecs;
 mod plots;
 mod report;
 mod results;

@@ -115,8 +115,8 @@ pub fn rate_distortion(acc: &Accuracy) -> Result<Vec<u8>, String> {
     plot(
         acc,
         "Image PSNR against bytes",
-        "MB (8-bit maps; baselines: one texture, the photos)",
-        |r| r.bytes as f64,
+        "MB fetched (the archive to term K; the photos' files and the mesh)",
+        |r| if r.archive_bytes > 0 { r.archive_bytes } else { r.bytes } as f64,
         &|v| format!("{:.2}", v / 1e6),
     )
 }

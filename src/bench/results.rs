@@ -21,7 +21,9 @@ pub struct Row {
     pub approx_psnr_normal_db: f64,
     /// Approximation PSNR, highlight/shadow elements.
     pub approx_psnr_highlight_db: f64,
-    /// Bytes: 8-bit maps (variants), one texture (texture), the photos (ULR).
+    /// Bytes: 8-bit maps (variants), one texture (texture), the photos'
+    /// files with the mesh (ulr), the photos through a codec with the mesh
+    /// (ulr-CODEC-qQ).
     pub bytes: u64,
     /// Resampled light field at 8-bit RGB over `bytes`.
     pub compression_ratio: f64,
@@ -54,6 +56,8 @@ pub struct Accuracy {
     pub test_views: usize,
     /// Quick mode.
     pub quick: bool,
+    /// What the bench left out, and why (a codec's tools missing).
+    pub notes: Vec<String>,
 }
 
 impl Accuracy {
@@ -95,11 +99,14 @@ impl Accuracy {
     pub fn markdown(&self) -> String {
         let mut s = String::from("# Accuracy against cost\n\n");
         s += &format!(
-            "{} test views{}; shared visibility and surface resampling {:.1} s (included in each variant's encode time; factoring time in `results.csv`). Bytes are the maps at 8 bits (variants), one 8-bit texture (texture) or the photos as 8-bit RGB (ulr).\n\n",
+            "{} test views{}; shared visibility and surface resampling {:.1} s (included in each variant's encode time; factoring time in `results.csv`). Bytes are the maps at 8 bits (variants), one 8-bit texture (texture), the photos' files as the capture stores them (ulr) or the photos through an image codec at a quality (ulr-avif-q50: AVIF at 50), with the mesh's geometry chunk for both lumigraphs; archive bytes are what a reader fetches: the archive up to term K, or the lumigraph's files.\n\n",
             self.test_views,
             if self.quick { " (quick mode)" } else { "" },
             self.sampling_seconds
         );
+        for n in &self.notes {
+            s += &format!("Note: {n}.\n\n");
+        }
         s += "| variant | K | mean Y terms | image PSNR (dB) | SSIM | approx. normal (dB) | approx. highlight (dB) | bytes | ratio | archive bytes | encode (s) | render (ms/frame) |\n";
         s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
         let f = |v: f64| {

@@ -16,6 +16,8 @@ pub struct EvalRow {
     pub image_psnr_db: f64,
     /// Bytes of the archive prefix these terms need.
     pub bytes: u64,
+    /// The training photos' files against those bytes (`photo_file_bytes / bytes`).
+    pub ratio_photo_files: f64,
 }
 
 /// Compression ratios of the archive.
@@ -23,8 +25,11 @@ pub struct EvalRow {
 pub struct Ratios {
     /// Against the resampled light field at 8-bit RGB per texel per view cell.
     pub raw_resampled: f64,
-    /// Against the training photos at 8-bit RGB.
+    /// Against the training photos' raw pixels at 8-bit RGB.
     pub photos: f64,
+    /// Against the training photos' files as the capture stores them (PNG,
+    /// JPEG, …): what a user would otherwise ship.
+    pub photo_files: f64,
 }
 
 /// What `lfm eval` reports (the encoder report's keys where they apply).
@@ -38,6 +43,8 @@ pub struct EvalReport {
     pub bytes_total: u64,
     /// Ratios at that prefix.
     pub compression_ratio: Ratios,
+    /// Bytes of the training photos' files.
+    pub photo_file_bytes: u64,
     /// Test views compared.
     pub test_views: usize,
 }
@@ -74,13 +81,17 @@ pub fn eval_model(
         }
     }
     let bytes_total = rows.last().map_or(0, |r| r.1);
-    let ratio = |n: u64| {
-        if bytes_total > 0 {
-            n as f64 / bytes_total as f64
-        } else {
-            f64::NAN
-        }
-    };
+    let photo_file_bytes = capture
+        .train
+        .iter()
+        .map(|c| {
+            std::fs::metadata(&c.image_path)
+                .map(|m| m.len())
+                .map_err(|e| CaptureError::io(&c.image_path, e))
+        })
+        .sum::<Result<u64, _>>()?;
+    let over = |n: u64, d: u64| if d > 0 { n as f64 / d as f64 } else { f64::NAN };
+    let ratio = |n: u64| over(n, bytes_total);
     Ok(EvalReport {
         raw_image_psnr_db: None,
         terms: (0..kmax)
@@ -88,29 +99,42 @@ pub fn eval_model(
                 k: ks[k],
                 image_psnr_db: sse[k].psnr(),
                 bytes: rows[k].1,
+                ratio_photo_files: over(photo_file_bytes, rows[k].1),
             })
             .collect(),
         bytes_total,
         compression_ratio: Ratios {
             raw_resampled: ratio(manifest.map(|m| m.raw_resampled_bytes).unwrap_or(0)),
             photos: ratio(manifest.map(|m| m.photo_bytes).unwrap_or(0)),
+            photo_files: ratio(photo_file_bytes),
         },
+        photo_file_bytes,
         test_views: capture.test.len(),
     })
 }
 
 impl std::fmt::Display for EvalReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "{:>3} {:>12} {:>12}", "K", "image PSNR", "bytes")?;
+        writeln!(
+            f,
+            "{:>3} {:>12} {:>12} {:>13}",
+            "K", "image PSNR", "bytes", "photo files"
+        )?;
         for r in &self.terms {
-            writeln!(f, "{:>3} {:>9.2} dB {:>12}", r.k, r.image_psnr_db, r.bytes)?;
+            writeln!(
+                f,
+                "{:>3} {:>9.2} dB {:>12} {:>11.1}:1",
+                r.k, r.image_psnr_db, r.bytes, r.ratio_photo_files
+            )?;
         }
         write!(
             f,
-            "{} bytes; compression {:.1}:1 against the resampled light field (8-bit RGB), {:.1}:1 against the training photos; {} test views",
+            "{} bytes; {:.1}:1 against the training photos' files ({} bytes), {:.1}:1 against their raw 8-bit RGB pixels, {:.1}:1 against the resampled light field (8-bit RGB); {} test views",
             self.bytes_total,
-            self.compression_ratio.raw_resampled,
+            self.compression_ratio.photo_files,
+            self.photo_file_bytes,
             self.compression_ratio.photos,
+            self.compression_ratio.raw_resampled,
             self.test_views
         )
     }
