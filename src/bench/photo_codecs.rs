@@ -3,7 +3,11 @@
 //! decoded back for the lumigraph baseline. The codecs are Debian's tools
 //! (`libavif-bin`: avifenc/avifdec with libaom; `webp`: cwebp/dwebp;
 //! `libjpeg-turbo-progs`: cjpeg/djpeg), run one process per photo: the
-//! encoders users reach for, at their own defaults apart from the quality.
+//! encoders users reach for, at their own defaults apart from the quality,
+//! which the alpha plane takes too where the codec has one: the mask only
+//! has to tell the object from the background, and a lossless alpha plane
+//! would be half of a small AVIF's bytes (teapot, AVIF 50: 5.2 KB a photo
+//! with lossless alpha, 2.9 KB with the colour's quality).
 
 use super::{BenchError, Result};
 use crate::capture::{Capture, LinearImage, linear_to_srgb};
@@ -14,9 +18,10 @@ use std::process::Command;
 /// An image codec the bench can ship the photos with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PhotoCodec {
-    /// AV1 stills (avifenc, 4:4:4 from PNG, alpha lossless as avifenc's default).
+    /// AV1 stills (avifenc: 4:4:4 from PNG, its default), the alpha at
+    /// the colour's quality as libavif 1.x's `-q` sets both.
     Avif,
-    /// WebP (cwebp; alpha lossless, its default).
+    /// WebP (cwebp), the alpha at the colour's quality (`-alpha_q`).
     Webp,
     /// Baseline JPEG (cjpeg -optimize) for RGB, the alpha as an 8-bit grey PNG beside it.
     Jpeg,
@@ -158,8 +163,19 @@ fn ship_one(
             let quant = avif_quantizer(quality).to_string();
             let mut e = Command::new(codec.tools()[0]);
             match codec {
-                PhotoCodec::Avif => e.args(["--jobs", "1", "--min", &quant, "--max", &quant]),
-                _ => e.args(["-quiet", "-q", &q]),
+                PhotoCodec::Avif => e.args([
+                    "--jobs",
+                    "1",
+                    "--min",
+                    &quant,
+                    "--max",
+                    &quant,
+                    "--minalpha",
+                    &quant,
+                    "--maxalpha",
+                    &quant,
+                ]),
+                _ => e.args(["-quiet", "-q", &q, "-alpha_q", &q]),
             };
             if codec == PhotoCodec::Webp {
                 e.arg(&input).arg("-o").arg(&enc);
