@@ -118,7 +118,10 @@ pub(crate) enum Command {
 #[derive(Subcommand)]
 pub(crate) enum BenchCommand {
     /// Image PSNR, SSIM, approximation PSNR, bytes and time for every variant
-    /// and K, and two baselines; writes report.md, results.csv and images.
+    /// and K, beside baselines: a texture, and a lumigraph of the training
+    /// photos as their files and through AVIF, WebP and JPEG (Debian's
+    /// avifenc, cwebp, cjpeg) at a sweep of qualities; writes report.md,
+    /// results.csv and images.
     Accuracy {
         /// The capture folder.
         capture: PathBuf,
