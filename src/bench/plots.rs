@@ -16,6 +16,15 @@ fn register_font() {
         plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
 }
 
+/// The curve a row belongs to: its variant, or for a photo codec's rows
+/// (`ulr-avif-q50`) the codec's quality sweep (`ulr-avif`).
+fn curve(r: &Row) -> &str {
+    match r.variant.rsplit_once("-q") {
+        Some((codec, q)) if r.variant.starts_with("ulr-") && q.parse::<u32>().is_ok() => codec,
+        _ => &r.variant,
+    }
+}
+
 /// Image PSNR against `x` (log axis), a curve per variant.
 fn plot(
     acc: &Accuracy,
@@ -66,15 +75,15 @@ fn plot(
             .map_err(e)?;
         let mut names: Vec<&str> = Vec::new();
         for r in &pts {
-            if !names.contains(&r.variant.as_str()) {
-                names.push(&r.variant);
+            if !names.contains(&curve(r)) {
+                names.push(curve(r));
             }
         }
         for (i, name) in names.iter().enumerate() {
             let colour = Palette99::pick(i).to_rgba();
             let mut series: Vec<(f64, f64)> = pts
                 .iter()
-                .filter(|r| r.variant == *name)
+                .filter(|r| curve(r) == *name)
                 .map(|r| (x(r), r.image_psnr_db))
                 .collect();
             series.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -130,4 +139,24 @@ pub fn encode_time(acc: &Accuracy) -> Result<Vec<u8>, String> {
         |r| r.encode_seconds,
         &|v| format!("{v:.1}"),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_codecs_qualities_share_one_curve_and_variants_keep_theirs() {
+        let row = |v: &str| Row {
+            variant: v.into(),
+            ..Default::default()
+        };
+        assert_eq!(curve(&row("ulr-avif-q50")), "ulr-avif");
+        assert_eq!(curve(&row("ulr-jpeg-q95")), "ulr-jpeg");
+        assert_eq!(curve(&row("ulr")), "ulr");
+        assert_eq!(curve(&row("edge-uniform")), "edge-uniform");
+        // A variant whose name merely contains "-q" is not a sweep.
+        assert_eq!(curve(&row("edge-quant")), "edge-quant");
+        assert_eq!(curve(&row("edge-uniform-q2")), "edge-uniform-q2");
+    }
 }

@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 /// One result row (a variant at one K, or a baseline with k = 0).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct Row {
     /// Variant or baseline name.
     pub variant: String,
