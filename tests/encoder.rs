@@ -523,3 +523,78 @@ fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
     let all = encode_with(r#""diffuse", "glossy""#, "a", 0.0);
     assert!(all.report.part_views_added > glossy.report.part_views_added);
 }
+
+/// The fit through the renderer: conjugate gradients lower each term's
+/// objective at every iteration, and what they track is what rendering the
+/// training photos with the CPU renderer measures, computed here apart.
+#[test]
+fn the_fit_through_the_renderer_lowers_the_training_error_it_tracks() {
+    let dir = util::tmp();
+    let cap = tiny_capture(dir.path());
+    let opts = Options {
+        terms: TermOptions {
+            k: 2,
+            ..Default::default()
+        },
+        refit: lfm::encode::RefitOptions {
+            iterations: 4,
+            // No ridge: the objective is then the photos' error alone.
+            ridge: 0.0,
+        },
+        ..Default::default()
+    };
+    let enc = encode(&cap, &opts).unwrap();
+    let plain = encode(
+        &cap,
+        &Options {
+            refit: Default::default(),
+            ..opts.clone()
+        },
+    )
+    .unwrap();
+    let trace = &enc.report.refit.objective;
+    assert_eq!(trace.len(), 2, "one fit per term: {trace:?}");
+    // The training error at prefix K, in linear RGB over the inside pixels.
+    let error = |model: &lfm::model::Model, k: usize| -> f64 {
+        let geom = &model.geometry;
+        let bvh = lfm::raycast::Bvh::new(&geom.positions, &geom.triangles);
+        let terms = vec![[k; 3]; geom.elements.len()];
+        let field = lfm::model::Truncated {
+            model,
+            terms: &terms,
+        };
+        let mut sse = 0.0;
+        for cam in &cap.train {
+            let photo = lfm::capture::Photo::load_image(cam).unwrap();
+            let img = lfm::render::render(geom, &bvh, &field, cam);
+            for (px, p) in img.iter().zip(&photo.pixels) {
+                if let Some(c) = px
+                    && (!photo.has_alpha || p[3] > lfm::encode::INSIDE_ALPHA)
+                {
+                    sse += (0..3).map(|i| ((p[i] - c[i]) as f64).powi(2)).sum::<f64>();
+                }
+            }
+        }
+        sse
+    };
+    for (j, obj) in trace.iter().enumerate() {
+        assert!(obj.len() >= 2, "term {j} took no step: {obj:?}");
+        for w in obj.windows(2) {
+            assert!(w[1] <= w[0] * (1.0 + 1e-9), "term {j} rose: {obj:?}");
+        }
+        let measured = error(&enc.model, j + 1);
+        let last = *obj.last().unwrap();
+        assert!(
+            (measured - last).abs() <= 1e-3 * measured,
+            "term {j}: tracked {last}, measured {measured}"
+        );
+    }
+    // Term 1's fit starts from the factored maps the plain encode keeps.
+    let before = error(&plain.model, 1);
+    assert!(
+        (trace[0][0] - before).abs() <= 1e-3 * before,
+        "{} vs {before}",
+        trace[0][0]
+    );
+    assert!(*trace[0].last().unwrap() < before);
+}

@@ -21,6 +21,8 @@ pub struct Timings {
     /// that row's (measured per element and term; the threads share out
     /// elements evenly, so the proportion carries over to wall time).
     pub row_factoring_seconds: Vec<f64>,
+    /// The fit of the surface maps through the renderer.
+    pub refit: Duration,
 }
 
 /// Approximation error of one report row, summed over elements.
@@ -47,6 +49,8 @@ pub struct Encoded {
 /// How an encode went: the unfactored field it factored, per-element
 /// classes and terms, the report rows' bookkeeping, stage times, counts.
 pub struct EncodeReport {
+    /// The fit through the renderer: its objective per term and iteration.
+    pub refit: super::RefitTrace,
     /// The unfactored resampled light field, for the upper-bound render.
     pub raw: RawField,
     /// Per element, its brightness class.

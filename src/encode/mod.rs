@@ -21,6 +21,7 @@ pub mod partition;
 mod pipeline;
 mod progress;
 mod raw;
+mod refit;
 mod rng;
 mod sample;
 mod sides;
@@ -32,9 +33,10 @@ pub use encoded::{EncodeReport, Encoded, RowError, Timings};
 pub use error::{EncodeError, Result};
 pub use options::{
     BACK_SIDE_TERMS, ElementClass, FactorOptions, Factoring, HIGHLIGHT_SHARE, Options,
-    SEEN_SHARE_WARNING, SampleOptions, StoreOptions, TermOptions, TermsRule, TexelRule,
-    ViewOptions,
+    RefitOptions, SEEN_SHARE_WARNING, SampleOptions, StoreOptions, TermOptions, TermsRule,
+    TexelRule, ViewOptions,
 };
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;
+pub use refit::{INSIDE_ALPHA, RefitTrace};
 pub use sample::{Sampled, sample};

@@ -99,6 +99,8 @@ pub struct Options {
     pub factor: FactorOptions,
     /// How many terms each element gets.
     pub terms: TermOptions,
+    /// The surface maps fitted through the renderer to the photos.
+    pub refit: RefitOptions,
     /// What the archive stores: shared view maps, the coarse level, the
     /// quantisation step.
     pub store: StoreOptions,
@@ -244,6 +246,27 @@ impl Default for TermOptions {
             k: 4,
             rule: TermsRule::Uniform,
             max: 8,
+        }
+    }
+}
+
+/// Fitting the surface maps through the renderer (see `encode::refit`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefitOptions {
+    /// Conjugate-gradient iterations per term (0: the factored maps as they are).
+    pub iterations: usize,
+    /// The pull toward the factored maps, in units of the median texel's
+    /// photo evidence (see `encode::refit`).
+    pub ridge: f32,
+}
+
+impl Default for RefitOptions {
+    fn default() -> Self {
+        RefitOptions {
+            iterations: 0,
+            // Of 1 and 10 on the teapot, 10 generalised (1 lost 0.3 dB on
+            // the test views where 10 gained 0.08).
+            ridge: 10.0,
         }
     }
 }

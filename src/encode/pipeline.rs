@@ -7,8 +7,8 @@ use super::progress::progress;
 use super::view_resample::{self, resample_views};
 use super::views::Blend;
 use super::{
-    ElementClass, EncodeError, EncodeReport, Encoded, Factoring, Options, RawField, Result,
-    RowError, Sampled, TermsRule, Timings, codebook, partition, sample,
+    ElementClass, EncodeError, EncodeReport, Encoded, Factoring, Options, RawField, RefitTrace,
+    Result, RowError, Sampled, TermsRule, Timings, codebook, partition, refit, sample,
 };
 use crate::capture::Capture;
 use crate::model::{Geometry, Model};
@@ -212,17 +212,27 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             crate::model::ColourSpace::YCrCb
         },
     };
-    Ok(Encoded {
-        model: Model {
-            geometry,
-            maps,
-            coarse: if opts.store.coarse {
-                coarse_colours(sampled)
-            } else {
-                Vec::new()
-            },
+    let mut model = Model {
+        geometry,
+        maps,
+        coarse: if opts.store.coarse {
+            coarse_colours(sampled)
+        } else {
+            Vec::new()
         },
+    };
+    // NMF's maps stay non-negative: the fit is for the ordered YCrCb terms.
+    let t_refit = Instant::now();
+    let refit = if opts.factor.method == Factoring::Nmf {
+        RefitTrace::default()
+    } else {
+        refit::refit(&mut model, capture, &opts.refit)?
+    };
+    let refit_time = t_refit.elapsed();
+    Ok(Encoded {
+        model,
         report: EncodeReport {
+            refit,
             raw,
             class,
             psnr_terms,
@@ -235,6 +245,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
                 view_resampling,
                 factoring,
                 row_factoring_seconds,
+                refit: refit_time,
             },
             view_samples,
             part_views_added: part_added,

@@ -76,6 +76,13 @@ pub(crate) struct EncodeOptions {
     /// range / 255).
     #[arg(long, default_value_t = defaults().store.quant_step)]
     quant_step: f32,
+    /// Fit the surface maps through the renderer to the training photos:
+    /// conjugate-gradient iterations per term (0: the factored maps as they are).
+    #[arg(long, default_value_t = defaults().refit.iterations)]
+    refit: usize,
+    /// The fit's pull toward the factored maps, in units of the median texel's evidence.
+    #[arg(long, default_value_t = defaults().refit.ridge)]
+    refit_ridge: f32,
     /// Texels per side of each size class, increasing (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = defaults().sample.size_classes)]
     size_classes: Vec<u32>,
@@ -157,6 +164,8 @@ impl EncodeOptions {
         o.factor.method = self.factor.into();
         o.factor.outside_weight = self.outside_weight;
         o.factor.fit_unobserved = !self.mean_unobserved;
+        o.refit.iterations = self.refit;
+        o.refit.ridge = self.refit_ridge;
         o.terms.k = self.terms;
         o.terms.rule = self.terms_rule;
         o.store.luma_codebook = self.luma_codebook;
