@@ -184,7 +184,7 @@ fn mat_t(m: &[[f32; 3]; 3], v: [f32; 3]) -> [f32; 3] {
 
 /// What a pass does at one fragment: its slots, the photo's linear RGB,
 /// this thread's accumulator; returns a scalar to sum.
-type Visit = dyn Fn(&[Slot], [f32; 3], &mut [f32]) -> f64 + Sync;
+type Visit<'a> = dyn Fn(&[Slot], [f32; 3], &mut [f32]) -> f64 + Sync + 'a;
 
 /// One pass over the training views: per fragment on the object, `each`
 /// gets its term-j slots and the photo's linear RGB, and adds into a
@@ -196,7 +196,7 @@ fn pass(
     capture: &Capture,
     targets: &[Target],
     j: usize,
-    each: &Visit,
+    each: &Visit<'_>,
 ) -> (Vec<f32>, f64) {
     let geom = &model.geometry;
     capture
