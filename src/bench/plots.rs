@@ -1,5 +1,6 @@
 //! PNG plots of the accuracy bench: image PSNR against bytes (rate–distortion,
-//! one curve per variant, baselines as points) and against encode time.
+//! one curve per variant, the photo baselines dashed with triangles, a
+//! codec's quality sweep one curve) and against encode time.
 
 use super::{Accuracy, Row};
 use plotters::prelude::*;
@@ -87,6 +88,35 @@ fn plot(
                 .map(|r| (x(r), r.image_psnr_db))
                 .collect();
             series.sort_by(|a, b| a.0.total_cmp(&b.0));
+            // The photo baselines (the lumigraphs) in black, dashed, with
+            // triangles: the anchor every variant's curve is judged against.
+            if name.starts_with("ulr") {
+                let shade = if *name == "ulr" {
+                    BLACK.to_rgba()
+                } else {
+                    Palette99::pick(i).mix(0.9)
+                };
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        series.clone(),
+                        8,
+                        5,
+                        shade.stroke_width(3),
+                    ))
+                    .map_err(e)?
+                    .label(format!("{name} (photos + lumigraph)"))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], shade.stroke_width(3))
+                    });
+                chart
+                    .draw_series(
+                        series
+                            .into_iter()
+                            .map(|p| TriangleMarker::new(p, 7, shade.filled())),
+                    )
+                    .map_err(e)?;
+                continue;
+            }
             chart
                 .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
                 .map_err(e)?
