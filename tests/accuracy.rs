@@ -86,6 +86,27 @@ fn quick_accuracy_report_is_complete_and_in_range() {
             "{r:?} against {ulr:?}"
         );
     }
+    // The first quarter of the AVIF photos, as they would stream: a part of
+    // the full set's bytes, and no better a lumigraph than all of them.
+    let n = cap.train.len() / 4;
+    if let (Some(full), Some(first)) = (
+        acc.rows.iter().find(|r| r.variant == "ulr-avif-q50"),
+        acc.rows
+            .iter()
+            .find(|r| r.variant == format!("ulr-avif-q50-first{n}")),
+    ) {
+        assert!(first.bytes < full.bytes, "{first:?} against {full:?}");
+        assert!(
+            first.image_psnr_db < full.image_psnr_db + 0.05,
+            "{first:?} against {full:?}"
+        );
+    } else {
+        assert!(
+            std::env::var_os("LFM_REQUIRE_CODECS").is_none(),
+            "the first {n} AVIF photos missing: {:?}",
+            acc.rows.iter().map(|r| &r.variant).collect::<Vec<_>>()
+        );
+    }
     // 8-bit quantisation costs well under a dB here.
     let get = |v: &str, k: usize| {
         acc.rows

@@ -370,12 +370,30 @@ pub fn run(
             continue;
         }
         for &q in codec.qualities(a.quick) {
-            let (bytes, decoded) = ship_photos(capture, codec, q)?;
+            let (sizes, decoded) = ship_photos(capture, codec, q)?;
             lumigraphs.push((
                 format!("ulr-{}-q{q}", codec.name()),
-                bytes + mesh_bytes,
+                sizes.iter().sum::<u64>() + mesh_bytes,
                 Lumigraph::from_photos(&capture.train, &decoded, 4),
             ));
+            // The progressive alternative to a light field: the first n
+            // AVIF photos as they would stream (the capture's order), the
+            // lumigraph of what has arrived.
+            if codec == PhotoCodec::Avif && q == 50 {
+                let all = capture.train.len();
+                let firsts: &[usize] = if a.quick {
+                    &[all / 4]
+                } else {
+                    &[all / 16, all / 8, all / 4, all / 2]
+                };
+                for &n in firsts.iter().filter(|&&n| n >= 4) {
+                    lumigraphs.push((
+                        format!("ulr-avif-q50-first{n}"),
+                        sizes[..n].iter().sum::<u64>() + mesh_bytes,
+                        Lumigraph::from_photos(&capture.train[..n], &decoded[..n], 4),
+                    ));
+                }
+            }
         }
     }
     let mut baselines: Vec<(String, u64, Option<&Lumigraph>)> =

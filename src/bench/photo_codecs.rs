@@ -81,13 +81,13 @@ pub fn avif_quantizer(quality: u32) -> u32 {
     ((100 - quality.min(100)) * 63 + 50) / 100
 }
 
-/// The training photos through `codec` at `quality`: the bytes of the
-/// encoded files, and the photos decoded back, in `capture.train` order.
+/// The training photos through `codec` at `quality`: the bytes of each
+/// encoded photo, and the photos decoded back, in `capture.train` order.
 pub fn ship_photos(
     capture: &Capture,
     codec: PhotoCodec,
     quality: u32,
-) -> Result<(u64, Vec<LinearImage>)> {
+) -> Result<(Vec<u64>, Vec<LinearImage>)> {
     let dir = tempfile::tempdir().map_err(|e| tool_error(codec, "a temporary folder", e))?;
     let out: Vec<(u64, LinearImage)> = capture
         .train
@@ -98,8 +98,7 @@ pub fn ship_photos(
             ship_one(&photo, codec, quality, &dir.path().join(format!("{i:05}")))
         })
         .collect::<Result<_>>()?;
-    let bytes = out.iter().map(|(b, _)| b).sum();
-    Ok((bytes, out.into_iter().map(|(_, p)| p).collect()))
+    Ok(out.into_iter().unzip())
 }
 
 fn tool_error(codec: PhotoCodec, what: &str, e: impl std::fmt::Display) -> BenchError {

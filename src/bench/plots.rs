@@ -17,12 +17,23 @@ fn register_font() {
         plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
 }
 
-/// The curve a row belongs to: its variant, or for a photo codec's rows
-/// (`ulr-avif-q50`) the codec's quality sweep (`ulr-avif`).
-fn curve(r: &Row) -> &str {
-    match r.variant.rsplit_once("-q") {
-        Some((codec, q)) if r.variant.starts_with("ulr-") && q.parse::<u32>().is_ok() => codec,
-        _ => &r.variant,
+/// The curve a row belongs to: its variant, for a photo codec's rows
+/// (`ulr-avif-q50`) the codec's quality sweep (`ulr-avif`), and for the
+/// first n photos (`ulr-avif-q50-first25`) the stream of them
+/// (`ulr-avif-q50-first-n`).
+fn curve(r: &Row) -> String {
+    let v = &r.variant;
+    if !v.starts_with("ulr-") {
+        return v.clone();
+    }
+    if let Some((stream, n)) = v.rsplit_once("-first")
+        && n.parse::<u32>().is_ok()
+    {
+        return format!("{stream}-first-n");
+    }
+    match v.rsplit_once("-q") {
+        Some((codec, q)) if q.parse::<u32>().is_ok() => codec.to_string(),
+        _ => v.clone(),
     }
 }
 
@@ -74,7 +85,7 @@ fn plot(
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(e)?;
-        let mut names: Vec<&str> = Vec::new();
+        let mut names: Vec<String> = Vec::new();
         for r in &pts {
             if !names.contains(&curve(r)) {
                 names.push(curve(r));
@@ -120,7 +131,7 @@ fn plot(
             chart
                 .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
                 .map_err(e)?
-                .label(*name)
+                .label(name.clone())
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
@@ -188,5 +199,7 @@ mod tests {
         // A variant whose name merely contains "-q" is not a sweep.
         assert_eq!(curve(&row("edge-quant")), "edge-quant");
         assert_eq!(curve(&row("edge-uniform-q2")), "edge-uniform-q2");
+        assert_eq!(curve(&row("ulr-avif-q50-first25")), "ulr-avif-q50-first-n");
+        assert_eq!(curve(&row("ulr-avif-q50-first100")), "ulr-avif-q50-first-n");
     }
 }
