@@ -190,10 +190,7 @@ fn renderer(cr: &mut Criterion) {
     lfm::simulate::simulate(&parsed, &scene, dir.path(), &out, &Default::default()).unwrap();
     let cap = lfm::capture::Capture::open(&out).unwrap();
     let opts = lfm::encode::Options {
-        terms: lfm::encode::TermOptions {
-            k: 3,
-            ..Default::default()
-        },
+        terms: lfm::encode::TermOptions::with_k(3),
         ..Default::default()
     };
     let enc = lfm::encode::encode(&cap, &opts).unwrap();

@@ -31,10 +31,7 @@ fn tiny_capture_encodes_finite_and_deterministic() {
     let dir = util::tmp();
     let cap = tiny_capture(dir.path());
     let opts = Options {
-        terms: TermOptions {
-            k: 3,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(3),
         ..Default::default()
     };
     let a = encode(&cap, &opts).unwrap();
@@ -240,10 +237,7 @@ fn open_and_non_manifold_meshes_encode() {
             &cap,
             &Options {
                 partition,
-                terms: TermOptions {
-                    k: 2,
-                    ..Default::default()
-                },
+                terms: TermOptions::with_k(2),
                 ..Default::default()
             },
         )
@@ -340,10 +334,7 @@ fn reduced_demo_meets_the_papers_claims() {
     let dir = util::tmp();
     let cap = Capture::open(&util::simulate_into(dir.path(), &reduced_demo())).unwrap();
     let uniform = Options {
-        terms: TermOptions {
-            k: 3,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(3),
         ..Default::default()
     };
     let enc = encode(&cap, &uniform).unwrap();
@@ -388,10 +379,7 @@ fn nmf_encodes_rgb_and_round_trips_through_the_archive() {
     let dir = util::tmp();
     let cap = tiny_capture(dir.path());
     let opts = Options {
-        terms: TermOptions {
-            k: 2,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(2),
         factor: FactorOptions {
             method: lfm::encode::Factoring::Nmf,
             ..Default::default()
@@ -478,10 +466,7 @@ fn eq5_adds_the_part_visible_views_that_carry_a_highlight() {
         encode(
             &cap,
             &Options {
-                terms: TermOptions {
-                    k: 1,
-                    ..Default::default()
-                },
+                terms: TermOptions::with_k(1),
                 views: ViewOptions {
                     part_threshold: threshold,
                     // The paper's thresholds, which leave Eq. 5 thousands of
@@ -532,10 +517,7 @@ fn the_fit_through_the_renderer_lowers_the_training_error_it_tracks() {
     let dir = util::tmp();
     let cap = tiny_capture(dir.path());
     let opts = Options {
-        terms: TermOptions {
-            k: 2,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(2),
         refit: lfm::encode::RefitOptions {
             iterations: 4,
             // No ridge: the objective is then the photos' error alone.

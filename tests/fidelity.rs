@@ -15,10 +15,7 @@ use lfm::model::Model;
 /// The 0.1 encoder's rules, each 2.0 lever switched back.
 fn rules_0_1(terms: usize) -> Options {
     Options {
-        terms: TermOptions {
-            k: terms,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(terms),
         sample: SampleOptions {
             rule: SampleRule::Strict,
             k_part: 0.3,
@@ -77,10 +74,7 @@ fn defaults_beat_the_0_1_rules_per_byte_on_the_teapot() {
         (psnr, bytes)
     };
     let (new_db, new_bytes) = run(&Options {
-        terms: TermOptions {
-            k: 1,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(1),
         ..Default::default()
     });
     let (old_db, old_bytes) = run(&rules_0_1(2));
@@ -111,10 +105,7 @@ fn back_sides_of_an_open_mesh_pay_on_the_teapot() {
         let enc = encode(
             &cap,
             &Options {
-                terms: TermOptions {
-                    k: 2,
-                    ..Default::default()
-                },
+                terms: TermOptions::with_k(2),
                 sample: SampleOptions {
                     two_sided,
                     ..Default::default()
@@ -168,10 +159,7 @@ fn the_fit_weighs_what_views_cover_on_the_teapot() {
     };
     let cap = Capture::open(&dir).unwrap();
     let base = Options {
-        terms: TermOptions {
-            k: 2,
-            ..Default::default()
-        },
+        terms: TermOptions::with_k(2),
         ..Default::default()
     };
     let sampled = lfm::encode::sample(&cap, &base).unwrap();
@@ -215,10 +203,7 @@ fn shared_chroma_view_maps_round_trip_and_cost_little() {
     let shared = encode(
         &cap,
         &Options {
-            terms: TermOptions {
-                k: 2,
-                ..Default::default()
-            },
+            terms: TermOptions::with_k(2),
             store: StoreOptions {
                 chroma_codebook: 4,
                 ..Default::default()
@@ -231,10 +216,7 @@ fn shared_chroma_view_maps_round_trip_and_cost_little() {
     let own = encode(
         &cap,
         &Options {
-            terms: TermOptions {
-                k: 2,
-                ..Default::default()
-            },
+            terms: TermOptions::with_k(2),
             store: StoreOptions {
                 chroma_codebook: 0,
                 ..Default::default()
@@ -312,10 +294,7 @@ fn the_coarse_level_decodes_alone_and_shows_the_object() {
     let model = encode(
         &cap,
         &Options {
-            terms: TermOptions {
-                k: 2,
-                ..Default::default()
-            },
+            terms: TermOptions::with_k(2),
             ..Default::default()
         },
     )

@@ -21,10 +21,7 @@ fn a_small_capture_renders_as_its_golden_image() {
     let enc = encode(
         &cap,
         &Options {
-            terms: TermOptions {
-                k: 2,
-                ..Default::default()
-            },
+            terms: TermOptions::with_k(2),
             ..Default::default()
         },
     )

@@ -59,10 +59,7 @@ fn gpu_matches_cpu_on_a_small_capture() {
     let enc = encode(
         &cap,
         &Options {
-            terms: TermOptions {
-                k: 3,
-                ..Default::default()
-            },
+            terms: TermOptions::with_k(3),
             ..Default::default()
         },
     )

@@ -632,10 +632,7 @@ fn encoded_capture(dir: &Path) -> (PathBuf, PathBuf) {
     );
     let cap = lfm::capture::Capture::open(&cap_dir).unwrap();
     let opts = lfm::encode::Options {
-        terms: lfm::encode::TermOptions {
-            k: 3,
-            ..Default::default()
-        },
+        terms: lfm::encode::TermOptions::with_k(3),
         ..Default::default()
     };
     let enc = lfm::encode::encode(&cap, &opts).unwrap();

@@ -4,7 +4,7 @@
 //! scored (PSNR, SSIM), beside two baselines (view-independent texture, ULR).
 
 use super::baselines::{Lumigraph, render_texture};
-use super::photo_codecs::{PhotoCodec, ship_photos};
+use super::photo_codecs::{PhotoCodec, PhotoInputs};
 use super::{Accuracy, BenchError, Result, Row, png};
 use crate::capture::Capture;
 use crate::capture::Photo;
@@ -201,26 +201,20 @@ fn quantised(model: &Model, q: Quantise, quantum: f32) -> Result<Model> {
 
 /// The archive's byte count through each term, as `lfm encode` writes it
 /// with the writer's `quantum`.
-/// Stored bytes of the geometry chunk of `model`'s archive.
-fn geometry_chunk_bytes(model: &Model) -> Result<u64> {
-    let mut cur = std::io::Cursor::new(Vec::new());
-    let toc = crate::archive::write_to(&mut cur, model, &Default::default())
-        .map_err(|e| BenchError::RoundTrip(format!("writing: {e}")))?;
-    Ok(toc
-        .iter()
-        .filter(|e| e.kind == crate::archive::format::KIND_GEOMETRY)
-        .map(|e| e.stored_len)
-        .sum())
-}
-
-fn archive_prefixes(model: &Model, quantum: f32) -> Result<Vec<u64>> {
+/// The table of contents of the archive `lfm encode` would write for `model`.
+fn archive_toc(model: &Model, quantum: f32) -> Result<Vec<crate::archive::format::TocEntry>> {
     let mut cur = std::io::Cursor::new(Vec::new());
     let info = crate::archive::WriteInfo {
         quantum,
         ..Default::default()
     };
-    let toc = crate::archive::write_to(&mut cur, model, &info)
-        .map_err(|e| BenchError::RoundTrip(format!("writing: {e}")))?;
+    crate::archive::write_to(&mut cur, model, &info)
+        .map_err(|e| BenchError::RoundTrip(format!("writing: {e}")))
+}
+
+/// Bytes from the file start through each term.
+fn archive_prefixes(model: &Model, quantum: f32) -> Result<Vec<u64>> {
+    let toc = archive_toc(model, quantum)?;
     let terms = toc.iter().map(|e| e.term as usize).max().unwrap_or(0);
     Ok((1..=terms)
         .map(|k| {
@@ -348,29 +342,37 @@ pub fn run(
     let tex_bytes: u64 = texels.iter().map(|t| t.len() as u64 * 3).sum();
     // The mesh as the archive carries it (its geometry chunk): a lumigraph
     // needs it as much as the light field does.
-    let mesh_bytes = geometry_chunk_bytes(&enc.model)?;
-    let photo_files: u64 = capture
-        .train
+    let mesh_bytes: u64 = archive_toc(&enc.model, base.quantum())?
         .iter()
-        .map(|c| std::fs::metadata(&c.image_path).map_or(0, |m| m.len()))
+        .filter(|e| e.kind == crate::archive::format::KIND_GEOMETRY)
+        .map(|e| e.stored_len)
         .sum();
+    let photo_files = capture.train_photo_bytes()?;
     let mut notes = Vec::new();
     let mut lumigraphs: Vec<(String, u64, Lumigraph)> = vec![(
         "ulr".into(),
         photo_files + mesh_bytes,
         Lumigraph::new(capture, 4)?,
     )];
-    for codec in PhotoCodec::ALL {
-        if !codec.available() {
-            notes.push(format!(
-                "{}: its tools are not on PATH; no {} photo baseline",
-                codec.name(),
-                codec.name()
-            ));
-            continue;
-        }
+    let codecs: Vec<PhotoCodec> = PhotoCodec::ALL
+        .into_iter()
+        .filter(|c| c.available())
+        .collect();
+    for codec in PhotoCodec::ALL.iter().filter(|c| !codecs.contains(c)) {
+        notes.push(format!(
+            "{}: its tools are not on PATH; no {} photo baseline",
+            codec.name(),
+            codec.name()
+        ));
+    }
+    // The photos are decoded and written as the codecs' inputs once.
+    let inputs = (!codecs.is_empty())
+        .then(|| PhotoInputs::write(capture))
+        .transpose()?;
+    for &codec in &codecs {
+        let Some(inputs) = &inputs else { break };
         for &q in codec.qualities(a.quick) {
-            let (sizes, decoded) = ship_photos(capture, codec, q)?;
+            let (sizes, decoded) = inputs.ship(codec, q)?;
             lumigraphs.push((
                 format!("ulr-{}-q{q}", codec.name()),
                 sizes.iter().sum::<u64>() + mesh_bytes,

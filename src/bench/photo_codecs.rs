@@ -81,24 +81,56 @@ pub fn avif_quantizer(quality: u32) -> u32 {
     ((100 - quality.min(100)) * 63 + 50) / 100
 }
 
-/// The training photos through `codec` at `quality`: the bytes of each
-/// encoded photo, and the photos decoded back, in `capture.train` order.
-pub fn ship_photos(
-    capture: &Capture,
-    codec: PhotoCodec,
-    quality: u32,
-) -> Result<(Vec<u64>, Vec<LinearImage>)> {
-    let dir = tempfile::tempdir().map_err(|e| tool_error(codec, "a temporary folder", e))?;
-    let out: Vec<(u64, LinearImage)> = capture
-        .train
-        .par_iter()
-        .enumerate()
-        .map(|(i, cam)| {
-            let photo = LinearImage::read(&cam.image_path)?;
-            ship_one(&photo, codec, quality, &dir.path().join(format!("{i:05}")))
-        })
-        .collect::<Result<_>>()?;
-    Ok(out.into_iter().unzip())
+/// The training photos as the codecs read them, written once for every
+/// codec and quality: per photo an RGBA PNG (avifenc, cwebp), an RGB PPM
+/// (cjpeg) and, with alpha, the alpha as a grey PNG (JPEG's side file).
+pub struct PhotoInputs {
+    dir: tempfile::TempDir,
+    photos: Vec<Input>,
+}
+
+/// One photo's inputs.
+struct Input {
+    width: u32,
+    height: u32,
+    /// The 8-bit alpha, for the photos that carry one (JPEG puts it back).
+    alpha: Option<Vec<u8>>,
+    /// Bytes of the alpha side file (0 without alpha).
+    alpha_bytes: u64,
+}
+
+impl PhotoInputs {
+    /// Decodes each training photo once and writes its inputs.
+    pub fn write(capture: &Capture) -> Result<PhotoInputs> {
+        let dir = tempfile::tempdir().map_err(|e| BenchError::PhotoCodec {
+            codec: "inputs",
+            why: format!("a temporary folder: {e}"),
+        })?;
+        let photos = capture
+            .train
+            .par_iter()
+            .enumerate()
+            .map(|(i, cam)| write_input(&LinearImage::read(&cam.image_path)?, &stem(&dir, i)))
+            .collect::<Result<_>>()?;
+        Ok(PhotoInputs { dir, photos })
+    }
+
+    /// Every photo through `codec` at `quality`: the bytes of each encoded
+    /// photo (with JPEG's alpha side file), and the photos decoded back, in
+    /// `capture.train` order.
+    pub fn ship(&self, codec: PhotoCodec, quality: u32) -> Result<(Vec<u64>, Vec<LinearImage>)> {
+        let out: Vec<(u64, LinearImage)> = self
+            .photos
+            .par_iter()
+            .enumerate()
+            .map(|(i, input)| ship_one(input, codec, quality, &stem(&self.dir, i)))
+            .collect::<Result<_>>()?;
+        Ok(out.into_iter().unzip())
+    }
+}
+
+fn stem(dir: &tempfile::TempDir, i: usize) -> PathBuf {
+    dir.path().join(format!("{i:05}"))
 }
 
 fn tool_error(codec: PhotoCodec, what: &str, e: impl std::fmt::Display) -> BenchError {
@@ -128,14 +160,8 @@ fn size(codec: PhotoCodec, p: &Path) -> Result<u64> {
         .map_err(|e| tool_error(codec, &p.display().to_string(), e))
 }
 
-/// One photo through the codec: (encoded bytes, decoded photo).
-fn ship_one(
-    photo: &LinearImage,
-    codec: PhotoCodec,
-    quality: u32,
-    stem: &Path,
-) -> Result<(u64, LinearImage)> {
-    let file = |ext: &str| stem.with_extension(ext);
+/// Writes one photo's inputs beside `stem`.
+fn write_input(photo: &LinearImage, stem: &Path) -> Result<Input> {
     let (w, h) = (photo.width, photo.height);
     let srgb: Vec<[u8; 4]> = photo
         .pixels
@@ -150,62 +176,77 @@ fn ship_one(
             ]
         })
         .collect();
-    let write_err = |p: &Path, e: image::ImageError| tool_error(codec, &p.display().to_string(), e);
+    let fail = |p: &Path, e: &dyn std::fmt::Display| BenchError::PhotoCodec {
+        codec: "inputs",
+        why: format!("{}: {e}", p.display()),
+    };
+    let png = stem.with_extension("png");
+    let rgba: Vec<u8> = srgb.iter().flatten().copied().collect();
+    image::save_buffer(&png, &rgba, w, h, image::ExtendedColorType::Rgba8)
+        .map_err(|e| fail(&png, &e))?;
+    let ppm = stem.with_extension("ppm");
+    let mut buf = format!("P6\n{w} {h}\n255\n").into_bytes();
+    buf.extend(srgb.iter().flat_map(|p| [p[0], p[1], p[2]]));
+    std::fs::write(&ppm, &buf).map_err(|e| fail(&ppm, &e))?;
+    let (mut alpha, mut alpha_bytes) = (None, 0);
+    if photo.has_alpha {
+        let a: Vec<u8> = srgb.iter().map(|p| p[3]).collect();
+        let side = stem.with_extension("a.png");
+        image::save_buffer(&side, &a, w, h, image::ExtendedColorType::L8)
+            .map_err(|e| fail(&side, &e))?;
+        alpha_bytes = std::fs::metadata(&side).map_err(|e| fail(&side, &e))?.len();
+        alpha = Some(a);
+    }
+    Ok(Input {
+        width: w,
+        height: h,
+        alpha,
+        alpha_bytes,
+    })
+}
+
+/// One photo through the codec: (encoded bytes, decoded photo).
+fn ship_one(
+    input: &Input,
+    codec: PhotoCodec,
+    quality: u32,
+    stem: &Path,
+) -> Result<(u64, LinearImage)> {
+    let file = |ext: &str| stem.with_extension(ext);
+    let (w, h) = (input.width, input.height);
+    let tag = format!("q{quality}");
+    let q = quality.to_string();
     let (bytes, decoded) = match codec {
         PhotoCodec::Avif | PhotoCodec::Webp => {
-            let input = file("png");
-            let rgba: Vec<u8> = srgb.iter().flatten().copied().collect();
-            image::save_buffer(&input, &rgba, w, h, image::ExtendedColorType::Rgba8)
-                .map_err(|e| write_err(&input, e))?;
-            let (enc, dec) = (file(codec.name()), file("dec.png"));
-            let q = quality.to_string();
+            let input_png = file("png");
+            let enc = file(&format!("{tag}.{}", codec.name()));
+            let dec = file(&format!("{tag}.{}.png", codec.name()));
             let quant = avif_quantizer(quality).to_string();
-            let mut e = Command::new(codec.tools()[0]);
-            match codec {
-                PhotoCodec::Avif => e.args([
-                    "--jobs",
-                    "1",
-                    "--min",
-                    &quant,
-                    "--max",
-                    &quant,
-                    "--minalpha",
-                    &quant,
-                    "--maxalpha",
-                    &quant,
-                ]),
-                _ => e.args(["-quiet", "-q", &q, "-alpha_q", &q]),
-            };
-            if codec == PhotoCodec::Webp {
-                e.arg(&input).arg("-o").arg(&enc);
+            let [encoder, decoder] = codec.tools();
+            let (mut e, mut d) = (Command::new(encoder), Command::new(decoder));
+            if codec == PhotoCodec::Avif {
+                e.args(["--jobs", "1", "--min", &quant, "--max", &quant])
+                    .args(["--minalpha", &quant, "--maxalpha", &quant])
+                    .arg(&input_png)
+                    .arg(&enc);
+                d.arg(&enc).arg(&dec);
             } else {
-                e.arg(&input).arg(&enc);
+                e.args(["-quiet", "-q", &q, "-alpha_q", &q])
+                    .arg(&input_png)
+                    .arg("-o")
+                    .arg(&enc);
+                d.arg(&enc).arg("-o").arg(&dec);
             }
             run(codec, &mut e)?;
-            let mut d = Command::new(codec.tools()[1]);
-            if codec == PhotoCodec::Webp {
-                d.arg(&enc).arg("-o").arg(&dec);
-            } else {
-                d.arg(&enc).arg(&dec);
-            }
             run(codec, &mut d)?;
             (size(codec, &enc)?, LinearImage::read(&dec)?)
         }
         PhotoCodec::Jpeg => {
-            // cjpeg reads PPM; the alpha goes beside it as a grey PNG.
-            let (ppm, jpg, dec, alpha) = (file("ppm"), file("jpg"), file("dec.ppm"), file("a.png"));
-            let mut buf = format!("P6\n{w} {h}\n255\n").into_bytes();
-            buf.extend(srgb.iter().flat_map(|p| [p[0], p[1], p[2]]));
-            std::fs::write(&ppm, &buf)
-                .map_err(|e| tool_error(codec, &ppm.display().to_string(), e))?;
-            let mut alpha_bytes = 0;
-            if photo.has_alpha {
-                let a: Vec<u8> = srgb.iter().map(|p| p[3]).collect();
-                image::save_buffer(&alpha, &a, w, h, image::ExtendedColorType::L8)
-                    .map_err(|e| write_err(&alpha, e))?;
-                alpha_bytes = size(codec, &alpha)?;
-            }
-            let q = quality.to_string();
+            let (ppm, jpg, dec) = (
+                file("ppm"),
+                file(&format!("{tag}.jpg")),
+                file(&format!("{tag}.dec.ppm")),
+            );
             run(
                 codec,
                 Command::new("cjpeg")
@@ -222,25 +263,25 @@ fn ship_one(
             )?;
             let rgb =
                 read_ppm(&dec).map_err(|e| tool_error(codec, &dec.display().to_string(), e))?;
-            let mut out = LinearImage {
+            let lin = |v: u8| crate::capture::srgb_to_linear(v as f32 / 255.0);
+            let pixels = rgb
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    let a = input.alpha.as_ref().map_or(1.0, |a| a[i] as f32 / 255.0);
+                    [lin(c[0]), lin(c[1]), lin(c[2]), a]
+                })
+                .collect();
+            let out = LinearImage {
                 width: w,
                 height: h,
-                pixels: Vec::with_capacity(rgb.len()),
-                has_alpha: photo.has_alpha,
+                pixels,
+                has_alpha: input.alpha.is_some(),
             };
-            let lin = |v: u8| crate::capture::srgb_to_linear(v as f32 / 255.0);
-            for (c, s) in rgb.iter().zip(&srgb) {
-                let a = if photo.has_alpha {
-                    s[3] as f32 / 255.0
-                } else {
-                    1.0
-                };
-                out.pixels.push([lin(c[0]), lin(c[1]), lin(c[2]), a]);
-            }
-            (size(codec, &jpg)? + alpha_bytes, out)
+            (size(codec, &jpg)? + input.alpha_bytes, out)
         }
     };
-    if (decoded.width, decoded.height) != (w, h) {
+    if (decoded.width, decoded.height) != (w, h) || decoded.pixels.len() != (w * h) as usize {
         return Err(tool_error(
             codec,
             "decoding",

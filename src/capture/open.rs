@@ -34,6 +34,19 @@ pub struct Capture {
 }
 
 impl Capture {
+    /// Bytes of the training photos' files as the capture stores them: what
+    /// a user would otherwise ship.
+    pub fn train_photo_bytes(&self) -> Result<u64> {
+        self.train
+            .iter()
+            .map(|c| {
+                std::fs::metadata(&c.image_path)
+                    .map(|m| m.len())
+                    .map_err(|e| CaptureError::io(&c.image_path, e))
+            })
+            .sum()
+    }
+
     /// Opens a capture folder: finds the mesh and the camera files, checks that
     /// every photo exists and has the size its camera declares (headers only).
     pub fn open(dir: &Path) -> Result<Capture> {

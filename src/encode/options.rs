@@ -271,6 +271,16 @@ impl Default for RefitOptions {
     }
 }
 
+impl TermOptions {
+    /// K terms under the default rule and cap.
+    pub fn with_k(k: usize) -> TermOptions {
+        TermOptions {
+            k,
+            ..Default::default()
+        }
+    }
+}
+
 /// What the archive stores beyond the factored maps, and at what precision.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StoreOptions {

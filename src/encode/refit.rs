@@ -82,6 +82,7 @@ impl Layout {
 
 /// One slot's share of a fragment: where its texels are, their weights, and
 /// per channel the view map's value for term `j` and the prefix's sum.
+#[derive(Clone, Copy, Default)]
 struct Slot {
     /// Flat index of the tapped texels' term-j map start (per channel), plus the slot's offset.
     start: [Option<usize>; 3],
@@ -105,11 +106,11 @@ fn colour_matrix(model: &Model) -> [[f32; 3]; 3] {
 }
 
 /// The slots of fragment `f` for term `j`, as the renderer sums them.
-fn slots(model: &Model, layout: &Layout, f: &Fragment, j: usize) -> Vec<Slot> {
+fn slots(model: &Model, layout: &Layout, f: &Fragment, j: usize) -> Slots {
     let g = &model.geometry;
     let t = f.triangle as usize;
     let taps = texel_taps(g.texels_per_side(t), f.b.0, f.b.1);
-    let mut out = Vec::with_capacity(3);
+    let mut out = Slots::default();
     for k in 0..3 {
         let e = g.triangle_elements[t][k];
         if e == u32::MAX || (0..k).any(|i| g.triangle_elements[t][i] == e) {
@@ -141,9 +142,23 @@ fn slots(model: &Model, layout: &Layout, f: &Fragment, j: usize) -> Vec<Slot> {
                 }
             }
         }
-        out.push(s);
+        out.slot[out.n] = s;
+        out.n += 1;
     }
     out
+}
+
+/// A fragment's slots (at most three), without an allocation per fragment.
+#[derive(Default)]
+struct Slots {
+    slot: [Slot; 3],
+    n: usize,
+}
+
+impl Slots {
+    fn as_slice(&self) -> &[Slot] {
+        &self.slot[..self.n]
+    }
 }
 
 /// Term j's YCrCb at a fragment from the flat vector `x`.
@@ -182,6 +197,17 @@ fn mat_t(m: &[[f32; 3]; 3], v: [f32; 3]) -> [f32; 3] {
     std::array::from_fn(|c| m[0][c] * v[0] + m[1][c] * v[1] + m[2][c] * v[2])
 }
 
+/// What every pass reads: the model (its maps as fitted so far), the flat
+/// layout, the BVH, the training cameras and their photos.
+#[derive(Clone, Copy)]
+struct Fit<'a> {
+    model: &'a Model,
+    layout: &'a Layout,
+    bvh: &'a Bvh,
+    capture: &'a Capture,
+    targets: &'a [Target],
+}
+
 /// What a pass does at one fragment: its slots, the photo's linear RGB,
 /// this thread's accumulator; returns a scalar to sum.
 type Visit<'a> = dyn Fn(&[Slot], [f32; 3], &mut [f32]) -> f64 + Sync + 'a;
@@ -189,22 +215,21 @@ type Visit<'a> = dyn Fn(&[Slot], [f32; 3], &mut [f32]) -> f64 + Sync + 'a;
 /// One pass over the training views: per fragment on the object, `each`
 /// gets its term-j slots and the photo's linear RGB, and adds into a
 /// per-thread vector; the sum of those comes back (with a scalar sum).
-fn pass(
-    model: &Model,
-    layout: &Layout,
-    bvh: &Bvh,
-    capture: &Capture,
-    targets: &[Target],
-    j: usize,
-    each: &Visit<'_>,
-) -> (Vec<f32>, f64) {
+fn pass(fit: &Fit<'_>, j: usize, width: usize, each: &Visit<'_>) -> (Vec<f32>, f64) {
+    let Fit {
+        model,
+        layout,
+        bvh,
+        capture,
+        targets,
+    } = *fit;
     let geom = &model.geometry;
     capture
         .train
         .par_iter()
         .zip(targets)
         .fold(
-            || (vec![0f32; layout.len], 0f64),
+            || (vec![0f32; width * layout.len], 0f64),
             |(mut acc, mut sum), (cam, target)| {
                 let gb = GBuffer::new(geom, bvh, cam);
                 for f in &gb.fragments {
@@ -214,13 +239,13 @@ fn pass(
                     }
                     let s = slots(model, layout, f, j);
                     let t = target.rgb[p].map(f16::to_f32);
-                    sum += each(&s, t, &mut acc);
+                    sum += each(s.as_slice(), t, &mut acc);
                 }
                 (acc, sum)
             },
         )
         .reduce(
-            || (vec![0f32; layout.len], 0f64),
+            || (vec![0f32; width * layout.len], 0f64),
             |(mut a, s), (b, t)| {
                 for (x, y) in a.iter_mut().zip(&b) {
                     *x += y;
@@ -266,6 +291,8 @@ pub(super) fn refit(
     let geom = &model.geometry;
     let bvh = Bvh::new(&geom.positions, &geom.triangles);
     let m = colour_matrix(model);
+    // (MᵀM)_cc: the RGB squared error a unit of channel c makes.
+    let mm: [f32; 3] = std::array::from_fn(|c| (0..3).map(|r| m[r][c] * m[r][c]).sum());
     let layout = Layout::new(model);
     let terms = model
         .maps
@@ -284,34 +311,42 @@ pub(super) fn refit(
     }
     for j in 0..terms {
         // r = Aᵀ(b − A x) and the objective ‖A x − b‖²; the diagonal of AᵀA.
-        let (mut r, obj0) = pass(model, &layout, &bvh, capture, &targets, j, &|s, t, acc| {
+        let fit = Fit {
+            model,
+            layout: &layout,
+            bvh: &bvh,
+            capture,
+            targets: &targets,
+        };
+        // One pass: r = Aᵀ(b − A x) into the first half, the diagonal of
+        // AᵀA into the second, and the objective ‖A x − b‖².
+        let len = layout.len;
+        let (mut r, obj0) = pass(&fit, j, 2, &|s, t, acc| {
             let y = apply(s, &x);
             let ycc: [f32; 3] =
                 std::array::from_fn(|c| y[c] + s.iter().map(|sl| sl.before[c]).sum::<f32>());
             let rgb = mat(&m, ycc);
             let res: [f32; 3] = std::array::from_fn(|c| t[c] - rgb[c]);
-            splat(s, mat_t(&m, res), acc);
-            res.iter().map(|&v| (v as f64) * (v as f64)).sum()
-        });
-        let (diag, _) = pass(model, &layout, &bvh, capture, &targets, j, &|s, _, acc| {
+            let (grad, diag) = acc.split_at_mut(len);
+            splat(s, mat_t(&m, res), grad);
             // (AᵀA)_ii = Σ over fragments of (w_i v_c)² (MᵀM)_cc.
             for sl in s {
                 for c in 0..3 {
                     if let Some(b) = sl.start[c] {
-                        let mm: f32 = (0..3).map(|r| m[r][c] * m[r][c]).sum();
                         for &(q, w) in &sl.taps {
                             let a = w * sl.v[c];
-                            acc[b + q as usize] += a * a * mm;
+                            diag[b + q as usize] += a * a * mm[c];
                         }
                     }
                 }
             }
-            0.0
+            res.iter().map(|&v| (v as f64) * (v as f64)).sum()
         });
-        // Ridge toward the factored maps: λ‖x − x₀‖² with λ the median of
-        // the diagonal over the texels photos see, so a texel moves by about
-        // half of what its pixels ask where it has a typical texel's
-        // evidence, and barely where a few grazing pixels are all it has.
+        let diag = r.split_off(len);
+        // Ridge toward the factored maps: λ‖x − x₀‖² with λ `opts.ridge`
+        // times the median of the diagonal over the texels photos see, so a
+        // texel with a typical texel's evidence moves by 1 / (1 + ridge) of
+        // what its pixels ask, and one a few grazing pixels see barely.
         let lambda = {
             let mut seen: Vec<f32> = diag.iter().copied().filter(|&d| d > 0.0).collect();
             seen.sort_by(f32::total_cmp);
@@ -333,12 +368,11 @@ pub(super) fn refit(
                 break;
             }
             // q = AᵀA p, and pᵀAᵀA p = ‖A p‖² from the same pass.
-            let (mut q, mut pap) =
-                pass(model, &layout, &bvh, capture, &targets, j, &|s, _, acc| {
-                    let a = mat(&m, apply(s, &p));
-                    splat(s, mat_t(&m, a), acc);
-                    a.iter().map(|&v| (v as f64) * (v as f64)).sum()
-                });
+            let (mut q, mut pap) = pass(&fit, j, 1, &|s, _, acc| {
+                let a = mat(&m, apply(s, &p));
+                splat(s, mat_t(&m, a), acc);
+                a.iter().map(|&v| (v as f64) * (v as f64)).sum()
+            });
             for ((qi, &pi), &d) in q.iter_mut().zip(&p).zip(&diag) {
                 if d > 0.0 {
                     *qi += lambda * pi;

@@ -81,15 +81,7 @@ pub fn eval_model(
         }
     }
     let bytes_total = rows.last().map_or(0, |r| r.1);
-    let photo_file_bytes = capture
-        .train
-        .iter()
-        .map(|c| {
-            std::fs::metadata(&c.image_path)
-                .map(|m| m.len())
-                .map_err(|e| CaptureError::io(&c.image_path, e))
-        })
-        .sum::<Result<u64, _>>()?;
+    let photo_file_bytes = capture.train_photo_bytes()?;
     let over = |n: u64, d: u64| if d > 0 { n as f64 / d as f64 } else { f64::NAN };
     let ratio = |n: u64| over(n, bytes_total);
     Ok(EvalReport {
