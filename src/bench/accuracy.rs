@@ -101,6 +101,15 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
         out.push(v("edge-view16", &|o| o.views.res = 16, Quantise::None));
         out.push(v("edge-view32", &|o| o.views.res = 32, Quantise::None));
         out.push(v("edge-uniform-f16", &|_| {}, Quantise::F16));
+        // Our own quality sweep beside the photo codecs': coarser
+        // quantisation floors (the default is 2 levels).
+        for step in [4.0, 8.0] {
+            out.push(v(
+                &format!("edge-uniform-8bit-q{step}"),
+                &|o| o.store.quant_step = step,
+                Quantise::Archive8,
+            ));
+        }
         // The encoder's levers, each switched off alone (each with its own
         // sampling pass, charged to its encode time).
         out.push(v(

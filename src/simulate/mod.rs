@@ -2,21 +2,26 @@
 //! a capture in the NeRF layout, computing exactly the effects the scene lists.
 //!
 //! `scene` parses scene files, `shapes` builds their meshes, `rig` places
-//! the cameras, `render` shades a view, `run` writes the capture; `error`
-//! what can go wrong.
+//! the cameras, `render` shades a view, `flaws` adds what real captures suffer
+//! (calibration error, exposure, noise, an approximate mesh; `decimate`
+//! coarsens the mesh), `run` writes the capture; `error` what can go wrong.
 
+mod decimate;
 mod error;
+mod flaws;
 mod render;
 mod rig;
 mod run;
 mod scene;
 pub mod shapes;
 
+pub use decimate::decimate;
 pub use error::{Result, SimulateError};
+pub use flaws::{Development, reprojection_rms};
 pub use render::{RenderStats, Renderer};
 pub use rig::{fibonacci_sphere, rig_cameras};
-pub use run::{Options, Report, build_mesh, simulate};
+pub use run::{FlawReport, Options, Report, build_mesh, simulate};
 pub use scene::{
-    DEMO_SCENE, Effect, Glossy, GlossyModel, Light, Material, MeshSpec, Pattern, PatternKind, Rig,
-    Scene,
+    DEMO_SCENE, Effect, Exposure, Glossy, GlossyModel, Light, Material, MeshError, MeshSpec,
+    Pattern, PatternKind, PoseError, Rig, Scene, SensorNoise,
 };

@@ -1,6 +1,7 @@
 //! Ray-traced rendering of a scene: primary visibility, then exactly the
 //! effects the scene lists.
 
+use super::flaws::Development;
 use super::scene::{Effect, GlossyModel, Light, PatternKind, Scene};
 use crate::capture::{Mesh, linear_to_srgb};
 use crate::model::Camera;
@@ -19,7 +20,7 @@ pub struct RenderStats {
     /// Time in primary visibility (ray casting from the camera), when timed.
     pub visibility: Duration,
     /// Time per effect, indexed like [`Effect::ALL`], when timed.
-    pub effects: [Duration; 4],
+    pub effects: [Duration; Effect::ALL.len()],
 }
 
 impl RenderStats {
@@ -131,6 +132,22 @@ impl<'a> Renderer<'a> {
 
     /// Renders row `y` into `row` (width × 4 bytes).
     pub fn render_row(&self, cam: &Camera, y: usize, row: &mut [u8], stats: &mut RenderStats) {
+        self.render_row_developed(cam, y, row, stats, &Development::identity());
+    }
+
+    /// Renders row `y` of a photo developed by `dev` (its exposure and
+    /// noise, applied to the linear values before the 8-bit encode).
+    pub(super) fn render_row_developed(
+        &self,
+        cam: &Camera,
+        y: usize,
+        row: &mut [u8],
+        stats: &mut RenderStats,
+        dev: &Development,
+    ) {
+        let w = cam.width as usize;
+        let h = cam.height as usize;
+        let (exposed, noisy) = (dev.exposed(), dev.noisy());
         let s = self.scene.cameras.samples.max(1);
         let n = (s * s) as f32;
         let clock = Clock { on: self.timed };
@@ -154,11 +171,21 @@ impl<'a> Renderer<'a> {
                     }
                 }
             }
-            let colour = match bg {
+            let mut colour = match bg {
                 Some(bg) => (sum + bg * (n - hits as f32)) / n,
                 None if hits > 0 => sum / hits as f32,
                 None => Vec3::ZERO,
             };
+            if exposed {
+                colour = clock.time(&mut stats.effects[Effect::Exposure.index()], || {
+                    dev.expose(colour, x, y, w, h)
+                });
+            }
+            if noisy {
+                colour = clock.time(&mut stats.effects[Effect::SensorNoise.index()], || {
+                    dev.add_noise(colour, y * w + x)
+                });
+            }
             let enc = |v: f32| (linear_to_srgb(v) * 255.0).round() as u8;
             px[0] = enc(colour.x);
             px[1] = enc(colour.y);
@@ -214,7 +241,7 @@ impl<'a> Renderer<'a> {
         };
         let albedo = self.albedo(p);
         let mut col = Vec3::ZERO;
-        let [t_diffuse, t_glossy, t_shadows, t_ambient] = &mut stats.effects;
+        let [t_diffuse, t_glossy, t_shadows, t_ambient, ..] = &mut stats.effects;
         for light in &self.lights {
             let (l, dist, e) = match light {
                 PreparedLight::Point {

@@ -1,5 +1,6 @@
 //! Simulating a capture: the mesh, every view rendered, the files written.
 
+use super::flaws::{self, Development};
 use super::{
     Effect, MeshSpec, RenderStats, Renderer, Result, Scene, SimulateError, rig_cameras, shapes,
 };
@@ -38,6 +39,68 @@ pub struct Report {
     pub wall_time: Duration,
     /// The effects computed.
     pub effects: Vec<Effect>,
+    /// What the flaws did to each training photo and to the mesh.
+    pub flaws: FlawReport,
+}
+
+/// The flaws as drawn: what the capture's files carry that the truth lacks.
+#[derive(Debug, Clone, Default)]
+pub struct FlawReport {
+    /// Per training photo: the RMS distance in pixels between where the
+    /// written and the true camera put the mesh's vertices (`pose_error`).
+    pub reprojection_px: Vec<f64>,
+    /// Per training photo: its linear gain per channel (`exposure`).
+    pub gains: Vec<[f32; 3]>,
+    /// Triangles of the mesh the capture carries, when it is not the
+    /// rendered one (`mesh_error`).
+    pub mesh_triangles: Option<usize>,
+}
+
+fn rms(v: impl Iterator<Item = f64>) -> (f64, usize) {
+    let (mut s, mut n) = (0.0, 0);
+    for x in v {
+        s += x * x;
+        n += 1;
+    }
+    (if n > 0 { (s / n as f64).sqrt() } else { 0.0 }, n)
+}
+
+impl std::fmt::Display for FlawReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if !self.reprojection_px.is_empty() {
+            let (r, _) = rms(self.reprojection_px.iter().copied());
+            let (worst, at) = self
+                .reprojection_px
+                .iter()
+                .enumerate()
+                .fold((0.0, 0), |b, (i, &x)| if x > b.0 { (x, i) } else { b });
+            writeln!(
+                f,
+                "pose error: {r:.2} px RMS reprojection over the training photos, worst {worst:.2} px (photo {at})"
+            )?;
+        }
+        if !self.gains.is_empty() {
+            let logs = self
+                .gains
+                .iter()
+                .map(|g| ((g[0] + g[1] + g[2]) as f64 / 3.0).ln());
+            let (spread, _) = rms(logs);
+            let lo = self
+                .gains
+                .iter()
+                .map(|g| g[1])
+                .fold(f32::INFINITY, f32::min);
+            let hi = self.gains.iter().map(|g| g[1]).fold(0.0, f32::max);
+            writeln!(
+                f,
+                "exposure: log gain RMS {spread:.3}, green gain {lo:.3} to {hi:.3}"
+            )?;
+        }
+        if let Some(t) = self.mesh_triangles {
+            writeln!(f, "mesh error: the capture's mesh has {t} triangles")?;
+        }
+        Ok(())
+    }
 }
 
 impl std::fmt::Display for Report {
@@ -79,7 +142,12 @@ impl std::fmt::Display for Report {
             "  {:<12} {:>9.2} s",
             "png write",
             self.write_time.as_secs_f64()
-        )
+        )?;
+        let flaws = self.flaws.to_string();
+        if !flaws.is_empty() {
+            write!(f, "\n{}", flaws.trim_end())?;
+        }
+        Ok(())
     }
 }
 
@@ -163,6 +231,41 @@ pub fn simulate(
     let (train, test) = rig_cameras(scene, root);
     let mut renderer = Renderer::new(scene, &mesh);
     renderer.timed = opts.timed;
+    let mut stats = RenderStats::default();
+    let mut flaw_report = FlawReport::default();
+    // The capture's mesh and training poses as written: the truth unless
+    // the scene lists their flaws.
+    let t = Instant::now();
+    let written_mesh = scene.mesh_error.as_ref().map(|m| flaws::degrade(&mesh, m));
+    stats.effects[Effect::MeshError.index()] += t.elapsed();
+    flaw_report.mesh_triangles = written_mesh.as_ref().map(|m| m.triangles.len());
+    let t = Instant::now();
+    let written_train = match &scene.pose_error {
+        Some(p) => {
+            let centre = mesh.bounds().center().as_dvec3();
+            let cams: Vec<crate::model::Camera> = train
+                .iter()
+                .enumerate()
+                .map(|(i, c)| flaws::perturb(c, centre, p, i))
+                .collect();
+            // Reprojection over at most ~4000 of the mesh's vertices.
+            let step = (mesh.positions.len() / 4000).max(1);
+            let pts: Vec<glam::Vec3> = mesh.positions.iter().step_by(step).copied().collect();
+            flaw_report.reprojection_px = train
+                .iter()
+                .zip(&cams)
+                .map(|(a, b)| flaws::reprojection_rms(a, b, &pts))
+                .collect();
+            cams
+        }
+        None => train.clone(),
+    };
+    stats.effects[Effect::PoseError.index()] += t.elapsed();
+    let developments = flaws::developments(scene, train.len());
+    if scene.exposure.is_some() {
+        flaw_report.gains = developments.iter().map(|d| d.gain).collect();
+    }
+    let exact = Development::identity();
 
     let total_rows: u64 = train.iter().chain(&test).map(|c| c.height as u64).sum();
     let bar = if opts.progress {
@@ -180,12 +283,16 @@ pub fn simulate(
     // bytes do not depend on scheduling, and at most one image per thread is in memory.
     let results: Vec<Result<RenderStats>> = all
         .par_iter()
-        .map(|cam| {
+        .enumerate()
+        .map(|(i, cam)| {
             let w = cam.width as usize;
             let mut rgba = vec![0u8; w * cam.height as usize * 4];
             let mut stats = RenderStats::default();
+            // Training photos are developed with their flaws; test views
+            // stay the truth.
+            let dev = developments.get(i).unwrap_or(&exact);
             for (y, row) in rgba.chunks_mut(w * 4).enumerate() {
-                renderer.render_row(cam, y, row, &mut stats);
+                renderer.render_row_developed(cam, y, row, &mut stats, dev);
                 bar.inc(1);
             }
             let t = Instant::now();
@@ -197,14 +304,16 @@ pub fn simulate(
         })
         .collect();
     bar.finish_and_clear();
-    let mut stats = RenderStats::default();
     for r in results {
         stats.add(&r?);
     }
-    write_atomic(&root.join("mesh.obj"), capture::write_obj(&mesh).as_bytes())?;
+    write_atomic(
+        &root.join("mesh.obj"),
+        capture::write_obj(written_mesh.as_ref().unwrap_or(&mesh)).as_bytes(),
+    )?;
     write_atomic(
         &root.join("transforms_train.json"),
-        capture::nerf::to_json(&train, root).as_bytes(),
+        capture::nerf::to_json(&written_train, root).as_bytes(),
     )?;
     write_atomic(
         &root.join("transforms_test.json"),
@@ -231,5 +340,6 @@ pub fn simulate(
         write_time: Duration::from_nanos(write_ns.load(Ordering::Relaxed)),
         wall_time: start.elapsed(),
         effects,
+        flaws: flaw_report,
     })
 }

@@ -27,11 +27,100 @@ pub struct Scene {
     /// pixels keep the surface's straight colour and alpha is coverage alone.
     #[serde(default)]
     pub background: Option<[f32; 3]>,
+    /// Calibration error of the training cameras, used by `pose_error`.
+    #[serde(default)]
+    pub pose_error: Option<PoseError>,
+    /// Per-photo exposure and white balance, used by `exposure`.
+    #[serde(default)]
+    pub exposure: Option<Exposure>,
+    /// Sensor noise of the training photos, used by `sensor_noise`.
+    #[serde(default)]
+    pub sensor_noise: Option<SensorNoise>,
+    /// How the capture's mesh differs from the one rendered, used by
+    /// `mesh_error`.
+    #[serde(default)]
+    pub mesh_error: Option<MeshError>,
+}
+
+/// The training cameras' calibration error: each written pose is the true
+/// one rotated and shifted at random, so that the object's image moves by
+/// `pixels` (RMS over the cameras), half of it from rotation and half from
+/// translation (in energy).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseError {
+    /// RMS reprojection error at the object's centre, in pixels.
+    pub pixels: f32,
+    /// Seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// Auto-exposure and auto white balance: each training photo's linear
+/// values scaled by a gain exp(N(0, spread²)) and per channel by
+/// exp(N(0, white_balance²)), and optionally darkened toward the corners.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exposure {
+    /// Standard deviation of the log gain (0.15: gains mostly within ±15 %).
+    pub spread: f32,
+    /// Standard deviation of each channel's log gain (default: a third of
+    /// `spread`).
+    #[serde(default)]
+    pub white_balance: Option<f32>,
+    /// Vignetting: the share of light lost at the image's corners, falling
+    /// off as the squared distance from the centre (0: none).
+    #[serde(default)]
+    pub vignetting: f32,
+    /// Seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl Exposure {
+    /// The white-balance spread, its default applied.
+    pub fn white_balance(&self) -> f32 {
+        self.white_balance.unwrap_or(self.spread / 3.0)
+    }
+}
+
+/// Signal-dependent sensor noise added to the training photos' linear
+/// values before the 8-bit encode: variance `shot · value + read²`
+/// (the Poisson–Gaussian model; `shot` is 1 / the full well in units of
+/// value 1).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNoise {
+    /// Shot-noise variance per unit of linear value.
+    pub shot: f32,
+    /// Read-noise standard deviation, in linear units.
+    #[serde(default)]
+    pub read: f32,
+    /// Seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// The capture's mesh differs from the rendered one as a photogrammetry
+/// mesh does: decimated, and each vertex moved along its normal.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshError {
+    /// Share of the triangles kept by quadric edge collapse (1: all).
+    #[serde(default = "one")]
+    pub keep: f32,
+    /// Standard deviation of each vertex's move along its normal, as a
+    /// share of the mesh's bounding radius (0: none).
+    #[serde(default)]
+    pub displace: f32,
+    /// Seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
 }
 
 /// Effects a scene can ask for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, PartialOrd, Ord)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Effect {
     /// Lambertian reflection of the lights.
     Diffuse,
@@ -41,16 +130,33 @@ pub enum Effect {
     Shadows,
     /// Constant ambient radiance times albedo (unoccluded).
     Ambient,
+    /// The training cameras written with a calibration error (`[pose_error]`).
+    PoseError,
+    /// Per-photo exposure, white balance and vignetting (`[exposure]`).
+    Exposure,
+    /// Poisson–Gaussian sensor noise (`[sensor_noise]`).
+    SensorNoise,
+    /// The capture carries a mesh other than the rendered one (`[mesh_error]`).
+    MeshError,
 }
 
 impl Effect {
     /// All effects, in report order.
-    pub const ALL: [Effect; 4] = [
+    pub const ALL: [Effect; 8] = [
         Effect::Diffuse,
         Effect::Glossy,
         Effect::Shadows,
         Effect::Ambient,
+        Effect::PoseError,
+        Effect::Exposure,
+        Effect::SensorNoise,
+        Effect::MeshError,
     ];
+
+    /// The effect's place in [`Effect::ALL`] (and in per-effect tables).
+    pub fn index(self) -> usize {
+        Effect::ALL.iter().position(|&e| e == self).unwrap_or(0)
+    }
 
     /// The effect's name as scene files spell it.
     pub fn name(self) -> &'static str {
@@ -59,6 +165,10 @@ impl Effect {
             Effect::Glossy => "glossy",
             Effect::Shadows => "shadows",
             Effect::Ambient => "ambient",
+            Effect::PoseError => "pose_error",
+            Effect::Exposure => "exposure",
+            Effect::SensorNoise => "sensor_noise",
+            Effect::MeshError => "mesh_error",
         }
     }
 }
@@ -275,6 +385,11 @@ impl Scene {
                 "effects is empty: name at least one of diffuse, glossy, shadows, ambient".into(),
             );
         }
+        if !(self.has(Effect::Diffuse) || self.has(Effect::Glossy) || self.has(Effect::Ambient)) {
+            return bad(
+                "effects shades nothing: name at least one of diffuse, glossy, ambient".into(),
+            );
+        }
         if self.has(Effect::Glossy) && self.material.glossy.is_none() {
             return bad("effects lists \"glossy\" but [material.glossy] is missing".into());
         }
@@ -295,6 +410,55 @@ impl Scene {
             return bad(
                 "\"shadows\" occludes lights, so it needs \"diffuse\" or \"glossy\" too".into(),
             );
+        }
+        // A flaw is computed only when listed, and listed only with its
+        // strength stated.
+        let flaws = [
+            (Effect::PoseError, self.pose_error.is_some()),
+            (Effect::Exposure, self.exposure.is_some()),
+            (Effect::SensorNoise, self.sensor_noise.is_some()),
+            (Effect::MeshError, self.mesh_error.is_some()),
+        ];
+        for (e, set) in flaws {
+            let n = e.name();
+            if self.has(e) && !set {
+                return bad(format!("effects lists \"{n}\" but [{n}] is missing"));
+            }
+            if set && !self.has(e) {
+                return bad(format!("[{n}] is set but effects does not list \"{n}\""));
+            }
+        }
+        let unit = |x: f32| x.is_finite() && (0.0..=1.0).contains(&x);
+        let non_negative = |x: f32| x.is_finite() && x >= 0.0;
+        if let Some(p) = &self.pose_error
+            && !non_negative(p.pixels)
+        {
+            return bad(format!(
+                "pose_error.pixels {} must be finite and >= 0",
+                p.pixels
+            ));
+        }
+        if let Some(x) = &self.exposure
+            && !(non_negative(x.spread)
+                && non_negative(x.white_balance())
+                && x.spread <= 2.0
+                && x.white_balance() <= 2.0
+                && x.vignetting >= 0.0
+                && x.vignetting < 1.0)
+        {
+            return bad(
+                "exposure: spread and white_balance must be in [0, 2], vignetting in [0, 1)".into(),
+            );
+        }
+        if let Some(n) = &self.sensor_noise
+            && !(non_negative(n.shot) && non_negative(n.read))
+        {
+            return bad("sensor_noise: shot and read must be finite and >= 0".into());
+        }
+        if let Some(m) = &self.mesh_error
+            && !(unit(m.keep) && m.keep > 0.0 && non_negative(m.displace) && m.displace <= 0.5)
+        {
+            return bad("mesh_error: keep must be in (0, 1], displace in [0, 0.5]".into());
         }
         let r = &self.cameras;
         if r.train == 0 {
