@@ -80,8 +80,40 @@ pub struct Report {
     pub seen_area_share: f64,
     /// Triangles that photos see from behind, given a back side.
     pub back_sides: usize,
+    /// Per training photo, the exposure gain divided out (empty unless the
+    /// encode compensated exposure).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub exposure: Vec<PhotoGain>,
+    /// Per training photo, the pose refinement's correction (empty unless
+    /// the encode refined poses).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub poses: Vec<PhotoPose>,
     /// Time per stage.
     pub seconds: StageSeconds,
+}
+
+/// One training photo's estimated exposure.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhotoGain {
+    /// The photo's name.
+    pub photo: String,
+    /// Linear gain per channel (R, G, B) relative to the capture's
+    /// geometric mean.
+    pub gain: [f32; 3],
+}
+
+/// One training photo's pose refinement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhotoPose {
+    /// The photo's name.
+    pub photo: String,
+    /// RMS image motion of the mesh's vertices from the given to the refined
+    /// pose, in pixels.
+    pub moved_px: f64,
+    /// RMS distance of the mesh's outline to the mask's contour before, in pixels.
+    pub outline_before_px: f64,
+    /// The same after.
+    pub outline_after_px: f64,
 }
 
 /// Renders the capture's test views from every report row and from the
@@ -155,6 +187,26 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
         part_views_added: enc.report.part_views_added,
         seen_area_share: enc.report.seen_area_share,
         back_sides: enc.report.back_sides,
+        exposure: capture
+            .train
+            .iter()
+            .zip(&enc.report.exposure_gains)
+            .map(|(c, &gain)| PhotoGain {
+                photo: c.name.clone(),
+                gain,
+            })
+            .collect(),
+        poses: capture
+            .train
+            .iter()
+            .zip(&enc.report.pose_fits)
+            .map(|(c, p)| PhotoPose {
+                photo: c.name.clone(),
+                moved_px: p.moved_px,
+                outline_before_px: p.outline_before_px,
+                outline_after_px: p.outline_after_px,
+            })
+            .collect(),
         seconds: StageSeconds {
             setup: secs(enc.report.timings.setup),
             visibility: secs(enc.report.timings.visibility),
@@ -185,6 +237,56 @@ impl std::fmt::Display for Report {
             100.0 * self.seen_area_share,
             self.back_sides
         )?;
+        if !self.poses.is_empty() {
+            let n = self.poses.len() as f64;
+            let q = |f: &dyn Fn(&PhotoPose) -> f64| {
+                (self.poses.iter().map(|p| f(p).powi(2)).sum::<f64>() / n).sqrt()
+            };
+            let mut far: Vec<&PhotoPose> = self.poses.iter().collect();
+            far.sort_by(|a, b| b.moved_px.total_cmp(&a.moved_px));
+            let list: Vec<String> = far
+                .iter()
+                .take(3)
+                .map(|p| format!("{} {:.2} px", p.photo, p.moved_px))
+                .collect();
+            writeln!(
+                f,
+                "poses refined: moved {:.2} px RMS, most {}; outline to mask {:.2} -> {:.2} px RMS",
+                q(&|p| p.moved_px),
+                list.join(", "),
+                q(&|p| p.outline_before_px),
+                q(&|p| p.outline_after_px)
+            )?;
+        }
+        if !self.exposure.is_empty() {
+            let luma = |g: &[f32; 3]| (0.299 * g[0] + 0.587 * g[1] + 0.114 * g[2]) as f64;
+            let n = self.exposure.len() as f64;
+            let spread = (self
+                .exposure
+                .iter()
+                .map(|p| luma(&p.gain).ln().powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            let mut far: Vec<&PhotoGain> = self.exposure.iter().collect();
+            far.sort_by(|a, b| {
+                luma(&b.gain)
+                    .ln()
+                    .abs()
+                    .total_cmp(&luma(&a.gain).ln().abs())
+            });
+            let list: Vec<String> = far
+                .iter()
+                .take(3)
+                .map(|p| format!("{} x{:.3}", p.photo, luma(&p.gain)))
+                .collect();
+            writeln!(
+                f,
+                "exposure compensated: log gain RMS {spread:.3} over {} photos; farthest {}",
+                self.exposure.len(),
+                list.join(", ")
+            )?;
+        }
         writeln!(
             f,
             "{:>3} {:>7} {:>12} {:>14} {:>17} {:>12} {:>12}",

@@ -75,4 +75,9 @@ pub struct EncodeReport {
     pub seen_area_share: f64,
     /// Triangles that photos see from behind, given a back side.
     pub back_sides: usize,
+    /// Per training photo, the exposure gain per channel divided out of its
+    /// samples (empty unless `SampleOptions::exposure`).
+    pub exposure_gains: Vec<[f32; 3]>,
+    /// Per training photo, what the pose refinement did (empty without it).
+    pub pose_fits: Vec<crate::encode::PoseCorrection>,
 }

@@ -15,10 +15,12 @@ mod codebook;
 mod element;
 mod encoded;
 mod error;
+mod exposure;
 pub mod factor;
 mod options;
 pub mod partition;
 mod pipeline;
+mod poses;
 mod progress;
 mod raw;
 mod refit;
@@ -39,4 +41,4 @@ pub use options::{
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;
 pub use refit::{INSIDE_ALPHA, RefitTrace};
-pub use sample::{Sampled, sample};
+pub use sample::{PoseCorrection, Sampled, sample};

@@ -130,6 +130,13 @@ pub struct SampleOptions {
     /// own (see `encode::sides`), instead of showing their front's light
     /// field from behind.
     pub two_sided: bool,
+    /// Estimate each training photo's exposure and white balance from where
+    /// the photos overlap, and divide it out of its samples (see
+    /// `encode::exposure`).
+    pub exposure: bool,
+    /// Refine each training camera's pose so that the mesh's outline lies
+    /// on its photo's mask (see `encode::poses`).
+    pub refine_poses: bool,
 }
 
 impl Default for SampleOptions {
@@ -151,6 +158,8 @@ impl Default for SampleOptions {
             rule: SampleRule::Coverage,
             fill: false,
             two_sided: true,
+            exposure: false,
+            refine_poses: false,
         }
     }
 }

@@ -33,7 +33,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     }
     let t_el = Instant::now();
     let mesh = &sampled.mesh;
-    let cams = &capture.train;
+    let cams = &sampled.train;
     let classes = &opts.sample.size_classes;
     let tps = &sampled.texels_per_side;
     let triangle_class = &sampled.triangle_class;
@@ -252,6 +252,8 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             part_views_tried: part_tried,
             seen_area_share: sampled.seen_area_share,
             back_sides: sampled.back_sides,
+            exposure_gains: sampled.exposure_gains.clone(),
+            pose_fits: sampled.pose_fits.clone(),
         },
     })
 }

@@ -1,6 +1,7 @@
 //! Visibility and surface resampling: every training photo sampled onto
 //! every texel (paper §3.1, Eq. 3), shared by encoder variants.
 
+use super::poses::PoseFit;
 use super::progress::progress;
 use super::views::ViewSet;
 use super::visibility::{self, DepthBuffer, ViewSample};
@@ -35,12 +36,33 @@ pub struct Sampled {
     pub options: SampleOptions,
     pub(super) samples: Arc<Vec<Vec<ViewSample>>>,
     pub(super) fallback: Arc<Vec<Vec<[f32; 3]>>>,
+    /// Per training photo, the linear gain per channel divided out of its
+    /// samples (empty unless `SampleOptions::exposure`).
+    pub exposure_gains: Vec<[f32; 3]>,
+    /// The training cameras the samples were taken with: the capture's, or
+    /// refined against their masks (`SampleOptions::refine_poses`).
+    pub train: Vec<Camera>,
+    /// Per training photo, what the pose refinement did (empty without it).
+    pub pose_fits: Vec<PoseCorrection>,
     /// Triangle × photo sample sets kept.
     pub view_samples: usize,
     /// Size classes and texel points.
     pub setup: Duration,
     /// ID/depth buffers, K and texel sampling.
     pub visibility: Duration,
+}
+
+/// What the pose refinement did to one training photo's camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseCorrection {
+    /// RMS distance in pixels between where the given and the refined
+    /// camera put the mesh's vertices.
+    pub moved_px: f64,
+    /// RMS distance of the mesh's outline to the photo's mask contour, in
+    /// pixels, before the refinement.
+    pub outline_before_px: f64,
+    /// The same after it.
+    pub outline_after_px: f64,
 }
 
 impl Sampled {
@@ -167,11 +189,19 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     // Visibility and surface resampling, one photo at a time per thread.
     let t1 = Instant::now();
     let bar = progress(opts.progress, cams.len() as u64, "visibility");
-    let per_camera: Vec<Result<Vec<(u32, ViewSample)>>> = cams
+    let edges = opts.sample.refine_poses.then(|| capture.mesh.edge_table());
+    type PerCamera = (Vec<(u32, ViewSample)>, Option<PoseFit>);
+    let per_camera: Vec<Result<PerCamera>> = cams
         .par_iter()
         .enumerate()
         .map(|(ci, cam)| {
             let img = cam.load_image()?;
+            // The pose the photo is sampled with: refined against its mask
+            // when asked.
+            let fit = edges
+                .as_ref()
+                .map(|e| super::poses::refine(cam, &img, &capture.mesh, e));
+            let cam = fit.as_ref().map_or(cam, |f| &f.camera);
             let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
             let mut out = Vec::new();
             for t in 0..n_tris {
@@ -190,18 +220,48 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
                 }
             }
             bar.inc(1);
-            Ok(out)
+            Ok((out, fit))
         })
         .collect();
     bar.finish_and_clear();
     let mut samples: Vec<Vec<ViewSample>> = (0..n_tris).map(|_| Vec::new()).collect();
     let mut view_samples = 0;
+    let mut fits = Vec::new();
     for r in per_camera {
-        for (t, s) in r? {
+        let (list, fit) = r?;
+        for (t, s) in list {
             samples[t as usize].push(s);
             view_samples += 1;
         }
+        fits.extend(fit);
     }
+    let step = (capture.mesh.positions.len() / 4000).max(1);
+    let pts: Vec<Vec3> = capture
+        .mesh
+        .positions
+        .iter()
+        .step_by(step)
+        .copied()
+        .collect();
+    let pose_fits: Vec<PoseCorrection> = fits
+        .iter()
+        .zip(cams)
+        .map(|(f, c)| PoseCorrection {
+            moved_px: crate::model::reprojection_rms(c, &f.camera, &pts),
+            outline_before_px: f.before_px,
+            outline_after_px: f.after_px,
+        })
+        .collect();
+    let train: Vec<Camera> = if fits.is_empty() {
+        cams.clone()
+    } else {
+        fits.into_iter().map(|f| f.camera).collect()
+    };
+    let exposure_gains = if opts.sample.exposure {
+        super::exposure::compensate(&mut samples, cams.len())
+    } else {
+        Vec::new()
+    };
     if opts.sample.fill {
         samples.par_iter_mut().enumerate().for_each(|(t, list)| {
             let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
@@ -271,6 +331,9 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         options: opts.sample.clone(),
         samples: Arc::new(samples),
         fallback: Arc::new(fallback),
+        exposure_gains,
+        train,
+        pose_fits,
         view_samples,
         setup,
         visibility: visibility_time,

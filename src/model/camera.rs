@@ -43,6 +43,20 @@ const FLIP_YZ: DMat3 = DMat3::from_cols(
     DVec3::new(0.0, 0.0, -1.0),
 );
 
+/// RMS distance in pixels between where cameras `a` and `b` put the
+/// points in front of both (a pose error or correction, measured).
+pub fn reprojection_rms(a: &Camera, b: &Camera, points: &[glam::Vec3]) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for p in points {
+        let p = p.as_dvec3();
+        if let (Some(x), Some(y)) = (a.project(p), b.project(p)) {
+            s += (x - y).length_squared();
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
+}
+
 impl Camera {
     /// The camera's centre in world space.
     pub fn center(&self) -> DVec3 {

@@ -8,6 +8,7 @@ use super::decimate::decimate;
 use super::scene::{Exposure, MeshError, PoseError, Scene, SensorNoise};
 use crate::capture::{Mesh, area_weighted_normals};
 use crate::model::Camera;
+
 use glam::{DMat3, DVec3, Vec3};
 
 /// SplitMix64: a counter-based generator, so that every photo and pixel
@@ -175,20 +176,6 @@ pub(super) fn perturb(cam: &Camera, centre: DVec3, p: &PoseError, index: usize) 
     out.rotation = r * cam.rotation;
     out.translation = r * cam.translation + shift;
     out
-}
-
-/// RMS distance in pixels between where the true and the written camera
-/// put the points in front of both.
-pub fn reprojection_rms(truth: &Camera, written: &Camera, points: &[Vec3]) -> f64 {
-    let (mut s, mut n) = (0.0, 0usize);
-    for p in points {
-        let p = p.as_dvec3();
-        if let (Some(a), Some(b)) = (truth.project(p), written.project(p)) {
-            s += (a - b).length_squared();
-            n += 1;
-        }
-    }
-    if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
 }
 
 /// The mesh the capture carries under `mesh_error`: decimated to `keep` of

@@ -4,9 +4,11 @@
 //! `scene` parses scene files, `shapes` builds their meshes, `rig` places
 //! the cameras, `render` shades a view, `flaws` adds what real captures suffer
 //! (calibration error, exposure, noise, an approximate mesh; `decimate`
-//! coarsens the mesh), `run` writes the capture; `error` what can go wrong.
+//! coarsens the mesh), `run` writes the capture, `degrade` applies the
+//! flaws to a capture that exists; `error` what can go wrong.
 
 mod decimate;
+mod degrade;
 mod error;
 mod flaws;
 mod render;
@@ -15,9 +17,11 @@ mod run;
 mod scene;
 pub mod shapes;
 
+pub use crate::model::reprojection_rms;
 pub use decimate::decimate;
+pub use degrade::{Flaws, degrade_capture};
 pub use error::{Result, SimulateError};
-pub use flaws::{Development, reprojection_rms};
+pub use flaws::Development;
 pub use render::{RenderStats, Renderer};
 pub use rig::{fibonacci_sphere, rig_cameras};
 pub use run::{FlawReport, Options, Report, build_mesh, simulate};

@@ -254,7 +254,7 @@ pub fn simulate(
             flaw_report.reprojection_px = train
                 .iter()
                 .zip(&cams)
-                .map(|(a, b)| flaws::reprojection_rms(a, b, &pts))
+                .map(|(a, b)| crate::model::reprojection_rms(a, b, &pts))
                 .collect();
             cams
         }

@@ -77,7 +77,68 @@ pub struct Exposure {
     pub seed: u64,
 }
 
+fn non_negative(x: f32) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+impl PoseError {
+    /// Whether the strength is in range; the message says what is not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if non_negative(self.pixels) {
+            Ok(())
+        } else {
+            Err(format!(
+                "pose_error.pixels {} must be finite and >= 0",
+                self.pixels
+            ))
+        }
+    }
+}
+
+impl SensorNoise {
+    /// Whether the strength is in range; the message says what is not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if non_negative(self.shot) && non_negative(self.read) {
+            Ok(())
+        } else {
+            Err("sensor_noise: shot and read must be finite and >= 0".into())
+        }
+    }
+}
+
+impl MeshError {
+    /// Whether the strength is in range; the message says what is not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.keep.is_finite()
+            && self.keep > 0.0
+            && self.keep <= 1.0
+            && non_negative(self.displace)
+            && self.displace <= 0.5
+        {
+            Ok(())
+        } else {
+            Err("mesh_error: keep must be in (0, 1], displace in [0, 0.5]".into())
+        }
+    }
+}
+
 impl Exposure {
+    /// Whether the strength is in range; the message says what is not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let wb = self.white_balance();
+        if non_negative(self.spread)
+            && non_negative(wb)
+            && self.spread <= 2.0
+            && wb <= 2.0
+            && self.vignetting >= 0.0
+            && self.vignetting < 1.0
+        {
+            Ok(())
+        } else {
+            Err("exposure: spread and white_balance must be in [0, 2], vignetting in [0, 1)".into())
+        }
+    }
+
     /// The white-balance spread, its default applied.
     pub fn white_balance(&self) -> f32 {
         self.white_balance.unwrap_or(self.spread / 3.0)
@@ -428,37 +489,14 @@ impl Scene {
                 return bad(format!("[{n}] is set but effects does not list \"{n}\""));
             }
         }
-        let unit = |x: f32| x.is_finite() && (0.0..=1.0).contains(&x);
-        let non_negative = |x: f32| x.is_finite() && x >= 0.0;
-        if let Some(p) = &self.pose_error
-            && !non_negative(p.pixels)
-        {
-            return bad(format!(
-                "pose_error.pixels {} must be finite and >= 0",
-                p.pixels
-            ));
-        }
-        if let Some(x) = &self.exposure
-            && !(non_negative(x.spread)
-                && non_negative(x.white_balance())
-                && x.spread <= 2.0
-                && x.white_balance() <= 2.0
-                && x.vignetting >= 0.0
-                && x.vignetting < 1.0)
-        {
-            return bad(
-                "exposure: spread and white_balance must be in [0, 2], vignetting in [0, 1)".into(),
-            );
-        }
-        if let Some(n) = &self.sensor_noise
-            && !(non_negative(n.shot) && non_negative(n.read))
-        {
-            return bad("sensor_noise: shot and read must be finite and >= 0".into());
-        }
-        if let Some(m) = &self.mesh_error
-            && !(unit(m.keep) && m.keep > 0.0 && non_negative(m.displace) && m.displace <= 0.5)
-        {
-            return bad("mesh_error: keep must be in (0, 1], displace in [0, 0.5]".into());
+        let checks = [
+            self.pose_error.as_ref().map(PoseError::check),
+            self.exposure.as_ref().map(Exposure::check),
+            self.sensor_noise.as_ref().map(SensorNoise::check),
+            self.mesh_error.as_ref().map(MeshError::check),
+        ];
+        if let Some(Err(msg)) = checks.into_iter().flatten().find(|c| c.is_err()) {
+            return bad(msg);
         }
         let r = &self.cameras;
         if r.train == 0 {

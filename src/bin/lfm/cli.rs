@@ -206,4 +206,46 @@ pub(crate) enum CaptureCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Write a copy of a capture with the flaws of real captures added (training
+    /// photos and poses, the mesh; test views copied), to measure what they cost.
+    Degrade(DegradeArgs),
+}
+
+#[derive(clap::Args)]
+pub(crate) struct DegradeArgs {
+    /// The capture folder.
+    pub(crate) dir: PathBuf,
+    /// Output folder (a NeRF capture); it appears only once complete.
+    #[arg(short, long)]
+    pub(crate) out: PathBuf,
+    /// Perturb the written training poses: RMS image motion of the object, in pixels.
+    #[arg(long)]
+    pub(crate) pose_error: Option<f32>,
+    /// Re-expose each training photo: standard deviation of its log gain.
+    #[arg(long)]
+    pub(crate) exposure: Option<f32>,
+    /// Standard deviation of each channel's log gain (default: a third of --exposure).
+    #[arg(long, requires = "exposure")]
+    pub(crate) white_balance: Option<f32>,
+    /// Share of light lost at the corners (with --exposure).
+    #[arg(long, requires = "exposure", default_value_t = 0.0)]
+    pub(crate) vignetting: f32,
+    /// Sensor noise: shot-noise variance per unit of linear value.
+    #[arg(long)]
+    pub(crate) noise_shot: Option<f32>,
+    /// Sensor noise: read-noise standard deviation, linear (with --noise-shot).
+    #[arg(long, requires = "noise_shot", default_value_t = 0.0)]
+    pub(crate) noise_read: f32,
+    /// Write the mesh decimated to this share of its triangles.
+    #[arg(long)]
+    pub(crate) mesh_keep: Option<f32>,
+    /// Move each written vertex along its normal by this share of the bounding radius (σ).
+    #[arg(long)]
+    pub(crate) mesh_displace: Option<f32>,
+    /// Seed of every draw.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Replace the output folder if it exists.
+    #[arg(short, long)]
+    pub(crate) force: bool,
 }

@@ -105,7 +105,42 @@ fn run(cli: Cli) -> Result<()> {
         Command::Encode(a) => run_encode(&a),
         Command::Simulate(a) => run_simulate(a.scene.as_deref(), &a.out, a.verbose, a.force),
         Command::Capture(CaptureCommand::Info { dir, json }) => run_capture_info(&dir, json),
+        Command::Capture(CaptureCommand::Degrade(a)) => run_capture_degrade(&a),
     }
+}
+
+/// `lfm capture degrade`: a copy of a capture with real-world flaws.
+fn run_capture_degrade(a: &cli::DegradeArgs) -> Result<()> {
+    let capture = Capture::open(&a.dir).with_context(|| format!("reading {}", a.dir.display()))?;
+    let flaws = simulate::Flaws {
+        pose_error: a.pose_error.map(|pixels| simulate::PoseError {
+            pixels,
+            seed: a.seed,
+        }),
+        exposure: a.exposure.map(|spread| simulate::Exposure {
+            spread,
+            white_balance: a.white_balance,
+            vignetting: a.vignetting,
+            seed: a.seed,
+        }),
+        sensor_noise: a.noise_shot.map(|shot| simulate::SensorNoise {
+            shot,
+            read: a.noise_read,
+            seed: a.seed,
+        }),
+        mesh_error: (a.mesh_keep.is_some() || a.mesh_displace.is_some()).then(|| {
+            simulate::MeshError {
+                keep: a.mesh_keep.unwrap_or(1.0),
+                displace: a.mesh_displace.unwrap_or(0.0),
+                seed: a.seed,
+            }
+        }),
+    };
+    flaws.check().map_err(anyhow::Error::msg)?;
+    let report = simulate::degrade_capture(&capture, &a.out, &flaws, a.force)?;
+    println!("wrote {}", a.out.display());
+    print!("{report}");
+    Ok(())
 }
 
 /// `lfm demo`: simulate, encode with the report, write, evaluate, serve.

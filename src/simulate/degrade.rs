@@ -1,0 +1,208 @@
+//! The simulator's flaws applied to a capture that already exists (ours or
+//! another renderer's): its training photos re-exposed and made noisy in
+//! linear light, its written training poses perturbed, its mesh coarsened,
+//! so that a remedy can be measured on any capture. The output is a NeRF
+//! capture; the test views are copied unchanged.
+
+use super::flaws::{self, Development};
+use super::run::FlawReport;
+use super::scene::{Exposure, MeshError, PoseError, SensorNoise};
+use super::{Result, SimulateError};
+use crate::capture::{self, Capture, LinearImage, linear_to_srgb};
+use crate::fsio::write_atomic;
+use crate::model::Camera;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The flaws to apply; `None` leaves that part as it is.
+#[derive(Debug, Clone, Default)]
+pub struct Flaws {
+    /// Perturb the written training poses.
+    pub pose_error: Option<PoseError>,
+    /// Re-expose the training photos.
+    pub exposure: Option<Exposure>,
+    /// Add sensor noise to the training photos.
+    pub sensor_noise: Option<SensorNoise>,
+    /// Write a coarser or displaced mesh.
+    pub mesh_error: Option<MeshError>,
+}
+
+impl Flaws {
+    /// Whether every strength is in range; the message says what is not.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let checks = [
+            self.pose_error.as_ref().map(PoseError::check),
+            self.exposure.as_ref().map(Exposure::check),
+            self.sensor_noise.as_ref().map(SensorNoise::check),
+            self.mesh_error.as_ref().map(MeshError::check),
+        ];
+        checks
+            .into_iter()
+            .flatten()
+            .find(|c| c.is_err())
+            .unwrap_or(Ok(()))
+    }
+}
+
+/// Writes `capture` with `flaws` into `out` (NeRF layout: `mesh.obj`,
+/// `transforms_{train,test}.json`, `{train,test}/r_NNN.png`); the folder
+/// appears only once complete.
+pub fn degrade_capture(
+    capture: &Capture,
+    out: &Path,
+    flaws_: &Flaws,
+    force: bool,
+) -> Result<FlawReport> {
+    let out_err = |msg: String| SimulateError::Output {
+        path: out.to_path_buf(),
+        msg,
+    };
+    if out.exists() && !force {
+        let empty = std::fs::read_dir(out)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if !empty {
+            return Err(out_err("already exists; pass --force to replace it".into()));
+        }
+    }
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent)
+        .map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".lfm-degrade-")
+        .tempdir_in(&parent)
+        .map_err(|e| out_err(format!("cannot create a temporary folder beside it: {e}")))?;
+    let root = tmp.path();
+    for sub in ["train", "test"] {
+        std::fs::create_dir(root.join(sub))
+            .map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
+    }
+    let mut report = FlawReport::default();
+    let placed = |cams: &[Camera], sub: &str| -> Vec<Camera> {
+        cams.iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let mut c = c.clone();
+                c.image_path = root.join(sub).join(format!("r_{i:03}.png"));
+                c
+            })
+            .collect()
+    };
+    let train = placed(&capture.train, "train");
+    let test = placed(&capture.test, "test");
+    let written_train: Vec<Camera> = match &flaws_.pose_error {
+        Some(p) => {
+            let centre = capture.mesh.bounds().center().as_dvec3();
+            let cams: Vec<Camera> = train
+                .iter()
+                .enumerate()
+                .map(|(i, c)| flaws::perturb(c, centre, p, i))
+                .collect();
+            let step = (capture.mesh.positions.len() / 4000).max(1);
+            let pts: Vec<glam::Vec3> = capture
+                .mesh
+                .positions
+                .iter()
+                .step_by(step)
+                .copied()
+                .collect();
+            report.reprojection_px = train
+                .iter()
+                .zip(&cams)
+                .map(|(a, b)| crate::model::reprojection_rms(a, b, &pts))
+                .collect();
+            cams
+        }
+        None => train.clone(),
+    };
+    let devs: Vec<Development> = (0..train.len())
+        .map(|i| Development::new(flaws_.exposure.as_ref(), flaws_.sensor_noise.as_ref(), i))
+        .collect();
+    if flaws_.exposure.is_some() {
+        report.gains = devs.iter().map(|d| d.gain).collect();
+    }
+    // Photos: developed where a flaw changes them, else copied byte for byte.
+    let jobs: Vec<(&Camera, &Camera, Option<&Development>)> = capture
+        .train
+        .iter()
+        .zip(&train)
+        .zip(&devs)
+        .map(|((from, to), d)| (from, to, (d.exposed() || d.noisy()).then_some(d)))
+        .chain(capture.test.iter().zip(&test).map(|(f, t)| (f, t, None)))
+        .collect();
+    jobs.par_iter()
+        .try_for_each(|&(from, to, dev)| -> Result<()> {
+            match dev {
+                None => {
+                    let bytes = std::fs::read(&from.image_path).map_err(|e| {
+                        out_err(format!("cannot read {}: {e}", from.image_path.display()))
+                    })?;
+                    if is_png(&bytes) {
+                        write_atomic(&to.image_path, &bytes)?;
+                    } else {
+                        let img = LinearImage::read(&from.image_path)?;
+                        write_atomic(&to.image_path, &encode(&img, None)?)?;
+                    }
+                }
+                Some(d) => {
+                    let img = LinearImage::read(&from.image_path)?;
+                    write_atomic(&to.image_path, &encode(&img, Some(d))?)?;
+                }
+            }
+            Ok(())
+        })?;
+    let mesh = match &flaws_.mesh_error {
+        Some(m) => {
+            let d = flaws::degrade(&capture.mesh, m);
+            report.mesh_triangles = Some(d.triangles.len());
+            d
+        }
+        None => capture.mesh.clone(),
+    };
+    write_atomic(&root.join("mesh.obj"), capture::write_obj(&mesh).as_bytes())?;
+    write_atomic(
+        &root.join("transforms_train.json"),
+        capture::nerf::to_json(&written_train, root).as_bytes(),
+    )?;
+    write_atomic(
+        &root.join("transforms_test.json"),
+        capture::nerf::to_json(&test, root).as_bytes(),
+    )?;
+    let kept = tmp.keep();
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| out_err(format!("cannot replace it: {e}")))?;
+    }
+    std::fs::rename(&kept, out).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&kept);
+        out_err(format!("cannot move the finished capture into place: {e}"))
+    })?;
+    Ok(report)
+}
+
+fn is_png(b: &[u8]) -> bool {
+    b.starts_with(b"\x89PNG\r\n\x1a\n")
+}
+
+/// An 8-bit sRGB RGBA PNG of `img`, developed by `dev` (alpha kept).
+fn encode(img: &LinearImage, dev: Option<&Development>) -> Result<Vec<u8>> {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let mut rgba = vec![0u8; w * h * 4];
+    for (i, (px, out)) in img.pixels.iter().zip(rgba.chunks_mut(4)).enumerate() {
+        let mut c = glam::Vec3::new(px[0], px[1], px[2]);
+        if let Some(d) = dev {
+            c = d.add_noise(d.expose(c, i % w, i / w, w, h), i);
+        }
+        let enc = |v: f32| (linear_to_srgb(v) * 255.0).round() as u8;
+        out[0] = enc(c.x);
+        out[1] = enc(c.y);
+        out[2] = enc(c.z);
+        out[3] = (px[3].clamp(0.0, 1.0) * 255.0).round() as u8;
+    }
+    crate::png::write_png_rgba8(img.width, img.height, &rgba).map_err(|e| SimulateError::Output {
+        path: PathBuf::new(),
+        msg: format!("PNG encoding failed: {e}"),
+    })
+}
