@@ -518,6 +518,12 @@ fn the_fit_through_the_renderer_lowers_the_training_error_it_tracks() {
     let cap = tiny_capture(dir.path());
     let opts = Options {
         terms: TermOptions::with_k(2),
+        // The photos and poses as given: the error below is measured on them.
+        sample: lfm::encode::SampleOptions {
+            exposure: false,
+            refine_poses: false,
+            ..Default::default()
+        },
         refit: lfm::encode::RefitOptions {
             iterations: 4,
             // No ridge: the objective is then the photos' error alone.

@@ -19,6 +19,7 @@ mod gpu;
 mod layering;
 mod loader;
 mod partition;
+mod remedies;
 mod serve;
 mod simulator;
 mod spec_example;

@@ -146,6 +146,16 @@ fn variants(base: &Options, a: &AccuracyOptions) -> Vec<Variant> {
             Quantise::None,
         ));
         out.push(v(
+            "edge-no-exposure",
+            &|o| o.sample.exposure = false,
+            Quantise::None,
+        ));
+        out.push(v(
+            "edge-no-pose-refinement",
+            &|o| o.sample.refine_poses = false,
+            Quantise::None,
+        ));
+        out.push(v(
             "edge-one-sided",
             &|o| o.sample.two_sided = false,
             Quantise::None,

@@ -17,5 +17,5 @@ mod results;
 
 pub use error::{BenchError, Result};
 pub(crate) use report::png;
-pub use report::{Report, StageSeconds, TermRow, render_test_views, report};
+pub use report::{PhotoGain, PhotoPose, Report, StageSeconds, TermRow, render_test_views, report};
 pub use results::{Accuracy, Row};

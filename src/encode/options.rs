@@ -158,8 +158,11 @@ impl Default for SampleOptions {
             rule: SampleRule::Coverage,
             fill: false,
             two_sided: true,
-            exposure: false,
-            refine_poses: false,
+            // Both remedies cost at most 0.03 dB where nothing is wrong
+            // (teapot, teapottex, the demo) and recover nearly all of a
+            // 15 % exposure spread or a pixel's pose error (docs/captures.md).
+            exposure: true,
+            refine_poses: true,
         }
     }
 }

@@ -223,10 +223,15 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     };
     // NMF's maps stay non-negative: the fit is for the ordered YCrCb terms.
     let t_refit = Instant::now();
-    let refit = if opts.factor.method == Factoring::Nmf {
+    let refit = if opts.factor.method == Factoring::Nmf || opts.refit.iterations == 0 {
         RefitTrace::default()
     } else {
-        refit::refit(&mut model, capture, &opts.refit)?
+        // Through the poses the samples were taken with.
+        let posed = Capture {
+            train: sampled.train.clone(),
+            ..capture.clone()
+        };
+        refit::refit(&mut model, &posed, &sampled.exposure_gains, &opts.refit)?
     };
     let refit_time = t_refit.elapsed();
     Ok(Encoded {

@@ -24,6 +24,14 @@ const ITERATIONS: usize = 8;
 /// Residuals beyond this (pixels) weigh as Huber's rule says: a mask's
 /// shadow or a missing handle pulls no harder than this.
 const HUBER_PX: f64 = 1.0;
+/// A step that lowers the outline's RMS distance by less than this (pixels)
+/// is the last.
+const CONVERGED_PX: f64 = 0.01;
+/// Fewer outline points than this (an object under some 50 pixels across)
+/// place the outline only to the precision of the mask's few partial
+/// pixels: the fit would move a right pose by noise (measured on a 48 × 40
+/// torus: 0.2 px RMS, −0.3 dB), so such a photo keeps its pose.
+const MIN_POINTS: usize = 150;
 /// Outline points per pixel of projected edge.
 const POINTS_PER_PX: f64 = 1.0;
 
@@ -211,6 +219,11 @@ fn outline(cam: &Camera, mesh: &Mesh, edges: &EdgeTable, buf: &DepthBuffer) -> V
         for i in 0..n {
             let s = (i as f64 + 0.5) / n as f64;
             let q = qa + (qb - qa) * s;
+            // Near the image's border the mask may be cut off by the frame.
+            let margin = 2.0;
+            if q.x < margin || q.y < margin || q.x > w as f64 - margin || q.y > h as f64 - margin {
+                continue;
+            }
             if background(q + side) != background(q - side) {
                 out.push(pa + (pb - pa) * s);
             }
@@ -253,7 +266,7 @@ pub fn refine(cam: &Camera, img: &LinearImage, mesh: &Mesh, edges: &EdgeTable) -
             first = Some(now);
         }
         last = last.min(now);
-        if pts.len() < 12 {
+        if pts.len() < MIN_POINTS {
             break;
         }
         // Normal equations of the Huber-weighted residuals.
@@ -302,9 +315,16 @@ pub fn refine(cam: &Camera, img: &LinearImage, mesh: &Mesh, edges: &EdgeTable) -
         };
         let delta: [f64; 6] = std::array::from_fn(|k| step[k] * scale[k]);
         let next = moved(&best, &delta);
-        // Kept only if the same points sit closer to the contour.
+        // Kept only if the same points sit closer to the contour; a step
+        // that gains under a hundredth of a pixel ends the search (the
+        // outline is then where the mask puts it, to its own precision).
         match rms(&next, &contour, &pts) {
-            Some(r) if r < now => best = next,
+            Some(r) if r < now => {
+                best = next;
+                if now - r < CONVERGED_PX {
+                    break;
+                }
+            }
             _ => break,
         }
     }

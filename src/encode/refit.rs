@@ -257,9 +257,12 @@ fn pass(fit: &Fit<'_>, j: usize, width: usize, each: &Visit<'_>) -> (Vec<f32>, f
 
 /// Refits every term's surface maps through the renderer (see the module
 /// documentation), `opts.iterations` conjugate-gradient steps per term.
+/// `gains`: per training photo, the exposure gain per channel the samples
+/// were divided by (empty: none); the photos are fitted divided alike.
 pub(super) fn refit(
     model: &mut Model,
     capture: &Capture,
+    gains: &[[f32; 3]],
     opts: &RefitOptions,
 ) -> Result<RefitTrace, CaptureError> {
     let mut trace = RefitTrace::default();
@@ -269,13 +272,15 @@ pub(super) fn refit(
     let targets: Vec<Target> = capture
         .train
         .par_iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(i, c)| {
             let img = c.load_image()?;
+            let g = gains.get(i).copied().unwrap_or([1.0; 3]);
             Ok(Target {
                 rgb: img
                     .pixels
                     .iter()
-                    .map(|p| [p[0], p[1], p[2]].map(f16::from_f32))
+                    .map(|p| std::array::from_fn(|k| f16::from_f32(p[k] / g[k])))
                     .collect(),
                 // The object's inside only: a silhouette pixel blends the
                 // object with the background, and fitting a texel to that

@@ -45,8 +45,9 @@ impl Flaws {
 }
 
 /// Writes `capture` with `flaws` into `out` (NeRF layout: `mesh.obj`,
-/// `transforms_{train,test}.json`, `{train,test}/r_NNN.png`); the folder
-/// appears only once complete.
+/// `transforms_{train,test}.json`, `{train,test}/r_NNN.png`, and
+/// `flaws.json`: what was drawn per photo); the folder appears only once
+/// complete.
 pub fn degrade_capture(
     capture: &Capture,
     out: &Path,
@@ -171,6 +172,9 @@ pub fn degrade_capture(
         &root.join("transforms_test.json"),
         capture::nerf::to_json(&test, root).as_bytes(),
     )?;
+    // The truth beside the flawed files, for measuring a remedy against it.
+    let truth = serde_json::to_string_pretty(&report).map_err(|e| out_err(e.to_string()))?;
+    write_atomic(&root.join("flaws.json"), truth.as_bytes())?;
     let kept = tmp.keep();
     if out.exists() {
         std::fs::remove_dir_all(out).map_err(|e| out_err(format!("cannot replace it: {e}")))?;

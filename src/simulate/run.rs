@@ -44,7 +44,7 @@ pub struct Report {
 }
 
 /// The flaws as drawn: what the capture's files carry that the truth lacks.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct FlawReport {
     /// Per training photo: the RMS distance in pixels between where the
     /// written and the true camera put the mesh's vertices (`pose_error`).

@@ -61,14 +61,14 @@ pub(crate) struct EncodeOptions {
     /// see from behind (they show their front's light field from behind).
     #[arg(long)]
     one_sided: bool,
-    /// Estimate each training photo's exposure and white balance where the photos
-    /// overlap on the surface, and divide it out before resampling.
+    /// Take the photos' exposure as it is: no per-photo gain and white balance
+    /// estimated where the photos overlap and divided out.
     #[arg(long)]
-    exposure: bool,
-    /// Refine each training camera's pose so that the mesh's outline lies on its
-    /// photo's alpha mask.
+    no_exposure: bool,
+    /// Take the training poses as they are: no refinement of each camera against
+    /// its photo's alpha mask.
     #[arg(long)]
-    refine_poses: bool,
+    no_refine_poses: bool,
     /// Which projected size sets a triangle's texels: sharpest (longest side in the
     /// closest view, rounded up) or median (mean side in the median view, rounded).
     #[arg(long, value_enum, default_value_t = defaults().sample.texel_rule.into())]
@@ -166,8 +166,8 @@ impl EncodeOptions {
         o.sample.rule = self.sampling.into();
         o.sample.fill = self.fill;
         o.sample.two_sided = !self.one_sided;
-        o.sample.exposure = self.exposure;
-        o.sample.refine_poses = self.refine_poses;
+        o.sample.exposure = !self.no_exposure;
+        o.sample.refine_poses = !self.no_refine_poses;
         o.views.k_full = self.k_full;
         o.views.res = self.view_res;
         o.views.part_threshold = self.part_threshold;

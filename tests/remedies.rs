@@ -1,0 +1,189 @@
+//! The encoder's remedies for real captures, on small simulated ones with
+//! each flaw drawn: what they recover of the flaw's loss, checked against
+//! the truth the simulator knows (the true poses, the drawn gains), and
+//! what they cost where nothing is wrong.
+
+use crate::util;
+use lfm::capture::Capture;
+use lfm::encode::{Options, TermOptions, encode, sample};
+use lfm::eval::eval_model;
+use lfm::simulate::{self, Scene};
+use std::path::{Path, PathBuf};
+
+const EFFECTS: &str = r#""diffuse", "glossy", "shadows""#;
+
+fn scene(flaws: &str, tables: &str) -> String {
+    let effects = if flaws.is_empty() {
+        EFFECTS.to_string()
+    } else {
+        format!("{EFFECTS}, {flaws}")
+    };
+    util::torus_scene(&effects, 96, 80, 40, 4) + tables
+}
+
+fn capture(dir: &Path, text: &str) -> (PathBuf, simulate::Report) {
+    let scene = Scene::parse(Path::new("t.toml"), text).unwrap();
+    let out = dir.join("out");
+    let r = simulate::simulate(&scene, text, dir, &out, &simulate::Options::default()).unwrap();
+    (out, r)
+}
+
+fn opts(exposure: bool, refine_poses: bool) -> Options {
+    let mut o = Options {
+        terms: TermOptions::with_k(2),
+        ..Default::default()
+    };
+    o.sample.exposure = exposure;
+    o.sample.refine_poses = refine_poses;
+    o
+}
+
+fn psnr(cap: &Capture, o: &Options) -> f64 {
+    let enc = encode(cap, o).unwrap();
+    eval_model(cap, &enc.model, &[(2, 0)], None).unwrap().terms[0].image_psnr_db
+}
+
+#[test]
+fn pose_refinement_finds_the_true_poses_and_recovers_the_loss() {
+    let (a, b) = (util::tmp(), util::tmp());
+    let truth = Capture::open(&capture(a.path(), &scene("", "")).0).unwrap();
+    let text = scene(
+        r#""pose_error""#,
+        "\n[pose_error]\npixels = 1.5\nseed = 3\n",
+    );
+    let flawed = Capture::open(&capture(b.path(), &text).0).unwrap();
+    // The refined cameras against the true ones the photos were rendered from.
+    let pts = &truth.mesh.positions;
+    let rms = |cams: &[lfm::model::Camera]| {
+        let s: f64 = cams
+            .iter()
+            .zip(&truth.train)
+            .map(|(c, t)| lfm::model::reprojection_rms(c, t, pts).powi(2))
+            .sum();
+        (s / cams.len() as f64).sqrt()
+    };
+    let given = rms(&flawed.train);
+    let refined = rms(&sample(&flawed, &opts(false, true)).unwrap().train);
+    assert!(given > 1.0, "the drawn error is {given} px");
+    assert!(
+        refined < 0.4 * given,
+        "refined poses {refined} px from the truth, given {given} px"
+    );
+    // In the image: most of the loss back, and next to nothing lost where
+    // the poses were right.
+    let clean = psnr(&truth, &opts(false, false));
+    let lost = psnr(&flawed, &opts(false, false));
+    let back = psnr(&flawed, &opts(false, true));
+    let clean_refined = psnr(&truth, &opts(false, true));
+    assert!(clean - lost > 0.5, "the flaw costs {} dB", clean - lost);
+    assert!(
+        back - lost >= 0.6 * (clean - lost),
+        "refinement recovers {:.2} of {:.2} dB",
+        back - lost,
+        clean - lost
+    );
+    assert!(clean_refined > clean - 0.1, "{clean_refined} vs {clean}");
+}
+
+#[test]
+fn exposure_compensation_finds_the_drawn_gains() {
+    let dir = util::tmp();
+    let text = scene(r#""exposure""#, "\n[exposure]\nspread = 0.25\nseed = 4\n");
+    let (out, report) = capture(dir.path(), &text);
+    let flawed = Capture::open(&out).unwrap();
+    let found = sample(&flawed, &opts(true, false)).unwrap().exposure_gains;
+    let drawn = &report.flaws.gains;
+    // Up to the one global reference (the geometric mean), per channel: the
+    // log error of a typical photo is small beside the drawn spread. A glossy
+    // sheen that one photo sees over much of its surface reads as exposure
+    // (the worst photo here is some 20 % off), so the test is on the typical.
+    for c in 0..3 {
+        let logs: Vec<f64> = found
+            .iter()
+            .zip(drawn)
+            .map(|(f, d)| (f[c] as f64).ln() - (d[c] as f64).ln())
+            .collect();
+        let mean = logs.iter().sum::<f64>() / logs.len() as f64;
+        let mut err: Vec<f64> = logs.iter().map(|l| (l - mean).abs()).collect();
+        err.sort_by(f64::total_cmp);
+        let drawn_rms = (drawn
+            .iter()
+            .map(|d| (d[c] as f64).ln().powi(2))
+            .sum::<f64>()
+            / drawn.len() as f64)
+            .sqrt();
+        let median = err[err.len() / 2];
+        assert!(median < 0.05, "channel {c}: median log error {median}");
+        assert!(
+            median < 0.25 * drawn_rms,
+            "channel {c}: {median} of {drawn_rms}"
+        );
+    }
+}
+
+/// Half the teapot's training photos, re-exposed (a 25 % spread), encoded at K = 1
+/// with and without the compensation.
+#[test]
+fn exposure_compensation_recovers_the_loss_on_a_reduced_teapot() {
+    let Some(path) = util::shared_capture("teapot") else {
+        return;
+    };
+    let mut cap = Capture::open(&path).unwrap();
+    // Every other photo: the capture's order leaves whole sides unseen
+    // until late, so its first half would not cover the teapot.
+    cap.train = cap.train.into_iter().step_by(2).collect();
+    let dir = util::tmp();
+    let flaws = simulate::Flaws {
+        exposure: Some(simulate::Exposure {
+            spread: 0.25,
+            white_balance: None,
+            vignetting: 0.0,
+            seed: 1,
+        }),
+        ..Default::default()
+    };
+    let out = dir.path().join("exp");
+    simulate::degrade_capture(&cap, &out, &flaws, false).unwrap();
+    let flawed = Capture::open(&out).unwrap();
+    let k1 = |cap: &Capture, exposure: bool| {
+        let mut o = opts(exposure, false);
+        o.terms = TermOptions::with_k(1);
+        let enc = encode(cap, &o).unwrap();
+        eval_model(cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db
+    };
+    let clean = k1(&cap, false);
+    let lost = k1(&flawed, false);
+    let back = k1(&flawed, true);
+    let clean_compensated = k1(&cap, true);
+    assert!(clean - lost > 0.3, "the flaw costs {} dB", clean - lost);
+    assert!(
+        back - lost >= 0.8 * (clean - lost),
+        "compensation recovers {:.2} of {:.2} dB",
+        back - lost,
+        clean - lost
+    );
+    assert!(
+        clean_compensated > clean - 0.05,
+        "{clean_compensated} vs {clean}"
+    );
+}
+
+#[test]
+fn a_capture_with_every_flaw_encodes_with_both_remedies_and_names_its_worst_photos() {
+    let dir = util::tmp();
+    let text = scene(
+        r#""pose_error", "exposure", "sensor_noise""#,
+        "\n[pose_error]\npixels = 2.0\n[exposure]\nspread = 0.25\n\
+         [sensor_noise]\nshot = 0.002\nread = 0.005\n",
+    );
+    let cap = Capture::open(&capture(dir.path(), &text).0).unwrap();
+    let o = opts(true, true);
+    let enc = encode(&cap, &o).unwrap();
+    let report = lfm::bench::report(&cap, &enc, &o).unwrap();
+    assert!(report.terms.iter().all(|r| r.image_psnr_db.is_finite()));
+    let text = report.to_string();
+    assert!(text.contains("poses refined: moved"), "{text}");
+    assert!(text.contains("exposure compensated"), "{text}");
+    assert_eq!(report.poses.len(), 40);
+    assert!(report.poses.iter().all(|p| p.moved_px.is_finite()));
+}
