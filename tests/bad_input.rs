@@ -115,7 +115,7 @@ fn camera_problems_are_named() {
     write(&d.join("images.txt"), "1 1 0 0 0 0 0 5 1 a.png\n\n");
     write(
         &d.join("cameras.txt"),
-        "1 OPENCV 64 48 50 50 32 24 0.1 0 0 0\n",
+        "1 OPENCV_FISHEYE 64 48 50 50 32 24 0.1 0 0 0\n",
     );
     let e = err_text(colmap::read_model(
         &d.join("cameras.txt"),
@@ -123,9 +123,19 @@ fn camera_problems_are_named() {
         d,
     ));
     assert!(
-        e.contains("cameras.txt") && e.contains("OPENCV") && e.contains("distortion"),
+        e.contains("cameras.txt") && e.contains("OPENCV_FISHEYE") && e.contains("undistort"),
         "{e}"
     );
+    write(
+        &d.join("cameras.txt"),
+        "1 FULL_OPENCV 64 48 50 50 32 24 0.1 0 0 0 0 0.01 0 0\n",
+    );
+    let e = err_text(colmap::read_model(
+        &d.join("cameras.txt"),
+        &d.join("images.txt"),
+        d,
+    ));
+    assert!(e.contains("rational"), "{e}");
     write(&d.join("cameras.txt"), "1 MYSTERY 64 48 50\n");
     let e = err_text(colmap::read_model(
         &d.join("cameras.txt"),
@@ -168,11 +178,11 @@ fn camera_problems_are_named() {
     let frame = r#""frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,5],[0,0,0,1]]}]"#;
     write(
         &d.join("t.json"),
-        format!(r#"{{"fl_x": 50, "w": 64, "h": 48, "k1": 0.02, {frame}}}"#),
+        format!(r#"{{"fl_x": 50, "w": 64, "h": 48, "k4": 0.02, {frame}}}"#),
     );
     let e = err_text(nerf::read_file(&d.join("t.json")));
     assert!(
-        e.contains("t.json") && e.contains("k1") && e.contains("distortion"),
+        e.contains("t.json") && e.contains("k4") && e.contains("fisheye"),
         "{e}"
     );
     write(

@@ -229,3 +229,198 @@ fn srgb_round_trips() {
         assert!((lfm::capture::linear_to_srgb(srgb_to_linear(v)) - v).abs() < 1e-5);
     }
 }
+
+/// Cameras with OpenCV lenses, written by our writers and read back.
+fn lens_cameras(root: &std::path::Path) -> Vec<lfm::model::Camera> {
+    let lenses = [
+        lfm::model::Distortion {
+            k1: 0.12,
+            k2: -0.05,
+            k3: 0.0,
+            p1: 0.001,
+            p2: -0.0007,
+        },
+        lfm::model::Distortion {
+            k1: -0.08,
+            k2: 0.01,
+            k3: 0.003,
+            p1: 0.0,
+            p2: 0.0004,
+        },
+    ];
+    (0..4)
+        .map(|i| {
+            let mut c = lfm::model::Camera::look_at(
+                format!("r_{i:03}"),
+                root.join(format!("r_{i:03}.png")),
+                glam::DVec3::new(3.0 * (i as f64).cos(), 3.0 * (i as f64).sin(), 1.0),
+                glam::DVec3::ZERO,
+                glam::DVec3::Z,
+                0.8,
+                64,
+                48,
+            );
+            c.distortion = Some(lenses[i % 2]);
+            c
+        })
+        .collect()
+}
+
+fn same_cameras(a: &[lfm::model::Camera], b: &[lfm::model::Camera]) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        let (dx, dy) = (x.distortion.unwrap(), y.distortion.expect("lens read back"));
+        let pairs = [
+            (x.fx, y.fx),
+            (x.fy, y.fy),
+            (x.cx, y.cx),
+            (x.cy, y.cy),
+            (dx.k1, dy.k1),
+            (dx.k2, dy.k2),
+            (dx.k3, dy.k3),
+            (dx.p1, dy.p1),
+            (dx.p2, dy.p2),
+        ];
+        for (p, q) in pairs {
+            assert!((p - q).abs() <= 1e-6, "{p} vs {q}");
+        }
+        assert!((x.center() - y.center()).length() <= 1e-6);
+        let r = x.rotation - y.rotation;
+        assert!(r.to_cols_array().iter().all(|v| v.abs() <= 1e-6));
+    }
+}
+
+#[test]
+fn opencv_lenses_round_trip_through_nerfstudio_keys() {
+    let dir = util::tmp();
+    let cams = lens_cameras(dir.path());
+    for c in &cams {
+        std::fs::write(&c.image_path, b"").unwrap();
+    }
+    let json = lfm::capture::nerf::to_json(&cams, dir.path());
+    assert!(json.contains("\"camera_model\": \"OPENCV\"") && json.contains("\"k1\""));
+    let path = dir.path().join("transforms_train.json");
+    std::fs::write(&path, json).unwrap();
+    same_cameras(&cams, &lfm::capture::nerf::read_file(&path).unwrap());
+}
+
+#[test]
+fn opencv_lenses_round_trip_through_colmap_text() {
+    let dir = util::tmp();
+    let cams = lens_cameras(dir.path());
+    for c in &cams {
+        std::fs::write(&c.image_path, b"").unwrap();
+    }
+    let (ct, it) = lfm::capture::colmap::to_text(&cams, dir.path());
+    // k3 = 0 is OPENCV; a k3 needs FULL_OPENCV with its denominator 1.
+    assert!(
+        ct.contains(" OPENCV ") && ct.contains(" FULL_OPENCV "),
+        "{ct}"
+    );
+    std::fs::write(dir.path().join("cameras.txt"), ct).unwrap();
+    std::fs::write(dir.path().join("images.txt"), it).unwrap();
+    let back = lfm::capture::colmap::read_model(
+        &dir.path().join("cameras.txt"),
+        &dir.path().join("images.txt"),
+        dir.path(),
+    )
+    .unwrap();
+    same_cameras(&cams, &back);
+}
+
+#[test]
+fn colmap_radial_models_read_as_their_opencv_equivalents() {
+    let dir = util::tmp();
+    std::fs::write(dir.path().join("a.png"), b"").unwrap();
+    std::fs::write(dir.path().join("images.txt"), "1 1 0 0 0 0 0 5 1 a.png\n\n").unwrap();
+    for (line, want) in [
+        ("1 SIMPLE_RADIAL 64 48 50 32 24 0.07\n", [0.07, 0.0]),
+        ("1 RADIAL 64 48 50 32 24 0.07 -0.02\n", [0.07, -0.02]),
+    ] {
+        std::fs::write(dir.path().join("cameras.txt"), line).unwrap();
+        let cams = lfm::capture::colmap::read_model(
+            &dir.path().join("cameras.txt"),
+            &dir.path().join("images.txt"),
+            dir.path(),
+        )
+        .unwrap();
+        let d = cams[0].distortion.unwrap();
+        assert_eq!(
+            [d.k1, d.k2, d.k3, d.p1, d.p2],
+            [want[0], want[1], 0.0, 0.0, 0.0]
+        );
+        assert_eq!((cams[0].fx, cams[0].fy), (50.0, 50.0));
+    }
+}
+
+#[test]
+fn a_lens_undoes_what_it_does() {
+    let d = lfm::model::Distortion {
+        k1: 0.12,
+        k2: -0.05,
+        k3: 0.01,
+        p1: 0.001,
+        p2: -0.002,
+    };
+    for i in 0..50 {
+        let (x, y) = ((i as f64 * 0.37).sin() * 0.6, (i as f64 * 0.71).cos() * 0.5);
+        let (xd, yd) = d.distort(x, y);
+        let (xu, yu) = d.undistort(xd, yd);
+        assert!((xu - x).abs() < 1e-10 && (yu - y).abs() < 1e-10, "{x} {y}");
+    }
+}
+
+/// A photo retaken through a lens and undistorted on load is the photo
+/// again, to the two resamplings' error, where the lens keeps it in frame.
+#[test]
+fn an_undistorted_photo_matches_the_pinhole_one() {
+    let cam = lfm::model::Camera::look_at(
+        "c".into(),
+        "c.png".into(),
+        glam::DVec3::new(0.0, -3.0, 0.0),
+        glam::DVec3::ZERO,
+        glam::DVec3::Z,
+        0.8,
+        96,
+        80,
+    );
+    let d = lfm::model::Distortion {
+        k1: 0.12,
+        k2: -0.05,
+        k3: 0.0,
+        p1: 0.001,
+        p2: -0.001,
+    };
+    // A smooth pattern with a mask.
+    let pixels: Vec<[f32; 4]> = (0..96 * 80)
+        .map(|i| {
+            let (x, y) = ((i % 96) as f32, (i / 96) as f32);
+            let v = 0.5 + 0.3 * (x * 0.21).sin() * (y * 0.17).cos();
+            [v, 0.8 - 0.5 * v, 0.3, 1.0]
+        })
+        .collect();
+    let img = lfm::capture::LinearImage {
+        width: 96,
+        height: 80,
+        pixels,
+        has_alpha: true,
+    };
+    let through = lfm::capture::distort(&cam, &d, &img);
+    let back = lfm::capture::undistort(&cam, &d, &through);
+    let (mut worst, mut n) = (0f32, 0);
+    for y in 8..72 {
+        for x in 8..88 {
+            let (a, b) = (img.pixels[y * 96 + x], back.pixels[y * 96 + x]);
+            for k in 0..3 {
+                worst = worst.max((a[k] - b[k]).abs());
+            }
+            n += 1;
+        }
+    }
+    assert!(n > 4000 && worst < 0.01, "worst {worst}");
+    // The lens moved the corners by pixels: the retaken photo differs.
+    let moved = (0..96 * 80)
+        .filter(|&i| (through.pixels[i][0] - img.pixels[i][0]).abs() > 0.02)
+        .count();
+    assert!(moved > 500, "{moved}");
+}

@@ -187,3 +187,49 @@ fn a_capture_with_every_flaw_encodes_with_both_remedies_and_names_its_worst_phot
     assert_eq!(report.poses.len(), 40);
     assert!(report.poses.iter().all(|p| p.moved_px.is_finite()));
 }
+
+/// Half the teapot's training photos retaken through an OpenCV lens (5 px
+/// at the corners, nerfstudio's keys): undistorted on load, the encode is
+/// within 0.3 dB of the pinhole one — though the retaking itself resamples
+/// each photo once more than a real lens would.
+#[test]
+fn a_capture_through_an_opencv_lens_encodes_as_the_pinhole_one() {
+    let Some(path) = util::shared_capture("teapot") else {
+        return;
+    };
+    let mut cap = Capture::open(&path).unwrap();
+    cap.train = cap.train.into_iter().step_by(2).collect();
+    let dir = util::tmp();
+    let flaws = simulate::Flaws {
+        lens: Some(lfm::model::Distortion {
+            k1: 0.12,
+            k2: -0.05,
+            k3: 0.0,
+            p1: 0.001,
+            p2: -0.001,
+        }),
+        ..Default::default()
+    };
+    let out = dir.path().join("lens");
+    simulate::degrade_capture(&cap, &out, &flaws, false).unwrap();
+    let text = std::fs::read_to_string(out.join("transforms_train.json")).unwrap();
+    assert!(
+        text.contains("\"k1\": 0.12") && text.contains("OPENCV"),
+        "{text}"
+    );
+    let lens = Capture::open(&out).unwrap();
+    assert!(lens.train.iter().all(|c| c.distortion.is_some()));
+    let k1 = |cap: &Capture| {
+        let o = Options {
+            terms: TermOptions::with_k(1),
+            ..Default::default()
+        };
+        let enc = encode(cap, &o).unwrap();
+        eval_model(cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db
+    };
+    let (pinhole, through) = (k1(&cap), k1(&lens));
+    assert!(
+        through > pinhole - 0.3,
+        "{through} dB through the lens, {pinhole} pinhole"
+    );
+}

@@ -1,23 +1,22 @@
-//! COLMAP text models: `cameras.txt` (PINHOLE or SIMPLE_PINHOLE) and
-//! `images.txt` (world-to-camera quaternion and translation per image).
+//! COLMAP text models: `cameras.txt` (PINHOLE, SIMPLE_PINHOLE, and the
+//! distorted SIMPLE_RADIAL, RADIAL and OPENCV, whose photos are undistorted
+//! on load) and `images.txt` (world-to-camera quaternion and translation per
+//! image).
 //!
 //! The model is looked for in `sparse/0/`, `sparse/` and the folder itself;
 //! photos in `images/` or the folder itself. COLMAP has no split, so every
 //! [`HOLDOUT_EVERY`](super::HOLDOUT_EVERY)-th image by name is a test view.
 
 use super::{CaptureError, Result};
-use crate::model::Camera;
+use crate::model::{Camera, Distortion};
 use glam::{DMat3, DQuat, DVec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// Models with lens distortion: named so the error can say what to do.
-const DISTORTED: [&str; 9] = [
-    "SIMPLE_RADIAL",
-    "RADIAL",
-    "OPENCV",
+/// Models whose lens this crate does not undistort: named so the error can
+/// say what to do.
+const DISTORTED: [&str; 5] = [
     "OPENCV_FISHEYE",
-    "FULL_OPENCV",
     "FOV",
     "SIMPLE_RADIAL_FISHEYE",
     "RADIAL_FISHEYE",
@@ -25,6 +24,7 @@ const DISTORTED: [&str; 9] = [
 ];
 
 struct Intr {
+    distortion: Option<Distortion>,
     width: u32,
     height: u32,
     fx: f64,
@@ -136,6 +136,7 @@ pub fn read_model(cameras_txt: &Path, images_txt: &Path, image_root: &Path) -> R
             cy: k.cy,
             rotation: DMat3::from_quat(q.normalize()),
             translation: t,
+            distortion: k.distortion,
         });
     }
     Ok(cams)
@@ -181,20 +182,65 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
                 )))
             }
         };
-        let (fx, fy, cx, cy) = match model {
+        let radial = |k1: f64, k2: f64| Distortion {
+            k1,
+            k2,
+            ..Default::default()
+        };
+        let (fx, fy, cx, cy, distortion) = match model {
             "PINHOLE" => {
                 need(4)?;
-                (params[0], params[1], params[2], params[3])
+                (params[0], params[1], params[2], params[3], None)
             }
             "SIMPLE_PINHOLE" => {
                 need(3)?;
-                (params[0], params[0], params[1], params[2])
+                (params[0], params[0], params[1], params[2], None)
+            }
+            "SIMPLE_RADIAL" => {
+                need(4)?;
+                let d = radial(params[3], 0.0);
+                (params[0], params[0], params[1], params[2], Some(d))
+            }
+            "RADIAL" => {
+                need(5)?;
+                let d = radial(params[3], params[4]);
+                (params[0], params[0], params[1], params[2], Some(d))
+            }
+            "OPENCV" => {
+                need(8)?;
+                let d = Distortion {
+                    k1: params[4],
+                    k2: params[5],
+                    p1: params[6],
+                    p2: params[7],
+                    k3: 0.0,
+                };
+                (params[0], params[1], params[2], params[3], Some(d))
+            }
+            // The rational model; with its denominator 1 it is OPENCV with k3.
+            "FULL_OPENCV" if params.len() == 12 && params[9..].iter().all(|&v| v == 0.0) => {
+                let d = Distortion {
+                    k1: params[4],
+                    k2: params[5],
+                    p1: params[6],
+                    p2: params[7],
+                    k3: params[8],
+                };
+                (params[0], params[1], params[2], params[3], Some(d))
+            }
+            "FULL_OPENCV" => {
+                return Err(CaptureError::UnsupportedCamera {
+                    path: path.to_path_buf(),
+                    msg: format!(
+                        "line {ln}: FULL_OPENCV with k4, k5 or k6 (the rational model) is not undistorted by lfm; undistort the images first (colmap image_undistorter)"
+                    ),
+                });
             }
             m if DISTORTED.contains(&m) => {
                 return Err(CaptureError::UnsupportedCamera {
                     path: path.to_path_buf(),
                     msg: format!(
-                        "line {ln}: camera model {m} has lens distortion; undistort the images first (colmap image_undistorter) to get a PINHOLE model"
+                        "line {ln}: camera model {m} is not undistorted by lfm (supported: PINHOLE, SIMPLE_PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV); undistort the images first (colmap image_undistorter) to get a PINHOLE model"
                     ),
                 });
             }
@@ -202,7 +248,7 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
                 return Err(CaptureError::UnsupportedCamera {
                     path: path.to_path_buf(),
                     msg: format!(
-                        "line {ln}: unknown camera model {m:?} (supported: PINHOLE, SIMPLE_PINHOLE)"
+                        "line {ln}: unknown camera model {m:?} (supported: PINHOLE, SIMPLE_PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV)"
                     ),
                 });
             }
@@ -215,6 +261,7 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
         out.insert(
             id,
             Intr {
+                distortion: distortion.filter(|d| !d.is_zero()),
                 width,
                 height,
                 fx,
@@ -228,7 +275,8 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
 }
 
 /// Writes cameras as COLMAP `cameras.txt` and `images.txt` text (one PINHOLE
-/// camera per image), image names relative to `image_root`.
+/// camera per image, OPENCV where the lens distorts, FULL_OPENCV where it
+/// also has a k3), image names relative to `image_root`.
 pub fn to_text(cameras: &[Camera], image_root: &Path) -> (String, String) {
     use std::fmt::Write as _;
     let mut ct = String::from(
@@ -239,11 +287,29 @@ pub fn to_text(cameras: &[Camera], image_root: &Path) -> (String, String) {
     );
     for (i, c) in cameras.iter().enumerate() {
         let id = i + 1;
-        let _ = writeln!(
-            ct,
-            "{id} PINHOLE {} {} {} {} {} {}",
-            c.width, c.height, c.fx, c.fy, c.cx, c.cy
-        );
+        match c.distortion {
+            Some(d) if d.k3 != 0.0 => {
+                let _ = writeln!(
+                    ct,
+                    "{id} FULL_OPENCV {} {} {} {} {} {} {} {} {} {} {} 0 0 0",
+                    c.width, c.height, c.fx, c.fy, c.cx, c.cy, d.k1, d.k2, d.p1, d.p2, d.k3
+                );
+            }
+            Some(d) => {
+                let _ = writeln!(
+                    ct,
+                    "{id} OPENCV {} {} {} {} {} {} {} {} {} {}",
+                    c.width, c.height, c.fx, c.fy, c.cx, c.cy, d.k1, d.k2, d.p1, d.p2
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    ct,
+                    "{id} PINHOLE {} {} {} {} {} {}",
+                    c.width, c.height, c.fx, c.fy, c.cx, c.cy
+                );
+            }
+        }
         let q = DQuat::from_mat3(&c.rotation);
         let t = c.translation;
         let rel: PathBuf = c

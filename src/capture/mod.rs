@@ -23,7 +23,7 @@ mod split;
 mod topology;
 
 pub use crate::model::{linear_to_srgb, srgb_to_linear};
-pub use camera::Photo;
+pub use camera::{Photo, distort, undistort};
 pub use error::{CaptureError, Result};
 pub use image::LinearImage;
 pub use info::CaptureInfo;

@@ -7,7 +7,7 @@
 //! `transform_matrix`; the camera looks down −Z with +Y up and +X right.
 
 use super::{CaptureError, Result};
-use crate::model::Camera;
+use crate::model::{Camera, Distortion};
 use glam::{DMat4, DVec4};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -42,22 +42,24 @@ pub struct Intrinsics {
     /// Camera model name (nerfstudio): only pinhole models are accepted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_model: Option<String>,
-    /// Distortion coefficients: any non-zero one is refused.
-    #[serde(default, skip_serializing)]
+    /// OpenCV distortion coefficients (nerfstudio's `OPENCV` model): the
+    /// photos are undistorted on load. `k4` belongs to the fisheye model
+    /// only, which is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k1: Option<f64>,
-    #[serde(default, skip_serializing)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[allow(missing_docs)]
     pub k2: Option<f64>,
-    #[serde(default, skip_serializing)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[allow(missing_docs)]
     pub k3: Option<f64>,
     #[serde(default, skip_serializing)]
     #[allow(missing_docs)]
     pub k4: Option<f64>,
-    #[serde(default, skip_serializing)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[allow(missing_docs)]
     pub p1: Option<f64>,
-    #[serde(default, skip_serializing)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[allow(missing_docs)]
     pub p2: Option<f64>,
 }
@@ -156,7 +158,7 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
             ),
         })?;
         let k = frame.intrinsics.overlay(&tf.intrinsics);
-        check_pinhole(path, &k)?;
+        let distortion = check_lens(path, &k)?;
         let (w, h) = match (k.w, k.h) {
             (Some(w), Some(h)) => (w, h),
             _ => {
@@ -224,41 +226,48 @@ pub fn read_file(path: &Path) -> Result<Vec<Camera>> {
             k.cx.unwrap_or(0.5 * w),
             k.cy.unwrap_or(0.5 * h),
         ));
+        if let Some(c) = cams.last_mut() {
+            c.distortion = distortion;
+        }
     }
     Ok(cams)
 }
 
-fn check_pinhole(path: &Path, k: &Intrinsics) -> Result<()> {
-    if let Some(model) = &k.camera_model {
-        if !matches!(
+/// The lens model's distortion (None for a pinhole), or why it is refused.
+fn check_lens(path: &Path, k: &Intrinsics) -> Result<Option<Distortion>> {
+    let refuse = |msg: String| {
+        Err(CaptureError::UnsupportedCamera {
+            path: path.to_path_buf(),
+            msg,
+        })
+    };
+    if let Some(model) = &k.camera_model
+        && !matches!(
             model.as_str(),
             "PINHOLE" | "SIMPLE_PINHOLE" | "OPENCV" | "pinhole" | "perspective"
-        ) {
-            return Err(CaptureError::UnsupportedCamera {
-                path: path.to_path_buf(),
-                msg: format!(
-                    "camera_model {model:?}: only pinhole cameras are supported; undistort the images first"
-                ),
-            });
-        }
+        )
+    {
+        return refuse(format!(
+            "camera_model {model:?}: only pinhole and OPENCV (radial-tangential) cameras are supported; undistort fisheye and other images first"
+        ));
     }
-    let coeffs = [
-        ("k1", k.k1),
-        ("k2", k.k2),
-        ("k3", k.k3),
-        ("k4", k.k4),
-        ("p1", k.p1),
-        ("p2", k.p2),
-    ];
-    if let Some((name, Some(v))) = coeffs.iter().find(|(_, v)| v.is_some_and(|v| v != 0.0)) {
-        return Err(CaptureError::UnsupportedCamera {
-            path: path.to_path_buf(),
-            msg: format!(
-                "lens distortion ({name} = {v}) is not supported: undistort the images first (e.g. COLMAP image_undistorter) and give a pinhole model"
-            ),
-        });
+    if let Some(v) = k.k4.filter(|&v| v != 0.0) {
+        return refuse(format!(
+            "k4 = {v} belongs to the fisheye model, which is not supported: undistort the images first"
+        ));
     }
-    Ok(())
+    let coeffs = [k.k1, k.k2, k.k3, k.p1, k.p2];
+    if let Some(v) = coeffs.iter().flatten().find(|v| !v.is_finite()) {
+        return refuse(format!("a distortion coefficient is not finite ({v})"));
+    }
+    let d = Distortion {
+        k1: k.k1.unwrap_or(0.0),
+        k2: k.k2.unwrap_or(0.0),
+        k3: k.k3.unwrap_or(0.0),
+        p1: k.p1.unwrap_or(0.0),
+        p2: k.p2.unwrap_or(0.0),
+    };
+    Ok((!d.is_zero()).then_some(d))
 }
 
 fn resolve_image(base: &Path, file_path: &str) -> Option<PathBuf> {
@@ -280,22 +289,38 @@ fn resolve_image(base: &Path, file_path: &str) -> Option<PathBuf> {
 pub fn to_json(cameras: &[Camera], base: &Path) -> String {
     let first = cameras.first();
     let same = |a: &Camera, b: &Camera| {
-        (a.width, a.height, a.fx, a.fy, a.cx, a.cy) == (b.width, b.height, b.fx, b.fy, b.cx, b.cy)
+        (a.width, a.height, a.fx, a.fy, a.cx, a.cy, a.distortion)
+            == (b.width, b.height, b.fx, b.fy, b.cx, b.cy, b.distortion)
+    };
+    let lens = |c: &Camera, k: Intrinsics| match c.distortion {
+        Some(d) => Intrinsics {
+            camera_model: Some("OPENCV".into()),
+            k1: Some(d.k1),
+            k2: Some(d.k2),
+            k3: Some(d.k3),
+            p1: Some(d.p1),
+            p2: Some(d.p2),
+            ..k
+        },
+        None => k,
     };
     let frames = cameras
         .iter()
         .map(|c| {
             // Frames whose intrinsics differ from the first carry their own.
             let intrinsics = match first {
-                Some(f) if !same(f, c) => Intrinsics {
-                    fl_x: Some(c.fx),
-                    fl_y: Some(c.fy),
-                    cx: Some(c.cx),
-                    cy: Some(c.cy),
-                    w: Some(c.width as f64),
-                    h: Some(c.height as f64),
-                    ..Default::default()
-                },
+                Some(f) if !same(f, c) => lens(
+                    c,
+                    Intrinsics {
+                        fl_x: Some(c.fx),
+                        fl_y: Some(c.fy),
+                        cx: Some(c.cx),
+                        cy: Some(c.cy),
+                        w: Some(c.width as f64),
+                        h: Some(c.height as f64),
+                        ..Default::default()
+                    },
+                ),
                 _ => Intrinsics::default(),
             };
             let m = c.nerf_c2w();
@@ -308,16 +333,20 @@ pub fn to_json(cameras: &[Camera], base: &Path) -> String {
             }
         })
         .collect();
+    let top = Intrinsics {
+        camera_angle_x: first.map(|c| c.fov_x()),
+        fl_x: first.map(|c| c.fx),
+        fl_y: first.map(|c| c.fy),
+        cx: first.map(|c| c.cx),
+        cy: first.map(|c| c.cy),
+        w: first.map(|c| c.width as f64),
+        h: first.map(|c| c.height as f64),
+        ..Default::default()
+    };
     let tf = Transforms {
-        intrinsics: Intrinsics {
-            camera_angle_x: first.map(|c| c.fov_x()),
-            fl_x: first.map(|c| c.fx),
-            fl_y: first.map(|c| c.fy),
-            cx: first.map(|c| c.cx),
-            cy: first.map(|c| c.cy),
-            w: first.map(|c| c.width as f64),
-            h: first.map(|c| c.height as f64),
-            ..Default::default()
+        intrinsics: match first {
+            Some(f) => lens(f, top),
+            None => top,
         },
         frames,
     };

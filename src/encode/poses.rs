@@ -246,6 +246,14 @@ fn rms(cam: &Camera, contour: &Contour, points: &[DVec3]) -> Option<f64> {
 
 /// Refines one training camera against its photo's mask.
 pub fn refine(cam: &Camera, img: &LinearImage, mesh: &Mesh, edges: &EdgeTable) -> PoseFit {
+    if !img.has_alpha {
+        // No mask, no outline to fit.
+        return PoseFit {
+            camera: cam.clone(),
+            before_px: 0.0,
+            after_px: 0.0,
+        };
+    }
     let contour = Contour::new(img);
     let centre = mesh.bounds().center().as_dvec3();
     let f = 0.5 * (cam.fx + cam.fy);

@@ -34,6 +34,63 @@ pub struct Camera {
     pub rotation: DMat3,
     /// World-to-camera translation: `x_cam = rotation · x_world + translation`.
     pub translation: DVec3,
+    /// The lens's distortion, when the photo was taken through one: readers
+    /// undistort the photo on load, so that everything else sees a pinhole
+    /// camera with these intrinsics (`None`: the photo is pinhole already).
+    pub distortion: Option<Distortion>,
+}
+
+/// OpenCV's radial–tangential (Brown–Conrady) lens model, as COLMAP's
+/// `OPENCV`, `RADIAL` and `SIMPLE_RADIAL` and nerfstudio's `k1 k2 k3 p1 p2`
+/// give it: a point at normalised coordinates (x, y) = ((u − cx) / fx,
+/// (v − cy) / fy) of the pinhole image appears in the photo at
+/// x·(1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2x²), and likewise in y
+/// with p1 and p2 swapped.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Distortion {
+    /// Radial coefficients.
+    pub k1: f64,
+    /// Radial, r⁴.
+    pub k2: f64,
+    /// Radial, r⁶.
+    pub k3: f64,
+    /// Tangential.
+    pub p1: f64,
+    /// Tangential.
+    pub p2: f64,
+}
+
+impl Distortion {
+    /// Whether every coefficient is zero (a pinhole lens).
+    pub fn is_zero(&self) -> bool {
+        *self == Distortion::default()
+    }
+
+    /// Where the lens puts normalised pinhole point (x, y).
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        (
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+
+    /// The pinhole point the lens puts at normalised (xd, yd): fixed-point
+    /// iteration, exact to 1e-12 for the displacements of real lenses.
+    pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..50 {
+            let (dx, dy) = self.distort(x, y);
+            let (ex, ey) = (dx - xd, dy - yd);
+            x -= ex;
+            y -= ey;
+            if ex.abs().max(ey.abs()) < 1e-12 {
+                break;
+            }
+        }
+        (x, y)
+    }
 }
 
 /// NeRF cameras look down −Z with +Y up; ours look down +Z with +Y down.
@@ -120,6 +177,7 @@ impl Camera {
             cy,
             rotation,
             translation,
+            distortion: None,
         }
     }
 
@@ -175,6 +233,7 @@ impl Camera {
             cy: 0.5 * height as f64,
             rotation,
             translation: -(rotation * eye),
+            distortion: None,
         }
     }
 

@@ -17,7 +17,7 @@ mod disc;
 mod lattice;
 mod light_field;
 
-pub use camera::{Camera, reprojection_rms};
+pub use camera::{Camera, Distortion, reprojection_rms};
 pub use colour::{linear_to_srgb, rgb_to_ycrcb, srgb_to_linear, ycrcb_to_rgb};
 pub use disc::{disc_cells, disc_sources, expand_disc, view_coords, view_taps};
 pub use lattice::{texel_barycentrics, texel_count, texel_index, texel_taps};

@@ -8,9 +8,9 @@ use super::flaws::{self, Development};
 use super::run::FlawReport;
 use super::scene::{Exposure, MeshError, PoseError, SensorNoise};
 use super::{Result, SimulateError};
-use crate::capture::{self, Capture, LinearImage, linear_to_srgb};
+use crate::capture::{self, Capture, LinearImage, Photo, linear_to_srgb};
 use crate::fsio::write_atomic;
-use crate::model::Camera;
+use crate::model::{Camera, Distortion};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -25,6 +25,9 @@ pub struct Flaws {
     pub sensor_noise: Option<SensorNoise>,
     /// Write a coarser or displaced mesh.
     pub mesh_error: Option<MeshError>,
+    /// Retake the training photos through a lens with this distortion, and
+    /// write its coefficients with them.
+    pub lens: Option<Distortion>,
 }
 
 impl Flaws {
@@ -36,6 +39,12 @@ impl Flaws {
             self.sensor_noise.as_ref().map(SensorNoise::check),
             self.mesh_error.as_ref().map(MeshError::check),
         ];
+        if let Some(d) = &self.lens {
+            let c = [d.k1, d.k2, d.k3, d.p1, d.p2];
+            if c.iter().any(|v| !v.is_finite() || v.abs() > 1.0) {
+                return Err("lens: every coefficient must be finite and within ±1".into());
+            }
+        }
         checks
             .into_iter()
             .flatten()
@@ -122,6 +131,22 @@ pub fn degrade_capture(
     let devs: Vec<Development> = (0..train.len())
         .map(|i| Development::new(flaws_.exposure.as_ref(), flaws_.sensor_noise.as_ref(), i))
         .collect();
+    // A photo written anew is written undistorted, or through the new lens;
+    // one copied keeps its lens.
+    let rewritten: Vec<bool> = devs
+        .iter()
+        .map(|d| d.exposed() || d.noisy() || flaws_.lens.is_some())
+        .collect();
+    let written_train: Vec<Camera> = written_train
+        .into_iter()
+        .zip(&rewritten)
+        .map(|(mut c, &new)| {
+            if new {
+                c.distortion = flaws_.lens.filter(|d| !d.is_zero());
+            }
+            c
+        })
+        .collect();
     if flaws_.exposure.is_some() {
         report.gains = devs.iter().map(|d| d.gain).collect();
     }
@@ -130,8 +155,8 @@ pub fn degrade_capture(
         .train
         .iter()
         .zip(&train)
-        .zip(&devs)
-        .map(|((from, to), d)| (from, to, (d.exposed() || d.noisy()).then_some(d)))
+        .zip(devs.iter().zip(&rewritten))
+        .map(|((from, to), (d, &new))| (from, to, new.then_some(d)))
         .chain(capture.test.iter().zip(&test).map(|(f, t)| (f, t, None)))
         .collect();
     jobs.par_iter()
@@ -149,7 +174,12 @@ pub fn degrade_capture(
                     }
                 }
                 Some(d) => {
-                    let img = LinearImage::read(&from.image_path)?;
+                    // The photo as the capture's camera sees it (undistorted
+                    // if its lens distorts), through the new lens, developed.
+                    let mut img = from.load_image()?;
+                    if let Some(lens) = &flaws_.lens {
+                        img = capture::distort(from, lens, &img);
+                    }
                     write_atomic(&to.image_path, &encode(&img, Some(d))?)?;
                 }
             }

@@ -242,6 +242,10 @@ pub(crate) struct DegradeArgs {
     /// Move each written vertex along its normal by this share of the bounding radius (σ).
     #[arg(long)]
     pub(crate) mesh_displace: Option<f32>,
+    /// Retake the training photos through an OpenCV lens: k1,k2,p1,p2[,k3] (written
+    /// with them, as nerfstudio's keys).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) lens: Option<Vec<f64>>,
     /// Seed of every draw.
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,

@@ -128,6 +128,17 @@ fn run_capture_degrade(a: &cli::DegradeArgs) -> Result<()> {
             read: a.noise_read,
             seed: a.seed,
         }),
+        lens: match a.lens.as_deref() {
+            None => None,
+            Some(k) if k.len() == 4 || k.len() == 5 => Some(lfm::model::Distortion {
+                k1: k[0],
+                k2: k[1],
+                p1: k[2],
+                p2: k[3],
+                k3: k.get(4).copied().unwrap_or(0.0),
+            }),
+            Some(k) => anyhow::bail!("--lens takes k1,k2,p1,p2[,k3]: got {} numbers", k.len()),
+        },
         mesh_error: (a.mesh_keep.is_some() || a.mesh_displace.is_some()).then(|| {
             simulate::MeshError {
                 keep: a.mesh_keep.unwrap_or(1.0),
