@@ -233,3 +233,38 @@ fn a_capture_through_an_opencv_lens_encodes_as_the_pinhole_one() {
         "{through} dB through the lens, {pinhole} pinhole"
     );
 }
+
+#[test]
+fn the_diagnosis_sees_pose_error_and_exposure_spread() {
+    let (a, b, c) = (util::tmp(), util::tmp(), util::tmp());
+    let clean = Capture::open(&capture(a.path(), &scene("", "")).0).unwrap();
+    let posed = scene(
+        r#""pose_error""#,
+        "\n[pose_error]\npixels = 2.0\nseed = 3\n",
+    );
+    let posed = Capture::open(&capture(b.path(), &posed).0).unwrap();
+    let exposed = scene(r#""exposure""#, "\n[exposure]\nspread = 0.25\nseed = 4\n");
+    let exposed = Capture::open(&capture(c.path(), &exposed).0).unwrap();
+    let (d0, d1, d2) = (
+        lfm::encode::diagnose(&clean).unwrap(),
+        lfm::encode::diagnose(&posed).unwrap(),
+        lfm::encode::diagnose(&exposed).unwrap(),
+    );
+    assert!(
+        d1.outline_px > 2.0 * d0.outline_px,
+        "{} vs {}",
+        d1.outline_px,
+        d0.outline_px
+    );
+    assert!(d1.pose_correction_px > 1.0, "{}", d1.pose_correction_px);
+    assert!(
+        d0.exposure_log_spread < 0.1 && d2.exposure_log_spread > 0.15,
+        "{d0:?} {d2:?}"
+    );
+    assert_eq!(d1.outline_worst.len(), 3);
+    let text = d1.to_string();
+    assert!(
+        text.contains("silhouettes") && text.contains(&d1.outline_worst[0].photo),
+        "{text}"
+    );
+}

@@ -12,6 +12,7 @@
 
 mod coarse;
 mod codebook;
+mod diagnose;
 mod element;
 mod encoded;
 mod error;
@@ -31,6 +32,7 @@ mod view_resample;
 pub mod views;
 pub mod visibility;
 
+pub use diagnose::{DISAGREE, Diagnosis, Named, diagnose};
 pub use encoded::{EncodeReport, Encoded, RowError, Timings};
 pub use error::{EncodeError, Result};
 pub use options::{

@@ -314,7 +314,29 @@ fn run_capture_info(dir: &Path, json: bool) -> Result<()> {
             100.0 * info.mask_coverage.unwrap_or(0.0)
         );
     }
-    emit(json, &info)?;
+    // What the encoder will fight: its sampling stage, summarised.
+    let flaws = lfm::encode::diagnose(&capture);
+    if json {
+        let mut v = serde_json::to_value(&info)?;
+        if let serde_json::Value::Object(m) = &mut v {
+            m.insert(
+                "flaws".into(),
+                match &flaws {
+                    Ok(d) => serde_json::to_value(d)?,
+                    Err(e) => serde_json::json!({ "error": e.to_string() }),
+                },
+            );
+        }
+        let mut stdout = std::io::stdout().lock();
+        serde_json::to_writer_pretty(&mut stdout, &v)?;
+        writeln!(stdout)?;
+    } else {
+        emit(false, &info)?;
+        match &flaws {
+            Ok(d) => println!("{d}"),
+            Err(e) => println!("flaws: not measured ({e})"),
+        }
+    }
     Ok(())
 }
 
