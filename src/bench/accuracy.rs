@@ -368,11 +368,51 @@ pub fn run(
         .sum();
     let photo_files = capture.train_photo_bytes()?;
     let mut notes = Vec::new();
-    let mut lumigraphs: Vec<(String, u64, Lumigraph)> = vec![(
-        "ulr".into(),
+    // Each baseline is scored as soon as it is built and then dropped: a
+    // lumigraph holds every photo decoded, and holding the dozen of them at
+    // once took 5 GB on the demo.
+    let mut score = |name: &str, bytes: u64, ulr: Option<&Lumigraph>| {
+        let (mut sse, mut ssim) = (Sse::default(), Sse::default());
+        let mut shade_s = 0.0;
+        for (i, (cam, photo)) in test.iter().zip(&photos).enumerate() {
+            let gb = GBuffer::new(geom, &bvh, cam);
+            let t = Instant::now();
+            let img = match ulr {
+                None => render_texture(&gb, geom, &texels),
+                Some(ulr) => ulr.render(&gb, geom, &bvh, cam),
+            };
+            shade_s += t.elapsed().as_secs_f64();
+            image_sse(&img, photo, &mut sse);
+            image_ssim(&img, photo, &mut ssim);
+            if i == 0 && (name == "texture" || name == "ulr") {
+                images.push((name.to_string(), img));
+            }
+        }
+        rows.push(Row {
+            variant: name.to_string(),
+            k: 0,
+            mean_y_terms: 0.0,
+            image_psnr_db: sse.psnr(),
+            ssim: ssim.sum / ssim.count.max(1) as f64,
+            approx_psnr_normal_db: f64::NAN,
+            approx_psnr_highlight_db: f64::NAN,
+            bytes,
+            compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
+            // What a reader fetches: the photos' files (ulr), their encoded
+            // files (ulr-CODEC-qQ), with the mesh; a texture has no file.
+            archive_bytes: if ulr.is_some() { bytes } else { 0 },
+            encode_seconds: if name == "texture" { sampling } else { 0.0 },
+            view_resampling_seconds: 0.0,
+            factoring_seconds: 0.0,
+            render_ms_per_frame: 1e3 * shade_s / n_views,
+        });
+    };
+    score("texture", tex_bytes, None);
+    score(
+        "ulr",
         photo_files + mesh_bytes,
-        Lumigraph::new(capture, 4)?,
-    )];
+        Some(&Lumigraph::new(capture, 4)?),
+    );
     let codecs: Vec<PhotoCodec> = PhotoCodec::ALL
         .into_iter()
         .filter(|c| c.available())
@@ -392,11 +432,11 @@ pub fn run(
         let Some(inputs) = &inputs else { break };
         for &q in codec.qualities(a.quick) {
             let (sizes, decoded) = inputs.ship(codec, q)?;
-            lumigraphs.push((
-                format!("ulr-{}-q{q}", codec.name()),
+            score(
+                &format!("ulr-{}-q{q}", codec.name()),
                 sizes.iter().sum::<u64>() + mesh_bytes,
-                Lumigraph::from_photos(&capture.train, &decoded, 4),
-            ));
+                Some(&Lumigraph::from_photos(&capture.train, &decoded, 4)),
+            );
             // The progressive alternative to a light field: the first n
             // AVIF photos as they would stream (the capture's order), the
             // lumigraph of what has arrived.
@@ -408,53 +448,18 @@ pub fn run(
                     &[all / 16, all / 8, all / 4, all / 2]
                 };
                 for &n in firsts.iter().filter(|&&n| n >= 4) {
-                    lumigraphs.push((
-                        format!("ulr-avif-q50-first{n}"),
+                    score(
+                        &format!("ulr-avif-q50-first{n}"),
                         sizes[..n].iter().sum::<u64>() + mesh_bytes,
-                        Lumigraph::from_photos(&capture.train[..n], &decoded[..n], 4),
-                    ));
+                        Some(&Lumigraph::from_photos(
+                            &capture.train[..n],
+                            &decoded[..n],
+                            4,
+                        )),
+                    );
                 }
             }
         }
-    }
-    let mut baselines: Vec<(String, u64, Option<&Lumigraph>)> =
-        vec![("texture".into(), tex_bytes, None)];
-    baselines.extend(lumigraphs.iter().map(|(n, b, l)| (n.clone(), *b, Some(l))));
-    for (name, bytes, ulr) in baselines {
-        let (mut sse, mut ssim) = (Sse::default(), Sse::default());
-        let mut shade_s = 0.0;
-        for (i, (cam, photo)) in test.iter().zip(&photos).enumerate() {
-            let gb = GBuffer::new(geom, &bvh, cam);
-            let t = Instant::now();
-            let img = match ulr {
-                None => render_texture(&gb, geom, &texels),
-                Some(ulr) => ulr.render(&gb, geom, &bvh, cam),
-            };
-            shade_s += t.elapsed().as_secs_f64();
-            image_sse(&img, photo, &mut sse);
-            image_ssim(&img, photo, &mut ssim);
-            if i == 0 && (name == "texture" || name == "ulr") {
-                images.push((name.to_string(), img));
-            }
-        }
-        rows.push(Row {
-            variant: name.clone(),
-            k: 0,
-            mean_y_terms: 0.0,
-            image_psnr_db: sse.psnr(),
-            ssim: ssim.sum / ssim.count.max(1) as f64,
-            approx_psnr_normal_db: f64::NAN,
-            approx_psnr_highlight_db: f64::NAN,
-            bytes,
-            compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
-            // What a reader fetches: the photos' files (ulr), their encoded
-            // files (ulr-CODEC-qQ), with the mesh; a texture has no file.
-            archive_bytes: if ulr.is_some() { bytes } else { 0 },
-            encode_seconds: if name == "texture" { sampling } else { 0.0 },
-            view_resampling_seconds: 0.0,
-            factoring_seconds: 0.0,
-            render_ms_per_frame: 1e3 * shade_s / n_views,
-        });
     }
     let mut files = Vec::new();
     if let (Some(cam), Some(photo)) = (test.first(), photos.first()) {
