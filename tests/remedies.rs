@@ -121,17 +121,21 @@ fn exposure_compensation_finds_the_drawn_gains() {
     }
 }
 
+/// Every other training photo of the teapot: the capture's order leaves
+/// whole sides unseen until late, so its first half would not cover it.
+fn half_teapot() -> Option<Capture> {
+    let mut cap = Capture::open(&util::shared_capture("teapot")?).unwrap();
+    cap.train = cap.train.into_iter().step_by(2).collect();
+    Some(cap)
+}
+
 /// Half the teapot's training photos, re-exposed (a 25 % spread), encoded at K = 1
 /// with and without the compensation.
 #[test]
 fn exposure_compensation_recovers_the_loss_on_a_reduced_teapot() {
-    let Some(path) = util::shared_capture("teapot") else {
+    let Some(cap) = half_teapot() else {
         return;
     };
-    let mut cap = Capture::open(&path).unwrap();
-    // Every other photo: the capture's order leaves whole sides unseen
-    // until late, so its first half would not cover the teapot.
-    cap.train = cap.train.into_iter().step_by(2).collect();
     let dir = util::tmp();
     let flaws = simulate::Flaws {
         exposure: Some(simulate::Exposure {
@@ -194,11 +198,9 @@ fn a_capture_with_every_flaw_encodes_with_both_remedies_and_names_its_worst_phot
 /// each photo once more than a real lens would.
 #[test]
 fn a_capture_through_an_opencv_lens_encodes_as_the_pinhole_one() {
-    let Some(path) = util::shared_capture("teapot") else {
+    let Some(cap) = half_teapot() else {
         return;
     };
-    let mut cap = Capture::open(&path).unwrap();
-    cap.train = cap.train.into_iter().step_by(2).collect();
     let dir = util::tmp();
     let flaws = simulate::Flaws {
         lens: Some(lfm::model::Distortion {

@@ -235,19 +235,12 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
         }
         fits.extend(fit);
     }
-    let step = (capture.mesh.positions.len() / 4000).max(1);
-    let pts: Vec<Vec3> = capture
-        .mesh
-        .positions
-        .iter()
-        .step_by(step)
-        .copied()
-        .collect();
+    let pts = &capture.mesh.positions;
     let pose_fits: Vec<PoseCorrection> = fits
         .iter()
         .zip(cams)
         .map(|(f, c)| PoseCorrection {
-            moved_px: crate::model::reprojection_rms(c, &f.camera, &pts),
+            moved_px: crate::model::reprojection_rms(c, &f.camera, pts),
             outline_before_px: f.before_px,
             outline_after_px: f.after_px,
         })

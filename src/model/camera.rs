@@ -101,10 +101,13 @@ const FLIP_YZ: DMat3 = DMat3::from_cols(
 );
 
 /// RMS distance in pixels between where cameras `a` and `b` put the
-/// points in front of both (a pose error or correction, measured).
+/// points in front of both (a pose error or correction, measured), over at
+/// most some 4,000 of them evenly strided (a mesh's vertices: more change
+/// the figure by nothing that matters).
 pub fn reprojection_rms(a: &Camera, b: &Camera, points: &[glam::Vec3]) -> f64 {
+    let step = (points.len() / 4000).max(1);
     let (mut s, mut n) = (0.0, 0usize);
-    for p in points {
+    for p in points.iter().step_by(step) {
         let p = p.as_dvec3();
         if let (Some(x), Some(y)) = (a.project(p), b.project(p)) {
             s += (x - y).length_squared();

@@ -5,7 +5,7 @@
 //! capture; the test views are copied unchanged.
 
 use super::flaws::{self, Development};
-use super::run::FlawReport;
+use super::run::{FlawReport, check_output, publish, stage, write_layout};
 use super::scene::{Exposure, MeshError, PoseError, SensorNoise};
 use super::{Result, SimulateError};
 use crate::capture::{self, Capture, LinearImage, Photo, linear_to_srgb};
@@ -67,29 +67,9 @@ pub fn degrade_capture(
         path: out.to_path_buf(),
         msg,
     };
-    if out.exists() && !force {
-        let empty = std::fs::read_dir(out)
-            .map(|mut d| d.next().is_none())
-            .unwrap_or(false);
-        if !empty {
-            return Err(out_err("already exists; pass --force to replace it".into()));
-        }
-    }
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent)
-        .map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".lfm-degrade-")
-        .tempdir_in(&parent)
-        .map_err(|e| out_err(format!("cannot create a temporary folder beside it: {e}")))?;
+    check_output(out, force)?;
+    let tmp = stage(out, ".lfm-degrade-")?;
     let root = tmp.path();
-    for sub in ["train", "test"] {
-        std::fs::create_dir(root.join(sub))
-            .map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
-    }
     let mut report = FlawReport::default();
     let placed = |cams: &[Camera], sub: &str| -> Vec<Camera> {
         cams.iter()
@@ -105,25 +85,8 @@ pub fn degrade_capture(
     let test = placed(&capture.test, "test");
     let written_train: Vec<Camera> = match &flaws_.pose_error {
         Some(p) => {
-            let centre = capture.mesh.bounds().center().as_dvec3();
-            let cams: Vec<Camera> = train
-                .iter()
-                .enumerate()
-                .map(|(i, c)| flaws::perturb(c, centre, p, i))
-                .collect();
-            let step = (capture.mesh.positions.len() / 4000).max(1);
-            let pts: Vec<glam::Vec3> = capture
-                .mesh
-                .positions
-                .iter()
-                .step_by(step)
-                .copied()
-                .collect();
-            report.reprojection_px = train
-                .iter()
-                .zip(&cams)
-                .map(|(a, b)| crate::model::reprojection_rms(a, b, &pts))
-                .collect();
+            let (cams, px) = flaws::perturb_all(&train, &capture.mesh, p);
+            report.reprojection_px = px;
             cams
         }
         None => train.clone(),
@@ -193,26 +156,11 @@ pub fn degrade_capture(
         }
         None => capture.mesh.clone(),
     };
-    write_atomic(&root.join("mesh.obj"), capture::write_obj(&mesh).as_bytes())?;
-    write_atomic(
-        &root.join("transforms_train.json"),
-        capture::nerf::to_json(&written_train, root).as_bytes(),
-    )?;
-    write_atomic(
-        &root.join("transforms_test.json"),
-        capture::nerf::to_json(&test, root).as_bytes(),
-    )?;
+    write_layout(root, &mesh, &written_train, &test)?;
     // The truth beside the flawed files, for measuring a remedy against it.
     let truth = serde_json::to_string_pretty(&report).map_err(|e| out_err(e.to_string()))?;
     write_atomic(&root.join("flaws.json"), truth.as_bytes())?;
-    let kept = tmp.keep();
-    if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| out_err(format!("cannot replace it: {e}")))?;
-    }
-    std::fs::rename(&kept, out).map_err(|e| {
-        let _ = std::fs::remove_dir_all(&kept);
-        out_err(format!("cannot move the finished capture into place: {e}"))
-    })?;
+    publish(tmp, out)?;
     Ok(report)
 }
 

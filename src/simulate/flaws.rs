@@ -178,6 +178,23 @@ pub(super) fn perturb(cam: &Camera, centre: DVec3, p: &PoseError, index: usize) 
     out
 }
 
+/// Every training camera as written under the pose error, and each one's
+/// RMS reprojection error over the mesh's vertices.
+pub(super) fn perturb_all(train: &[Camera], mesh: &Mesh, p: &PoseError) -> (Vec<Camera>, Vec<f64>) {
+    let centre = mesh.bounds().center().as_dvec3();
+    let cams: Vec<Camera> = train
+        .iter()
+        .enumerate()
+        .map(|(i, c)| perturb(c, centre, p, i))
+        .collect();
+    let px = train
+        .iter()
+        .zip(&cams)
+        .map(|(a, b)| crate::model::reprojection_rms(a, b, &mesh.positions))
+        .collect();
+    (cams, px)
+}
+
 /// The mesh the capture carries under `mesh_error`: decimated to `keep` of
 /// its triangles, then each vertex moved along its normal.
 pub(super) fn degrade(mesh: &Mesh, m: &MeshError) -> Mesh {

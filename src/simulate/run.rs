@@ -189,6 +189,82 @@ pub fn build_mesh(scene: &Scene, scene_dir: &Path) -> Result<Mesh> {
     Ok(shapes::to_mesh(pos, tris))
 }
 
+/// Refuses an output folder that holds something, unless `force`.
+pub(super) fn check_output(out: &Path, force: bool) -> Result<()> {
+    if out.exists() && !force {
+        let empty = std::fs::read_dir(out)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if !empty {
+            return Err(SimulateError::Output {
+                path: out.to_path_buf(),
+                msg: "already exists; pass --force to replace it".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A temporary folder beside `out`, with `train/` and `test/`, where a
+/// capture is written before [`publish`] moves it into place.
+pub(super) fn stage(out: &Path, prefix: &str) -> Result<tempfile::TempDir> {
+    let out_err = |msg: String| SimulateError::Output {
+        path: out.to_path_buf(),
+        msg,
+    };
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent)
+        .map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(prefix)
+        .tempdir_in(&parent)
+        .map_err(|e| out_err(format!("cannot create a temporary folder beside it: {e}")))?;
+    for sub in ["train", "test"] {
+        std::fs::create_dir(tmp.path().join(sub))
+            .map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
+    }
+    Ok(tmp)
+}
+
+/// Writes a NeRF capture's mesh and transforms into `root` (the photos are
+/// the caller's).
+pub(super) fn write_layout(
+    root: &Path,
+    mesh: &Mesh,
+    train: &[crate::model::Camera],
+    test: &[crate::model::Camera],
+) -> Result<()> {
+    write_atomic(&root.join("mesh.obj"), capture::write_obj(mesh).as_bytes())?;
+    write_atomic(
+        &root.join("transforms_train.json"),
+        capture::nerf::to_json(train, root).as_bytes(),
+    )?;
+    write_atomic(
+        &root.join("transforms_test.json"),
+        capture::nerf::to_json(test, root).as_bytes(),
+    )?;
+    Ok(())
+}
+
+/// Moves a finished capture into place at `out` (replacing what is there).
+pub(super) fn publish(tmp: tempfile::TempDir, out: &Path) -> Result<()> {
+    let out_err = |msg: String| SimulateError::Output {
+        path: out.to_path_buf(),
+        msg,
+    };
+    let kept = tmp.keep();
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| out_err(format!("cannot replace it: {e}")))?;
+    }
+    std::fs::rename(&kept, out).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&kept);
+        out_err(format!("cannot move the finished capture into place: {e}"))
+    })
+}
+
 /// Runs a scene and writes the capture to `out`: `mesh.obj`,
 /// `transforms_{train,test}.json`, `{train,test}/r_NNN.png` and `scene.toml`
 /// (the scene text as given). The folder appears only once complete.
@@ -204,30 +280,10 @@ pub fn simulate(
         path: out.to_path_buf(),
         msg,
     };
-    if out.exists() && !opts.force {
-        let empty = std::fs::read_dir(out)
-            .map(|mut d| d.next().is_none())
-            .unwrap_or(false);
-        if !empty {
-            return Err(out_err("already exists; pass --force to replace it".into()));
-        }
-    }
+    check_output(out, opts.force)?;
     let mesh = build_mesh(scene, scene_dir)?;
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent)
-        .map_err(|e| out_err(format!("cannot create the parent folder: {e}")))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".lfm-simulate-")
-        .tempdir_in(&parent)
-        .map_err(|e| out_err(format!("cannot create a temporary folder beside it: {e}")))?;
+    let tmp = stage(out, ".lfm-simulate-")?;
     let root = tmp.path();
-    for sub in ["train", "test"] {
-        std::fs::create_dir(root.join(sub))
-            .map_err(|e| out_err(format!("cannot create {sub}/: {e}")))?;
-    }
     let (train, test) = rig_cameras(scene, root);
     let mut renderer = Renderer::new(scene, &mesh);
     renderer.timed = opts.timed;
@@ -242,20 +298,8 @@ pub fn simulate(
     let t = Instant::now();
     let written_train = match &scene.pose_error {
         Some(p) => {
-            let centre = mesh.bounds().center().as_dvec3();
-            let cams: Vec<crate::model::Camera> = train
-                .iter()
-                .enumerate()
-                .map(|(i, c)| flaws::perturb(c, centre, p, i))
-                .collect();
-            // Reprojection over at most ~4000 of the mesh's vertices.
-            let step = (mesh.positions.len() / 4000).max(1);
-            let pts: Vec<glam::Vec3> = mesh.positions.iter().step_by(step).copied().collect();
-            flaw_report.reprojection_px = train
-                .iter()
-                .zip(&cams)
-                .map(|(a, b)| crate::model::reprojection_rms(a, b, &pts))
-                .collect();
+            let (cams, px) = flaws::perturb_all(&train, &mesh, p);
+            flaw_report.reprojection_px = px;
             cams
         }
         None => train.clone(),
@@ -307,28 +351,15 @@ pub fn simulate(
     for r in results {
         stats.add(&r?);
     }
-    write_atomic(
-        &root.join("mesh.obj"),
-        capture::write_obj(written_mesh.as_ref().unwrap_or(&mesh)).as_bytes(),
-    )?;
-    write_atomic(
-        &root.join("transforms_train.json"),
-        capture::nerf::to_json(&written_train, root).as_bytes(),
-    )?;
-    write_atomic(
-        &root.join("transforms_test.json"),
-        capture::nerf::to_json(&test, root).as_bytes(),
+    write_layout(
+        root,
+        written_mesh.as_ref().unwrap_or(&mesh),
+        &written_train,
+        &test,
     )?;
     write_atomic(&root.join("scene.toml"), scene_text.as_bytes())?;
 
-    let kept = tmp.keep();
-    if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| out_err(format!("cannot replace it: {e}")))?;
-    }
-    std::fs::rename(&kept, out).map_err(|e| {
-        let _ = std::fs::remove_dir_all(&kept);
-        out_err(format!("cannot move the finished capture into place: {e}"))
-    })?;
+    publish(tmp, out)?;
     let mut effects = scene.effects.clone();
     effects.sort();
     effects.dedup();
