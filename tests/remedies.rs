@@ -38,9 +38,13 @@ fn opts(exposure: bool, refine_poses: bool) -> Options {
     o
 }
 
+/// Image PSNR of the test views at K = `o.terms.k`.
 fn psnr(cap: &Capture, o: &Options) -> f64 {
     let enc = encode(cap, o).unwrap();
-    eval_model(cap, &enc.model, &[(2, 0)], None).unwrap().terms[0].image_psnr_db
+    eval_model(cap, &enc.model, &[(o.terms.k, 0)], None)
+        .unwrap()
+        .terms[0]
+        .image_psnr_db
 }
 
 #[test]
@@ -150,10 +154,11 @@ fn exposure_compensation_recovers_the_loss_on_a_reduced_teapot() {
     simulate::degrade_capture(&cap, &out, &flaws, false).unwrap();
     let flawed = Capture::open(&out).unwrap();
     let k1 = |cap: &Capture, exposure: bool| {
-        let mut o = opts(exposure, false);
-        o.terms = TermOptions::with_k(1);
-        let enc = encode(cap, &o).unwrap();
-        eval_model(cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db
+        let o = Options {
+            terms: TermOptions::with_k(1),
+            ..opts(exposure, false)
+        };
+        psnr(cap, &o)
     };
     let clean = k1(&cap, false);
     let lost = k1(&flawed, false);
@@ -226,8 +231,7 @@ fn a_capture_through_an_opencv_lens_encodes_as_the_pinhole_one() {
             terms: TermOptions::with_k(1),
             ..Default::default()
         };
-        let enc = encode(cap, &o).unwrap();
-        eval_model(cap, &enc.model, &[(1, 0)], None).unwrap().terms[0].image_psnr_db
+        psnr(cap, &o)
     };
     let (pinhole, through) = (k1(&cap), k1(&lens));
     assert!(

@@ -86,6 +86,15 @@ impl Mesh {
         Aabb { min, max }
     }
 
+    /// The largest distance of a vertex from the bounding box's centre.
+    pub fn radius(&self) -> f32 {
+        let c = self.bounds().center();
+        self.positions
+            .iter()
+            .map(|p| (*p - c).length())
+            .fold(0.0, f32::max)
+    }
+
     /// Area of triangle `t`, computed in double precision.
     pub fn triangle_area(&self, t: usize) -> f64 {
         let [a, b, c] = self.corners(t);

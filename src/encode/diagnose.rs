@@ -97,9 +97,8 @@ fn summarise(capture: &Capture, s: &Sampled) -> Diagnosis {
         if list.len() < 2 {
             continue;
         }
-        let tri = s.mesh.triangles[t];
-        let [a, b, c] = tri.map(|i| s.mesh.positions[i as usize].as_dvec3());
-        let area = 0.5 * (b - a).cross(c - a).length();
+        let area = s.mesh.triangle_area(t);
+        let [a, b, c] = s.mesh.corners(t);
         let centroid = (a + b + c) / 3.0;
         let dirs: Vec<glam::DVec3> = list
             .iter()

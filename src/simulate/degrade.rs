@@ -6,7 +6,7 @@
 
 use super::flaws::{self, Development};
 use super::run::{FlawReport, check_output, publish, stage, write_layout};
-use super::scene::{Exposure, MeshError, PoseError, SensorNoise};
+use super::scene::{Exposure, MeshError, PoseError, SensorNoise, check_flaws};
 use super::{Result, SimulateError};
 use crate::capture::{self, Capture, LinearImage, Photo, linear_to_srgb};
 use crate::fsio::write_atomic;
@@ -33,23 +33,18 @@ pub struct Flaws {
 impl Flaws {
     /// Whether every strength is in range; the message says what is not.
     pub fn check(&self) -> std::result::Result<(), String> {
-        let checks = [
-            self.pose_error.as_ref().map(PoseError::check),
-            self.exposure.as_ref().map(Exposure::check),
-            self.sensor_noise.as_ref().map(SensorNoise::check),
-            self.mesh_error.as_ref().map(MeshError::check),
-        ];
         if let Some(d) = &self.lens {
             let c = [d.k1, d.k2, d.k3, d.p1, d.p2];
             if c.iter().any(|v| !v.is_finite() || v.abs() > 1.0) {
                 return Err("lens: every coefficient must be finite and within ±1".into());
             }
         }
-        checks
-            .into_iter()
-            .flatten()
-            .find(|c| c.is_err())
-            .unwrap_or(Ok(()))
+        check_flaws(
+            self.pose_error.as_ref(),
+            self.exposure.as_ref(),
+            self.sensor_noise.as_ref(),
+            self.mesh_error.as_ref(),
+        )
     }
 }
 

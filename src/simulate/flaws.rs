@@ -13,7 +13,7 @@ use glam::{DMat3, DVec3, Vec3};
 
 /// SplitMix64: a counter-based generator, so that every photo and pixel
 /// draws the same numbers whatever thread renders it.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Draws(u64);
 
 impl Draws {
@@ -54,18 +54,6 @@ pub struct Development {
     pub gain: [f32; 3],
     vignetting: f32,
     noise: Option<(f32, f32, Draws)>,
-}
-
-impl std::fmt::Debug for Draws {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("Draws")
-    }
-}
-
-impl PartialEq for Draws {
-    fn eq(&self, o: &Draws) -> bool {
-        self.0 == o.0
-    }
 }
 
 impl Development {
@@ -206,14 +194,7 @@ pub(super) fn degrade(mesh: &Mesh, m: &MeshError) -> Mesh {
     };
     if m.displace > 0.0 {
         let normals = area_weighted_normals(&positions, &triangles);
-        let bb = mesh.bounds();
-        let c = bb.center();
-        let radius = mesh
-            .positions
-            .iter()
-            .map(|p| (*p - c).length())
-            .fold(0.0, f32::max);
-        let sd = m.displace * radius;
+        let sd = m.displace * mesh.radius();
         for (i, (p, n)) in positions.iter_mut().zip(&normals).enumerate() {
             let mut d = Draws::new(m.seed, 3, i as u64);
             *p += *n * (sd * d.normal() as f32);

@@ -56,19 +56,19 @@ pub struct FlawReport {
     pub mesh_triangles: Option<usize>,
 }
 
-fn rms(v: impl Iterator<Item = f64>) -> (f64, usize) {
+fn rms(v: impl Iterator<Item = f64>) -> f64 {
     let (mut s, mut n) = (0.0, 0);
     for x in v {
         s += x * x;
         n += 1;
     }
-    (if n > 0 { (s / n as f64).sqrt() } else { 0.0 }, n)
+    if n > 0 { (s / n as f64).sqrt() } else { 0.0 }
 }
 
 impl std::fmt::Display for FlawReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if !self.reprojection_px.is_empty() {
-            let (r, _) = rms(self.reprojection_px.iter().copied());
+            let r = rms(self.reprojection_px.iter().copied());
             let (worst, at) = self
                 .reprojection_px
                 .iter()
@@ -84,7 +84,7 @@ impl std::fmt::Display for FlawReport {
                 .gains
                 .iter()
                 .map(|g| ((g[0] + g[1] + g[2]) as f64 / 3.0).ln());
-            let (spread, _) = rms(logs);
+            let spread = rms(logs);
             let lo = self
                 .gains
                 .iter()
@@ -173,14 +173,8 @@ pub fn build_mesh(scene: &Scene, scene_dir: &Path) -> Result<Mesh> {
         MeshSpec::File { path, normalize } => {
             let mut mesh = Mesh::read(&scene_dir.join(path))?;
             if *normalize {
-                let bb = mesh.bounds();
-                let c = bb.center();
-                let r = mesh
-                    .positions
-                    .iter()
-                    .map(|p| (*p - c).length())
-                    .fold(0.0, f32::max)
-                    .max(1e-12);
+                let c = mesh.bounds().center();
+                let r = mesh.radius().max(1e-12);
                 mesh.positions.iter_mut().for_each(|p| *p = (*p - c) / r);
             }
             return Ok(mesh);

@@ -77,6 +77,20 @@ pub struct Exposure {
     pub seed: u64,
 }
 
+/// Whether every flaw given is in range; the message names the first that
+/// is not (for scene files and `lfm capture degrade` alike).
+pub fn check_flaws(
+    pose_error: Option<&PoseError>,
+    exposure: Option<&Exposure>,
+    sensor_noise: Option<&SensorNoise>,
+    mesh_error: Option<&MeshError>,
+) -> std::result::Result<(), String> {
+    pose_error.map_or(Ok(()), PoseError::check)?;
+    exposure.map_or(Ok(()), Exposure::check)?;
+    sensor_noise.map_or(Ok(()), SensorNoise::check)?;
+    mesh_error.map_or(Ok(()), MeshError::check)
+}
+
 fn non_negative(x: f32) -> bool {
     x.is_finite() && x >= 0.0
 }
@@ -489,13 +503,12 @@ impl Scene {
                 return bad(format!("[{n}] is set but effects does not list \"{n}\""));
             }
         }
-        let checks = [
-            self.pose_error.as_ref().map(PoseError::check),
-            self.exposure.as_ref().map(Exposure::check),
-            self.sensor_noise.as_ref().map(SensorNoise::check),
-            self.mesh_error.as_ref().map(MeshError::check),
-        ];
-        if let Some(Err(msg)) = checks.into_iter().flatten().find(|c| c.is_err()) {
+        if let Err(msg) = check_flaws(
+            self.pose_error.as_ref(),
+            self.exposure.as_ref(),
+            self.sensor_noise.as_ref(),
+            self.mesh_error.as_ref(),
+        ) {
             return bad(msg);
         }
         let r = &self.cameras;
