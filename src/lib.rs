@@ -13,7 +13,8 @@
 //! The public API, for the clients and downstream tools (every public
 //! module is named here; `tests/layering.rs` checks that none is missing):
 //! - reading: [`capture::Capture::open`], [`capture::Photo`], [`capture::CaptureInfo`],
-//!   the camera readers [`capture::nerf`] and [`capture::colmap`];
+//!   the camera readers [`capture::nerf`], [`capture::colmap`],
+//!   [`capture::metashape`] and [`capture::realitycapture`];
 //! - the model, [`model`]: [`model::Model`], [`model::Geometry`], [`model::Camera`],
 //!   [`model::Truncated`] and the lattice helpers the renderers share;
 //! - encoding: [`encode::encode`] with [`encode::Options`], or

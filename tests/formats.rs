@@ -424,3 +424,222 @@ fn an_undistorted_photo_matches_the_pinhole_one() {
         .count();
     assert!(moved > 500, "{moved}");
 }
+
+/// Blank photos of the cameras' sizes, so that readers that take the size
+/// from the photo find one.
+fn blank_photos(cams: &[lfm::model::Camera]) {
+    for c in cams {
+        image::RgbaImage::new(c.width, c.height)
+            .save(&c.image_path)
+            .unwrap();
+    }
+}
+
+#[test]
+fn opencv_lenses_round_trip_through_metashape_xml() {
+    let dir = util::tmp();
+    let cams = lens_cameras(dir.path());
+    blank_photos(&cams);
+    let xml = lfm::capture::metashape::to_xml(&cams, dir.path());
+    // Metashape's P1 is OpenCV's p2: the writer swaps them.
+    assert!(
+        xml.contains("<p1>-0.0007</p1>") && xml.contains("<p2>0.001</p2>"),
+        "{xml}"
+    );
+    let path = dir.path().join("cameras.xml");
+    std::fs::write(&path, xml).unwrap();
+    same_cameras(
+        &cams,
+        &lfm::capture::metashape::read_file(&path, dir.path()).unwrap(),
+    );
+}
+
+#[test]
+fn opencv_lenses_round_trip_through_realitycapture_csv() {
+    let dir = util::tmp();
+    let cams = lens_cameras(dir.path());
+    blank_photos(&cams);
+    let csv = lfm::capture::realitycapture::to_csv(&cams, dir.path()).unwrap();
+    assert!(csv.starts_with("#name,x,y,alt,heading,pitch,roll,f,px,py,k1,k2,k3,k4,t1,t2\n"));
+    let path = dir.path().join("registration.csv");
+    std::fs::write(&path, csv).unwrap();
+    same_cameras(
+        &cams,
+        &lfm::capture::realitycapture::read_file(&path, dir.path()).unwrap(),
+    );
+    // One focal length only: fx ≠ fy is refused by name.
+    let mut squeezed = cams.clone();
+    squeezed[1].fx *= 1.01;
+    let e = lfm::capture::realitycapture::to_csv(&squeezed, dir.path()).unwrap_err();
+    assert!(e.to_string().contains("one focal length"), "{e}");
+}
+
+/// A Metashape file by hand, as Metashape writes one: a folder group, a
+/// camera not aligned, the initial and adjusted calibrations, and a chunk
+/// transform with a scale.
+#[test]
+fn metashape_reads_the_chunk_transform_and_the_adjusted_calibration() {
+    let dir = util::tmp();
+    let images = dir.path().join("images");
+    std::fs::create_dir(&images).unwrap();
+    for name in ["IMG_1.JPG", "IMG_2.JPG"] {
+        image::RgbImage::new(40, 30)
+            .save_with_format(images.join(name), image::ImageFormat::Png)
+            .unwrap();
+    }
+    let xml = r#"<?xml version="1.0" encoding="UTF-8"?>
+<document version="2.0.0">
+  <chunk label="Chunk 1" enabled="true">
+    <sensors next_id="1">
+      <sensor id="0" label="cam" type="frame">
+        <resolution width="40" height="30"/>
+        <calibration type="frame" class="initial"><resolution width="40" height="30"/><f>10</f></calibration>
+        <calibration type="frame" class="adjusted">
+          <resolution width="40" height="30"/>
+          <f>50</f><cx>1.5</cx><cy>-0.5</cy><b1>0.25</b1><k1>0.1</k1><p1>0.002</p1>
+        </calibration>
+      </sensor>
+    </sensors>
+    <cameras next_id="2" next_group_id="1">
+      <group id="0" label="Folder" type="folder">
+        <camera id="0" sensor_id="0" label="IMG_1">
+          <transform>1 0 0 1 0 1 0 2 0 0 1 3 0 0 0 1</transform>
+        </camera>
+        <camera id="1" sensor_id="0" label="IMG_2"/>
+      </group>
+    </cameras>
+    <transform>
+      <rotation locked="false">0 -1 0 1 0 0 0 0 1</rotation>
+      <translation locked="false">10 20 30</translation>
+      <scale locked="false">2</scale>
+    </transform>
+  </chunk>
+</document>
+"#;
+    std::fs::write(dir.path().join("cameras.xml"), xml).unwrap();
+    let (train, test) = lfm::capture::metashape::read_dir(dir.path())
+        .unwrap()
+        .unwrap();
+    // IMG_2 has no transform: left out; one camera, held out as the test view.
+    assert!(train.is_empty());
+    let c = &test[0];
+    assert_eq!(c.name, "IMG_1");
+    assert_eq!((c.width, c.height), (40, 30));
+    assert_eq!((c.fx, c.fy, c.cx, c.cy), (50.25, 50.0, 21.5, 14.5));
+    let d = c.distortion.unwrap();
+    assert_eq!((d.k1, d.p1, d.p2), (0.1, 0.0, 0.002));
+    // Centre: 2 · Rz(90°) (1, 2, 3) + (10, 20, 30) = (6, 22, 36).
+    assert!((c.center() - glam::DVec3::new(6.0, 22.0, 36.0)).length() < 1e-12);
+    // The camera looks down the chunk's rotated +Z, which Rz keeps.
+    let forward = c.rotation.transpose() * glam::DVec3::Z;
+    assert!((forward - glam::DVec3::Z).length() < 1e-12);
+    let right = c.rotation.transpose() * glam::DVec3::X;
+    assert!((right - glam::DVec3::Y).length() < 1e-12, "{right}");
+}
+
+#[test]
+fn metashape_and_realitycapture_refuse_what_lfm_does_not_undistort() {
+    let dir = util::tmp();
+    let cams = lens_cameras(dir.path());
+    blank_photos(&cams);
+    let xml = lfm::capture::metashape::to_xml(&cams, dir.path()).replacen(
+        "<k3>0</k3>",
+        "<k3>0</k3><k4>0.01</k4>",
+        1,
+    );
+    let path = dir.path().join("cameras.xml");
+    std::fs::write(&path, xml).unwrap();
+    let e = lfm::capture::metashape::read_file(&path, dir.path()).unwrap_err();
+    assert!(
+        e.to_string().contains("k4") && e.to_string().contains("cameras.xml"),
+        "{e}"
+    );
+    let fisheye = lfm::capture::metashape::to_xml(&cams, dir.path()).replacen(
+        "type=\"frame\"",
+        "type=\"fisheye\"",
+        1,
+    );
+    std::fs::write(&path, fisheye).unwrap();
+    let e = lfm::capture::metashape::read_file(&path, dir.path()).unwrap_err();
+    assert!(e.to_string().contains("fisheye"), "{e}");
+    std::fs::write(&path, "<document><chunk>").unwrap();
+    let e = lfm::capture::metashape::read_file(&path, dir.path()).unwrap_err();
+    assert!(e.to_string().contains("not XML"), "{e}");
+
+    let csv = lfm::capture::realitycapture::to_csv(&cams, dir.path()).unwrap();
+    let mut rows: Vec<String> = csv.lines().map(str::to_string).collect();
+    let mut f: Vec<String> = rows[1].split(',').map(str::to_string).collect();
+    f[13] = "0.02".into();
+    rows[1] = f.join(",");
+    let path = dir.path().join("reg.csv");
+    std::fs::write(&path, rows.join("\n")).unwrap();
+    let e = lfm::capture::realitycapture::read_file(&path, dir.path()).unwrap_err();
+    assert!(
+        e.to_string().contains("k4") && e.to_string().contains("line 2"),
+        "{e}"
+    );
+}
+
+/// A simulated capture rewritten in Metashape's and RealityCapture's formats
+/// opens as the same cameras, with the same photos, as the original.
+#[test]
+fn a_capture_opens_the_same_from_metashape_and_realitycapture_files() {
+    let src = util::tmp();
+    let original = lfm::capture::Capture::open(&util::simulate_into(
+        src.path(),
+        &util::torus_scene(r#""diffuse""#, 16, 12, 7, 2),
+    ))
+    .unwrap();
+    // Train and test photos share names (r_000, …): one folder needs new ones.
+    let all: Vec<lfm::model::Camera> = (original.train.iter().map(|c| ("train", c)))
+        .chain(original.test.iter().map(|c| ("test", c)))
+        .map(|(split, c)| lfm::model::Camera {
+            name: format!("{split}_{}", c.name),
+            ..c.clone()
+        })
+        .collect();
+    for format in ["metashape", "realitycapture"] {
+        let dir = util::tmp();
+        let images = dir.path().join("images");
+        std::fs::create_dir(&images).unwrap();
+        std::fs::copy(&original.mesh_path, dir.path().join("mesh.obj")).unwrap();
+        let moved: Vec<lfm::model::Camera> = all
+            .iter()
+            .map(|c| {
+                let to = images.join(format!("{}.png", c.name));
+                std::fs::copy(&c.image_path, &to).unwrap();
+                lfm::model::Camera {
+                    image_path: to,
+                    ..c.clone()
+                }
+            })
+            .collect();
+        if format == "metashape" {
+            let xml = lfm::capture::metashape::to_xml(&moved, &images);
+            std::fs::write(dir.path().join("cameras.xml"), xml).unwrap();
+        } else {
+            let csv = lfm::capture::realitycapture::to_csv(&moved, &images).unwrap();
+            std::fs::write(dir.path().join("cameras.csv"), csv).unwrap();
+        }
+        let back = lfm::capture::Capture::open(dir.path()).unwrap();
+        assert_eq!(
+            serde_json::to_value(back.format).unwrap(),
+            serde_json::json!(format)
+        );
+        let mut read: Vec<lfm::model::Camera> = back.cameras().cloned().collect();
+        read.sort_by(|a, b| a.name.cmp(&b.name));
+        let mut want = moved.clone();
+        want.sort_by(|a, b| a.name.cmp(&b.name));
+        assert_eq!(read.len(), want.len());
+        for (x, y) in want.iter().zip(&read) {
+            assert_eq!((&x.name, &x.image_path), (&y.name, &y.image_path));
+            assert_eq!((x.width, x.height), (y.width, y.height));
+            for (p, q) in [(x.fx, y.fx), (x.fy, y.fy), (x.cx, y.cx), (x.cy, y.cy)] {
+                assert!((p - q).abs() <= 1e-6, "{format}: {p} vs {q}");
+            }
+            assert!((x.center() - y.center()).length() <= 1e-6);
+            let r = (x.rotation - y.rotation).to_cols_array();
+            assert!(r.iter().all(|v| v.abs() <= 1e-6), "{format}");
+        }
+    }
+}

@@ -42,11 +42,7 @@ pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
     else {
         return Ok(None);
     };
-    let image_root = if dir.join("images").is_dir() {
-        dir.join("images")
-    } else {
-        dir.to_path_buf()
-    };
+    let image_root = super::split::image_root(dir);
     let mut cams = read_model(
         &model.join("cameras.txt"),
         &model.join("images.txt"),

@@ -89,7 +89,7 @@ pub enum CaptureError {
     },
     /// A folder holds no capture this crate recognises.
     #[error(
-        "{dir}: not a capture: expected transforms_train.json, transforms.json, or COLMAP cameras.txt + images.txt (in sparse/0/, sparse/ or the folder itself)"
+        "{dir}: not a capture: expected transforms_train.json, transforms.json, COLMAP cameras.txt + images.txt (in sparse/0/, sparse/ or the folder itself), Metashape cameras.xml, or a RealityCapture registration .csv"
     )]
     NotACapture {
         /// The folder.

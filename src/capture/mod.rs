@@ -1,10 +1,11 @@
 //! Captures: a triangle mesh plus photos taken by calibrated cameras.
 //!
-//! Two camera conventions are read: NeRF/Blender `transforms*.json` and COLMAP
-//! text models. Photos are decoded lazily, one at a time, to linear colour.
+//! Four camera conventions are read: NeRF/Blender `transforms*.json`, COLMAP
+//! text models, Agisoft Metashape's camera XML and RealityCapture's
+//! registration CSV. Photos are decoded lazily, one at a time, to linear colour.
 //!
-//! `open` finds a capture's files, `split` divides views without a named split; `nerf` and `colmap`
-//! read the camera files, `obj` and `ply` the meshes, `image` the photos;
+//! `open` finds a capture's files, `split` divides views without a named split; `nerf`, `colmap`,
+//! `metashape` and `realitycapture` read the camera files, `obj` and `ply` the meshes, `image` the photos;
 //! `mesh` and `topology` hold the mesh and its edges, `mesh_file` reads one; `info` the summary
 //! `lfm capture info` prints; `error` what can be wrong.
 
@@ -15,10 +16,12 @@ mod image;
 mod info;
 mod mesh;
 mod mesh_file;
+pub mod metashape;
 pub mod nerf;
 mod obj;
 mod open;
 mod ply;
+pub mod realitycapture;
 mod split;
 mod topology;
 

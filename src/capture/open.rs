@@ -1,6 +1,6 @@
 //! Opening a capture folder: its mesh, its camera file, its train/test split.
 
-use super::{CaptureError, Mesh, Photo, Result, colmap, nerf};
+use super::{CaptureError, Mesh, Photo, Result, colmap, metashape, nerf, realitycapture};
 use crate::model::Camera;
 use std::path::{Path, PathBuf};
 
@@ -12,6 +12,10 @@ pub enum CameraFormat {
     Nerf,
     /// COLMAP text model.
     Colmap,
+    /// Agisoft Metashape camera XML.
+    Metashape,
+    /// RealityCapture registration CSV.
+    RealityCapture,
 }
 
 /// A capture: the mesh, and the train and test cameras with their photos.
@@ -56,6 +60,10 @@ impl Capture {
             (cams.0, cams.1, CameraFormat::Nerf)
         } else if let Some(cams) = colmap::read_dir(dir)? {
             (cams.0, cams.1, CameraFormat::Colmap)
+        } else if let Some(cams) = metashape::read_dir(dir)? {
+            (cams.0, cams.1, CameraFormat::Metashape)
+        } else if let Some(cams) = realitycapture::read_dir(dir)? {
+            (cams.0, cams.1, CameraFormat::RealityCapture)
         } else {
             return Err(CaptureError::NotACapture {
                 dir: dir.to_path_buf(),

@@ -1,6 +1,8 @@
-//! The train/test split of captures that do not name one.
+//! What captures that do not name them get: the train/test split and the
+//! photo folder.
 
 use crate::model::Camera;
+use std::path::{Path, PathBuf};
 
 /// Hold-out rule for captures without an explicit split (COLMAP, a single
 /// `transforms.json`): every 8th image, sorted by name, is a test view. This is
@@ -19,4 +21,15 @@ pub(crate) fn holdout_split(cams: Vec<Camera>) -> (Vec<Camera>, Vec<Camera>) {
         }
     }
     (train, test)
+}
+
+/// Where the photos of a capture without per-photo paths are: `images/`
+/// when the folder has one, else the folder itself.
+pub(crate) fn image_root(dir: &Path) -> PathBuf {
+    let images = dir.join("images");
+    if images.is_dir() {
+        images
+    } else {
+        dir.to_path_buf()
+    }
 }
