@@ -19,19 +19,18 @@ use std::time::Instant;
 /// is 0.02 dB short of four, and 16 give the same as four.
 const UNOBSERVED_SWEEPS: usize = 4;
 
-/// One element's factoring: its maps, the PSNR rule's term count, the
+/// One element's factoring: every term found per channel (surface maps
+/// with σ, unit view maps over the disc cells; more than the model keeps
+/// where a codebook's refit needs them), the PSNR rule's term count, the
 /// error per report row, and the thread time it took.
-pub(super) struct FactoredElement {
-    pub(super) maps: ElementMaps,
+pub(crate) struct FactoredElement {
+    pub(super) factors: [Basis; 3],
     pub(super) psnr_terms: usize,
     pub(super) errors: Vec<RowError>,
     /// Thread seconds for the whole element (the error rows included).
     pub(super) seconds: f64,
     /// Thread seconds a model truncated at each row needs: assembly plus its terms.
     pub(super) row_seconds: Vec<f64>,
-    /// With a view codebook: every term found, per channel (views over the
-    /// disc cells), for the codebook's refit.
-    pub(super) basis: Option<[Basis; 3]>,
 }
 
 /// Assembles element `e`'s YCrCb (or RGB, for NMF) matrices from the
@@ -259,37 +258,41 @@ pub(super) fn factor_element(
         errors = approximation_errors(resid, &factors, &valid, row_k, class, psnr_terms, opts);
     }
 
-    // The model keeps the rule's terms at K = opts.terms.k, view maps
-    // expanded to the full grid as a reader expands them.
-    let keep = opts.terms_for(opts.terms.k, class, psnr_terms);
-    let sources = disc_sources(opts.views.res);
-    let basis = sizes.iter().any(|&s| s > 0).then(|| {
-        std::array::from_fn(|ch| Basis {
-            surface: factors[ch].surface.clone(),
-            view: factors[ch].view.clone(),
-        })
-    });
-    let mut maps = ElementMaps::default();
-    for (ch, f) in factors.into_iter().enumerate() {
-        maps.channels[ch] = f
-            .surface
-            .into_iter()
-            .zip(f.view)
-            .take(keep[ch])
-            .map(|(surface, view)| Term {
-                surface,
-                view: expand_disc(&sources, &view),
-            })
-            .collect();
-    }
+    // Every term found, untruncated: which the model keeps depends on the
+    // element's class, known only once every element is resampled.
     Ok(FactoredElement {
-        maps,
+        factors: factors.map(|f| Basis {
+            surface: f.surface,
+            view: f.view,
+        }),
         psnr_terms,
         errors,
         seconds: started.elapsed().as_secs_f64(),
         row_seconds,
-        basis,
     })
+}
+
+impl FactoredElement {
+    /// The model's maps: the rule's terms for `class` at K = opts.terms.k,
+    /// view maps expanded to the full grid as a reader expands them.
+    pub(super) fn maps(&self, class: ElementClass, opts: &Options) -> ElementMaps {
+        let keep = opts.terms_for(opts.terms.k, class, self.psnr_terms);
+        let sources = disc_sources(opts.views.res);
+        let mut maps = ElementMaps::default();
+        for (ch, f) in self.factors.iter().enumerate() {
+            maps.channels[ch] = f
+                .surface
+                .iter()
+                .zip(&f.view)
+                .take(keep[ch])
+                .map(|(surface, view)| Term {
+                    surface: surface.clone(),
+                    view: expand_disc(&sources, view),
+                })
+                .collect();
+        }
+        maps
+    }
 }
 
 /// Per-texel colour planes and a weight plane: one sample set's masked

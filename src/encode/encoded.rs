@@ -51,8 +51,9 @@ pub struct Encoded {
 pub struct EncodeReport {
     /// The fit through the renderer: its objective per term and iteration.
     pub refit: super::RefitTrace,
-    /// The unfactored resampled light field, for the upper-bound render.
-    pub raw: RawField,
+    /// The unfactored resampled light field, for the upper-bound render
+    /// (an encode in one part only: parts keep no samples).
+    pub raw: Option<RawField>,
     /// Per element, its brightness class.
     pub class: Vec<ElementClass>,
     /// Per element, the Y terms factored (the PSNR rule's choice under that rule).

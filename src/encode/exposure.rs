@@ -39,13 +39,45 @@ fn median(v: &mut [f32]) -> Option<f32> {
 /// Per training photo, its estimated linear gain per channel (1 where a
 /// photo shares no texel with another); `samples` are divided by them.
 pub(super) fn compensate(samples: &mut [Vec<ViewSample>], cameras: usize) -> Vec<[f32; 3]> {
+    let votes: Vec<Vec<ViewSample>> = samples.par_iter().map(|l| thin(l)).collect();
+    let gains = estimate_gains(&votes, cameras);
+    divide(samples, &gains);
+    gains
+}
+
+/// The texels of a triangle's samples that vote (every [`TEXEL_STRIDE`]-th):
+/// all the estimate reads, so an encode that samples the surface in parts
+/// keeps these of every triangle and nothing more.
+pub(super) fn thin(list: &[ViewSample]) -> Vec<ViewSample> {
+    list.iter().map(thin_one).collect()
+}
+
+/// One sample's voting texels.
+pub(super) fn thin_one(s: &ViewSample) -> ViewSample {
+    ViewSample {
+        camera: s.camera,
+        k: s.k,
+        colour: s.colour.iter().step_by(TEXEL_STRIDE).copied().collect(),
+        valid: s.valid.iter().step_by(TEXEL_STRIDE).copied().collect(),
+        filled: Vec::new(),
+    }
+}
+
+/// Per training photo, the linear gain per channel, from every triangle's
+/// voting texels ([`thin`]).
+pub(super) fn estimate_gains(votes: &[Vec<ViewSample>], cameras: usize) -> Vec<[f32; 3]> {
     let mut gains = vec![[1f32; 3]; cameras];
     for ch in 0..3 {
-        let log_gain = estimate(samples, cameras, ch);
+        let log_gain = estimate(votes, cameras, ch);
         for (g, a) in gains.iter_mut().zip(&log_gain) {
             g[ch] = a.exp();
         }
     }
+    gains
+}
+
+/// Divides each sample by its photo's gains.
+pub(super) fn divide(samples: &mut [Vec<ViewSample>], gains: &[[f32; 3]]) {
     samples.par_iter_mut().for_each(|list| {
         for s in list.iter_mut() {
             let g = gains[s.camera as usize];
@@ -56,10 +88,9 @@ pub(super) fn compensate(samples: &mut [Vec<ViewSample>], cameras: usize) -> Vec
             }
         }
     });
-    gains
 }
 
-/// One channel's log gains.
+/// One channel's log gains, from the voting texels.
 fn estimate(samples: &[Vec<ViewSample>], cameras: usize, ch: usize) -> Vec<f32> {
     let mut a = vec![0f32; cameras];
     for _ in 0..ROUNDS {
@@ -73,7 +104,7 @@ fn estimate(samples: &[Vec<ViewSample>], cameras: usize, ch: usize) -> Vec<f32> 
                 }
                 let n = list[0].valid.len();
                 let mut level = Vec::with_capacity(list.len());
-                for i in (0..n).step_by(TEXEL_STRIDE) {
+                for i in 0..n {
                     level.clear();
                     level.extend(list.iter().filter_map(|s| {
                         let v = s.colour[i][ch].to_f32();

@@ -1,7 +1,7 @@
 //! The encode after sampling: partition, view resampling, factoring, shared
 //! view maps, and the model with its report.
 
-use super::coarse::coarse_colours;
+use super::coarse;
 use super::element::{FactoredElement, classify, factor_element};
 use super::progress::progress;
 use super::view_resample::{self, resample_views};
@@ -11,10 +11,11 @@ use super::{
     Result, RowError, Sampled, TermsRule, Timings, codebook, partition, refit, sample,
 };
 use crate::capture::Capture;
-use crate::model::{Geometry, Model};
+use crate::model::{Element, Geometry, Model};
 use rayon::prelude::*;
+use std::ops::Range;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Encodes a capture's training views.
 pub fn encode(capture: &Capture, opts: &Options) -> Result<Encoded> {
@@ -31,30 +32,142 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             "the sample options must be the ones the samples were made with".into(),
         ));
     }
-    let t_el = Instant::now();
-    let mesh = &sampled.mesh;
-    let cams = &sampled.train;
-    let classes = &opts.sample.size_classes;
-    let tps = &sampled.texels_per_side;
-    let triangle_class = &sampled.triangle_class;
-    let samples = &sampled.samples;
-    let edges = mesh.edge_table();
-    let (mut elements, triangle_elements, triangle_slots) = partition::build_elements(
-        opts.partition,
-        &mesh.positions,
-        &mesh.normals,
-        &mesh.triangles,
-        &edges,
-        tps,
-    );
-    partition::round_frames(&mut elements);
-    let setup = sampled.setup + t_el.elapsed();
-    let visibility_time = sampled.visibility;
-    let view_samples = sampled.view_samples;
+    let global = Global::of(sampled);
+    let frame = Frame::new(&global, opts);
+    let part = factor_range(&frame, sampled, opts, 0..frame.elements.len())?;
+    finish(capture, &global, &frame, vec![part], opts)
+}
 
-    // View resampling per element.
+/// What every part of an encode shares, whatever elements it factors: the
+/// sampled mesh, the size classes and what the sampling found over all photos.
+#[derive(Clone, PartialEq)]
+pub(crate) struct Global {
+    pub(super) mesh: crate::capture::Mesh,
+    pub(super) back_sides: usize,
+    pub(super) seen_area_share: f64,
+    pub(super) triangle_class: Vec<u8>,
+    pub(super) texels_per_side: Vec<u32>,
+    pub(super) exposure_gains: Vec<[f32; 3]>,
+    pub(super) pose_fits: Vec<super::PoseCorrection>,
+    pub(super) view_samples: usize,
+    pub(super) setup: Duration,
+    pub(super) visibility: Duration,
+    /// The poses the samples were taken with; not carried by a part file.
+    pub(super) train: Option<Vec<crate::model::Camera>>,
+}
+
+impl Global {
+    pub(super) fn of(s: &Sampled) -> Global {
+        Global {
+            mesh: s.mesh.clone(),
+            back_sides: s.back_sides,
+            seen_area_share: s.seen_area_share,
+            triangle_class: s.triangle_class.clone(),
+            texels_per_side: s.texels_per_side.clone(),
+            exposure_gains: s.exposure_gains.clone(),
+            pose_fits: s.pose_fits.clone(),
+            view_samples: s.view_samples,
+            setup: s.setup,
+            visibility: s.visibility,
+            train: Some(s.train.clone()),
+        }
+    }
+}
+
+/// The partition: elements, each triangle's elements and slots, which
+/// elements are back sides. A function of the mesh and its size classes.
+pub(crate) struct Frame {
+    pub(super) elements: Vec<Element>,
+    pub(super) triangle_elements: Vec<[u32; 3]>,
+    pub(super) triangle_slots: Vec<[u32; 3]>,
+    pub(super) back: Vec<bool>,
+    pub(super) setup: Duration,
+}
+
+impl Frame {
+    pub(super) fn new(g: &Global, opts: &Options) -> Frame {
+        let t = Instant::now();
+        let mesh = &g.mesh;
+        let edges = mesh.edge_table();
+        let (mut elements, triangle_elements, triangle_slots) = partition::build_elements(
+            opts.partition,
+            &mesh.positions,
+            &mesh.normals,
+            &mesh.triangles,
+            &edges,
+            &g.texels_per_side,
+        );
+        partition::round_frames(&mut elements);
+        // Back sides (the last triangles, with vertices of their own, so
+        // their elements hold nothing else) are left out of the brightness
+        // ranking: an open surface's dark inside would take the highlights'
+        // terms.
+        let first_back = (mesh.triangles.len() - g.back_sides) as u32;
+        let back = elements
+            .iter()
+            .map(|el| !el.triangles.is_empty() && el.triangles.iter().all(|&t| t >= first_back))
+            .collect();
+        Frame {
+            elements,
+            triangle_elements,
+            triangle_slots,
+            back,
+            setup: t.elapsed(),
+        }
+    }
+
+    /// The element whose part computes triangle t's share of the coarse
+    /// level: the lowest of its slots'.
+    pub(super) fn coarse_owner(&self, t: usize) -> usize {
+        self.triangle_elements[t].iter().copied().min().unwrap_or(0) as usize
+    }
+
+    /// Which triangles the elements of `range` cover.
+    pub(crate) fn triangles_of(&self, range: &Range<usize>) -> Vec<bool> {
+        let mut need = vec![false; self.triangle_elements.len()];
+        for el in &self.elements[range.clone()] {
+            for &t in &el.triangles {
+                need[t as usize] = true;
+            }
+        }
+        need
+    }
+}
+
+/// The factoring of a contiguous range of elements: everything the final
+/// model needs of them, and nothing of the samples.
+pub(crate) struct Part {
+    pub(super) range: Range<usize>,
+    pub(super) factored: Vec<FactoredElement>,
+    pub(super) mean_y: Vec<f32>,
+    pub(super) part_tried: usize,
+    pub(super) part_added: usize,
+    /// Per triangle whose coarse owner is in the range, in order: its
+    /// texels' median colours and which texels a photo saw.
+    pub(super) coarse: Vec<(u32, Vec<[f32; 3]>, Vec<bool>)>,
+    pub(super) view_resampling: Duration,
+    pub(super) factoring: Duration,
+    /// The unfactored field, for a whole encode's report.
+    pub(super) raw: Option<RawField>,
+}
+
+/// View resampling and factoring of the elements in `range` from samples
+/// that hold at least their triangles'. The whole range classifies its
+/// elements before factoring, so that the report's error rows know them;
+/// a part cannot (the ranking is over every element), so it factors
+/// without the rows and its classes are decided when the parts are merged
+/// — the terms factored and kept are the same either way.
+pub(crate) fn factor_range(
+    frame: &Frame,
+    sampled: &Sampled,
+    opts: &Options,
+    range: Range<usize>,
+) -> Result<Part> {
+    let whole = range == (0..frame.elements.len());
+    let elements = &frame.elements[range.clone()];
+    let cams = &sampled.train;
+    let samples = &sampled.samples;
     let t2 = Instant::now();
-    let n = opts.views.res;
     let bar = progress(opts.progress, elements.len() as u64, "view resampling");
     let resampled: Vec<view_resample::ResampledViews> = elements
         .par_iter()
@@ -67,30 +180,36 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     bar.finish_and_clear();
     let part_tried = resampled.iter().map(|r| r.part_tried).sum();
     let part_added = resampled.iter().map(|r| r.part_added).sum();
-    // Back sides (the last triangles, with vertices of their own, so their
-    // elements hold nothing else) are left out of the brightness ranking:
-    // an open surface's dark inside would take the highlights' terms.
-    let first_back = (mesh.triangles.len() - sampled.back_sides) as u32;
-    let back: Vec<bool> = elements
-        .iter()
-        .map(|el| !el.triangles.is_empty() && el.triangles.iter().all(|&t| t >= first_back))
-        .collect();
+    let back = &frame.back[range.clone()];
     let mean_y: Vec<f32> = resampled
         .iter()
-        .zip(&back)
+        .zip(back)
         .map(|(r, &b)| if b { f32::NAN } else { r.mean_y })
         .collect();
-    let (blends, hull): (Vec<Vec<Blend>>, Vec<Vec<bool>>) =
-        resampled.into_iter().map(|r| (r.blends, r.hull)).unzip();
-    let mut class = classify(&mean_y);
-    for (c, &b) in class.iter_mut().zip(&back) {
-        if b {
-            *c = ElementClass::BackSide;
-        }
+    let mut blends: Vec<Vec<Blend>> = vec![Vec::new(); frame.elements.len()];
+    let mut hull: Vec<Vec<bool>> = vec![Vec::new(); frame.elements.len()];
+    for (e, r) in range.clone().zip(resampled) {
+        blends[e] = r.blends;
+        hull[e] = r.hull;
     }
+    let class: Vec<ElementClass> = if whole {
+        classes(&mean_y, back)
+    } else {
+        back.iter()
+            .map(|&b| {
+                if b {
+                    ElementClass::BackSide
+                } else {
+                    ElementClass::Normal
+                }
+            })
+            .collect()
+    };
     let view_resampling = t2.elapsed();
 
-    let weight_tables: Vec<Vec<[f32; 3]>> = classes
+    let weight_tables: Vec<Vec<[f32; 3]>> = opts
+        .sample
+        .size_classes
         .iter()
         .map(|&s| partition::weight_table(opts.partition, s))
         .collect();
@@ -100,37 +219,129 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         blends,
         hull,
         weight_tables,
-        triangle_class: triangle_class.clone(),
-        triangle_elements: triangle_elements.clone(),
-        view_res: n,
+        triangle_class: sampled.triangle_class.clone(),
+        triangle_elements: frame.triangle_elements.clone(),
+        view_res: opts.views.res,
+    };
+    let part_opts;
+    let opts = if whole {
+        opts
+    } else {
+        let mut o = opts.clone();
+        o.factor.approximation_errors = false;
+        part_opts = o;
+        &part_opts
     };
 
     // Matrices and factoring per element.
     let t3 = Instant::now();
-    // Report rows K = 1..=terms. The PSNR rule has no K to vary, and NMF's
-    // terms are not nested (a K-term NMF is not a prefix of a K+1-term
-    // one): one row, at K = terms.
-    let single =
-        matches!(opts.terms.rule, TermsRule::Psnr(_)) || opts.factor.method == Factoring::Nmf;
-    let kmax = if single { 1 } else { opts.terms.k };
-    let row_k: Vec<usize> = if single {
-        vec![opts.terms.k]
-    } else {
-        (1..=kmax).collect()
-    };
+    let row_k = row_k(opts);
     let bar = progress(opts.progress, elements.len() as u64, "factoring");
     let factored: Vec<FactoredElement> = elements
         .par_iter()
         .enumerate()
-        .map(|(e, el)| {
-            let r = factor_element(e, el, &raw, class[e], opts, &row_k);
+        .map(|(i, el)| {
+            let r = factor_element(range.start + i, el, &raw, class[i], opts, &row_k);
             bar.inc(1);
             r
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();
     let factoring = t3.elapsed();
+    let coarse = if opts.store.coarse {
+        (0..frame.triangle_elements.len())
+            .filter(|&t| range.contains(&frame.coarse_owner(t)))
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|t| {
+                let (median, seen) = coarse::texel_summary(sampled, t);
+                (t as u32, median, seen)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    Ok(Part {
+        range,
+        factored,
+        mean_y,
+        part_tried,
+        part_added,
+        coarse,
+        view_resampling,
+        factoring,
+        raw: whole.then_some(raw),
+    })
+}
 
+/// Report rows K = 1..=terms. The PSNR rule has no K to vary, and NMF's
+/// terms are not nested (a K-term NMF is not a prefix of a K+1-term one):
+/// one row, at K = terms.
+fn row_k(opts: &Options) -> Vec<usize> {
+    let single =
+        matches!(opts.terms.rule, TermsRule::Psnr(_)) || opts.factor.method == Factoring::Nmf;
+    if single {
+        vec![opts.terms.k]
+    } else {
+        (1..=opts.terms.k).collect()
+    }
+}
+
+/// The brightness classes of every element, back sides apart.
+fn classes(mean_y: &[f32], back: &[bool]) -> Vec<ElementClass> {
+    let mut class = classify(mean_y);
+    for (c, &b) in class.iter_mut().zip(back) {
+        if b {
+            *c = ElementClass::BackSide;
+        }
+    }
+    class
+}
+
+/// Joins the parts (in element order, covering every element once) into
+/// the model: classes over all elements, the terms each keeps, the shared
+/// view maps, the coarse level, and the report.
+pub(crate) fn finish(
+    capture: &Capture,
+    global: &Global,
+    frame: &Frame,
+    mut parts: Vec<Part>,
+    opts: &Options,
+) -> Result<Encoded> {
+    let mut next = 0;
+    for p in &parts {
+        if p.range.start != next {
+            return Err(EncodeError::Input(format!(
+                "the parts do not cover elements {next}..{} once",
+                p.range.start
+            )));
+        }
+        next = p.range.end;
+    }
+    if next != frame.elements.len() {
+        return Err(EncodeError::Input(format!(
+            "the parts end at element {next} of {}",
+            frame.elements.len()
+        )));
+    }
+    let mesh = &global.mesh;
+    let n = opts.views.res;
+    let mean_y: Vec<f32> = parts.iter().flat_map(|p| p.mean_y.iter().copied()).collect();
+    let class = classes(&mean_y, &frame.back);
+    let raw = if parts.len() == 1 {
+        parts[0].raw.take()
+    } else {
+        None
+    };
+    let factored: Vec<FactoredElement> = parts
+        .iter_mut()
+        .flat_map(|p| std::mem::take(&mut p.factored))
+        .collect();
+    let view_resampling: Duration = parts.iter().map(|p| p.view_resampling).sum();
+    let factoring: Duration = parts.iter().map(|p| p.factoring).sum();
+    let part_tried = parts.iter().map(|p| p.part_tried).sum();
+    let part_added = parts.iter().map(|p| p.part_added).sum();
+    let row_k = row_k(opts);
     let total_cpu: f64 = factored.iter().map(|f| f.seconds).sum();
     let row_factoring_seconds: Vec<f64> = (0..row_k.len())
         .map(|k| {
@@ -147,7 +358,7 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let row_terms: Vec<Vec<[usize; 3]>> = row_k
         .iter()
         .map(|&k| {
-            (0..elements.len())
+            (0..frame.elements.len())
                 .map(|e| opts.terms_for(k, class[e], psnr_terms[e]))
                 .collect()
         })
@@ -161,19 +372,18 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             acc.n_highlight += r.n_highlight;
         }
     }
-    let mut maps: Vec<crate::model::ElementMaps> = Vec::with_capacity(factored.len());
-    let mut bases = Vec::new();
-    for f in factored {
-        maps.push(f.maps);
-        if let Some(b) = f.basis {
-            bases.push(b);
-        }
-    }
-    if opts.codebook_sizes().iter().any(|&s| s > 0) && bases.len() == maps.len() {
+    let mut maps: Vec<crate::model::ElementMaps> = factored
+        .par_iter()
+        .zip(&class)
+        .map(|(f, &c)| f.maps(c, opts))
+        .collect();
+    if opts.codebook_sizes().iter().any(|&s| s > 0) {
         let keep: Vec<[usize; 3]> = maps
             .iter()
             .map(|m| std::array::from_fn(|c| m.channels[c].len()))
             .collect();
+        let bases: Vec<[codebook::Basis; 3]> =
+            factored.into_iter().map(|f| f.factors).collect();
         let (books, shared) = codebook::share_views(
             &bases,
             &keep,
@@ -195,16 +405,28 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             }
         }
     }
+    let coarse = if opts.store.coarse {
+        let mut per_triangle: Vec<(Vec<[f32; 3]>, Vec<bool>)> =
+            vec![(Vec::new(), Vec::new()); mesh.triangles.len()];
+        for p in &mut parts {
+            for (t, median, seen) in std::mem::take(&mut p.coarse) {
+                per_triangle[t as usize] = (median, seen);
+            }
+        }
+        coarse::coarse_colours(mesh, &global.texels_per_side, &per_triangle)
+    } else {
+        Vec::new()
+    };
     let geometry = Geometry {
         positions: mesh.positions.clone(),
         normals: mesh.normals.clone(),
         triangles: mesh.triangles.clone(),
         partition: opts.partition,
-        elements,
-        triangle_elements,
-        triangle_slots,
-        size_classes: classes.clone(),
-        triangle_class: triangle_class.clone(),
+        elements: frame.elements.clone(),
+        triangle_elements: frame.triangle_elements.clone(),
+        triangle_slots: frame.triangle_slots.clone(),
+        size_classes: opts.sample.size_classes.clone(),
+        triangle_class: global.triangle_class.clone(),
         view_res: n,
         colour: if opts.factor.method == Factoring::Nmf {
             crate::model::ColourSpace::Rgb
@@ -215,23 +437,24 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
     let mut model = Model {
         geometry,
         maps,
-        coarse: if opts.store.coarse {
-            coarse_colours(sampled)
-        } else {
-            Vec::new()
-        },
+        coarse,
     };
     // NMF's maps stay non-negative: the fit is for the ordered YCrCb terms.
     let t_refit = Instant::now();
     let refit = if opts.factor.method == Factoring::Nmf || opts.refit.iterations == 0 {
         RefitTrace::default()
     } else {
+        let Some(train) = global.train.clone() else {
+            return Err(EncodeError::Options(
+                "the fit through the renderer (--refit) needs the samples' poses: encode in one part".into(),
+            ));
+        };
         // Through the poses the samples were taken with.
         let posed = Capture {
-            train: sampled.train.clone(),
+            train,
             ..capture.clone()
         };
-        refit::refit(&mut model, &posed, &sampled.exposure_gains, &opts.refit)?
+        refit::refit(&mut model, &posed, &global.exposure_gains, &opts.refit)?
     };
     let refit_time = t_refit.elapsed();
     Ok(Encoded {
@@ -245,20 +468,20 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
             row_k,
             row_error,
             timings: Timings {
-                setup,
-                visibility: visibility_time,
+                setup: global.setup + frame.setup,
+                visibility: global.visibility,
                 view_resampling,
                 factoring,
                 row_factoring_seconds,
                 refit: refit_time,
             },
-            view_samples,
+            view_samples: global.view_samples,
             part_views_added: part_added,
             part_views_tried: part_tried,
-            seen_area_share: sampled.seen_area_share,
-            back_sides: sampled.back_sides,
-            exposure_gains: sampled.exposure_gains.clone(),
-            pose_fits: sampled.pose_fits.clone(),
+            seen_area_share: global.seen_area_share,
+            back_sides: global.back_sides,
+            exposure_gains: global.exposure_gains.clone(),
+            pose_fits: global.pose_fits.clone(),
         },
     })
 }

@@ -99,142 +99,226 @@ impl Sampled {
 
 /// Visibility and surface resampling: every training photo sampled onto every texel.
 pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
-    opts.check()?;
-    let cams = &capture.train;
-    if cams.is_empty() {
-        return Err(EncodeError::Input(format!(
-            "{}: the capture has no training camera",
-            capture.root.display()
-        )));
-    }
-    if cams.len() > u32::MAX as usize / 2 {
-        return Err(EncodeError::Input("too many cameras".into()));
-    }
-    let t0 = Instant::now();
-    let (mesh, back_sides) = if opts.sample.two_sided {
-        super::sides::with_back_sides(&capture.mesh, cams)
-    } else {
-        (capture.mesh.clone(), 0)
-    };
-    let owned = mesh;
-    let mesh = &owned;
-    let n_tris = mesh.triangles.len();
-    let face_normals: Vec<Vec3> = (0..n_tris)
-        .map(|t| {
-            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
-            (b - a).cross(c - a).normalize_or_zero()
-        })
-        .collect();
-
-    // Size classes from each triangle's projected size in the photos that
-    // it faces and that show it.
-    let mut longest = vec![0f64; n_tris];
-    let mut mean_sides: Vec<Vec<f32>> = vec![Vec::new(); n_tris];
-    for cam in cams {
-        let c = cam.center();
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            let corners = tri.map(|v| mesh.positions[v as usize].as_dvec3());
-            let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
-            if face_normals[t].as_dvec3().dot(c - centroid) <= 0.0 {
-                continue;
-            }
-            let Some(p) = corners
-                .iter()
-                .map(|&x| cam.project(x))
-                .collect::<Option<Vec<_>>>()
-            else {
-                continue;
-            };
-            if !p.iter().any(|q| cam.in_image(*q)) {
-                continue;
-            }
-            let sides = [0, 1, 2].map(|k| (p[k] - p[(k + 1) % 3]).length());
-            longest[t] = longest[t].max(sides.iter().copied().fold(0.0, f64::max));
-            mean_sides[t].push(((sides[0] + sides[1] + sides[2]) / 3.0) as f32);
-        }
-    }
-    let classes = &opts.sample.size_classes;
-    let triangle_class: Vec<u8> = (0..n_tris)
-        .map(|t| {
-            let want = match opts.sample.texel_rule {
-                TexelRule::Sharpest => (longest[t] * opts.sample.texel_density as f64).ceil(),
-                TexelRule::Median => {
-                    let m = &mut mean_sides[t];
-                    m.sort_by(f32::total_cmp);
-                    let l = m.get(m.len() / 2).copied().unwrap_or(0.0) as f64;
-                    (l * opts.sample.texel_density as f64).round()
-                }
-            } as u32;
-            classes
-                .iter()
-                .position(|&s| s >= want)
-                .unwrap_or(classes.len() - 1) as u8
-        })
-        .collect();
-    let tps: Vec<u32> = triangle_class
-        .iter()
-        .map(|&c| classes[c as usize])
-        .collect();
-    let texel_points: Vec<Vec<Vec3>> = (0..n_tris)
-        .map(|t| {
-            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
-            texel_barycentrics(tps[t])
-                .iter()
-                .map(|w| a * w[0] + b * w[1] + c * w[2])
-                .collect()
-        })
-        .collect();
-    let setup = t0.elapsed();
-
-    // Visibility and surface resampling, one photo at a time per thread.
+    let setup = Setup::new(capture, opts)?;
     let t1 = Instant::now();
-    let bar = progress(opts.progress, cams.len() as u64, "visibility");
-    let edges = opts.sample.refine_poses.then(|| capture.mesh.edge_table());
-    type PerCamera = (Vec<(u32, ViewSample)>, Option<PoseFit>);
-    let per_camera: Vec<Result<PerCamera>> = cams
-        .par_iter()
-        .enumerate()
-        .map(|(ci, cam)| {
-            let img = cam.load_image()?;
-            // The pose the photo is sampled with: refined against its mask
-            // when asked.
-            let fit = edges
-                .as_ref()
-                .map(|e| super::poses::refine(cam, &img, &capture.mesh, e));
-            let cam = fit.as_ref().map_or(cam, |f| &f.camera);
-            let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
-            let mut out = Vec::new();
-            for t in 0..n_tris {
-                if let Some(s) = visibility::sample_triangle(
-                    cam,
-                    ci as u32,
-                    &img,
-                    &buf,
-                    face_normals[t],
-                    &texel_points[t],
-                    opts.sample.rule,
-                ) {
-                    if s.k > opts.sample.k_part {
-                        out.push((t as u32, s));
-                    }
-                }
-            }
-            bar.inc(1);
-            Ok((out, fit))
-        })
-        .collect();
-    bar.finish_and_clear();
-    let mut samples: Vec<Vec<ViewSample>> = (0..n_tris).map(|_| Vec::new()).collect();
-    let mut view_samples = 0;
-    let mut fits = Vec::new();
-    for r in per_camera {
-        let (list, fit) = r?;
-        for (t, s) in list {
-            samples[t as usize].push(s);
-            view_samples += 1;
-        }
-        fits.extend(fit);
+    let (samples, fits) = setup.photo_pass(capture, opts, None, false)?;
+    let (train, pose_fits) = poses(capture, fits);
+    let mut samples = samples;
+    let view_samples = samples.iter().map(Vec::len).sum();
+    let seen: Vec<bool> = samples.iter().map(|l| !l.is_empty()).collect();
+    let exposure_gains = if opts.sample.exposure {
+        super::exposure::compensate(&mut samples, capture.train.len())
+    } else {
+        Vec::new()
+    };
+    let survey = Survey {
+        setup,
+        train,
+        pose_fits,
+        exposure_gains,
+        seen_area_share: 0.0,
+        sets: Vec::new(),
+        view_samples,
+        visibility: Duration::ZERO,
+    };
+    let survey = survey.checked(capture, &seen)?;
+    survey.complete(capture, opts, samples, t1)
+}
+
+/// Size classes and texel points: what sampling needs before any photo.
+pub(crate) struct Setup {
+    mesh: Mesh,
+    back_sides: usize,
+    face_normals: Vec<Vec3>,
+    triangle_class: Vec<u8>,
+    tps: Vec<u32>,
+    texel_points: Vec<Vec<Vec3>>,
+    time: Duration,
+}
+
+/// What a first pass over the photos finds for the whole capture, so that
+/// the surface can then be sampled in parts: the refined poses, the
+/// exposure gains (from every triangle's voting texels, `exposure::thin`,
+/// the only ones it keeps), the seen share and the sample sets per triangle.
+pub(crate) struct Survey {
+    setup: Setup,
+    pub(super) train: Vec<Camera>,
+    pose_fits: Vec<PoseCorrection>,
+    exposure_gains: Vec<[f32; 3]>,
+    seen_area_share: f64,
+    /// Per triangle, the photos that sample it.
+    pub(super) sets: Vec<u32>,
+    view_samples: usize,
+    visibility: Duration,
+}
+
+impl Survey {
+    /// The first pass.
+    pub(crate) fn new(capture: &Capture, opts: &Options) -> Result<Survey> {
+        let setup = Setup::new(capture, opts)?;
+        let t1 = Instant::now();
+        let (votes, fits) = setup.photo_pass(capture, opts, None, true)?;
+        let (train, pose_fits) = poses(capture, fits);
+        let sets: Vec<u32> = votes.iter().map(|l| l.len() as u32).collect();
+        let seen: Vec<bool> = sets.iter().map(|&n| n > 0).collect();
+        let exposure_gains = if opts.sample.exposure {
+            super::exposure::estimate_gains(&votes, capture.train.len())
+        } else {
+            Vec::new()
+        };
+        drop(votes);
+        let survey = Survey {
+            setup,
+            train,
+            pose_fits,
+            exposure_gains,
+            seen_area_share: 0.0,
+            view_samples: sets.iter().map(|&n| n as usize).sum(),
+            sets,
+            visibility: t1.elapsed(),
+        };
+        survey.checked(capture, &seen)
     }
+
+    /// The mesh the samples index (with back sides) and its texels per side.
+    pub(crate) fn mesh(&self) -> (&Mesh, &[u32], usize) {
+        (&self.setup.mesh, &self.setup.tps, self.setup.back_sides)
+    }
+
+    /// The samples of the `needed` triangles (the others' lists empty),
+    /// with the poses and gains of the survey: for each, the samples
+    /// [`sample`] gives it.
+    pub(crate) fn sample(&self, capture: &Capture, opts: &Options, needed: &[bool]) -> Result<Sampled> {
+        let t1 = Instant::now();
+        let posed = Capture {
+            train: self.train.clone(),
+            ..capture.clone()
+        };
+        let (mut samples, _) = self.setup.photo_pass(&posed, opts, Some(needed), false)?;
+        if opts.sample.exposure {
+            super::exposure::divide(&mut samples, &self.exposure_gains);
+        }
+        let visibility = self.visibility;
+        let mut out = Survey {
+            setup: self.setup.clone(),
+            train: self.train.clone(),
+            pose_fits: self.pose_fits.clone(),
+            exposure_gains: self.exposure_gains.clone(),
+            seen_area_share: self.seen_area_share,
+            sets: Vec::new(),
+            view_samples: self.view_samples,
+            visibility: Duration::ZERO,
+        }
+        .complete(capture, opts, samples, t1)?;
+        out.visibility += visibility;
+        Ok(out)
+    }
+
+    /// The share of the surface (by area) that some training photo sees:
+    /// none means the masks are empty or the mesh sits elsewhere than the
+    /// photos show it, and an encode would store an archive of nothing.
+    fn checked(mut self, capture: &Capture, seen: &[bool]) -> Result<Survey> {
+        let mesh = &self.setup.mesh;
+        let area: Vec<f64> = mesh
+            .triangles
+            .iter()
+            .map(|tri| {
+                let [a, b, c] = tri.map(|v| mesh.positions[v as usize].as_dvec3());
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .collect();
+        let total_area: f64 = area.iter().sum();
+        let seen_area: f64 = (0..area.len())
+            .filter(|&t| seen[t])
+            .map(|t| area[t])
+            .fold(0.0, |a, b| a + b);
+        self.seen_area_share = if total_area > 0.0 {
+            seen_area / total_area
+        } else {
+            0.0
+        };
+        if self.view_samples == 0 || self.seen_area_share == 0.0 {
+            return Err(EncodeError::Input(format!(
+                "{}: no training photo shows the mesh (no triangle is visible with a foreground \
+                 alpha in any of {} photos): check that the alpha masks are not empty and that \
+                 the mesh is registered with the cameras (`lfm capture info` reports the coverage)",
+                capture.root.display(),
+                capture.train.len()
+            )));
+        }
+        Ok(self)
+    }
+
+    /// The samples filled and averaged into the fallback: the [`Sampled`].
+    fn complete(
+        self,
+        capture: &Capture,
+        opts: &Options,
+        mut samples: Vec<Vec<ViewSample>>,
+        t1: Instant,
+    ) -> Result<Sampled> {
+        let Setup {
+            mesh,
+            back_sides,
+            face_normals,
+            triangle_class,
+            tps,
+            time: setup,
+            ..
+        } = self.setup;
+        let cams = &capture.train;
+        if opts.sample.fill {
+            samples.par_iter_mut().enumerate().for_each(|(t, list)| {
+                let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+                fill_invalid(list, cams, (a + b + c) / 3.0, b - a, face_normals[t]);
+            });
+        }
+        let fallback: Vec<Vec<[f32; 3]>> = samples
+            .iter()
+            .enumerate()
+            .map(|(t, list)| {
+                let n = texel_count(tps[t]) as usize;
+                (0..n)
+                    .map(|i| {
+                        let (mut acc, mut cnt) = ([0f32; 3], 0f32);
+                        for s in list.iter().filter(|s| s.valid[i]) {
+                            for ch in 0..3 {
+                                acc[ch] += s.colour[i][ch].to_f32();
+                            }
+                            cnt += 1.0;
+                        }
+                        if cnt > 0.0 {
+                            acc.map(|v| v / cnt)
+                        } else {
+                            [0.0; 3]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Sampled {
+            mesh,
+            back_sides,
+            seen_area_share: self.seen_area_share,
+            triangle_class,
+            texels_per_side: tps,
+            options: opts.sample.clone(),
+            samples: Arc::new(samples),
+            fallback: Arc::new(fallback),
+            exposure_gains: self.exposure_gains,
+            train: self.train,
+            pose_fits: self.pose_fits,
+            view_samples: self.view_samples,
+            setup,
+            visibility: self.visibility + t1.elapsed(),
+        })
+    }
+}
+
+/// The refined cameras (the capture's without refinement) and what the
+/// refinement did to each.
+fn poses(capture: &Capture, fits: Vec<PoseFit>) -> (Vec<Camera>, Vec<PoseCorrection>) {
+    let cams = &capture.train;
     let pts = &capture.mesh.positions;
     let pose_fits: Vec<PoseCorrection> = fits
         .iter()
@@ -250,87 +334,185 @@ pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     } else {
         fits.into_iter().map(|f| f.camera).collect()
     };
-    let exposure_gains = if opts.sample.exposure {
-        super::exposure::compensate(&mut samples, cams.len())
-    } else {
-        Vec::new()
-    };
-    if opts.sample.fill {
-        samples.par_iter_mut().enumerate().for_each(|(t, list)| {
-            let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
-            fill_invalid(list, cams, (a + b + c) / 3.0, b - a, face_normals[t]);
-        });
+    (train, pose_fits)
+}
+
+impl Clone for Setup {
+    fn clone(&self) -> Self {
+        Setup {
+            mesh: self.mesh.clone(),
+            back_sides: self.back_sides,
+            face_normals: self.face_normals.clone(),
+            triangle_class: self.triangle_class.clone(),
+            tps: self.tps.clone(),
+            texel_points: self.texel_points.clone(),
+            time: self.time,
+        }
     }
-    // The share of the surface (by area) that some training photo sees:
-    // none means the masks are empty or the mesh sits elsewhere than the
-    // photos show it, and an encode would store an archive of nothing.
-    let area: Vec<f64> = mesh
-        .triangles
-        .iter()
-        .map(|tri| {
-            let [a, b, c] = tri.map(|v| mesh.positions[v as usize].as_dvec3());
-            0.5 * (b - a).cross(c - a).length()
+}
+
+impl Setup {
+    fn new(capture: &Capture, opts: &Options) -> Result<Setup> {
+        opts.check()?;
+        let cams = &capture.train;
+        if cams.is_empty() {
+            return Err(EncodeError::Input(format!(
+                "{}: the capture has no training camera",
+                capture.root.display()
+            )));
+        }
+        if cams.len() > u32::MAX as usize / 2 {
+            return Err(EncodeError::Input("too many cameras".into()));
+        }
+        let t0 = Instant::now();
+        let (mesh, back_sides) = if opts.sample.two_sided {
+            super::sides::with_back_sides(&capture.mesh, cams)
+        } else {
+            (capture.mesh.clone(), 0)
+        };
+        let owned = mesh;
+        let mesh = &owned;
+        let n_tris = mesh.triangles.len();
+        let face_normals: Vec<Vec3> = (0..n_tris)
+            .map(|t| {
+                let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+                (b - a).cross(c - a).normalize_or_zero()
+            })
+            .collect();
+
+        // Size classes from each triangle's projected size in the photos that
+        // it faces and that show it.
+        let mut longest = vec![0f64; n_tris];
+        let mut mean_sides: Vec<Vec<f32>> = vec![Vec::new(); n_tris];
+        for cam in cams {
+            let c = cam.center();
+            for (t, tri) in mesh.triangles.iter().enumerate() {
+                let corners = tri.map(|v| mesh.positions[v as usize].as_dvec3());
+                let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+                if face_normals[t].as_dvec3().dot(c - centroid) <= 0.0 {
+                    continue;
+                }
+                let Some(p) = corners
+                    .iter()
+                    .map(|&x| cam.project(x))
+                    .collect::<Option<Vec<_>>>()
+                else {
+                    continue;
+                };
+                if !p.iter().any(|q| cam.in_image(*q)) {
+                    continue;
+                }
+                let sides = [0, 1, 2].map(|k| (p[k] - p[(k + 1) % 3]).length());
+                longest[t] = longest[t].max(sides.iter().copied().fold(0.0, f64::max));
+                mean_sides[t].push(((sides[0] + sides[1] + sides[2]) / 3.0) as f32);
+            }
+        }
+        let classes = &opts.sample.size_classes;
+        let triangle_class: Vec<u8> = (0..n_tris)
+            .map(|t| {
+                let want = match opts.sample.texel_rule {
+                    TexelRule::Sharpest => (longest[t] * opts.sample.texel_density as f64).ceil(),
+                    TexelRule::Median => {
+                        let m = &mut mean_sides[t];
+                        m.sort_by(f32::total_cmp);
+                        let l = m.get(m.len() / 2).copied().unwrap_or(0.0) as f64;
+                        (l * opts.sample.texel_density as f64).round()
+                    }
+                } as u32;
+                classes
+                    .iter()
+                    .position(|&s| s >= want)
+                    .unwrap_or(classes.len() - 1) as u8
+            })
+            .collect();
+        let tps: Vec<u32> = triangle_class
+            .iter()
+            .map(|&c| classes[c as usize])
+            .collect();
+        let texel_points: Vec<Vec<Vec3>> = (0..n_tris)
+            .map(|t| {
+                let [a, b, c] = mesh.triangles[t].map(|v| mesh.positions[v as usize]);
+                texel_barycentrics(tps[t])
+                    .iter()
+                    .map(|w| a * w[0] + b * w[1] + c * w[2])
+                    .collect()
+            })
+            .collect();
+        Ok(Setup {
+            mesh: owned,
+            back_sides,
+            face_normals,
+            triangle_class,
+            tps,
+            texel_points,
+            time: t0.elapsed(),
         })
-        .collect();
-    let total_area: f64 = area.iter().sum();
-    let seen_area: f64 = (0..n_tris)
-        .filter(|&t| !samples[t].is_empty())
-        .map(|t| area[t])
-        .fold(0.0, |a, b| a + b);
-    let seen_area_share = if total_area > 0.0 {
-        seen_area / total_area
-    } else {
-        0.0
-    };
-    if view_samples == 0 || seen_area_share == 0.0 {
-        return Err(EncodeError::Input(format!(
-            "{}: no training photo shows the mesh (no triangle is visible with a foreground \
-             alpha in any of {} photos): check that the alpha masks are not empty and that \
-             the mesh is registered with the cameras (`lfm capture info` reports the coverage)",
-            capture.root.display(),
-            cams.len()
-        )));
     }
-    let fallback: Vec<Vec<[f32; 3]>> = samples
-        .iter()
-        .enumerate()
-        .map(|(t, list)| {
-            let n = texel_count(tps[t]) as usize;
-            (0..n)
-                .map(|i| {
-                    let (mut acc, mut cnt) = ([0f32; 3], 0f32);
-                    for s in list.iter().filter(|s| s.valid[i]) {
-                        for ch in 0..3 {
-                            acc[ch] += s.colour[i][ch].to_f32();
+
+    /// One pass over the photos, one at a time per thread: each photo's
+    /// pose refined against its mask when asked (and no pose is
+    /// refined when sampling only `needed` triangles, which come with the
+    /// refined cameras), then every (needed) triangle it shows sampled;
+    /// `thin` keeps only the voting texels. Per triangle, in photo order.
+    fn photo_pass(
+        &self,
+        capture: &Capture,
+        opts: &Options,
+        needed: Option<&[bool]>,
+        thin: bool,
+    ) -> Result<(Vec<Vec<ViewSample>>, Vec<PoseFit>)> {
+        let mesh = &self.mesh;
+        let n_tris = mesh.triangles.len();
+        let cams = &capture.train;
+        let label = if needed.is_some() { "sampling" } else { "visibility" };
+        let bar = progress(opts.progress, cams.len() as u64, label);
+        let edges = (opts.sample.refine_poses && needed.is_none()).then(|| capture.mesh.edge_table());
+        type PerCamera = (Vec<(u32, ViewSample)>, Option<PoseFit>);
+        let per_camera: Vec<Result<PerCamera>> = cams
+            .par_iter()
+            .enumerate()
+            .map(|(ci, cam)| {
+                let img = cam.load_image()?;
+                // The pose the photo is sampled with: refined against its
+                // mask when asked.
+                let fit = edges
+                    .as_ref()
+                    .map(|e| super::poses::refine(cam, &img, &capture.mesh, e));
+                let cam = fit.as_ref().map_or(cam, |f| &f.camera);
+                let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
+                let mut out = Vec::new();
+                for t in (0..n_tris).filter(|&t| needed.is_none_or(|n| n[t])) {
+                    if let Some(s) = visibility::sample_triangle(
+                        cam,
+                        ci as u32,
+                        &img,
+                        &buf,
+                        self.face_normals[t],
+                        &self.texel_points[t],
+                        opts.sample.rule,
+                    ) {
+                        if s.k > opts.sample.k_part {
+                            let s = if thin { super::exposure::thin_one(&s) } else { s };
+                            out.push((t as u32, s));
                         }
-                        cnt += 1.0;
                     }
-                    if cnt > 0.0 {
-                        acc.map(|v| v / cnt)
-                    } else {
-                        [0.0; 3]
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    let visibility_time = t1.elapsed();
-    Ok(Sampled {
-        mesh: owned,
-        back_sides,
-        seen_area_share,
-        triangle_class,
-        texels_per_side: tps,
-        options: opts.sample.clone(),
-        samples: Arc::new(samples),
-        fallback: Arc::new(fallback),
-        exposure_gains,
-        train,
-        pose_fits,
-        view_samples,
-        setup,
-        visibility: visibility_time,
-    })
+                }
+                bar.inc(1);
+                Ok((out, fit))
+            })
+            .collect();
+        bar.finish_and_clear();
+        let mut samples: Vec<Vec<ViewSample>> = (0..n_tris).map(|_| Vec::new()).collect();
+        let mut fits = Vec::new();
+        for r in per_camera {
+            let (list, fit) = r?;
+            for (t, s) in list {
+                samples[t as usize].push(s);
+            }
+            fits.extend(fit);
+        }
+        Ok((samples, fits))
+    }
 }
 
 /// Fills each view's invalid texels of one triangle from the views that
