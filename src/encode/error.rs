@@ -18,4 +18,12 @@ pub enum EncodeError {
     /// The capture cannot be encoded (e.g. no training camera).
     #[error("{0}")]
     Input(String),
+    /// A part file of a sharded encode is missing, damaged or from another encode.
+    #[error("{}: {msg}", path.display())]
+    Part {
+        /// The part file (or the folder of parts).
+        path: std::path::PathBuf,
+        /// What is wrong, and what to do.
+        msg: String,
+    },
 }

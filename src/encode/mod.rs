@@ -19,6 +19,7 @@ mod error;
 mod exposure;
 pub mod factor;
 mod options;
+mod parts;
 pub mod partition;
 mod pipeline;
 mod poses;
@@ -39,6 +40,10 @@ pub use options::{
     BACK_SIDE_TERMS, ElementClass, FactorOptions, Factoring, HIGHLIGHT_SHARE, Options,
     RefitOptions, SEEN_SHARE_WARNING, SampleOptions, StoreOptions, TermOptions, TermsRule,
     TexelRule, ViewOptions,
+};
+pub use parts::{
+    PartHeader, Shard, capture_digest, encode_bounded, encode_shard, merge, options_digest,
+    part_name, read_header, whole_encode_bytes, write_part,
 };
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;

@@ -33,14 +33,14 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         ));
     }
     let global = Global::of(sampled);
-    let frame = Frame::new(&global, opts);
+    let frame = Frame::from_mesh(&global.mesh, &global.texels_per_side, global.back_sides, opts);
     let part = factor_range(&frame, sampled, opts, 0..frame.elements.len())?;
     finish(capture, &global, &frame, vec![part], opts)
 }
 
 /// What every part of an encode shares, whatever elements it factors: the
 /// sampled mesh, the size classes and what the sampling found over all photos.
-#[derive(Clone, PartialEq)]
+#[derive(Clone)]
 pub(crate) struct Global {
     pub(super) mesh: crate::capture::Mesh,
     pub(super) back_sides: usize,
@@ -72,6 +72,21 @@ impl Global {
             train: Some(s.train.clone()),
         }
     }
+
+    /// Whether two parts' surveys agree on everything the model depends on
+    /// (their times aside).
+    pub(super) fn same_survey(&self, o: &Global) -> bool {
+        self.mesh.positions == o.mesh.positions
+            && self.mesh.normals == o.mesh.normals
+            && self.mesh.triangles == o.mesh.triangles
+            && self.back_sides == o.back_sides
+            && self.seen_area_share == o.seen_area_share
+            && self.triangle_class == o.triangle_class
+            && self.texels_per_side == o.texels_per_side
+            && self.exposure_gains == o.exposure_gains
+            && self.pose_fits == o.pose_fits
+            && self.view_samples == o.view_samples
+    }
 }
 
 /// The partition: elements, each triangle's elements and slots, which
@@ -85,9 +100,13 @@ pub(crate) struct Frame {
 }
 
 impl Frame {
-    pub(super) fn new(g: &Global, opts: &Options) -> Frame {
+    pub(super) fn from_mesh(
+        mesh: &crate::capture::Mesh,
+        texels_per_side: &[u32],
+        back_sides: usize,
+        opts: &Options,
+    ) -> Frame {
         let t = Instant::now();
-        let mesh = &g.mesh;
         let edges = mesh.edge_table();
         let (mut elements, triangle_elements, triangle_slots) = partition::build_elements(
             opts.partition,
@@ -95,14 +114,14 @@ impl Frame {
             &mesh.normals,
             &mesh.triangles,
             &edges,
-            &g.texels_per_side,
+            texels_per_side,
         );
         partition::round_frames(&mut elements);
         // Back sides (the last triangles, with vertices of their own, so
         // their elements hold nothing else) are left out of the brightness
         // ranking: an open surface's dark inside would take the highlights'
         // terms.
-        let first_back = (mesh.triangles.len() - g.back_sides) as u32;
+        let first_back = (mesh.triangles.len() - back_sides) as u32;
         let back = elements
             .iter()
             .map(|el| !el.triangles.is_empty() && el.triangles.iter().all(|&t| t >= first_back))
@@ -287,6 +306,11 @@ fn row_k(opts: &Options) -> Vec<usize> {
     }
 }
 
+/// How many report rows an encode with these options has.
+pub(super) fn row_count(opts: &Options) -> usize {
+    row_k(opts).len()
+}
+
 /// The brightness classes of every element, back sides apart.
 fn classes(mean_y: &[f32], back: &[bool]) -> Vec<ElementClass> {
     let mut class = classify(mean_y);
@@ -410,7 +434,13 @@ pub(crate) fn finish(
             vec![(Vec::new(), Vec::new()); mesh.triangles.len()];
         for p in &mut parts {
             for (t, median, seen) in std::mem::take(&mut p.coarse) {
-                per_triangle[t as usize] = (median, seen);
+                let Some(slot) = per_triangle.get_mut(t as usize) else {
+                    return Err(EncodeError::Input(format!(
+                        "a part's coarse level names triangle {t} of {}",
+                        mesh.triangles.len()
+                    )));
+                };
+                *slot = (median, seen);
             }
         }
         coarse::coarse_colours(mesh, &global.texels_per_side, &per_triangle)

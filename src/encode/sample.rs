@@ -133,6 +133,7 @@ pub(crate) struct Setup {
     triangle_class: Vec<u8>,
     tps: Vec<u32>,
     texel_points: Vec<Vec<Vec3>>,
+    candidates: Vec<u32>,
     time: Duration,
 }
 
@@ -346,6 +347,7 @@ impl Clone for Setup {
             triangle_class: self.triangle_class.clone(),
             tps: self.tps.clone(),
             texel_points: self.texel_points.clone(),
+            candidates: self.candidates.clone(),
             time: self.time,
         }
     }
@@ -407,6 +409,7 @@ impl Setup {
                 mean_sides[t].push(((sides[0] + sides[1] + sides[2]) / 3.0) as f32);
             }
         }
+        let candidates: Vec<u32> = mean_sides.iter().map(|m| m.len() as u32).collect();
         let classes = &opts.sample.size_classes;
         let triangle_class: Vec<u8> = (0..n_tris)
             .map(|t| {
@@ -445,8 +448,17 @@ impl Setup {
             triangle_class,
             tps,
             texel_points,
+            candidates,
             time: t0.elapsed(),
         })
+    }
+
+    /// The mesh sampled (with back sides), texels per side, back sides,
+    /// and per triangle the photos it faces and falls in (an upper bound
+    /// of those that sample it).
+    pub(crate) fn plan(capture: &Capture, opts: &Options) -> Result<(Mesh, Vec<u32>, usize, Vec<u32>)> {
+        let s = Setup::new(capture, opts)?;
+        Ok((s.mesh, s.tps, s.back_sides, s.candidates))
     }
 
     /// One pass over the photos, one at a time per thread: each photo's

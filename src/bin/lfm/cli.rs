@@ -41,6 +41,18 @@ pub(crate) enum Command {
     Capture(CaptureCommand),
     /// Encode a capture into surface and view maps, and report the error per term.
     Encode(EncodeArgs),
+    /// Join the part files of a sharded encode (`lfm encode --shard I/N`)
+    /// into the archive the whole encode writes.
+    Merge {
+        /// The folder of part files.
+        dir: PathBuf,
+        /// Write the archive here.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// The capture, where it is not at the path the shards recorded.
+        #[arg(long)]
+        capture: Option<PathBuf>,
+    },
     /// Measure what accuracy costs: encoder variants and baselines, per K.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -175,6 +187,17 @@ pub(crate) struct EncodeArgs {
     /// Write the test views rendered from the unfactored field and at each K into this folder.
     #[arg(long)]
     pub(crate) renders: Option<PathBuf>,
+    /// Encode only shard I of N (a contiguous range of elements, N ≥ 1) into
+    /// a part file in the folder -o names; `lfm merge` joins them.
+    #[arg(long, value_name = "I/N")]
+    pub(crate) shard: Option<String>,
+    /// Hold the encode's memory to about this (e.g. 2G, 500M; powers of 1024):
+    /// the elements are sampled and factored in batches that fit, the photos
+    /// read once per batch. The archive is the same. Without it, an encode
+    /// whose samples would not fit 80 % of the machine's available memory
+    /// is bounded to that.
+    #[arg(long, value_name = "SIZE")]
+    pub(crate) max_memory: Option<String>,
 }
 
 #[derive(Args)]

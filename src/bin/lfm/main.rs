@@ -103,6 +103,7 @@ fn run(cli: Cli) -> Result<()> {
             },
         ),
         Command::Encode(a) => run_encode(&a),
+        Command::Merge { dir, out, capture } => run_merge(&dir, &out, capture.as_deref()),
         Command::Simulate(a) => run_simulate(a.scene.as_deref(), &a.out, a.verbose, a.force),
         Command::Capture(CaptureCommand::Info { dir, json }) => run_capture_info(&dir, json),
         Command::Capture(CaptureCommand::Degrade(a)) => run_capture_degrade(&a),
@@ -276,7 +277,30 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
     // Only the report shows them.
     opts.factor.approximation_errors = a.report || a.json;
     let capture = Capture::open(&a.capture)?;
-    let enc = lfm::encode::encode(&capture, &opts)?;
+    if let Some(spec) = &a.shard {
+        return run_shard(a, &capture, &opts, spec);
+    }
+    let budget = match &a.max_memory {
+        Some(s) => Some(parse_size(s)?),
+        None => default_budget(&capture, &opts)?,
+    };
+    let enc = match budget {
+        Some(b) => {
+            if a.report || a.json || a.renders.is_some() {
+                anyhow::bail!(
+                    "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
+                );
+            }
+            let (enc, batches) = lfm::encode::encode_bounded(&capture, &opts, b)?;
+            eprintln!(
+                "lfm: encoded in {batches} batch{} within {}",
+                if batches == 1 { "" } else { "es" },
+                show_size(b)
+            );
+            enc
+        }
+        None => lfm::encode::encode(&capture, &opts)?,
+    };
     warn_partial(&a.capture, enc.report.seen_area_share);
     if let Some(out) = &a.out {
         write_archive(
@@ -298,6 +322,133 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
         emit(a.json, &lfm::bench::report(&capture, &enc, &opts)?)?;
     }
     Ok(())
+}
+
+/// `lfm encode --shard I/N -o DIR`: one part file. The header keeps the
+/// command line and the capture's path, so `lfm merge` knows the options.
+fn run_shard(a: &EncodeArgs, capture: &Capture, opts: &lfm::encode::Options, spec: &str) -> Result<()> {
+    let (i, n) = spec
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)))
+        .filter(|&(i, n)| n >= 1 && i < n)
+        .with_context(|| format!("--shard {spec:?}: expected I/N with 0 ≤ I < N, e.g. 0/4"))?;
+    if a.report || a.json || a.renders.is_some() || a.max_memory.is_some() {
+        anyhow::bail!("--shard writes a part file only: --report, --json, --renders and --max-memory do not apply");
+    }
+    let Some(dir) = &a.out else {
+        anyhow::bail!("--shard needs -o DIR, the folder the part files go to");
+    };
+    let root = std::fs::canonicalize(&a.capture)
+        .with_context(|| format!("{}: cannot resolve", a.capture.display()))?;
+    let extra = serde_json::json!({
+        "capture": root,
+        "args": std::env::args().skip(1).collect::<Vec<_>>(),
+    });
+    let mut o = opts.clone();
+    o.factor.approximation_errors = false;
+    let shard = lfm::encode::encode_shard(capture, &o, i, n, extra)?;
+    let path = lfm::encode::write_part(dir, &shard)?;
+    eprintln!(
+        "wrote {} (elements {}..{} of {})",
+        path.display(),
+        shard.header.elements[0],
+        shard.header.elements[1],
+        shard.header.element_count
+    );
+    Ok(())
+}
+
+/// `lfm merge DIR -o ARCHIVE`.
+fn run_merge(dir: &Path, out: &Path, capture: Option<&Path>) -> Result<()> {
+    let first = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("part-") && n.ends_with(".lfmpart"))
+        })
+        .min()
+        .with_context(|| format!("{}: no part files (part-*-of-*.lfmpart)", dir.display()))?;
+    let header = lfm::encode::read_header(&first)?;
+    let args: Vec<String> = serde_json::from_value(header.extra["args"].clone())
+        .with_context(|| format!("{}: the header has no encode command line", first.display()))?;
+    let recorded: PathBuf = serde_json::from_value(header.extra["capture"].clone())
+        .with_context(|| format!("{}: the header names no capture", first.display()))?;
+    let parsed = Cli::try_parse_from(std::iter::once("lfm".to_string()).chain(args))
+        .with_context(|| format!("{}: the recorded command line does not parse", first.display()))?;
+    let Command::Encode(enc) = parsed.command else {
+        anyhow::bail!("{}: the recorded command is not an encode", first.display());
+    };
+    let mut opts = enc.enc.to_options();
+    opts.factor.approximation_errors = false;
+    let root = capture.map_or(recorded, Path::to_path_buf);
+    let capture = Capture::open(&root)?;
+    let merged = lfm::encode::merge(&capture, &opts, dir)?;
+    write_archive(
+        out,
+        &capture,
+        &merged.model,
+        &opts.terms.rule.to_string(),
+        opts.quantum(),
+    )?;
+    Ok(())
+}
+
+/// "2G", "500M", "100MB", "1.5GiB" or bytes: powers of 1024, as Slurm's
+/// `--mem` reads them.
+fn parse_size(s: &str) -> Result<u64> {
+    let t = s.trim();
+    let lower = t.to_ascii_lowercase();
+    let digits = lower.trim_end_matches(|c: char| c.is_ascii_alphabetic());
+    let unit = &lower[digits.len()..];
+    let scale: f64 = match unit {
+        "" | "b" => 1.0,
+        "k" | "kb" | "kib" => 1024.0,
+        "m" | "mb" | "mib" => 1024f64.powi(2),
+        "g" | "gb" | "gib" => 1024f64.powi(3),
+        "t" | "tb" | "tib" => 1024f64.powi(4),
+        _ => anyhow::bail!("--max-memory {t:?}: unknown unit {unit:?} (use K, M, G or T)"),
+    };
+    let v: f64 = digits
+        .trim()
+        .parse()
+        .ok()
+        .filter(|v: &f64| v.is_finite() && *v > 0.0)
+        .with_context(|| format!("--max-memory {t:?}: expected a positive size such as 2G"))?;
+    Ok((v * scale) as u64)
+}
+
+fn show_size(b: u64) -> String {
+    format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
+}
+
+/// The bound an encode without --max-memory gets: none when its samples
+/// fit 80 % of the available memory (or it is not known), else that.
+fn default_budget(capture: &Capture, opts: &lfm::encode::Options) -> Result<Option<u64>> {
+    let Some(avail) = available_memory() else {
+        return Ok(None);
+    };
+    let room = avail / 10 * 8;
+    let need = lfm::encode::whole_encode_bytes(capture, opts)?;
+    if need <= room {
+        return Ok(None);
+    }
+    eprintln!(
+        "lfm: the samples would take about {} of the {} available: encoding in batches within {} (set --max-memory to choose)",
+        show_size(need),
+        show_size(avail),
+        show_size(room)
+    );
+    Ok(Some(room))
+}
+
+/// MemAvailable from /proc/meminfo (Linux), in bytes.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// `lfm capture info`, with a warning when the masks miss most of the mesh.

@@ -1,0 +1,791 @@
+//! Encoding in parts: the elements in contiguous ranges, each range
+//! sampled (only its triangles), resampled and factored on its own, then
+//! joined by what is global — the brightness classes, the shared view
+//! maps, the coarse level — into the model one whole encode gives, bit for
+//! bit. In one process the ranges are batches sized to a memory budget
+//! ([`encode_bounded`]); across machines they are shards, each written to
+//! a part file ([`encode_shard`]) that [`merge`] joins.
+//!
+//! A part file is self-describing: `LFMPART1`, a little-endian u32 length,
+//! a JSON header (format version, the capture's and the options' digests,
+//! shard index and count, element range, and whatever the caller adds),
+//! then a zstd frame of the part's numbers in a fixed little-endian order.
+//! A part is only ever read back by the same version of lfm that wrote it.
+
+use super::element::FactoredElement;
+use super::pipeline::{Frame, Global, Part, factor_range, finish};
+use super::sample::Survey;
+use super::{Encoded, EncodeError, Options, PoseCorrection, Result, RowError, codebook::Basis};
+use crate::capture::{Capture, Mesh};
+use glam::Vec3;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+const MAGIC: &[u8; 8] = b"LFMPART1";
+const VERSION: u32 = 1;
+
+/// What a part file says of itself.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PartHeader {
+    /// The part format's version.
+    pub version: u32,
+    /// The crate version that wrote it.
+    pub generator: String,
+    /// Digest of the capture (mesh bytes, cameras, photo sizes).
+    pub capture: String,
+    /// Digest of the encode options.
+    pub options: String,
+    /// This shard's index, from 0.
+    pub shard: usize,
+    /// How many shards the encode has.
+    pub shards: usize,
+    /// The elements it factored.
+    pub elements: [usize; 2],
+    /// Elements in all.
+    pub element_count: usize,
+    /// CRC-32C of the compressed body, so that a damaged file is named.
+    pub body_crc32c: u32,
+    /// Anything the caller stores with it (the command line, say).
+    pub extra: serde_json::Value,
+}
+
+/// One shard's work, ready to be written.
+pub struct Shard {
+    /// Its header.
+    pub header: PartHeader,
+    global: Global,
+    part: Part,
+}
+
+/// A digest of a capture as the encoder reads it: the mesh file's bytes,
+/// every camera, and the size of every photo file.
+pub fn capture_digest(capture: &Capture) -> Result<String> {
+    let mesh = std::fs::read(&capture.mesh_path)
+        .map_err(|e| crate::capture::CaptureError::io(&capture.mesh_path, e))?;
+    let mut h = crc32c::crc32c(&mesh);
+    // Not the paths: the shards and the merge may see the capture mounted
+    // at different places.
+    for c in capture.cameras() {
+        let len = std::fs::metadata(&c.image_path)
+            .map_err(|e| crate::capture::CaptureError::io(&c.image_path, e))?
+            .len();
+        let file = c.image_path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let text = format!(
+            "{} {file:?} {len} {}x{} {} {} {} {} {:?} {:?} {:?}",
+            c.name, c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.rotation, c.translation, c.distortion
+        );
+        h = crc32c::crc32c_append(h, text.as_bytes());
+    }
+    Ok(format!("{h:08x}-{}", capture.train.len()))
+}
+
+/// A digest of the options an encode's output depends on (not whether it
+/// shows progress).
+pub fn options_digest(opts: &Options) -> String {
+    let mut o = opts.clone();
+    o.progress = false;
+    format!("{:08x}", crc32c::crc32c(format!("{o:?}").as_bytes()))
+}
+
+/// Contiguous element ranges of about equal factoring work (texel rows ×
+/// view cells), one per shard.
+fn shard_ranges(frame: &Frame, shards: usize) -> Vec<Range<usize>> {
+    let work: Vec<f64> = frame.elements.iter().map(|e| e.rows as f64 + 1.0).collect();
+    let total: f64 = work.iter().sum();
+    let mut out = Vec::with_capacity(shards);
+    let (mut start, mut acc) = (0, 0.0);
+    for (e, w) in work.iter().enumerate() {
+        acc += w;
+        let i = out.len();
+        if i + 1 < shards && acc >= total * (i + 1) as f64 / shards as f64 {
+            out.push(start..e + 1);
+            start = e + 1;
+        }
+    }
+    while out.len() < shards {
+        out.push(start..work.len());
+        start = work.len();
+    }
+    out
+}
+
+fn check_parts_options(opts: &Options) -> Result<()> {
+    if opts.refit.iterations > 0 {
+        return Err(EncodeError::Options(
+            "the fit through the renderer (--refit) reads every photo against the whole model: it runs in a whole encode only".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Encodes shard `shard` of `shards`: the survey of every photo, the
+/// samples of its elements' triangles only, their factoring.
+pub fn encode_shard(
+    capture: &Capture,
+    opts: &Options,
+    shard: usize,
+    shards: usize,
+    extra: serde_json::Value,
+) -> Result<Shard> {
+    opts.check()?;
+    check_parts_options(opts)?;
+    if shards == 0 || shard >= shards {
+        return Err(EncodeError::Options(format!(
+            "shard {shard} of {shards}: the index must be below the count"
+        )));
+    }
+    let survey = Survey::new(capture, opts)?;
+    let (mesh, tps, back_sides) = survey.mesh();
+    let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
+    let range = shard_ranges(&frame, shards)[shard].clone();
+    let sampled = survey.sample(capture, opts, &frame.triangles_of(&range))?;
+    let global = Global::of(&sampled);
+    let part = factor_range(&frame, &sampled, opts, range.clone())?;
+    Ok(Shard {
+        header: PartHeader {
+            version: VERSION,
+            generator: format!("lfm {}", env!("CARGO_PKG_VERSION")),
+            capture: capture_digest(capture)?,
+            options: options_digest(opts),
+            shard,
+            shards,
+            elements: [range.start, range.end],
+            element_count: frame.elements.len(),
+            body_crc32c: 0,
+            extra,
+        },
+        global,
+        part,
+    })
+}
+
+/// Encodes in batches of elements whose samples fit `budget` bytes beside
+/// what every batch keeps (the survey, the factors found so far): the same
+/// model as [`super::encode`], with the photos read once per batch more.
+/// Returns the encode and how many batches it took; refuses a budget that
+/// cannot hold the kept part and one element's samples, naming the size.
+pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<(Encoded, usize)> {
+    opts.check()?;
+    check_parts_options(opts)?;
+    let survey = Survey::new(capture, opts)?;
+    let (mesh, tps, back_sides) = survey.mesh();
+    let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
+    let kept = kept_bytes(&frame, opts) + survey_bytes(&survey, mesh);
+    let sample_bytes: Vec<u64> = (0..mesh.triangles.len())
+        .map(|t| survey.sets[t] as u64 * triangle_sample_bytes(tps[t]))
+        .collect();
+    let largest = frame
+        .elements
+        .iter()
+        .map(|el| el.triangles.iter().map(|&t| sample_bytes[t as usize]).sum::<u64>())
+        .max()
+        .unwrap_or(0);
+    if kept + largest > budget {
+        return Err(EncodeError::Options(format!(
+            "a memory budget of {} is too small for this capture: it needs at least {} ({} kept across batches, {} for the largest element's samples)",
+            human(budget),
+            human(kept + largest),
+            human(kept),
+            human(largest)
+        )));
+    }
+    let room = budget - kept;
+    // Greedy contiguous batches: a batch's triangles counted once.
+    let mut batches = Vec::new();
+    let mut in_batch = vec![false; mesh.triangles.len()];
+    let mut touched: Vec<u32> = Vec::new();
+    let (mut start, mut used) = (0usize, 0u64);
+    for (e, el) in frame.elements.iter().enumerate() {
+        let add: u64 = el
+            .triangles
+            .iter()
+            .filter(|&&t| !in_batch[t as usize])
+            .map(|&t| sample_bytes[t as usize])
+            .sum();
+        if used + add > room && e > start {
+            batches.push(start..e);
+            for &t in &touched {
+                in_batch[t as usize] = false;
+            }
+            touched.clear();
+            start = e;
+            used = 0;
+        }
+        for &t in &el.triangles {
+            if !in_batch[t as usize] {
+                in_batch[t as usize] = true;
+                touched.push(t);
+                used += sample_bytes[t as usize];
+            }
+        }
+    }
+    batches.push(start..frame.elements.len());
+    let mut parts = Vec::with_capacity(batches.len());
+    let mut global = None;
+    for range in &batches {
+        let sampled = survey.sample(capture, opts, &frame.triangles_of(range))?;
+        global.get_or_insert_with(|| Global::of(&sampled));
+        parts.push(factor_range(&frame, &sampled, opts, range.clone())?);
+    }
+    let global = global.expect("at least one batch");
+    let n = batches.len();
+    Ok((finish(capture, &global, &frame, parts, opts)?, n))
+}
+
+/// About what a whole encode's samples and factors take (an upper bound:
+/// every photo a triangle faces and falls in counted as sampling it), from
+/// the projections alone.
+pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
+    let (mesh, tps, back_sides, candidates) = super::sample::Setup::plan(capture, opts)?;
+    let frame = Frame::from_mesh(&mesh, &tps, back_sides, opts);
+    let samples: u64 = candidates
+        .iter()
+        .zip(&tps)
+        .map(|(&n, &s)| n as u64 * triangle_sample_bytes(s))
+        .sum();
+    Ok(samples + kept_bytes(&frame, opts))
+}
+
+/// Bytes one photo's samples of a triangle take: per texel an f16 colour
+/// and two flags, and the vectors' bookkeeping.
+fn triangle_sample_bytes(tps: u32) -> u64 {
+    let texels = crate::model::texel_count(tps) as u64;
+    texels * (6 + 2) + 3 * 24 + 16
+}
+
+/// What the survey holds while the batches run.
+fn survey_bytes(survey: &Survey, mesh: &Mesh) -> u64 {
+    (mesh.positions.len() * 24 + mesh.triangles.len() * 64) as u64
+        + survey.sets.len() as u64 * 8
+        + survey.train.len() as u64 * 256
+}
+
+/// What the factors of every element take until the parts join (every
+/// term found, f32), and the model's maps and geometry beside them.
+fn kept_bytes(frame: &Frame, opts: &Options) -> u64 {
+    let n2 = crate::model::disc_cells(opts.views.res).len() as u64;
+    let grid = (opts.views.res * opts.views.res) as u64;
+    let sizes = opts.codebook_sizes();
+    let k = opts.terms.k as u64;
+    // The luma terms factored (the rule's most) and kept, chroma half.
+    let (found, kept) = match opts.terms.rule {
+        super::TermsRule::Uniform => (k, k),
+        super::TermsRule::Brightness => (k + 1, k + 1),
+        super::TermsRule::Psnr(_) => (opts.terms.max as u64, opts.terms.max as u64),
+    };
+    let y = found + if sizes[0] > 0 { 2 } else { 0 };
+    let c = found.div_ceil(2) + u64::from(sizes[1] > 0 || sizes[2] > 0);
+    let kept = kept + 2 * kept.div_ceil(2);
+    frame
+        .elements
+        .iter()
+        .map(|el| {
+            let rows = el.rows as u64;
+            // Factors, then the kept maps (views on the full grid), and
+            // each vector's bookkeeping.
+            4 * ((rows + n2) * (y + 2 * c) + (rows + grid) * kept) + 48 * (y + 2 * c + kept) + 512
+        })
+        .sum()
+}
+
+/// A byte count for messages: "1.50 GiB".
+fn human(b: u64) -> String {
+    format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
+}
+
+/// Writes a shard's part file atomically (a temporary file renamed into
+/// place), named `part-IIII-of-NNNN.lfmpart` in `dir`.
+pub fn write_part(dir: &Path, shard: &Shard) -> Result<PathBuf> {
+    let name = part_name(shard.header.shard, shard.header.shards);
+    let path = dir.join(&name);
+    let io = |e: std::io::Error| EncodeError::Part {
+        path: path.clone(),
+        msg: format!("cannot write: {e}"),
+    };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let mut body = Writer::default();
+    body.global(&shard.global);
+    body.part(&shard.part);
+    let packed = zstd::bulk::compress(&body.0, 3).map_err(io)?;
+    let mut head = shard.header.clone();
+    head.body_crc32c = crc32c::crc32c(&packed);
+    let header = serde_json::to_vec(&head).expect("a header serialises");
+    let mut bytes = Vec::with_capacity(12 + header.len() + packed.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&packed);
+    let tmp = dir.join(format!(".{name}.tmp"));
+    std::fs::write(&tmp, &bytes).map_err(io)?;
+    std::fs::rename(&tmp, &path).map_err(io)?;
+    Ok(path)
+}
+
+/// The file name of shard `i` of `n`.
+pub fn part_name(i: usize, n: usize) -> String {
+    format!("part-{i:04}-of-{n:04}.lfmpart")
+}
+
+/// Reads a part file's header only.
+pub fn read_header(path: &Path) -> Result<PartHeader> {
+    let bytes = std::fs::read(path).map_err(|e| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg: format!("cannot read: {e}"),
+    })?;
+    Ok(split(path, &bytes)?.0)
+}
+
+fn split<'a>(path: &Path, bytes: &'a [u8]) -> Result<(PartHeader, &'a [u8])> {
+    let bad = |msg: String| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg,
+    };
+    if bytes.len() < 12 || &bytes[..8] != MAGIC {
+        return Err(bad("not an lfm part file (no LFMPART1 magic)".into()));
+    }
+    let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    let head = bytes
+        .get(12..12 + n)
+        .ok_or_else(|| bad("the header is cut short".into()))?;
+    let header: PartHeader =
+        serde_json::from_slice(head).map_err(|e| bad(format!("the header is not valid: {e}")))?;
+    if header.version != VERSION {
+        return Err(bad(format!(
+            "part format version {} (this lfm reads {VERSION}): merge with the lfm that wrote it",
+            header.version
+        )));
+    }
+    Ok((header, &bytes[12 + n..]))
+}
+
+/// Joins the part files of one sharded encode in `dir` into the model the
+/// whole encode gives: every shard present once, all of the same capture
+/// and options (which `opts` and `capture` must be too).
+pub fn merge(capture: &Capture, opts: &Options, dir: &Path) -> Result<Encoded> {
+    check_parts_options(opts)?;
+    let files = part_files(dir)?;
+    let want_capture = capture_digest(capture)?;
+    let want_options = options_digest(opts);
+    let mut loaded: Vec<(PartHeader, Global, Part, PathBuf)> = Vec::new();
+    for path in files {
+        let bytes = std::fs::read(&path).map_err(|e| EncodeError::Part {
+            path: path.clone(),
+            msg: format!("cannot read: {e}"),
+        })?;
+        let (header, packed) = split(&path, &bytes)?;
+        let bad = |msg: String| EncodeError::Part {
+            path: path.clone(),
+            msg,
+        };
+        if header.capture != want_capture {
+            return Err(bad(format!(
+                "made from another capture (digest {}, this one {want_capture})",
+                header.capture
+            )));
+        }
+        if header.options != want_options {
+            return Err(bad(format!(
+                "made with other encode options (digest {}, these {want_options})",
+                header.options
+            )));
+        }
+        if crc32c::crc32c(packed) != header.body_crc32c {
+            return Err(bad(
+                "the body's checksum does not match: the file is damaged; encode this shard again"
+                    .into(),
+            ));
+        }
+        let body = zstd::stream::decode_all(packed)
+            .map_err(|e| bad(format!("the body does not decompress: {e}")))?;
+        let mut r = Reader {
+            bytes: &body,
+            at: 0,
+        };
+        let global = r.global().map_err(|m| bad(m.into()))?;
+        let part = r.part(opts).map_err(|m| bad(m.into()))?;
+        if r.at != body.len() {
+            return Err(bad("bytes after the part's end".into()));
+        }
+        if [part.range.start, part.range.end] != header.elements {
+            return Err(bad("the header's element range is not the body's".into()));
+        }
+        loaded.push((header, global, part, path));
+    }
+    let Some(first) = loaded.first() else {
+        return Err(EncodeError::Part {
+            path: dir.to_path_buf(),
+            msg: "no part files (part-*-of-*.lfmpart) here".into(),
+        });
+    };
+    let shards = first.0.shards;
+    let mut have = vec![None; shards];
+    for (i, (h, _, _, path)) in loaded.iter().enumerate() {
+        if h.shards != shards || h.element_count != first.0.element_count {
+            return Err(EncodeError::Part {
+                path: path.clone(),
+                msg: format!(
+                    "from an encode of {} shards over {} elements, where {} has {shards} over {}",
+                    h.shards,
+                    h.element_count,
+                    first.3.display(),
+                    first.0.element_count
+                ),
+            });
+        }
+        if let Some(j) = have[h.shard].replace(i) {
+            return Err(EncodeError::Part {
+                path: path.clone(),
+                msg: format!("shard {} is also in {}", h.shard, loaded[j].3.display()),
+            });
+        }
+    }
+    let missing: Vec<String> = (0..shards)
+        .filter(|&i| have[i].is_none())
+        .map(|i| i.to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(EncodeError::Part {
+            path: dir.to_path_buf(),
+            msg: format!(
+                "shards {} of {shards} are missing: run `lfm encode … --shard I/{shards}` for each again",
+                missing.join(", ")
+            ),
+        });
+    }
+    let global = loaded[have[0].expect("present")].1.clone();
+    for (h, g, _, path) in &loaded {
+        if !g.same_survey(&global) {
+            return Err(EncodeError::Part {
+                path: path.clone(),
+                msg: format!(
+                    "shard {}'s survey of the photos differs from shard 0's: the shards did not read the same photos",
+                    h.shard
+                ),
+            });
+        }
+    }
+    let (mesh, tps, back) = (&global.mesh, &global.texels_per_side, global.back_sides);
+    let frame = Frame::from_mesh(mesh, tps, back, opts);
+    if frame.elements.len() != first.0.element_count {
+        return Err(EncodeError::Part {
+            path: dir.to_path_buf(),
+            msg: "the parts' elements are not this capture's".into(),
+        });
+    }
+    let mut parts: Vec<(usize, Part)> = loaded.into_iter().map(|(h, _, p, _)| (h.shard, p)).collect();
+    parts.sort_by_key(|(i, _)| *i);
+    let parts: Vec<Part> = parts.into_iter().map(|(_, p)| p).collect();
+    let mut global = global;
+    global.train = None;
+    finish(capture, &global, &frame, parts, opts)
+}
+
+/// The part files in a folder, by name.
+fn part_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| EncodeError::Part {
+        path: dir.to_path_buf(),
+        msg: format!("cannot list: {e}"),
+    })?;
+    let mut out = Vec::new();
+    for entry in entries {
+        let p = entry
+            .map_err(|e| EncodeError::Part {
+                path: dir.to_path_buf(),
+                msg: format!("cannot list: {e}"),
+            })?
+            .path();
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name.starts_with("part-") && name.ends_with(".lfmpart") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Little-endian numbers in a fixed order.
+#[derive(Default)]
+struct Writer(Vec<u8>);
+
+impl Writer {
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f32s(&mut self, v: &[f32]) {
+        self.u64(v.len() as u64);
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    fn u32s(&mut self, v: &[u32]) {
+        self.u64(v.len() as u64);
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    fn bytes(&mut self, v: &[u8]) {
+        self.u64(v.len() as u64);
+        self.0.extend_from_slice(v);
+    }
+    fn vec3s(&mut self, v: &[Vec3]) {
+        let flat: Vec<f32> = v.iter().flat_map(|p| p.to_array()).collect();
+        self.f32s(&flat);
+    }
+    fn global(&mut self, g: &Global) {
+        self.vec3s(&g.mesh.positions);
+        self.vec3s(&g.mesh.normals);
+        let tris: Vec<u32> = g.mesh.triangles.iter().flatten().copied().collect();
+        self.u32s(&tris);
+        self.u64(g.back_sides as u64);
+        self.f64(g.seen_area_share);
+        self.bytes(&g.triangle_class);
+        self.u32s(&g.texels_per_side);
+        let gains: Vec<f32> = g.exposure_gains.iter().flatten().copied().collect();
+        self.f32s(&gains);
+        self.u64(g.pose_fits.len() as u64);
+        for p in &g.pose_fits {
+            self.f64(p.moved_px);
+            self.f64(p.outline_before_px);
+            self.f64(p.outline_after_px);
+        }
+        self.u64(g.view_samples as u64);
+        self.f64(g.setup.as_secs_f64());
+        self.f64(g.visibility.as_secs_f64());
+    }
+    fn part(&mut self, p: &Part) {
+        self.u64(p.range.start as u64);
+        self.u64(p.range.end as u64);
+        for f in &p.factored {
+            self.u64(f.psnr_terms as u64);
+            self.f64(f.seconds);
+            self.u64(f.row_seconds.len() as u64);
+            for &s in &f.row_seconds {
+                self.f64(s);
+            }
+            self.u64(f.errors.len() as u64);
+            for r in &f.errors {
+                self.f64(r.sse_normal);
+                self.u64(r.n_normal);
+                self.f64(r.sse_highlight);
+                self.u64(r.n_highlight);
+            }
+            for b in &f.factors {
+                self.u64(b.surface.len() as u64);
+                for (s, v) in b.surface.iter().zip(&b.view) {
+                    self.f32s(s);
+                    self.f32s(v);
+                }
+            }
+        }
+        self.f32s(&p.mean_y);
+        self.u64(p.part_tried as u64);
+        self.u64(p.part_added as u64);
+        self.u64(p.coarse.len() as u64);
+        for (t, median, seen) in &p.coarse {
+            self.u64(*t as u64);
+            let flat: Vec<f32> = median.iter().flatten().copied().collect();
+            self.f32s(&flat);
+            let seen: Vec<u8> = seen.iter().map(|&b| b as u8).collect();
+            self.bytes(&seen);
+        }
+        self.f64(p.view_resampling.as_secs_f64());
+        self.f64(p.factoring.as_secs_f64());
+    }
+}
+
+/// Reads what [`Writer`] wrote; every count is checked against the bytes
+/// left, so a damaged part is an error, not a panic or a huge allocation.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+type Read<T> = std::result::Result<T, &'static str>;
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Read<&[u8]> {
+        let end = self.at.checked_add(n).ok_or("a length overflows")?;
+        let s = self.bytes.get(self.at..end).ok_or("the body is cut short")?;
+        self.at = end;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Read<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn usize(&mut self) -> Read<usize> {
+        usize::try_from(self.u64()?).map_err(|_| "a count does not fit")
+    }
+    fn f64(&mut self) -> Read<f64> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn len(&mut self, each: usize) -> Read<usize> {
+        let n = self.usize()?;
+        if n.saturating_mul(each) > self.bytes.len() - self.at {
+            return Err("a count exceeds the bytes left");
+        }
+        Ok(n)
+    }
+    fn f32s(&mut self) -> Read<Vec<f32>> {
+        let n = self.len(4)?;
+        Ok(self
+            .take(n * 4)?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    }
+    fn u32s(&mut self) -> Read<Vec<u32>> {
+        let n = self.len(4)?;
+        Ok(self
+            .take(n * 4)?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    }
+    fn bytes(&mut self) -> Read<Vec<u8>> {
+        let n = self.len(1)?;
+        Ok(self.take(n)?.to_vec())
+    }
+    fn vec3s(&mut self) -> Read<Vec<Vec3>> {
+        let f = self.f32s()?;
+        if f.len() % 3 != 0 {
+            return Err("a point list is not a multiple of 3");
+        }
+        Ok(f.chunks_exact(3).map(Vec3::from_slice).collect())
+    }
+    fn secs(&mut self) -> Read<Duration> {
+        Duration::try_from_secs_f64(self.f64()?).map_err(|_| "a duration is not valid")
+    }
+    fn global(&mut self) -> Read<Global> {
+        let positions = self.vec3s()?;
+        let normals = self.vec3s()?;
+        let tris = self.u32s()?;
+        if tris.len() % 3 != 0 || normals.len() != positions.len() {
+            return Err("the mesh's lists do not match");
+        }
+        if tris.iter().any(|&v| v as usize >= positions.len()) {
+            return Err("a triangle's vertex is out of range");
+        }
+        let triangles: Vec<[u32; 3]> = tris.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let back_sides = self.usize()?;
+        let seen_area_share = self.f64()?;
+        let triangle_class = self.bytes()?;
+        let texels_per_side = self.u32s()?;
+        if triangle_class.len() != triangles.len() || texels_per_side.len() != triangles.len() {
+            return Err("the per-triangle lists do not match the mesh");
+        }
+        if back_sides > triangles.len() {
+            return Err("more back sides than triangles");
+        }
+        let gains = self.f32s()?;
+        if gains.len() % 3 != 0 {
+            return Err("the gains are not per channel");
+        }
+        let exposure_gains = gains.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let n = self.len(24)?;
+        let mut pose_fits = Vec::with_capacity(n);
+        for _ in 0..n {
+            pose_fits.push(PoseCorrection {
+                moved_px: self.f64()?,
+                outline_before_px: self.f64()?,
+                outline_after_px: self.f64()?,
+            });
+        }
+        Ok(Global {
+            mesh: Mesh {
+                positions,
+                normals,
+                triangles,
+            },
+            back_sides,
+            seen_area_share,
+            triangle_class,
+            texels_per_side,
+            exposure_gains,
+            pose_fits,
+            view_samples: self.usize()?,
+            setup: self.secs()?,
+            visibility: self.secs()?,
+            train: None,
+        })
+    }
+    fn part(&mut self, opts: &Options) -> Read<Part> {
+        let start = self.usize()?;
+        let end = self.usize()?;
+        if end < start {
+            return Err("the element range is reversed");
+        }
+        let rows = super::pipeline::row_count(opts);
+        let mut factored = Vec::with_capacity((end - start).min(self.bytes.len()));
+        for _ in start..end {
+            let psnr_terms = self.usize()?;
+            let seconds = self.f64()?;
+            let n = self.len(8)?;
+            if n != rows {
+                return Err("an element's report rows are not the options'");
+            }
+            let mut row_seconds = Vec::with_capacity(n);
+            for _ in 0..n {
+                row_seconds.push(self.f64()?);
+            }
+            let n = self.len(32)?;
+            let mut errors = Vec::with_capacity(n);
+            for _ in 0..n {
+                errors.push(RowError {
+                    sse_normal: self.f64()?,
+                    n_normal: self.u64()?,
+                    sse_highlight: self.f64()?,
+                    n_highlight: self.u64()?,
+                });
+            }
+            let mut channel = || -> Read<Basis> {
+                let n = self.len(16)?;
+                let (mut surface, mut view) = (Vec::with_capacity(n), Vec::with_capacity(n));
+                for _ in 0..n {
+                    surface.push(self.f32s()?);
+                    view.push(self.f32s()?);
+                }
+                Ok(Basis { surface, view })
+            };
+            let factors = [channel()?, channel()?, channel()?];
+            factored.push(FactoredElement {
+                factors,
+                psnr_terms,
+                errors,
+                seconds,
+                row_seconds,
+            });
+        }
+        let mean_y = self.f32s()?;
+        if mean_y.len() != end - start {
+            return Err("the mean levels are not one per element");
+        }
+        let part_tried = self.usize()?;
+        let part_added = self.usize()?;
+        let n = self.len(24)?;
+        let mut coarse = Vec::with_capacity(n);
+        for _ in 0..n {
+            let t = u32::try_from(self.u64()?).map_err(|_| "a triangle index does not fit")?;
+            let flat = self.f32s()?;
+            let seen: Vec<bool> = self.bytes()?.into_iter().map(|b| b != 0).collect();
+            if flat.len() != 3 * seen.len() {
+                return Err("a triangle's coarse texels do not match");
+            }
+            coarse.push((t, flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), seen));
+        }
+        Ok(Part {
+            range: start..end,
+            factored,
+            mean_y,
+            part_tried,
+            part_added,
+            coarse,
+            view_resampling: self.secs()?,
+            factoring: self.secs()?,
+            raw: None,
+        })
+    }
+}
