@@ -270,7 +270,7 @@ fn open_and_non_manifold_meshes_encode() {
             let gb = lfm::render::GBuffer::new(g, &bvh, cam);
             for f in gb.fragments.iter().filter(|f| f.triangle >= 48) {
                 let a = lfm::render::shade_fragment(g, &field, f);
-                let b = lfm::render::shade_fragment(g, &enc.report.raw, f);
+                let b = lfm::render::shade_fragment(g, enc.report.raw.as_ref().unwrap(), f);
                 sse += (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum::<f64>();
                 n += 3;
             }

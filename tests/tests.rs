@@ -19,6 +19,7 @@ mod gpu;
 mod layering;
 mod loader;
 mod partition;
+mod parts;
 mod remedies;
 mod serve;
 mod simulator;

@@ -292,7 +292,17 @@ pub fn run(
         if var.quantise == Quantise::None && !raw.iter().any(|(n, _)| *n == var.name) {
             let mut sse = Sse::default();
             for (gb, photo) in gbs.iter().zip(&photos) {
-                image_sse(&gb.shade(geom, enc.report.raw.as_ref().expect("a whole encode keeps its field")), photo, &mut sse);
+                image_sse(
+                    &gb.shade(
+                        geom,
+                        enc.report
+                            .raw
+                            .as_ref()
+                            .expect("a whole encode keeps its field"),
+                    ),
+                    photo,
+                    &mut sse,
+                );
             }
             raw.push((var.name.clone(), sse.psnr()));
         }

@@ -128,7 +128,17 @@ pub fn report(capture: &Capture, enc: &Encoded, opts: &Options) -> Result<Report
     for cam in &capture.test {
         let photo = cam.load_image()?;
         let gb = GBuffer::new(geom, &bvh, cam);
-        image_sse(&gb.shade(geom, enc.report.raw.as_ref().expect("a whole encode keeps its field")), &photo, &mut raw_sse);
+        image_sse(
+            &gb.shade(
+                geom,
+                enc.report
+                    .raw
+                    .as_ref()
+                    .expect("a whole encode keeps its field"),
+            ),
+            &photo,
+            &mut raw_sse,
+        );
         for (k, terms) in enc.report.row_terms.iter().enumerate() {
             let field = Truncated {
                 model: &enc.model,
@@ -342,7 +352,17 @@ pub fn render_test_views(capture: &Capture, enc: &Encoded) -> Result<Vec<(String
             format!("{}_raw.png", cam.name),
             png(
                 &format!("{}_raw.png", cam.name),
-                rendered_png(cam.width, cam.height, &gb.shade(geom, enc.report.raw.as_ref().expect("a whole encode keeps its field"))),
+                rendered_png(
+                    cam.width,
+                    cam.height,
+                    &gb.shade(
+                        geom,
+                        enc.report
+                            .raw
+                            .as_ref()
+                            .expect("a whole encode keeps its field"),
+                    ),
+                ),
             )?,
         ));
         for (k, terms) in enc.report.row_terms.iter().enumerate() {

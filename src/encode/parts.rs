@@ -15,7 +15,7 @@
 use super::element::FactoredElement;
 use super::pipeline::{Frame, Global, Part, factor_range, finish};
 use super::sample::Survey;
-use super::{Encoded, EncodeError, Options, PoseCorrection, Result, RowError, codebook::Basis};
+use super::{EncodeError, Encoded, Options, PoseCorrection, Result, RowError, codebook::Basis};
 use crate::capture::{Capture, Mesh};
 use glam::Vec3;
 use std::ops::Range;
@@ -70,10 +70,22 @@ pub fn capture_digest(capture: &Capture) -> Result<String> {
         let len = std::fs::metadata(&c.image_path)
             .map_err(|e| crate::capture::CaptureError::io(&c.image_path, e))?
             .len();
-        let file = c.image_path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let file = c
+            .image_path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned());
         let text = format!(
             "{} {file:?} {len} {}x{} {} {} {} {} {:?} {:?} {:?}",
-            c.name, c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.rotation, c.translation, c.distortion
+            c.name,
+            c.width,
+            c.height,
+            c.fx,
+            c.fy,
+            c.cx,
+            c.cy,
+            c.rotation,
+            c.translation,
+            c.distortion
         );
         h = crc32c::crc32c_append(h, text.as_bytes());
     }
@@ -178,14 +190,20 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let largest = frame
         .elements
         .iter()
-        .map(|el| el.triangles.iter().map(|&t| sample_bytes[t as usize]).sum::<u64>())
+        .map(|el| {
+            el.triangles
+                .iter()
+                .map(|&t| sample_bytes[t as usize])
+                .sum::<u64>()
+        })
         .max()
         .unwrap_or(0);
     if kept + largest > budget {
         return Err(EncodeError::Options(format!(
-            "a memory budget of {} is too small for this capture: it needs at least {} ({} kept across batches, {} for the largest element's samples)",
+            "a memory budget of {} is too small for this capture: it needs at least {} ({} bytes: {} kept across batches, {} for the largest element's samples)",
             human(budget),
             human(kept + largest),
+            kept + largest,
             human(kept),
             human(largest)
         )));
@@ -289,9 +307,13 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> u64 {
         .sum()
 }
 
-/// A byte count for messages: "1.50 GiB".
+/// A byte count for messages: "1.50 GiB", "12.3 MiB".
 fn human(b: u64) -> String {
-    format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
+    if b >= 1 << 30 {
+        format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
+    } else {
+        format!("{:.1} MiB", b as f64 / 1024f64.powi(2))
+    }
 }
 
 /// Writes a shard's part file atomically (a temporary file renamed into
@@ -473,7 +495,10 @@ pub fn merge(capture: &Capture, opts: &Options, dir: &Path) -> Result<Encoded> {
             msg: "the parts' elements are not this capture's".into(),
         });
     }
-    let mut parts: Vec<(usize, Part)> = loaded.into_iter().map(|(h, _, p, _)| (h.shard, p)).collect();
+    let mut parts: Vec<(usize, Part)> = loaded
+        .into_iter()
+        .map(|(h, _, p, _)| (h.shard, p))
+        .collect();
     parts.sort_by_key(|(i, _)| *i);
     let parts: Vec<Part> = parts.into_iter().map(|(_, p)| p).collect();
     let mut global = global;
@@ -609,18 +634,25 @@ type Read<T> = std::result::Result<T, &'static str>;
 impl Reader<'_> {
     fn take(&mut self, n: usize) -> Read<&[u8]> {
         let end = self.at.checked_add(n).ok_or("a length overflows")?;
-        let s = self.bytes.get(self.at..end).ok_or("the body is cut short")?;
+        let s = self
+            .bytes
+            .get(self.at..end)
+            .ok_or("the body is cut short")?;
         self.at = end;
         Ok(s)
     }
     fn u64(&mut self) -> Read<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
     fn usize(&mut self) -> Read<usize> {
         usize::try_from(self.u64()?).map_err(|_| "a count does not fit")
     }
     fn f64(&mut self) -> Read<f64> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
     fn len(&mut self, each: usize) -> Read<usize> {
         let n = self.usize()?;
@@ -774,7 +806,11 @@ impl Reader<'_> {
             if flat.len() != 3 * seen.len() {
                 return Err("a triangle's coarse texels do not match");
             }
-            coarse.push((t, flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), seen));
+            coarse.push((
+                t,
+                flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+                seen,
+            ));
         }
         Ok(Part {
             range: start..end,

@@ -33,7 +33,12 @@ pub fn encode_sampled(capture: &Capture, sampled: &Sampled, opts: &Options) -> R
         ));
     }
     let global = Global::of(sampled);
-    let frame = Frame::from_mesh(&global.mesh, &global.texels_per_side, global.back_sides, opts);
+    let frame = Frame::from_mesh(
+        &global.mesh,
+        &global.texels_per_side,
+        global.back_sides,
+        opts,
+    );
     let part = factor_range(&frame, sampled, opts, 0..frame.elements.len())?;
     finish(capture, &global, &frame, vec![part], opts)
 }
@@ -350,7 +355,10 @@ pub(crate) fn finish(
     }
     let mesh = &global.mesh;
     let n = opts.views.res;
-    let mean_y: Vec<f32> = parts.iter().flat_map(|p| p.mean_y.iter().copied()).collect();
+    let mean_y: Vec<f32> = parts
+        .iter()
+        .flat_map(|p| p.mean_y.iter().copied())
+        .collect();
     let class = classes(&mean_y, &frame.back);
     let raw = if parts.len() == 1 {
         parts[0].raw.take()
@@ -406,8 +414,7 @@ pub(crate) fn finish(
             .iter()
             .map(|m| std::array::from_fn(|c| m.channels[c].len()))
             .collect();
-        let bases: Vec<[codebook::Basis; 3]> =
-            factored.into_iter().map(|f| f.factors).collect();
+        let bases: Vec<[codebook::Basis; 3]> = factored.into_iter().map(|f| f.factors).collect();
         let (books, shared) = codebook::share_views(
             &bases,
             &keep,

@@ -189,7 +189,12 @@ impl Survey {
     /// The samples of the `needed` triangles (the others' lists empty),
     /// with the poses and gains of the survey: for each, the samples
     /// [`sample`] gives it.
-    pub(crate) fn sample(&self, capture: &Capture, opts: &Options, needed: &[bool]) -> Result<Sampled> {
+    pub(crate) fn sample(
+        &self,
+        capture: &Capture,
+        opts: &Options,
+        needed: &[bool],
+    ) -> Result<Sampled> {
         let t1 = Instant::now();
         let posed = Capture {
             train: self.train.clone(),
@@ -456,7 +461,10 @@ impl Setup {
     /// The mesh sampled (with back sides), texels per side, back sides,
     /// and per triangle the photos it faces and falls in (an upper bound
     /// of those that sample it).
-    pub(crate) fn plan(capture: &Capture, opts: &Options) -> Result<(Mesh, Vec<u32>, usize, Vec<u32>)> {
+    pub(crate) fn plan(
+        capture: &Capture,
+        opts: &Options,
+    ) -> Result<(Mesh, Vec<u32>, usize, Vec<u32>)> {
         let s = Setup::new(capture, opts)?;
         Ok((s.mesh, s.tps, s.back_sides, s.candidates))
     }
@@ -476,9 +484,14 @@ impl Setup {
         let mesh = &self.mesh;
         let n_tris = mesh.triangles.len();
         let cams = &capture.train;
-        let label = if needed.is_some() { "sampling" } else { "visibility" };
+        let label = if needed.is_some() {
+            "sampling"
+        } else {
+            "visibility"
+        };
         let bar = progress(opts.progress, cams.len() as u64, label);
-        let edges = (opts.sample.refine_poses && needed.is_none()).then(|| capture.mesh.edge_table());
+        let edges =
+            (opts.sample.refine_poses && needed.is_none()).then(|| capture.mesh.edge_table());
         type PerCamera = (Vec<(u32, ViewSample)>, Option<PoseFit>);
         let per_camera: Vec<Result<PerCamera>> = cams
             .par_iter()
@@ -504,7 +517,11 @@ impl Setup {
                         opts.sample.rule,
                     ) {
                         if s.k > opts.sample.k_part {
-                            let s = if thin { super::exposure::thin_one(&s) } else { s };
+                            let s = if thin {
+                                super::exposure::thin_one(&s)
+                            } else {
+                                s
+                            };
                             out.push((t as u32, s));
                         }
                     }

@@ -326,14 +326,26 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
 
 /// `lfm encode --shard I/N -o DIR`: one part file. The header keeps the
 /// command line and the capture's path, so `lfm merge` knows the options.
-fn run_shard(a: &EncodeArgs, capture: &Capture, opts: &lfm::encode::Options, spec: &str) -> Result<()> {
+fn run_shard(
+    a: &EncodeArgs,
+    capture: &Capture,
+    opts: &lfm::encode::Options,
+    spec: &str,
+) -> Result<()> {
     let (i, n) = spec
         .split_once('/')
-        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)))
+        .and_then(|(i, n)| {
+            Some((
+                i.trim().parse::<usize>().ok()?,
+                n.trim().parse::<usize>().ok()?,
+            ))
+        })
         .filter(|&(i, n)| n >= 1 && i < n)
         .with_context(|| format!("--shard {spec:?}: expected I/N with 0 ≤ I < N, e.g. 0/4"))?;
     if a.report || a.json || a.renders.is_some() || a.max_memory.is_some() {
-        anyhow::bail!("--shard writes a part file only: --report, --json, --renders and --max-memory do not apply");
+        anyhow::bail!(
+            "--shard writes a part file only: --report, --json, --renders and --max-memory do not apply"
+        );
     }
     let Some(dir) = &a.out else {
         anyhow::bail!("--shard needs -o DIR, the folder the part files go to");
@@ -375,8 +387,13 @@ fn run_merge(dir: &Path, out: &Path, capture: Option<&Path>) -> Result<()> {
         .with_context(|| format!("{}: the header has no encode command line", first.display()))?;
     let recorded: PathBuf = serde_json::from_value(header.extra["capture"].clone())
         .with_context(|| format!("{}: the header names no capture", first.display()))?;
-    let parsed = Cli::try_parse_from(std::iter::once("lfm".to_string()).chain(args))
-        .with_context(|| format!("{}: the recorded command line does not parse", first.display()))?;
+    let parsed =
+        Cli::try_parse_from(std::iter::once("lfm".to_string()).chain(args)).with_context(|| {
+            format!(
+                "{}: the recorded command line does not parse",
+                first.display()
+            )
+        })?;
     let Command::Encode(enc) = parsed.command else {
         anyhow::bail!("{}: the recorded command is not an encode", first.display());
     };

@@ -1,0 +1,214 @@
+//! Encoding in parts: shards merged, and batches under a memory bound,
+//! give the archive of the whole encode byte for byte; a merge refuses
+//! parts that are missing, damaged or from another encode, by name.
+
+use crate::util;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn lfm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args(args)
+        .output()
+        .expect("run lfm")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn s(p: &Path) -> String {
+    p.to_str().unwrap().to_string()
+}
+
+/// A glossy, shadowed torus with exposure spread, so the global steps (the
+/// exposure gains, the brightness classes, the chroma codebook, the coarse
+/// level) all have something to do.
+fn capture(d: &Path) -> std::path::PathBuf {
+    util::simulate_into(
+        d,
+        &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 40, 40, 16, 2),
+    )
+}
+
+fn ok(args: &[&str]) -> Output {
+    let o = lfm(args);
+    assert!(o.status.success(), "lfm {args:?}: {}", text(&o));
+    o
+}
+
+#[test]
+fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let cap = capture(d);
+    // The brightness rule, so that the classes the merge decides matter.
+    let flags = ["--terms", "2", "--terms-rule", "brightness"];
+    let whole = d.join("whole.lfm");
+    ok(&[&["encode", &s(&cap), "-o", &s(&whole)], &flags[..]].concat());
+    let parts = d.join("parts");
+    for i in 0..4 {
+        let shard = format!("{i}/4");
+        ok(&[
+            &["encode", &s(&cap), "--shard", &shard, "-o", &s(&parts)],
+            &flags[..],
+        ]
+        .concat());
+    }
+    let merged = d.join("merged.lfm");
+    ok(&["merge", &s(&parts), "-o", &s(&merged)]);
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&merged).unwrap()
+    );
+
+    // A shard lost: the merge names it and writes nothing; rerun alone, it
+    // completes the set.
+    let lost = parts.join(lfm::encode::part_name(2, 4));
+    std::fs::remove_file(&lost).unwrap();
+    let again = d.join("again.lfm");
+    let o = lfm(&["merge", &s(&parts), "-o", &s(&again)]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("shards 2 of 4 are missing"),
+        "{}",
+        text(&o)
+    );
+    assert!(!again.exists());
+    ok(&[
+        &["encode", &s(&cap), "--shard", "2/4", "-o", &s(&parts)],
+        &flags[..],
+    ]
+    .concat());
+    ok(&["merge", &s(&parts), "-o", &s(&again)]);
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+
+    // A damaged part is named, not merged.
+    let p1 = parts.join(lfm::encode::part_name(1, 4));
+    let mut bytes = std::fs::read(&p1).unwrap();
+    let last = bytes.len() - 10;
+    bytes[last] ^= 0x5a;
+    std::fs::write(&p1, &bytes).unwrap();
+    let o = lfm(&["merge", &s(&parts), "-o", &s(&again)]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("checksum") && text(&o).contains("part-0001-of-0004"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn a_merge_refuses_parts_of_other_options_or_another_capture() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let cap = capture(d);
+    let parts = d.join("parts");
+    ok(&[
+        "encode",
+        &s(&cap),
+        "--shard",
+        "0/2",
+        "-o",
+        &s(&parts),
+        "--terms",
+        "2",
+    ]);
+    ok(&[
+        "encode",
+        &s(&cap),
+        "--shard",
+        "1/2",
+        "-o",
+        &s(&parts),
+        "--terms",
+        "3",
+    ]);
+    let o = lfm(&["merge", &s(&parts), "-o", &s(&d.join("x.lfm"))]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("other encode options") && text(&o).contains("part-0001-of-0002"),
+        "{}",
+        text(&o)
+    );
+
+    // The same shard of a capture whose photo changed.
+    ok(&[
+        "encode",
+        &s(&cap),
+        "--shard",
+        "1/2",
+        "-o",
+        &s(&parts),
+        "--terms",
+        "2",
+    ]);
+    let photo = cap.join("train").join("r_003.png");
+    let mut b = std::fs::read(&photo).unwrap();
+    b.extend_from_slice(b"trailing bytes");
+    std::fs::write(&photo, b).unwrap();
+    let o = lfm(&["merge", &s(&parts), "-o", &s(&d.join("x.lfm"))]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("another capture"), "{}", text(&o));
+}
+
+#[test]
+fn batches_under_a_memory_bound_give_the_whole_encodes_archive() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let cap = capture(d);
+    let whole = d.join("whole.lfm");
+    ok(&["encode", &s(&cap), "-o", &s(&whole), "--terms", "2"]);
+    // Too small a budget is refused with the size it needs.
+    let bounded = d.join("bounded.lfm");
+    let o = lfm(&[
+        "encode",
+        &s(&cap),
+        "-o",
+        &s(&bounded),
+        "--terms",
+        "2",
+        "--max-memory",
+        "1K",
+    ]);
+    assert!(!o.status.success());
+    let msg = text(&o);
+    assert!(!bounded.exists());
+    let need: u64 = msg
+        .split(" bytes:")
+        .next()
+        .and_then(|a| a.rsplit('(').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no size in {msg}"));
+    // Just above it, the encode needs several batches, and writes the same bytes.
+    let budget = format!("{}", need + need / 50);
+    let o = ok(&[
+        "encode",
+        &s(&cap),
+        "-o",
+        &s(&bounded),
+        "--terms",
+        "2",
+        "--max-memory",
+        &budget,
+    ]);
+    let said = text(&o);
+    let batches: usize = said
+        .split("encoded in ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no batch count in {said}"));
+    assert!(batches > 1, "{said}");
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&bounded).unwrap()
+    );
+}
