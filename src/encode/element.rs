@@ -274,24 +274,38 @@ pub(super) fn factor_element(
 
 impl FactoredElement {
     /// The model's maps: the rule's terms for `class` at K = opts.terms.k,
-    /// view maps expanded to the full grid as a reader expands them.
-    pub(super) fn maps(&self, class: ElementClass, opts: &Options) -> ElementMaps {
+    /// view maps expanded to the full grid as a reader expands them; and,
+    /// for the channels that share view maps (`shared`), every term found,
+    /// for the codebook's refit. The other channels' factors move into the
+    /// maps, so an encode holds each term once.
+    pub(super) fn into_maps(self, class: ElementClass, opts: &Options, shared: [bool; 3]) -> (ElementMaps, [Basis; 3]) {
         let keep = opts.terms_for(opts.terms.k, class, self.psnr_terms);
         let sources = disc_sources(opts.views.res);
         let mut maps = ElementMaps::default();
-        for (ch, f) in self.factors.iter().enumerate() {
+        let mut kept: [Basis; 3] = std::array::from_fn(|_| Basis {
+            surface: Vec::new(),
+            view: Vec::new(),
+        });
+        for (ch, f) in self.factors.into_iter().enumerate() {
             maps.channels[ch] = f
                 .surface
                 .iter()
                 .zip(&f.view)
                 .take(keep[ch])
                 .map(|(surface, view)| Term {
-                    surface: surface.clone(),
+                    surface: if shared[ch] { surface.clone() } else { Vec::new() },
                     view: expand_disc(&sources, view),
                 })
                 .collect();
+            if shared[ch] {
+                kept[ch] = f;
+            } else {
+                for (t, s) in maps.channels[ch].iter_mut().zip(f.surface) {
+                    t.surface = s;
+                }
+            }
         }
-        maps
+        (maps, kept)
     }
 }
 

@@ -404,26 +404,22 @@ pub(crate) fn finish(
             acc.n_highlight += r.n_highlight;
         }
     }
-    let mut maps: Vec<crate::model::ElementMaps> = factored
-        .par_iter()
+    let sizes = opts.codebook_sizes();
+    let shared = sizes.map(|s| s > 0);
+    let (mut maps, bases): (Vec<crate::model::ElementMaps>, Vec<[codebook::Basis; 3]>) = factored
+        .into_par_iter()
         .zip(&class)
-        .map(|(f, &c)| f.maps(c, opts))
-        .collect();
-    if opts.codebook_sizes().iter().any(|&s| s > 0) {
+        .map(|(f, &c)| f.into_maps(c, opts, shared))
+        .unzip();
+    if shared.contains(&true) {
         let keep: Vec<[usize; 3]> = maps
             .iter()
             .map(|m| std::array::from_fn(|c| m.channels[c].len()))
             .collect();
-        let bases: Vec<[codebook::Basis; 3]> = factored.into_iter().map(|f| f.factors).collect();
-        let (books, shared) = codebook::share_views(
-            &bases,
-            &keep,
-            opts.codebook_sizes(),
-            12,
-            opts.factor.power.seed,
-        );
+        let (books, sh) = codebook::share_views(&bases, &keep, sizes, 12, opts.factor.power.seed);
+        drop(bases);
         let sources = crate::model::disc_sources(n);
-        for (m, sh) in maps.iter_mut().zip(&shared) {
+        for (m, sh) in maps.iter_mut().zip(&sh) {
             for c in 0..3 {
                 for (k, t) in m.channels[c].iter_mut().enumerate() {
                     if sh[c].word[k] == codebook::NOT_SHARED {
