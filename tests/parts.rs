@@ -160,24 +160,24 @@ fn a_merge_refuses_parts_of_other_options_or_another_capture() {
 }
 
 #[test]
-fn batches_under_a_memory_bound_give_the_whole_encodes_archive() {
+fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() {
     let dir = util::tmp();
     let d = dir.path();
-    let cap = capture(d);
-    let whole = d.join("whole.lfm");
-    ok(&["encode", &s(&cap), "-o", &s(&whole), "--terms", "2"]);
-    // Too small a budget is refused with the size it needs.
+    let cap = lfm::capture::Capture::open(&capture(d)).unwrap();
+    let mut opts = lfm::encode::Options::default();
+    opts.terms.k = 2;
+    opts.terms.rule = lfm::encode::TermsRule::Brightness;
+    opts.factor.approximation_errors = false;
+    let whole = lfm::encode::encode(&cap, &opts).unwrap();
+    for n in [2, 5] {
+        let batched = lfm::encode::encode_batches(&cap, &opts, n).unwrap();
+        assert!(batched.model == whole.model, "{n} batches: another model");
+    }
+    // Through the CLI: too small a budget is refused with the size it
+    // needs, and nothing is written; that size is enough.
+    let root = cap.root.clone();
     let bounded = d.join("bounded.lfm");
-    let o = lfm(&[
-        "encode",
-        &s(&cap),
-        "-o",
-        &s(&bounded),
-        "--terms",
-        "2",
-        "--max-memory",
-        "1K",
-    ]);
+    let o = lfm(&["encode", &s(&root), "-o", &s(&bounded), "--terms", "2", "--max-memory", "1K"]);
     assert!(!o.status.success());
     let msg = text(&o);
     assert!(!bounded.exists());
@@ -187,28 +187,9 @@ fn batches_under_a_memory_bound_give_the_whole_encodes_archive() {
         .and_then(|a| a.rsplit('(').next())
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no size in {msg}"));
-    // Just above it, the encode needs several batches, and writes the same bytes.
-    let budget = format!("{}", need + need / 50);
-    let o = ok(&[
-        "encode",
-        &s(&cap),
-        "-o",
-        &s(&bounded),
-        "--terms",
-        "2",
-        "--max-memory",
-        &budget,
-    ]);
-    let said = text(&o);
-    let batches: usize = said
-        .split("encoded in ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no batch count in {said}"));
-    assert!(batches > 1, "{said}");
-    assert_eq!(
-        std::fs::read(&whole).unwrap(),
-        std::fs::read(&bounded).unwrap()
-    );
+    let budget = need.to_string();
+    ok(&["encode", &s(&root), "-o", &s(&bounded), "--terms", "2", "--max-memory", &budget]);
+    let whole = d.join("whole.lfm");
+    ok(&["encode", &s(&root), "-o", &s(&whole), "--terms", "2"]);
+    assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&bounded).unwrap());
 }

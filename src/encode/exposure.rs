@@ -39,41 +39,127 @@ fn median(v: &mut [f32]) -> Option<f32> {
 /// Per training photo, its estimated linear gain per channel (1 where a
 /// photo shares no texel with another); `samples` are divided by them.
 pub(super) fn compensate(samples: &mut [Vec<ViewSample>], cameras: usize) -> Vec<[f32; 3]> {
-    let votes: Vec<Vec<ViewSample>> = samples.par_iter().map(|l| thin(l)).collect();
-    let gains = estimate_gains(&votes, cameras);
+    let mut votes = Votes::new(samples.len());
+    for (t, list) in samples.iter().enumerate() {
+        for s in list {
+            votes.push(t, s);
+        }
+    }
+    let gains = votes.gains(cameras);
     divide(samples, &gains);
     gains
 }
 
-/// The texels of a triangle's samples that vote (every [`TEXEL_STRIDE`]-th):
-/// all the estimate reads, so an encode that samples the surface in parts
-/// keeps these of every triangle and nothing more.
-pub(super) fn thin(list: &[ViewSample]) -> Vec<ViewSample> {
-    list.iter().map(thin_one).collect()
+/// The texels that vote (every [`TEXEL_STRIDE`]-th of a triangle's), all
+/// the estimate reads: per triangle, the photos of its sample sets and
+/// their voting colours, flat, a texel no photo measured as NaN (which no
+/// vote admits). An encode that samples the surface in parts keeps these
+/// of every triangle and nothing more: about 6 bytes per voting texel.
+pub(super) struct Votes {
+    cameras: Vec<Vec<u32>>,
+    colours: Vec<Vec<[f16; 3]>>,
 }
 
-/// One sample's voting texels.
-pub(super) fn thin_one(s: &ViewSample) -> ViewSample {
-    ViewSample {
-        camera: s.camera,
-        k: s.k,
-        colour: s.colour.iter().step_by(TEXEL_STRIDE).copied().collect(),
-        valid: s.valid.iter().step_by(TEXEL_STRIDE).copied().collect(),
-        filled: Vec::new(),
-    }
-}
-
-/// Per training photo, the linear gain per channel, from every triangle's
-/// voting texels ([`thin`]).
-pub(super) fn estimate_gains(votes: &[Vec<ViewSample>], cameras: usize) -> Vec<[f32; 3]> {
-    let mut gains = vec![[1f32; 3]; cameras];
-    for ch in 0..3 {
-        let log_gain = estimate(votes, cameras, ch);
-        for (g, a) in gains.iter_mut().zip(&log_gain) {
-            g[ch] = a.exp();
+impl Votes {
+    pub(super) fn new(triangles: usize) -> Votes {
+        Votes {
+            cameras: vec![Vec::new(); triangles],
+            colours: vec![Vec::new(); triangles],
         }
     }
-    gains
+
+    /// Adds one sample set of triangle t (sets in photo order).
+    pub(super) fn push(&mut self, t: usize, s: &ViewSample) {
+        self.cameras[t].push(s.camera);
+        let c = &mut self.colours[t];
+        for (i, colour) in s.colour.iter().enumerate().step_by(TEXEL_STRIDE) {
+            c.push(if s.valid[i] {
+                *colour
+            } else {
+                [f16::NAN; 3]
+            });
+        }
+    }
+
+    /// Sample sets per triangle.
+    pub(super) fn sets(&self) -> impl Iterator<Item = usize> + '_ {
+        self.cameras.iter().map(Vec::len)
+    }
+
+    /// Per training photo, the linear gain per channel.
+    pub(super) fn gains(&self, cameras: usize) -> Vec<[f32; 3]> {
+        let mut gains = vec![[1f32; 3]; cameras];
+        for ch in 0..3 {
+            let log_gain = self.estimate(cameras, ch);
+            for (g, a) in gains.iter_mut().zip(&log_gain) {
+                g[ch] = a.exp();
+            }
+        }
+        gains
+    }
+
+    /// One channel's log gains.
+    fn estimate(&self, cameras: usize, ch: usize) -> Vec<f32> {
+        let mut a = vec![0f32; cameras];
+        let usable = |v: f32| v > DARK && v < BRIGHT;
+        for _ in 0..ROUNDS {
+            // Per camera, every (log sample − texel level) it contributes.
+            let residuals: Vec<Vec<(u32, f32)>> = (0..self.cameras.len())
+                .into_par_iter()
+                .map(|t| {
+                    let (cams, colours) = (&self.cameras[t], &self.colours[t]);
+                    let mut out = Vec::new();
+                    if cams.len() < 2 {
+                        return out;
+                    }
+                    let n = colours.len() / cams.len();
+                    let mut level = Vec::with_capacity(cams.len());
+                    for i in 0..n {
+                        let at = |k: usize| colours[k * n + i][ch].to_f32();
+                        level.clear();
+                        level.extend(
+                            (0..cams.len())
+                                .filter(|&k| usable(at(k)))
+                                .map(|k| at(k).ln() - a[cams[k] as usize]),
+                        );
+                        if level.len() < 2 {
+                            continue;
+                        }
+                        let Some(m) = median(&mut level) else {
+                            continue;
+                        };
+                        for (k, &c) in cams.iter().enumerate() {
+                            if usable(at(k)) {
+                                out.push((c, at(k).ln() - m));
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect();
+            let mut per_camera: Vec<Vec<f32>> = vec![Vec::new(); cameras];
+            for list in residuals {
+                for (c, r) in list {
+                    per_camera[c as usize].push(r);
+                }
+            }
+            let mut next: Vec<f32> = per_camera
+                .iter_mut()
+                .map(|r| median(r).unwrap_or(0.0))
+                .collect();
+            let seen: Vec<usize> = (0..cameras)
+                .filter(|&c| !per_camera[c].is_empty())
+                .collect();
+            if !seen.is_empty() {
+                let mean = seen.iter().map(|&c| next[c] as f64).sum::<f64>() / seen.len() as f64;
+                for &c in &seen {
+                    next[c] -= mean as f32;
+                }
+            }
+            a = next;
+        }
+        a
+    }
 }
 
 /// Divides each sample by its photo's gains.
@@ -88,67 +174,6 @@ pub(super) fn divide(samples: &mut [Vec<ViewSample>], gains: &[[f32; 3]]) {
             }
         }
     });
-}
-
-/// One channel's log gains, from the voting texels.
-fn estimate(samples: &[Vec<ViewSample>], cameras: usize, ch: usize) -> Vec<f32> {
-    let mut a = vec![0f32; cameras];
-    for _ in 0..ROUNDS {
-        // Per camera, every (log sample − texel level) it contributes.
-        let residuals: Vec<Vec<(u32, f32)>> = samples
-            .par_iter()
-            .map(|list| {
-                let mut out = Vec::new();
-                if list.len() < 2 {
-                    return out;
-                }
-                let n = list[0].valid.len();
-                let mut level = Vec::with_capacity(list.len());
-                for i in 0..n {
-                    level.clear();
-                    level.extend(list.iter().filter_map(|s| {
-                        let v = s.colour[i][ch].to_f32();
-                        (s.valid[i] && v > DARK && v < BRIGHT)
-                            .then(|| v.ln() - a[s.camera as usize])
-                    }));
-                    if level.len() < 2 {
-                        continue;
-                    }
-                    let Some(m) = median(&mut level) else {
-                        continue;
-                    };
-                    for s in list {
-                        let v = s.colour[i][ch].to_f32();
-                        if s.valid[i] && v > DARK && v < BRIGHT {
-                            out.push((s.camera, v.ln() - m));
-                        }
-                    }
-                }
-                out
-            })
-            .collect();
-        let mut per_camera: Vec<Vec<f32>> = vec![Vec::new(); cameras];
-        for list in residuals {
-            for (c, r) in list {
-                per_camera[c as usize].push(r);
-            }
-        }
-        let mut next: Vec<f32> = per_camera
-            .iter_mut()
-            .map(|r| median(r).unwrap_or(0.0))
-            .collect();
-        let seen: Vec<usize> = (0..cameras)
-            .filter(|&c| !per_camera[c].is_empty())
-            .collect();
-        if !seen.is_empty() {
-            let mean = seen.iter().map(|&c| next[c] as f64).sum::<f64>() / seen.len() as f64;
-            for &c in &seen {
-                next[c] -= mean as f32;
-            }
-        }
-        a = next;
-    }
-    a
 }
 
 #[cfg(test)]

@@ -42,7 +42,7 @@ pub use options::{
     TexelRule, ViewOptions,
 };
 pub use parts::{
-    PartHeader, Shard, capture_digest, encode_bounded, encode_shard, merge, options_digest,
+    PartHeader, Shard, capture_digest, encode_batches, encode_bounded, encode_shard, merge, options_digest,
     part_name, read_header, whole_encode_bytes, write_part,
 };
 pub use pipeline::{encode, encode_sampled};

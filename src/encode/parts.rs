@@ -13,7 +13,7 @@
 //! A part is only ever read back by the same version of lfm that wrote it.
 
 use super::element::FactoredElement;
-use super::pipeline::{Frame, Global, Part, factor_range, finish};
+use super::pipeline::{ElementMeta, Frame, Global, Part, factor_range, finish, finish_spilled};
 use super::sample::Survey;
 use super::{EncodeError, Encoded, Options, PoseCorrection, Result, RowError, codebook::Basis};
 use crate::capture::{Capture, Mesh};
@@ -183,31 +183,38 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let survey = Survey::new(capture, opts)?;
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
-    let kept = kept_bytes(&frame, opts) + survey_bytes(&survey, mesh);
+    let (element_bytes, joined) = kept_bytes(&frame, opts);
+    let base = survey_bytes(&survey, mesh) + frame.elements.len() as u64 * 160 + photo_bytes(capture);
     let sample_bytes: Vec<u64> = (0..mesh.triangles.len())
         .map(|t| survey.sets[t] as u64 * triangle_sample_bytes(tps[t]))
         .collect();
     let largest = frame
         .elements
         .iter()
-        .map(|el| {
-            el.triangles
+        .zip(&element_bytes)
+        .map(|(el, &own)| {
+            own + el
+                .triangles
                 .iter()
                 .map(|&t| sample_bytes[t as usize])
                 .sum::<u64>()
         })
         .max()
         .unwrap_or(0);
-    if kept + largest > budget {
+    let votes = vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture);
+    let join = joined + base + writer_bytes();
+    let need = (base + largest).max(votes).max(join);
+    if need > budget {
         return Err(EncodeError::Options(format!(
-            "a memory budget of {} is too small for this capture: it needs at least {} ({} bytes: {} kept across batches, {} for the largest element's samples)",
+            "a memory budget of {} is too small for this capture: it needs at least {} ({need} bytes: {} for the largest element's samples and factors, {} for the survey's votes, {} for joining the maps and writing)",
             human(budget),
-            human(kept + largest),
-            kept + largest,
-            human(kept),
-            human(largest)
+            human(need),
+            human(base + largest),
+            human(votes),
+            human(join)
         )));
     }
+    let kept = base;
     let room = budget - kept;
     // Greedy contiguous batches: a batch's triangles counted once.
     let mut batches = Vec::new();
@@ -215,12 +222,13 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let mut touched: Vec<u32> = Vec::new();
     let (mut start, mut used) = (0usize, 0u64);
     for (e, el) in frame.elements.iter().enumerate() {
-        let add: u64 = el
-            .triangles
-            .iter()
-            .filter(|&&t| !in_batch[t as usize])
-            .map(|&t| sample_bytes[t as usize])
-            .sum();
+        let add: u64 = element_bytes[e]
+            + el
+                .triangles
+                .iter()
+                .filter(|&&t| !in_batch[t as usize])
+                .map(|&t| sample_bytes[t as usize])
+                .sum::<u64>();
         if used + add > room && e > start {
             batches.push(start..e);
             for &t in &touched {
@@ -230,6 +238,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
             start = e;
             used = 0;
         }
+        used += element_bytes[e];
         for &t in &el.triangles {
             if !in_batch[t as usize] {
                 in_batch[t as usize] = true;
@@ -239,16 +248,71 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         }
     }
     batches.push(start..frame.elements.len());
+    let n = batches.len();
+    Ok((run_batches(capture, opts, &survey, &frame, &batches)?, n))
+}
+
+/// Encodes in `n` batches of about equal factoring work, as
+/// [`encode_bounded`] does under a budget: the same model as a whole
+/// encode.
+pub fn encode_batches(capture: &Capture, opts: &Options, n: usize) -> Result<Encoded> {
+    opts.check()?;
+    check_parts_options(opts)?;
+    let survey = Survey::new(capture, opts)?;
+    let (mesh, tps, back_sides) = survey.mesh();
+    let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
+    let batches = shard_ranges(&frame, n.max(1));
+    run_batches(capture, opts, &survey, &frame, &batches)
+}
+
+fn run_batches(
+    capture: &Capture,
+    opts: &Options,
+    survey: &Survey,
+    frame: &Frame,
+    batches: &[Range<usize>],
+) -> Result<Encoded> {
+    // Each batch's factors go to a temporary file until the join, so that
+    // the batches' samples have the budget but for the survey.
+    let spill_err = |e: std::io::Error| {
+        EncodeError::Input(format!(
+            "cannot set a batch's factors aside in the temporary folder: {e}"
+        ))
+    };
+    let mut spill = tempfile::tempfile().map_err(spill_err)?;
+    let mut offsets: Vec<(u64, u64)> = Vec::with_capacity(batches.len());
     let mut parts = Vec::with_capacity(batches.len());
     let mut global = None;
-    for range in &batches {
+    for range in batches {
         let sampled = survey.sample(capture, opts, &frame.triangles_of(range))?;
         global.get_or_insert_with(|| Global::of(&sampled));
-        parts.push(factor_range(&frame, &sampled, opts, range.clone())?);
+        let mut part = factor_range(frame, &sampled, opts, range.clone())?;
+        drop(sampled);
+        let mut w = Writer::default();
+        for f in &part.factored {
+            w.element(f);
+        }
+        use std::io::{Seek, Write};
+        let at = spill.stream_position().map_err(spill_err)?;
+        spill.write_all(&w.0).map_err(spill_err)?;
+        offsets.push((at, w.0.len() as u64));
+        part.factored = Vec::new();
+        parts.push(part);
     }
     let global = global.expect("at least one batch");
-    let n = batches.len();
-    Ok((finish(capture, &global, &frame, parts, opts)?, n))
+    let rows = super::pipeline::row_count(opts);
+    let mut load = |i: usize| -> Result<Vec<FactoredElement>> {
+        use std::io::{Read as _, Seek, SeekFrom};
+        let (at, len) = offsets[i];
+        let mut bytes = vec![0u8; len as usize];
+        spill.seek(SeekFrom::Start(at)).map_err(spill_err)?;
+        spill.read_exact(&mut bytes).map_err(spill_err)?;
+        let mut r = Reader { bytes: &bytes, at: 0 };
+        (0..batches[i].len())
+            .map(|_| r.element(rows).map_err(|m| EncodeError::Input(format!("a batch's factors came back damaged: {m}"))))
+            .collect()
+    };
+    finish_spilled(capture, &global, frame, parts, opts, &mut load)
 }
 
 /// About what a whole encode's samples and factors take (an upper bound:
@@ -262,7 +326,8 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
         .zip(&tps)
         .map(|(&n, &s)| n as u64 * triangle_sample_bytes(s))
         .sum();
-    Ok(samples + kept_bytes(&frame, opts))
+    let (elements, joined) = kept_bytes(&frame, opts);
+    Ok(samples + elements.iter().sum::<u64>().max(joined) + writer_bytes())
 }
 
 /// Bytes one photo's samples of a triangle take: per texel an f16 colour
@@ -281,29 +346,73 @@ fn survey_bytes(survey: &Survey, mesh: &Mesh) -> u64 {
 
 /// What the factors of every element take until the parts join (every
 /// term found, f32), and the model's maps and geometry beside them.
-fn kept_bytes(frame: &Frame, opts: &Options) -> u64 {
+fn kept_bytes(frame: &Frame, opts: &Options) -> (Vec<u64>, u64) {
     let n2 = crate::model::disc_cells(opts.views.res).len() as u64;
     let grid = (opts.views.res * opts.views.res) as u64;
     let sizes = opts.codebook_sizes();
     let k = opts.terms.k as u64;
     // The luma terms factored (the rule's most) and kept, chroma half.
-    let (found, kept) = match opts.terms.rule {
-        super::TermsRule::Uniform => (k, k),
-        super::TermsRule::Brightness => (k + 1, k + 1),
-        super::TermsRule::Psnr(_) => (opts.terms.max as u64, opts.terms.max as u64),
+    let found = match opts.terms.rule {
+        super::TermsRule::Uniform => k,
+        super::TermsRule::Brightness => k + 1,
+        super::TermsRule::Psnr(_) => opts.terms.max as u64,
     };
     let y = found + if sizes[0] > 0 { 2 } else { 0 };
     let c = found.div_ceil(2) + u64::from(sizes[1] > 0 || sizes[2] > 0);
-    let kept = kept + 2 * kept.div_ceil(2);
-    frame
+    let shared_vectors = [y, c, c]
+        .iter()
+        .zip(sizes)
+        .filter(|(_, s)| *s > 0)
+        .map(|(v, _)| *v)
+        .sum::<u64>();
+    let kept_vectors = found + 2 * found.div_ceil(2);
+    // Each vector's heap block and bookkeeping.
+    let v = |n: u64, len: u64| n * (4 * len + 48);
+    let mut joined = 0u64;
+    let per_element = frame
         .elements
         .iter()
         .map(|el| {
             let rows = el.rows as u64;
-            // Factors, then the kept maps (views on the full grid), and
-            // each vector's bookkeeping.
-            4 * ((rows + n2) * (y + 2 * c) + (rows + grid) * kept) + 48 * (y + 2 * c + kept) + 512
+            // At the join: the kept maps (views on the full grid) beside
+            // the factors of the channels that share, and the codebook's
+            // refitted surface maps.
+            joined += v(kept_vectors, rows + grid) + v(shared_vectors, rows + n2) + v(shared_vectors, rows) + 256;
+            // In its batch: every term found (views over the disc cells),
+            // its cells' blends (a few views each) and its matrices while
+            // it is factored.
+            v(y + 2 * c, rows + n2) + n2 * (24 + 4 * 8) + 256
         })
+        .collect();
+    (per_element, joined)
+}
+
+/// What each thread holds while it samples a photo: the decoded photo
+/// (linear RGBA f32) and its ID and depth buffers.
+fn photo_bytes(capture: &Capture) -> u64 {
+    let px = capture
+        .train
+        .iter()
+        .map(|c| c.width as u64 * c.height as u64)
+        .max()
+        .unwrap_or(0);
+    rayon::current_num_threads() as u64 * px * (16 + 8)
+}
+
+/// The archive writer's zstd contexts (level 19: some 110 MiB each, one
+/// per thread) and its chunks.
+fn writer_bytes() -> u64 {
+    rayon::current_num_threads() as u64 * (112 << 20)
+}
+
+/// What the survey's votes take: per voting texel an f16 colour, per
+/// sample set its photo.
+fn vote_bytes(survey: &Survey, tps: &[u32]) -> u64 {
+    survey
+        .sets
+        .iter()
+        .zip(tps)
+        .map(|(&n, &s)| n as u64 * (4 + 6 * (crate::model::texel_count(s) as u64).div_ceil(4)) + 48)
         .sum()
 }
 
@@ -581,30 +690,33 @@ impl Writer {
         self.f64(g.setup.as_secs_f64());
         self.f64(g.visibility.as_secs_f64());
     }
+    fn element(&mut self, f: &FactoredElement) {
+        self.u64(f.psnr_terms as u64);
+        self.f64(f.seconds);
+        self.u64(f.row_seconds.len() as u64);
+        for &s in &f.row_seconds {
+            self.f64(s);
+        }
+        self.u64(f.errors.len() as u64);
+        for r in &f.errors {
+            self.f64(r.sse_normal);
+            self.u64(r.n_normal);
+            self.f64(r.sse_highlight);
+            self.u64(r.n_highlight);
+        }
+        for b in &f.factors {
+            self.u64(b.surface.len() as u64);
+            for (s, v) in b.surface.iter().zip(&b.view) {
+                self.f32s(s);
+                self.f32s(v);
+            }
+        }
+    }
     fn part(&mut self, p: &Part) {
         self.u64(p.range.start as u64);
         self.u64(p.range.end as u64);
         for f in &p.factored {
-            self.u64(f.psnr_terms as u64);
-            self.f64(f.seconds);
-            self.u64(f.row_seconds.len() as u64);
-            for &s in &f.row_seconds {
-                self.f64(s);
-            }
-            self.u64(f.errors.len() as u64);
-            for r in &f.errors {
-                self.f64(r.sse_normal);
-                self.u64(r.n_normal);
-                self.f64(r.sse_highlight);
-                self.u64(r.n_highlight);
-            }
-            for b in &f.factors {
-                self.u64(b.surface.len() as u64);
-                for (s, v) in b.surface.iter().zip(&b.view) {
-                    self.f32s(s);
-                    self.f32s(v);
-                }
-            }
+            self.element(f);
         }
         self.f32s(&p.mean_y);
         self.u64(p.part_tried as u64);
@@ -744,6 +856,45 @@ impl Reader<'_> {
             train: None,
         })
     }
+    fn element(&mut self, rows: usize) -> Read<FactoredElement> {
+        let psnr_terms = self.usize()?;
+        let seconds = self.f64()?;
+        let n = self.len(8)?;
+        if n != rows {
+            return Err("an element's report rows are not the options'");
+        }
+        let mut row_seconds = Vec::with_capacity(n);
+        for _ in 0..n {
+            row_seconds.push(self.f64()?);
+        }
+        let n = self.len(32)?;
+        let mut errors = Vec::with_capacity(n);
+        for _ in 0..n {
+            errors.push(RowError {
+                sse_normal: self.f64()?,
+                n_normal: self.u64()?,
+                sse_highlight: self.f64()?,
+                n_highlight: self.u64()?,
+            });
+        }
+        let mut channel = || -> Read<Basis> {
+            let n = self.len(16)?;
+            let (mut surface, mut view) = (Vec::with_capacity(n), Vec::with_capacity(n));
+            for _ in 0..n {
+                surface.push(self.f32s()?);
+                view.push(self.f32s()?);
+            }
+            Ok(Basis { surface, view })
+        };
+        let factors = [channel()?, channel()?, channel()?];
+        Ok(FactoredElement {
+            factors,
+            psnr_terms,
+            errors,
+            seconds,
+            row_seconds,
+        })
+    }
     fn part(&mut self, opts: &Options) -> Read<Part> {
         let start = self.usize()?;
         let end = self.usize()?;
@@ -753,43 +904,7 @@ impl Reader<'_> {
         let rows = super::pipeline::row_count(opts);
         let mut factored = Vec::with_capacity((end - start).min(self.bytes.len()));
         for _ in start..end {
-            let psnr_terms = self.usize()?;
-            let seconds = self.f64()?;
-            let n = self.len(8)?;
-            if n != rows {
-                return Err("an element's report rows are not the options'");
-            }
-            let mut row_seconds = Vec::with_capacity(n);
-            for _ in 0..n {
-                row_seconds.push(self.f64()?);
-            }
-            let n = self.len(32)?;
-            let mut errors = Vec::with_capacity(n);
-            for _ in 0..n {
-                errors.push(RowError {
-                    sse_normal: self.f64()?,
-                    n_normal: self.u64()?,
-                    sse_highlight: self.f64()?,
-                    n_highlight: self.u64()?,
-                });
-            }
-            let mut channel = || -> Read<Basis> {
-                let n = self.len(16)?;
-                let (mut surface, mut view) = (Vec::with_capacity(n), Vec::with_capacity(n));
-                for _ in 0..n {
-                    surface.push(self.f32s()?);
-                    view.push(self.f32s()?);
-                }
-                Ok(Basis { surface, view })
-            };
-            let factors = [channel()?, channel()?, channel()?];
-            factored.push(FactoredElement {
-                factors,
-                psnr_terms,
-                errors,
-                seconds,
-                row_seconds,
-            });
+            factored.push(self.element(rows)?);
         }
         let mean_y = self.f32s()?;
         if mean_y.len() != end - start {
@@ -814,6 +929,7 @@ impl Reader<'_> {
         }
         Ok(Part {
             range: start..end,
+            meta: factored.iter().map(ElementMeta::of).collect(),
             factored,
             mean_y,
             part_tried,

@@ -162,7 +162,11 @@ impl Frame {
 /// model needs of them, and nothing of the samples.
 pub(crate) struct Part {
     pub(super) range: Range<usize>,
+    /// Empty when set aside (`spilled`), to be loaded back at the join.
     pub(super) factored: Vec<FactoredElement>,
+    /// Per element: the PSNR rule's terms, thread seconds, seconds per
+    /// report row and the rows' errors.
+    pub(super) meta: Vec<ElementMeta>,
     pub(super) mean_y: Vec<f32>,
     pub(super) part_tried: usize,
     pub(super) part_added: usize,
@@ -173,6 +177,26 @@ pub(crate) struct Part {
     pub(super) factoring: Duration,
     /// The unfactored field, for a whole encode's report.
     pub(super) raw: Option<RawField>,
+}
+
+/// What the join needs of an element before its maps.
+#[derive(Clone)]
+pub(crate) struct ElementMeta {
+    pub(super) psnr_terms: usize,
+    pub(super) seconds: f64,
+    pub(super) row_seconds: Vec<f64>,
+    pub(super) errors: Vec<RowError>,
+}
+
+impl ElementMeta {
+    pub(super) fn of(f: &FactoredElement) -> ElementMeta {
+        ElementMeta {
+            psnr_terms: f.psnr_terms,
+            seconds: f.seconds,
+            row_seconds: f.row_seconds.clone(),
+            errors: f.errors.clone(),
+        }
+    }
 }
 
 /// View resampling and factoring of the elements in `range` from samples
@@ -287,6 +311,7 @@ pub(crate) fn factor_range(
     };
     Ok(Part {
         range,
+        meta: factored.iter().map(ElementMeta::of).collect(),
         factored,
         mean_y,
         part_tried,
@@ -334,8 +359,23 @@ pub(crate) fn finish(
     capture: &Capture,
     global: &Global,
     frame: &Frame,
+    parts: Vec<Part>,
+    opts: &Options,
+) -> Result<Encoded> {
+    finish_spilled(capture, global, frame, parts, opts, &mut |_| {
+        Err(EncodeError::Input("a part's factors were set aside and nothing can load them".into()))
+    })
+}
+
+/// [`finish`] for parts whose factors may have been set aside: `load(i)`
+/// gives part i's back, when it needs them, one part at a time.
+pub(crate) fn finish_spilled(
+    capture: &Capture,
+    global: &Global,
+    frame: &Frame,
     mut parts: Vec<Part>,
     opts: &Options,
+    load: &mut dyn FnMut(usize) -> Result<Vec<FactoredElement>>,
 ) -> Result<Encoded> {
     let mut next = 0;
     for p in &parts {
@@ -365,19 +405,21 @@ pub(crate) fn finish(
     } else {
         None
     };
-    let factored: Vec<FactoredElement> = parts
-        .iter_mut()
-        .flat_map(|p| std::mem::take(&mut p.factored))
-        .collect();
+    let meta: Vec<ElementMeta> = parts.iter().flat_map(|p| p.meta.iter().cloned()).collect();
+    if meta.len() != frame.elements.len() {
+        return Err(EncodeError::Input(
+            "the parts' elements do not add up to the capture's".into(),
+        ));
+    }
     let view_resampling: Duration = parts.iter().map(|p| p.view_resampling).sum();
     let factoring: Duration = parts.iter().map(|p| p.factoring).sum();
     let part_tried = parts.iter().map(|p| p.part_tried).sum();
     let part_added = parts.iter().map(|p| p.part_added).sum();
     let row_k = row_k(opts);
-    let total_cpu: f64 = factored.iter().map(|f| f.seconds).sum();
+    let total_cpu: f64 = meta.iter().map(|f| f.seconds).sum();
     let row_factoring_seconds: Vec<f64> = (0..row_k.len())
         .map(|k| {
-            let cpu: f64 = factored.iter().map(|f| f.row_seconds[k]).sum();
+            let cpu: f64 = meta.iter().map(|f| f.row_seconds[k]).sum();
             factoring.as_secs_f64()
                 * if total_cpu > 0.0 {
                     cpu / total_cpu
@@ -386,7 +428,7 @@ pub(crate) fn finish(
                 }
         })
         .collect();
-    let psnr_terms: Vec<usize> = factored.iter().map(|f| f.psnr_terms).collect();
+    let psnr_terms: Vec<usize> = meta.iter().map(|f| f.psnr_terms).collect();
     let row_terms: Vec<Vec<[usize; 3]>> = row_k
         .iter()
         .map(|&k| {
@@ -396,7 +438,7 @@ pub(crate) fn finish(
         })
         .collect();
     let mut row_error = vec![RowError::default(); row_k.len()];
-    for f in &factored {
+    for f in &meta {
         for (acc, r) in row_error.iter_mut().zip(&f.errors) {
             acc.sse_normal += r.sse_normal;
             acc.n_normal += r.n_normal;
@@ -404,13 +446,33 @@ pub(crate) fn finish(
             acc.n_highlight += r.n_highlight;
         }
     }
+    drop(meta);
     let sizes = opts.codebook_sizes();
     let shared = sizes.map(|s| s > 0);
-    let (mut maps, bases): (Vec<crate::model::ElementMaps>, Vec<[codebook::Basis; 3]>) = factored
-        .into_par_iter()
-        .zip(&class)
-        .map(|(f, &c)| f.into_maps(c, opts, shared))
-        .unzip();
+    // Part by part, each part's factors dropped once in its maps.
+    let mut maps: Vec<crate::model::ElementMaps> = Vec::with_capacity(frame.elements.len());
+    let mut bases: Vec<[codebook::Basis; 3]> = Vec::with_capacity(frame.elements.len());
+    for (i, p) in parts.iter_mut().enumerate() {
+        let factored = if p.factored.is_empty() && !p.range.is_empty() {
+            load(i)?
+        } else {
+            std::mem::take(&mut p.factored)
+        };
+        if factored.len() != p.range.len() {
+            return Err(EncodeError::Input(format!(
+                "part {i} holds {} elements for its range of {}",
+                factored.len(),
+                p.range.len()
+            )));
+        }
+        let (m, b): (Vec<_>, Vec<_>) = factored
+            .into_par_iter()
+            .zip(&class[p.range.clone()])
+            .map(|(f, &c)| f.into_maps(c, opts, shared))
+            .unzip();
+        maps.extend(m);
+        bases.extend(b);
+    }
     if shared.contains(&true) {
         let keep: Vec<[usize; 3]> = maps
             .iter()

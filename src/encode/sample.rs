@@ -101,7 +101,7 @@ impl Sampled {
 pub fn sample(capture: &Capture, opts: &Options) -> Result<Sampled> {
     let setup = Setup::new(capture, opts)?;
     let t1 = Instant::now();
-    let (samples, fits) = setup.photo_pass(capture, opts, None, false)?;
+    let (samples, fits) = setup.samples(capture, opts, None)?;
     let (train, pose_fits) = poses(capture, fits);
     let mut samples = samples;
     let view_samples = samples.iter().map(Vec::len).sum();
@@ -139,7 +139,7 @@ pub(crate) struct Setup {
 
 /// What a first pass over the photos finds for the whole capture, so that
 /// the surface can then be sampled in parts: the refined poses, the
-/// exposure gains (from every triangle's voting texels, `exposure::thin`,
+/// exposure gains (from every triangle's voting texels, `exposure::Votes`,
 /// the only ones it keeps), the seen share and the sample sets per triangle.
 pub(crate) struct Survey {
     setup: Setup,
@@ -158,12 +158,13 @@ impl Survey {
     pub(crate) fn new(capture: &Capture, opts: &Options) -> Result<Survey> {
         let setup = Setup::new(capture, opts)?;
         let t1 = Instant::now();
-        let (votes, fits) = setup.photo_pass(capture, opts, None, true)?;
+        let mut votes = super::exposure::Votes::new(setup.mesh.triangles.len());
+        let fits = setup.photo_pass(capture, opts, None, |t, s| votes.push(t as usize, &s))?;
         let (train, pose_fits) = poses(capture, fits);
-        let sets: Vec<u32> = votes.iter().map(|l| l.len() as u32).collect();
+        let sets: Vec<u32> = votes.sets().map(|n| n as u32).collect();
         let seen: Vec<bool> = sets.iter().map(|&n| n > 0).collect();
         let exposure_gains = if opts.sample.exposure {
-            super::exposure::estimate_gains(&votes, capture.train.len())
+            votes.gains(capture.train.len())
         } else {
             Vec::new()
         };
@@ -200,7 +201,7 @@ impl Survey {
             train: self.train.clone(),
             ..capture.clone()
         };
-        let (mut samples, _) = self.setup.photo_pass(&posed, opts, Some(needed), false)?;
+        let (mut samples, _) = self.setup.samples(&posed, opts, Some(needed))?;
         if opts.sample.exposure {
             super::exposure::divide(&mut samples, &self.exposure_gains);
         }
@@ -473,14 +474,14 @@ impl Setup {
     /// pose refined against its mask when asked (and no pose is
     /// refined when sampling only `needed` triangles, which come with the
     /// refined cameras), then every (needed) triangle it shows sampled;
-    /// `thin` keeps only the voting texels. Per triangle, in photo order.
+    /// Each sample goes to `take`, per triangle in photo order.
     fn photo_pass(
         &self,
         capture: &Capture,
         opts: &Options,
         needed: Option<&[bool]>,
-        thin: bool,
-    ) -> Result<(Vec<Vec<ViewSample>>, Vec<PoseFit>)> {
+        mut take: impl FnMut(u32, ViewSample),
+    ) -> Result<Vec<PoseFit>> {
         let mesh = &self.mesh;
         let n_tris = mesh.triangles.len();
         let cams = &capture.train;
@@ -493,53 +494,66 @@ impl Setup {
         let edges =
             (opts.sample.refine_poses && needed.is_none()).then(|| capture.mesh.edge_table());
         type PerCamera = (Vec<(u32, ViewSample)>, Option<PoseFit>);
-        let per_camera: Vec<Result<PerCamera>> = cams
-            .par_iter()
-            .enumerate()
-            .map(|(ci, cam)| {
-                let img = cam.load_image()?;
-                // The pose the photo is sampled with: refined against its
-                // mask when asked.
-                let fit = edges
-                    .as_ref()
-                    .map(|e| super::poses::refine(cam, &img, &capture.mesh, e));
-                let cam = fit.as_ref().map_or(cam, |f| &f.camera);
-                let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
-                let mut out = Vec::new();
-                for t in (0..n_tris).filter(|&t| needed.is_none_or(|n| n[t])) {
-                    if let Some(s) = visibility::sample_triangle(
-                        cam,
-                        ci as u32,
-                        &img,
-                        &buf,
-                        self.face_normals[t],
-                        &self.texel_points[t],
-                        opts.sample.rule,
-                    ) {
-                        if s.k > opts.sample.k_part {
-                            let s = if thin {
-                                super::exposure::thin_one(&s)
-                            } else {
-                                s
-                            };
-                            out.push((t as u32, s));
+        // A few photos per thread at a time, handed on in photo order, so
+        // that what waits to be handed on stays a few photos' worth.
+        let chunk = 2 * rayon::current_num_threads().max(1);
+        let index: Vec<usize> = (0..cams.len()).collect();
+        let mut fits = Vec::new();
+        for group in index.chunks(chunk) {
+            let per_camera: Vec<Result<PerCamera>> = group
+                .par_iter()
+                .map(|&ci| {
+                    let cam = &cams[ci];
+                    let img = cam.load_image()?;
+                    // The pose the photo is sampled with: refined against
+                    // its mask when asked.
+                    let fit = edges
+                        .as_ref()
+                        .map(|e| super::poses::refine(cam, &img, &capture.mesh, e));
+                    let cam = fit.as_ref().map_or(cam, |f| &f.camera);
+                    let buf = DepthBuffer::rasterize(cam, &mesh.positions, &mesh.triangles);
+                    let mut out = Vec::new();
+                    for t in (0..n_tris).filter(|&t| needed.is_none_or(|n| n[t])) {
+                        if let Some(s) = visibility::sample_triangle(
+                            cam,
+                            ci as u32,
+                            &img,
+                            &buf,
+                            self.face_normals[t],
+                            &self.texel_points[t],
+                            opts.sample.rule,
+                        ) {
+                            if s.k > opts.sample.k_part {
+                                out.push((t as u32, s));
+                            }
                         }
                     }
+                    bar.inc(1);
+                    Ok((out, fit))
+                })
+                .collect();
+            for r in per_camera {
+                let (list, fit) = r?;
+                for (t, s) in list {
+                    take(t, s);
                 }
-                bar.inc(1);
-                Ok((out, fit))
-            })
-            .collect();
-        bar.finish_and_clear();
-        let mut samples: Vec<Vec<ViewSample>> = (0..n_tris).map(|_| Vec::new()).collect();
-        let mut fits = Vec::new();
-        for r in per_camera {
-            let (list, fit) = r?;
-            for (t, s) in list {
-                samples[t as usize].push(s);
+                fits.extend(fit);
             }
-            fits.extend(fit);
         }
+        bar.finish_and_clear();
+        Ok(fits)
+    }
+
+    /// Every (needed) triangle's samples, per triangle in photo order.
+    fn samples(
+        &self,
+        capture: &Capture,
+        opts: &Options,
+        needed: Option<&[bool]>,
+    ) -> Result<(Vec<Vec<ViewSample>>, Vec<PoseFit>)> {
+        let mut samples: Vec<Vec<ViewSample>> =
+            (0..self.mesh.triangles.len()).map(|_| Vec::new()).collect();
+        let fits = self.photo_pass(capture, opts, needed, |t, s| samples[t as usize].push(s))?;
         Ok((samples, fits))
     }
 }
