@@ -177,7 +177,16 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
     // needs, and nothing is written; that size is enough.
     let root = cap.root.clone();
     let bounded = d.join("bounded.lfm");
-    let o = lfm(&["encode", &s(&root), "-o", &s(&bounded), "--terms", "2", "--max-memory", "1K"]);
+    let o = lfm(&[
+        "encode",
+        &s(&root),
+        "-o",
+        &s(&bounded),
+        "--terms",
+        "2",
+        "--max-memory",
+        "1K",
+    ]);
     assert!(!o.status.success());
     let msg = text(&o);
     assert!(!bounded.exists());
@@ -188,8 +197,20 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no size in {msg}"));
     let budget = need.to_string();
-    ok(&["encode", &s(&root), "-o", &s(&bounded), "--terms", "2", "--max-memory", &budget]);
+    ok(&[
+        "encode",
+        &s(&root),
+        "-o",
+        &s(&bounded),
+        "--terms",
+        "2",
+        "--max-memory",
+        &budget,
+    ]);
     let whole = d.join("whole.lfm");
     ok(&["encode", &s(&root), "-o", &s(&whole), "--terms", "2"]);
-    assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&bounded).unwrap());
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&bounded).unwrap()
+    );
 }

@@ -278,7 +278,12 @@ impl FactoredElement {
     /// for the channels that share view maps (`shared`), every term found,
     /// for the codebook's refit. The other channels' factors move into the
     /// maps, so an encode holds each term once.
-    pub(super) fn into_maps(self, class: ElementClass, opts: &Options, shared: [bool; 3]) -> (ElementMaps, [Basis; 3]) {
+    pub(super) fn into_maps(
+        self,
+        class: ElementClass,
+        opts: &Options,
+        shared: [bool; 3],
+    ) -> (ElementMaps, [Basis; 3]) {
         let keep = opts.terms_for(opts.terms.k, class, self.psnr_terms);
         let sources = disc_sources(opts.views.res);
         let mut maps = ElementMaps::default();
@@ -293,7 +298,11 @@ impl FactoredElement {
                 .zip(&f.view)
                 .take(keep[ch])
                 .map(|(surface, view)| Term {
-                    surface: if shared[ch] { surface.clone() } else { Vec::new() },
+                    surface: if shared[ch] {
+                        surface.clone()
+                    } else {
+                        Vec::new()
+                    },
                     view: expand_disc(&sources, view),
                 })
                 .collect();

@@ -73,11 +73,7 @@ impl Votes {
         self.cameras[t].push(s.camera);
         let c = &mut self.colours[t];
         for (i, colour) in s.colour.iter().enumerate().step_by(TEXEL_STRIDE) {
-            c.push(if s.valid[i] {
-                *colour
-            } else {
-                [f16::NAN; 3]
-            });
+            c.push(if s.valid[i] { *colour } else { [f16::NAN; 3] });
         }
     }
 

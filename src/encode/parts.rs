@@ -184,7 +184,8 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
     let (element_bytes, joined) = kept_bytes(&frame, opts);
-    let base = survey_bytes(&survey, mesh) + frame.elements.len() as u64 * 160 + photo_bytes(capture);
+    let base =
+        survey_bytes(&survey, mesh) + frame.elements.len() as u64 * 160 + photo_bytes(capture);
     let sample_bytes: Vec<u64> = (0..mesh.triangles.len())
         .map(|t| survey.sets[t] as u64 * triangle_sample_bytes(tps[t]))
         .collect();
@@ -201,9 +202,9 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         })
         .max()
         .unwrap_or(0);
-    let votes = vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture);
-    let join = joined + base + writer_bytes();
-    let need = (base + largest).max(votes).max(join);
+    let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
+    let join = slack(joined + base) + writer_bytes();
+    let need = slack(base + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
             "a memory budget of {} is too small for this capture: it needs at least {} ({need} bytes: {} for the largest element's samples and factors, {} for the survey's votes, {} for joining the maps and writing)",
@@ -214,7 +215,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
             human(join)
         )));
     }
-    let kept = base;
+    let kept = slack(base);
     let room = budget - kept;
     // Greedy contiguous batches: a batch's triangles counted once.
     let mut batches = Vec::new();
@@ -222,13 +223,18 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let mut touched: Vec<u32> = Vec::new();
     let (mut start, mut used) = (0usize, 0u64);
     for (e, el) in frame.elements.iter().enumerate() {
-        let add: u64 = element_bytes[e]
-            + el
-                .triangles
-                .iter()
-                .filter(|&&t| !in_batch[t as usize])
-                .map(|&t| sample_bytes[t as usize])
-                .sum::<u64>();
+        let cost = |in_batch: &[bool]| {
+            slack(
+                element_bytes[e]
+                    + el
+                        .triangles
+                        .iter()
+                        .filter(|&&t| !in_batch[t as usize])
+                        .map(|&t| sample_bytes[t as usize])
+                        .sum::<u64>(),
+            )
+        };
+        let mut add = cost(&in_batch);
         if used + add > room && e > start {
             batches.push(start..e);
             for &t in &touched {
@@ -237,13 +243,13 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
             touched.clear();
             start = e;
             used = 0;
+            add = cost(&in_batch);
         }
-        used += element_bytes[e];
+        used += add;
         for &t in &el.triangles {
             if !in_batch[t as usize] {
                 in_batch[t as usize] = true;
                 touched.push(t);
-                used += sample_bytes[t as usize];
             }
         }
     }
@@ -307,9 +313,16 @@ fn run_batches(
         let mut bytes = vec![0u8; len as usize];
         spill.seek(SeekFrom::Start(at)).map_err(spill_err)?;
         spill.read_exact(&mut bytes).map_err(spill_err)?;
-        let mut r = Reader { bytes: &bytes, at: 0 };
+        let mut r = Reader {
+            bytes: &bytes,
+            at: 0,
+        };
         (0..batches[i].len())
-            .map(|_| r.element(rows).map_err(|m| EncodeError::Input(format!("a batch's factors came back damaged: {m}"))))
+            .map(|_| {
+                r.element(rows).map_err(|m| {
+                    EncodeError::Input(format!("a batch's factors came back damaged: {m}"))
+                })
+            })
             .collect()
     };
     finish_spilled(capture, &global, frame, parts, opts, &mut load)
@@ -328,6 +341,17 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
         .sum();
     let (elements, joined) = kept_bytes(&frame, opts);
     Ok(samples + elements.iter().sum::<u64>().max(joined) + writer_bytes())
+}
+
+/// What the process holds beyond the estimates above, as a factor: the
+/// vectors' spare capacity as they grow, and what the allocator keeps of
+/// a batch's freed samples when the next one or the join allocates (glibc
+/// does not hand fragmented heap back). Measured on `scenes/blob-50k`:
+/// peak RSS 1.3–1.4 × the estimate in each phase.
+const SLACK: f64 = 1.4;
+
+fn slack(b: u64) -> u64 {
+    (b as f64 * SLACK) as u64
 }
 
 /// Bytes one photo's samples of a triangle take: per texel an f16 colour
@@ -377,7 +401,10 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> (Vec<u64>, u64) {
             // At the join: the kept maps (views on the full grid) beside
             // the factors of the channels that share, and the codebook's
             // refitted surface maps.
-            joined += v(kept_vectors, rows + grid) + v(shared_vectors, rows + n2) + v(shared_vectors, rows) + 256;
+            joined += v(kept_vectors, rows + grid)
+                + v(shared_vectors, rows + n2)
+                + v(shared_vectors, rows)
+                + 256;
             // In its batch: every term found (views over the disc cells),
             // its cells' blends (a few views each) and its matrices while
             // it is factored.

@@ -363,7 +363,9 @@ pub(crate) fn finish(
     opts: &Options,
 ) -> Result<Encoded> {
     finish_spilled(capture, global, frame, parts, opts, &mut |_| {
-        Err(EncodeError::Input("a part's factors were set aside and nothing can load them".into()))
+        Err(EncodeError::Input(
+            "a part's factors were set aside and nothing can load them".into(),
+        ))
     })
 }
 
