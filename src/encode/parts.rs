@@ -202,7 +202,8 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         })
         .max()
         .unwrap_or(0);
-    let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
+    let votes =
+        slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
     let join = slack(joined + base) + writer_bytes();
     let need = slack(base + largest).max(votes).max(join);
     if need > budget {
@@ -226,8 +227,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         let cost = |in_batch: &[bool]| {
             slack(
                 element_bytes[e]
-                    + el
-                        .triangles
+                    + el.triangles
                         .iter()
                         .filter(|&&t| !in_batch[t as usize])
                         .map(|&t| sample_bytes[t as usize])
