@@ -2,24 +2,8 @@
 //! encode to an archive, then inspect, validate and eval it and a truncated
 //! copy, checking exit codes and output.
 
-use crate::util;
+use crate::util::{self, lfm, text};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn lfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lfm"))
-        .args(args)
-        .output()
-        .expect("run lfm")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 #[test]
 fn simulate_encode_inspect_validate_eval() {

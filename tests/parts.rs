@@ -2,24 +2,9 @@
 //! give the archive of the whole encode byte for byte; a merge refuses
 //! parts that are missing, damaged or from another encode, by name.
 
-use crate::util;
+use crate::util::{self, lfm, text};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn lfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lfm"))
-        .args(args)
-        .output()
-        .expect("run lfm")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use std::process::Output;
 
 fn s(p: &Path) -> String {
     p.to_str().unwrap().to_string()

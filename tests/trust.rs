@@ -3,27 +3,11 @@
 //! place, captures whose photos never show the mesh are refused, and the
 //! crashes fuzzing found stay fixed.
 
-use crate::util;
+use crate::util::{self, lfm, text};
 use glam::Vec3;
 use lfm::archive::{self, Outcome, WriteInfo};
 use lfm::model::{ElementMaps, Geometry, Model, Partition, Term};
 use std::path::Path;
-use std::process::Command;
-
-fn lfm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_lfm"))
-        .args(args)
-        .output()
-        .expect("run lfm")
-}
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 fn write_bytes(model: &Model) -> Vec<u8> {
     let mut cur = std::io::Cursor::new(Vec::new());

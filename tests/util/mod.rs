@@ -4,6 +4,23 @@
 use lfm::simulate::{self, Scene};
 use std::path::{Path, PathBuf};
 
+/// Runs the `lfm` binary the tests were built with.
+pub fn lfm(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
+        .args(args)
+        .output()
+        .expect("run lfm")
+}
+
+/// A run's stdout and stderr, for messages and assertions.
+pub fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
 pub fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().expect("temporary folder")
 }
