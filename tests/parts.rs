@@ -199,3 +199,59 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
         std::fs::read(&bounded).unwrap()
     );
 }
+
+#[test]
+fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let cap = capture(d);
+    let whole = d.join("whole.lfm");
+    ok(&["encode", &s(&cap), "-o", &s(&whole), "--terms", "2"]);
+    let parts = d.join("parts");
+    ok(&[
+        "encode",
+        &s(&cap),
+        "--survey",
+        "-o",
+        &s(&parts),
+        "--terms",
+        "2",
+    ]);
+    assert!(parts.join(lfm::encode::SURVEY_FILE).is_file());
+    for i in 0..2 {
+        let shard = format!("{i}/2");
+        ok(&[
+            "encode",
+            &s(&cap),
+            "--shard",
+            &shard,
+            "-o",
+            &s(&parts),
+            "--terms",
+            "2",
+        ]);
+    }
+    let merged = d.join("merged.lfm");
+    ok(&["merge", &s(&parts), "-o", &s(&merged)]);
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&merged).unwrap()
+    );
+    // The survey is of --terms 2: a shard of --terms 3 refuses it by name.
+    let o = lfm(&[
+        "encode",
+        &s(&cap),
+        "--shard",
+        "0/2",
+        "-o",
+        &s(&parts),
+        "--terms",
+        "3",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("survey.lfmsurvey") && text(&o).contains("other encode options"),
+        "{}",
+        text(&o)
+    );
+}

@@ -42,8 +42,8 @@ pub use options::{
     TexelRule, ViewOptions,
 };
 pub use parts::{
-    PartHeader, Shard, capture_digest, encode_batches, encode_bounded, encode_shard, merge,
-    options_digest, part_name, read_header, whole_encode_bytes, write_part,
+    PartHeader, SURVEY_FILE, Shard, capture_digest, encode_batches, encode_bounded, encode_shard,
+    merge, options_digest, part_name, read_header, whole_encode_bytes, write_part, write_survey,
 };
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;

@@ -14,7 +14,7 @@
 
 use super::element::FactoredElement;
 use super::pipeline::{ElementMeta, Frame, Global, Part, factor_range, finish, finish_spilled};
-use super::sample::Survey;
+use super::sample::{Survey, SurveyData};
 use super::{EncodeError, Encoded, Options, PoseCorrection, Result, RowError, codebook::Basis};
 use crate::capture::{Capture, Mesh};
 use glam::Vec3;
@@ -23,6 +23,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 const MAGIC: &[u8; 8] = b"LFMPART1";
+const SURVEY_MAGIC: &[u8; 8] = b"LFMSURV1";
+
+/// The survey file's name in a folder of parts.
+pub const SURVEY_FILE: &str = "survey.lfmsurvey";
 const VERSION: u32 = 1;
 
 /// What a part file says of itself.
@@ -131,13 +135,15 @@ fn check_parts_options(opts: &Options) -> Result<()> {
     Ok(())
 }
 
-/// Encodes shard `shard` of `shards`: the survey of every photo, the
-/// samples of its elements' triangles only, their factoring.
+/// Encodes shard `shard` of `shards`: the survey of every photo (read
+/// from `survey_dir`'s survey file when [`write_survey`] left one there),
+/// the samples of its elements' triangles only, their factoring.
 pub fn encode_shard(
     capture: &Capture,
     opts: &Options,
     shard: usize,
     shards: usize,
+    survey_dir: Option<&Path>,
     extra: serde_json::Value,
 ) -> Result<Shard> {
     opts.check()?;
@@ -147,7 +153,13 @@ pub fn encode_shard(
             "shard {shard} of {shards}: the index must be below the count"
         )));
     }
-    let survey = Survey::new(capture, opts)?;
+    let survey = match survey_dir
+        .map(|d| d.join(SURVEY_FILE))
+        .filter(|p| p.is_file())
+    {
+        Some(path) => read_survey(&path, capture, opts)?,
+        None => Survey::new(capture, opts)?,
+    };
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
     let range = shard_ranges(&frame, shards)[shard].clone();
@@ -478,6 +490,147 @@ pub fn write_part(dir: &Path, shard: &Shard) -> Result<PathBuf> {
     std::fs::write(&tmp, &bytes).map_err(io)?;
     std::fs::rename(&tmp, &path).map_err(io)?;
     Ok(path)
+}
+
+/// Runs the survey of every photo once and writes it to `dir` (as
+/// `survey.lfmsurvey`: `LFMSURV1`, a u32 length, a JSON header with the
+/// format version and the capture's and options' digests and a CRC-32C of
+/// the body, then a zstd frame), so that each shard samples only its own
+/// triangles instead of surveying every photo again.
+pub fn write_survey(dir: &Path, capture: &Capture, opts: &Options) -> Result<PathBuf> {
+    opts.check()?;
+    let survey = Survey::new(capture, opts)?;
+    let d = survey.export();
+    let mut w = Writer::default();
+    w.u64(d.poses.len() as u64);
+    for (r, t) in &d.poses {
+        for v in r.to_cols_array() {
+            w.f64(v);
+        }
+        for v in t.to_array() {
+            w.f64(v);
+        }
+    }
+    w.u64(d.pose_fits.len() as u64);
+    for p in &d.pose_fits {
+        w.f64(p.moved_px);
+        w.f64(p.outline_before_px);
+        w.f64(p.outline_after_px);
+    }
+    let gains: Vec<f32> = d.exposure_gains.iter().flatten().copied().collect();
+    w.f32s(&gains);
+    w.f64(d.seen_area_share);
+    w.u32s(&d.sets);
+    w.u64(d.view_samples as u64);
+    w.f64(d.visibility.as_secs_f64());
+    let path = dir.join(SURVEY_FILE);
+    let io = |e: std::io::Error| EncodeError::Part {
+        path: path.clone(),
+        msg: format!("cannot write: {e}"),
+    };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let packed = zstd::bulk::compress(&w.0, 3).map_err(io)?;
+    let header = serde_json::json!({
+        "version": VERSION,
+        "generator": format!("lfm {}", env!("CARGO_PKG_VERSION")),
+        "capture": capture_digest(capture)?,
+        "options": options_digest(opts),
+        "body_crc32c": crc32c::crc32c(&packed),
+    });
+    let header = serde_json::to_vec(&header).expect("a header serialises");
+    let mut bytes = Vec::with_capacity(12 + header.len() + packed.len());
+    bytes.extend_from_slice(SURVEY_MAGIC);
+    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&packed);
+    let tmp = dir.join(format!(".{SURVEY_FILE}.tmp"));
+    std::fs::write(&tmp, &bytes).map_err(io)?;
+    std::fs::rename(&tmp, &path).map_err(io)?;
+    Ok(path)
+}
+
+/// Reads a survey file for this capture and these options; one made
+/// from another capture or other options is refused by name.
+fn read_survey(path: &Path, capture: &Capture, opts: &Options) -> Result<Survey> {
+    let bad = |msg: String| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg,
+    };
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    if bytes.len() < 12 || &bytes[..8] != SURVEY_MAGIC {
+        return Err(bad("not an lfm survey file (no LFMSURV1 magic)".into()));
+    }
+    let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    let head = bytes
+        .get(12..12 + n)
+        .ok_or_else(|| bad("the header is cut short".into()))?;
+    let header: serde_json::Value =
+        serde_json::from_slice(head).map_err(|e| bad(format!("the header is not valid: {e}")))?;
+    if header["version"] != VERSION {
+        return Err(bad(format!(
+            "survey format {} (this lfm reads {VERSION})",
+            header["version"]
+        )));
+    }
+    if header["capture"] != capture_digest(capture)? {
+        return Err(bad(
+            "made from another capture: remove it, or run `lfm encode … --survey` again".into(),
+        ));
+    }
+    if header["options"] != options_digest(opts) {
+        return Err(bad("made with other encode options: remove it, or run `lfm encode … --survey` again with these".into()));
+    }
+    let packed = &bytes[12 + n..];
+    if header["body_crc32c"] != crc32c::crc32c(packed) {
+        return Err(bad(
+            "the body's checksum does not match: the file is damaged; run the survey again".into(),
+        ));
+    }
+    let body = zstd::stream::decode_all(packed)
+        .map_err(|e| bad(format!("the body does not decompress: {e}")))?;
+    let mut r = Reader {
+        bytes: &body,
+        at: 0,
+    };
+    let read = |r: &mut Reader| -> Read<SurveyData> {
+        let n = r.len(96)?;
+        let mut poses = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut m = [0f64; 9];
+            for v in m.iter_mut() {
+                *v = r.f64()?;
+            }
+            let t = glam::DVec3::new(r.f64()?, r.f64()?, r.f64()?);
+            poses.push((glam::DMat3::from_cols_array(&m), t));
+        }
+        let n = r.len(24)?;
+        let mut pose_fits = Vec::with_capacity(n);
+        for _ in 0..n {
+            pose_fits.push(PoseCorrection {
+                moved_px: r.f64()?,
+                outline_before_px: r.f64()?,
+                outline_after_px: r.f64()?,
+            });
+        }
+        let gains = r.f32s()?;
+        if gains.len() % 3 != 0 {
+            return Err("the gains are not per channel");
+        }
+        Ok(SurveyData {
+            poses,
+            pose_fits,
+            exposure_gains: gains.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            seen_area_share: r.f64()?,
+            sets: r.u32s()?,
+            view_samples: r.usize()?,
+            visibility: r.secs()?,
+        })
+    };
+    let data = read(&mut r).map_err(|m| bad(m.into()))?;
+    if r.at != body.len() {
+        return Err(bad("bytes after the survey's end".into()));
+    }
+    Survey::import(capture, opts, data).map_err(|e| bad(e.to_string()))
 }
 
 /// The file name of shard `i` of `n`.

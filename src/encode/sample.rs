@@ -153,6 +153,17 @@ pub(crate) struct Survey {
     visibility: Duration,
 }
 
+/// A survey's findings, as a file holds them.
+pub(crate) struct SurveyData {
+    pub(crate) poses: Vec<(glam::DMat3, glam::DVec3)>,
+    pub(crate) pose_fits: Vec<PoseCorrection>,
+    pub(crate) exposure_gains: Vec<[f32; 3]>,
+    pub(crate) seen_area_share: f64,
+    pub(crate) sets: Vec<u32>,
+    pub(crate) view_samples: usize,
+    pub(crate) visibility: Duration,
+}
+
 impl Survey {
     /// The first pass.
     pub(crate) fn new(capture: &Capture, opts: &Options) -> Result<Survey> {
@@ -180,6 +191,62 @@ impl Survey {
             visibility: t1.elapsed(),
         };
         survey.checked(capture, &seen)
+    }
+
+    /// What the first pass found, to be written down and read back by
+    /// [`Survey::import`]: the refined poses (rotation, translation per
+    /// photo), what the refinement did, the gains, the seen share, the
+    /// sample sets per triangle, the sample count, the pass's seconds.
+    pub(crate) fn export(&self) -> SurveyData {
+        SurveyData {
+            poses: self
+                .train
+                .iter()
+                .map(|c| (c.rotation, c.translation))
+                .collect(),
+            pose_fits: self.pose_fits.clone(),
+            exposure_gains: self.exposure_gains.clone(),
+            seen_area_share: self.seen_area_share,
+            sets: self.sets.clone(),
+            view_samples: self.view_samples,
+            visibility: self.visibility,
+        }
+    }
+
+    /// A survey from what [`Survey::export`] wrote for this capture and
+    /// these options: the size classes computed again (they need no photo).
+    pub(crate) fn import(capture: &Capture, opts: &Options, d: SurveyData) -> Result<Survey> {
+        let setup = Setup::new(capture, opts)?;
+        let triangles = setup.mesh.triangles.len();
+        if d.poses.len() != capture.train.len() || d.sets.len() != triangles {
+            return Err(EncodeError::Input(format!(
+                "the survey has {} poses and {} triangles where the capture has {} photos and the mesh {}",
+                d.poses.len(),
+                d.sets.len(),
+                capture.train.len(),
+                triangles
+            )));
+        }
+        let train = capture
+            .train
+            .iter()
+            .zip(&d.poses)
+            .map(|(c, &(rotation, translation))| Camera {
+                rotation,
+                translation,
+                ..c.clone()
+            })
+            .collect();
+        Ok(Survey {
+            setup,
+            train,
+            pose_fits: d.pose_fits,
+            exposure_gains: d.exposure_gains,
+            seen_area_share: d.seen_area_share,
+            sets: d.sets,
+            view_samples: d.view_samples,
+            visibility: d.visibility,
+        })
     }
 
     /// The mesh the samples index (with back sides) and its texels per side.

@@ -191,6 +191,11 @@ pub(crate) struct EncodeArgs {
     /// a part file in the folder -o names; `lfm merge` joins them.
     #[arg(long, value_name = "I/N")]
     pub(crate) shard: Option<String>,
+    /// Survey every photo once (poses, exposure, sample counts) into the
+    /// folder -o names, for the shards there to use instead of each
+    /// surveying them again.
+    #[arg(long, conflicts_with = "shard")]
+    pub(crate) survey: bool,
     /// Hold the encode's memory to about this (e.g. 2G, 500M; powers of 1024):
     /// the elements are sampled and factored in batches that fit, the photos
     /// read once per batch. The archive is the same. Without it, an encode

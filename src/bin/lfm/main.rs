@@ -280,6 +280,16 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
     if let Some(spec) = &a.shard {
         return run_shard(a, &capture, &opts, spec);
     }
+    if a.survey {
+        let Some(dir) = &a.out else {
+            anyhow::bail!("--survey needs -o DIR, the folder the shards' part files go to");
+        };
+        let mut o = opts.clone();
+        o.factor.approximation_errors = false;
+        let path = lfm::encode::write_survey(dir, &capture, &o)?;
+        eprintln!("wrote {}", path.display());
+        return Ok(());
+    }
     let budget = match &a.max_memory {
         Some(s) => Some(parse_size(s)?),
         None => default_budget(&capture, &opts)?,
@@ -358,7 +368,7 @@ fn run_shard(
     });
     let mut o = opts.clone();
     o.factor.approximation_errors = false;
-    let shard = lfm::encode::encode_shard(capture, &o, i, n, extra)?;
+    let shard = lfm::encode::encode_shard(capture, &o, i, n, Some(dir), extra)?;
     let path = lfm::encode::write_part(dir, &shard)?;
     eprintln!(
         "wrote {} (elements {}..{} of {})",
