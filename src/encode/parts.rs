@@ -196,8 +196,10 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
     let (element_bytes, joined) = kept_bytes(&frame, opts);
-    let base =
-        survey_bytes(&survey, mesh) + frame.elements.len() as u64 * 160 + photo_bytes(capture);
+    let base = PROCESS_BYTES
+        + survey_bytes(&survey, mesh)
+        + frame.elements.len() as u64 * 160
+        + photo_bytes(capture);
     let sample_bytes: Vec<u64> = (0..mesh.triangles.len())
         .map(|t| survey.sets[t] as u64 * triangle_sample_bytes(tps[t]))
         .collect();
@@ -216,7 +218,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         .unwrap_or(0);
     let votes =
         slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
-    let join = slack(joined + base) + writer_bytes();
+    let join = slack(joined + base) + writer_bytes(joined, opts);
     let need = slack(base + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
@@ -352,8 +354,13 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
         .map(|(&n, &s)| n as u64 * triangle_sample_bytes(s))
         .sum();
     let (elements, joined) = kept_bytes(&frame, opts);
-    Ok(samples + elements.iter().sum::<u64>().max(joined) + writer_bytes())
+    Ok(samples + elements.iter().sum::<u64>().max(joined) + writer_bytes(joined, opts))
 }
+
+/// What any encode holds before its data: the program, its threads, the
+/// capture's cameras and mesh as read (measured: the teapot's 2-batch
+/// encode peaked some 25 MiB above its estimate without it).
+const PROCESS_BYTES: u64 = 32 << 20;
 
 /// What the process holds beyond the estimates above, as a factor: the
 /// vectors' spare capacity as they grow, and what the allocator keeps of
@@ -438,10 +445,15 @@ fn photo_bytes(capture: &Capture) -> u64 {
     rayon::current_num_threads() as u64 * px * (16 + 8)
 }
 
-/// The archive writer's zstd contexts (level 19: some 110 MiB each, one
-/// per thread) and its chunks.
-fn writer_bytes() -> u64 {
-    rayon::current_num_threads() as u64 * (112 << 20)
+/// The archive writer's zstd contexts, one per thread: at level 19 zstd
+/// sizes its window and tables to the input, about 12 × the window
+/// (the chunk rounded up to a power of two, at most 8 MiB), a chunk being
+/// one term's maps of one size group: of the kept maps' bytes, about a
+/// term's share spread over the groups, twice for unevenness.
+fn writer_bytes(joined: u64, opts: &Options) -> u64 {
+    let groups = opts.sample.size_classes.len().max(1) as u64;
+    let chunk = (2 * joined / (opts.terms.k.max(1) as u64 * groups)).clamp(1 << 16, 8 << 20);
+    rayon::current_num_threads() as u64 * 12 * chunk.next_power_of_two()
 }
 
 /// What the survey's votes take: per voting texel an f16 colour, per
