@@ -20,6 +20,26 @@ fn capture(d: &Path) -> std::path::PathBuf {
     )
 }
 
+/// `lfm encode CAPTURE --shard SPEC -o PARTS FLAGS…`.
+fn shard(cap: &Path, spec: &str, parts: &Path, flags: &[&str]) -> Output {
+    let (cap, parts) = (s(cap), s(parts));
+    let head = [
+        "encode",
+        cap.as_str(),
+        "--shard",
+        spec,
+        "-o",
+        parts.as_str(),
+    ];
+    lfm(&[&head[..], flags].concat())
+}
+
+/// [`shard`], which must succeed.
+fn ok_shard(cap: &Path, spec: &str, parts: &Path, flags: &[&str]) {
+    let o = shard(cap, spec, parts, flags);
+    assert!(o.status.success(), "shard {spec} {flags:?}: {}", text(&o));
+}
+
 fn ok(args: &[&str]) -> Output {
     let o = lfm(args);
     assert!(o.status.success(), "lfm {args:?}: {}", text(&o));
@@ -38,11 +58,7 @@ fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
     let parts = d.join("parts");
     for i in 0..4 {
         let shard = format!("{i}/4");
-        ok(&[
-            &["encode", &s(&cap), "--shard", &shard, "-o", &s(&parts)],
-            &flags[..],
-        ]
-        .concat());
+        ok_shard(&cap, &shard, &parts, &flags);
     }
     let merged = d.join("merged.lfm");
     ok(&["merge", &s(&parts), "-o", &s(&merged)]);
@@ -64,11 +80,7 @@ fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
         text(&o)
     );
     assert!(!again.exists());
-    ok(&[
-        &["encode", &s(&cap), "--shard", "2/4", "-o", &s(&parts)],
-        &flags[..],
-    ]
-    .concat());
+    ok_shard(&cap, "2/4", &parts, &flags);
     ok(&["merge", &s(&parts), "-o", &s(&again)]);
     assert_eq!(
         std::fs::read(&whole).unwrap(),
@@ -96,26 +108,8 @@ fn a_merge_refuses_parts_of_other_options_or_another_capture() {
     let d = dir.path();
     let cap = capture(d);
     let parts = d.join("parts");
-    ok(&[
-        "encode",
-        &s(&cap),
-        "--shard",
-        "0/2",
-        "-o",
-        &s(&parts),
-        "--terms",
-        "2",
-    ]);
-    ok(&[
-        "encode",
-        &s(&cap),
-        "--shard",
-        "1/2",
-        "-o",
-        &s(&parts),
-        "--terms",
-        "3",
-    ]);
+    ok_shard(&cap, "0/2", &parts, &["--terms", "2"]);
+    ok_shard(&cap, "1/2", &parts, &["--terms", "3"]);
     let o = lfm(&["merge", &s(&parts), "-o", &s(&d.join("x.lfm"))]);
     assert!(!o.status.success());
     assert!(
@@ -125,16 +119,7 @@ fn a_merge_refuses_parts_of_other_options_or_another_capture() {
     );
 
     // The same shard of a capture whose photo changed.
-    ok(&[
-        "encode",
-        &s(&cap),
-        "--shard",
-        "1/2",
-        "-o",
-        &s(&parts),
-        "--terms",
-        "2",
-    ]);
+    ok_shard(&cap, "1/2", &parts, &["--terms", "2"]);
     let photo = cap.join("train").join("r_003.png");
     let mut b = std::fs::read(&photo).unwrap();
     b.extend_from_slice(b"trailing bytes");
@@ -220,16 +205,7 @@ fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
     assert!(parts.join(lfm::encode::SURVEY_FILE).is_file());
     for i in 0..2 {
         let shard = format!("{i}/2");
-        ok(&[
-            "encode",
-            &s(&cap),
-            "--shard",
-            &shard,
-            "-o",
-            &s(&parts),
-            "--terms",
-            "2",
-        ]);
+        ok_shard(&cap, &shard, &parts, &["--terms", "2"]);
     }
     let merged = d.join("merged.lfm");
     ok(&["merge", &s(&parts), "-o", &s(&merged)]);
@@ -238,16 +214,7 @@ fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
         std::fs::read(&merged).unwrap()
     );
     // The survey is of --terms 2: a shard of --terms 3 refuses it by name.
-    let o = lfm(&[
-        "encode",
-        &s(&cap),
-        "--shard",
-        "0/2",
-        "-o",
-        &s(&parts),
-        "--terms",
-        "3",
-    ]);
+    let o = shard(&cap, "0/2", &parts, &["--terms", "3"]);
     assert!(!o.status.success());
     assert!(
         text(&o).contains("survey.lfmsurvey") && text(&o).contains("other encode options"),

@@ -4,6 +4,43 @@
 use super::{CaptureError, LinearImage, Result};
 use crate::model::Camera;
 
+/// A camera model's intrinsics as a camera file states them, shared by
+/// the photos of one sensor (COLMAP's camera, Metashape's sensor).
+pub(super) struct Intrinsics {
+    pub(super) width: u32,
+    pub(super) height: u32,
+    pub(super) fx: f64,
+    pub(super) fy: f64,
+    pub(super) cx: f64,
+    pub(super) cy: f64,
+    pub(super) distortion: Option<crate::model::Distortion>,
+}
+
+impl Intrinsics {
+    /// The camera of one photo taken with these intrinsics.
+    pub(super) fn camera(
+        &self,
+        name: String,
+        image_path: std::path::PathBuf,
+        rotation: glam::DMat3,
+        translation: glam::DVec3,
+    ) -> Camera {
+        Camera {
+            name,
+            image_path,
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            rotation,
+            translation,
+            distortion: self.distortion,
+        }
+    }
+}
+
 /// Reading a camera's photo.
 pub trait Photo {
     /// Reads only the photo's header and checks its size against the camera.

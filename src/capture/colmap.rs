@@ -7,6 +7,7 @@
 //! photos in `images/` or the folder itself. COLMAP has no split, so every
 //! [`HOLDOUT_EVERY`](super::HOLDOUT_EVERY)-th image by name is a test view.
 
+use super::camera::Intrinsics;
 use super::{CaptureError, Result};
 use crate::model::{Camera, Distortion};
 use glam::{DMat3, DQuat, DVec3};
@@ -22,16 +23,6 @@ const DISTORTED: [&str; 5] = [
     "RADIAL_FISHEYE",
     "THIN_PRISM_FISHEYE",
 ];
-
-struct Intr {
-    distortion: Option<Distortion>,
-    width: u32,
-    height: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-}
 
 /// Finds and reads a COLMAP model; `Ok(None)` when the folder has none.
 pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
@@ -121,24 +112,12 @@ pub fn read_model(cameras_txt: &Path, images_txt: &Path, image_root: &Path) -> R
                 ),
             });
         }
-        cams.push(Camera {
-            name,
-            image_path,
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            rotation: DMat3::from_quat(q.normalize()),
-            translation: t,
-            distortion: k.distortion,
-        });
+        cams.push(k.camera(name, image_path, DMat3::from_quat(q.normalize()), t));
     }
     Ok(cams)
 }
 
-fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
+fn read_cameras(path: &Path) -> Result<HashMap<u64, Intrinsics>> {
     let text = std::fs::read_to_string(path).map_err(|e| CaptureError::io(path, e))?;
     let mut out = HashMap::new();
     for (i, line) in text.lines().enumerate() {
@@ -256,7 +235,7 @@ fn read_cameras(path: &Path) -> Result<HashMap<u64, Intr>> {
         }
         out.insert(
             id,
-            Intr {
+            Intrinsics {
                 distortion: distortion.filter(|d| !d.is_zero()),
                 width,
                 height,

@@ -21,6 +21,7 @@
 //! Metashape has no split: every [`HOLDOUT_EVERY`](super::HOLDOUT_EVERY)-th
 //! photo by name is a test view.
 
+use super::camera::Intrinsics;
 use super::{CaptureError, Result};
 use crate::model::{Camera, Distortion};
 use glam::{DMat3, DQuat, DVec3};
@@ -35,16 +36,6 @@ const PHOTO_EXTENSIONS: [&str; 6] = ["png", "jpg", "jpeg", "tif", "tiff", "exr"]
 
 /// A skew moving no corner by more than this many pixels is dropped.
 const SKEW_PIXELS: f64 = 0.1;
-
-struct Intr {
-    width: u32,
-    height: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    distortion: Option<Distortion>,
-}
 
 /// Reads `cameras.xml` in `dir`; `Ok(None)` when there is none.
 pub fn read_dir(dir: &Path) -> Result<Option<(Vec<Camera>, Vec<Camera>)>> {
@@ -120,19 +111,12 @@ pub fn read_file(path: &Path, image_root: &Path) -> Result<Vec<Camera>> {
                 ),
             })?;
             let rotation = c2w.transpose();
-            cams.push(Camera {
-                name: stem(label).to_string(),
+            cams.push(k.camera(
+                stem(label).to_string(),
                 image_path,
-                width: k.width,
-                height: k.height,
-                fx: k.fx,
-                fy: k.fy,
-                cx: k.cx,
-                cy: k.cy,
                 rotation,
-                translation: -(rotation * centre),
-                distortion: k.distortion,
-            });
+                -(rotation * centre),
+            ));
         }
     }
     if cams.is_empty() {
@@ -150,7 +134,7 @@ fn sensor(
     s: roxmltree::Node,
     path: &Path,
     err: &dyn Fn(roxmltree::Node, String) -> CaptureError,
-) -> Result<Option<Intr>> {
+) -> Result<Option<Intrinsics>> {
     let calibs: Vec<_> = s
         .children()
         .filter(|n| n.has_tag_name("calibration"))
@@ -224,7 +208,7 @@ fn sensor(
         p1: value("p2")?,
         p2: value("p1")?,
     };
-    Ok(Some(Intr {
+    Ok(Some(Intrinsics {
         width,
         height,
         fx: f + value("b1")?,

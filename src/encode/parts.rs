@@ -479,22 +479,35 @@ fn human(b: u64) -> String {
 /// Writes a shard's part file atomically (a temporary file renamed into
 /// place), named `part-IIII-of-NNNN.lfmpart` in `dir`.
 pub fn write_part(dir: &Path, shard: &Shard) -> Result<PathBuf> {
+    let mut body = Writer::default();
+    body.global(&shard.global);
+    body.part(&shard.part);
+    let header = serde_json::to_value(&shard.header).expect("a header serialises");
     let name = part_name(shard.header.shard, shard.header.shards);
-    let path = dir.join(&name);
+    write_framed(dir, &name, MAGIC, header, &body.0)
+}
+
+/// Writes `magic`, the JSON header's length and bytes (with the
+/// compressed body's CRC-32C as `body_crc32c`) and the zstd-compressed
+/// body to `dir/name`, atomically: a temporary file renamed into place.
+fn write_framed(
+    dir: &Path,
+    name: &str,
+    magic: &[u8; 8],
+    mut header: serde_json::Value,
+    body: &[u8],
+) -> Result<PathBuf> {
+    let path = dir.join(name);
     let io = |e: std::io::Error| EncodeError::Part {
         path: path.clone(),
         msg: format!("cannot write: {e}"),
     };
     std::fs::create_dir_all(dir).map_err(io)?;
-    let mut body = Writer::default();
-    body.global(&shard.global);
-    body.part(&shard.part);
-    let packed = zstd::bulk::compress(&body.0, 3).map_err(io)?;
-    let mut head = shard.header.clone();
-    head.body_crc32c = crc32c::crc32c(&packed);
-    let header = serde_json::to_vec(&head).expect("a header serialises");
+    let packed = zstd::bulk::compress(body, 3).map_err(io)?;
+    header["body_crc32c"] = crc32c::crc32c(&packed).into();
+    let header = serde_json::to_vec(&header).expect("a header serialises");
     let mut bytes = Vec::with_capacity(12 + header.len() + packed.len());
-    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(magic);
     bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
     bytes.extend_from_slice(&header);
     bytes.extend_from_slice(&packed);
@@ -502,6 +515,31 @@ pub fn write_part(dir: &Path, shard: &Shard) -> Result<PathBuf> {
     std::fs::write(&tmp, &bytes).map_err(io)?;
     std::fs::rename(&tmp, &path).map_err(io)?;
     Ok(path)
+}
+
+/// The JSON header and the compressed body of a file [`write_framed`]
+/// wrote, `what` naming the kind of file in the messages.
+fn unframe<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    what: &str,
+) -> Result<(&'a [u8], &'a [u8])> {
+    let bad = |msg: String| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg,
+    };
+    if bytes.len() < 12 || &bytes[..8] != magic {
+        return Err(bad(format!(
+            "not an lfm {what} file (no {} magic)",
+            String::from_utf8_lossy(magic)
+        )));
+    }
+    let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    let head = bytes
+        .get(12..12 + n)
+        .ok_or_else(|| bad("the header is cut short".into()))?;
+    Ok((head, &bytes[12 + n..]))
 }
 
 /// Runs the survey of every photo once and writes it to `dir` (as
@@ -535,30 +573,13 @@ pub fn write_survey(dir: &Path, capture: &Capture, opts: &Options) -> Result<Pat
     w.u32s(&d.sets);
     w.u64(d.view_samples as u64);
     w.f64(d.visibility.as_secs_f64());
-    let path = dir.join(SURVEY_FILE);
-    let io = |e: std::io::Error| EncodeError::Part {
-        path: path.clone(),
-        msg: format!("cannot write: {e}"),
-    };
-    std::fs::create_dir_all(dir).map_err(io)?;
-    let packed = zstd::bulk::compress(&w.0, 3).map_err(io)?;
     let header = serde_json::json!({
         "version": VERSION,
         "generator": format!("lfm {}", env!("CARGO_PKG_VERSION")),
         "capture": capture_digest(capture)?,
         "options": options_digest(opts),
-        "body_crc32c": crc32c::crc32c(&packed),
     });
-    let header = serde_json::to_vec(&header).expect("a header serialises");
-    let mut bytes = Vec::with_capacity(12 + header.len() + packed.len());
-    bytes.extend_from_slice(SURVEY_MAGIC);
-    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
-    bytes.extend_from_slice(&header);
-    bytes.extend_from_slice(&packed);
-    let tmp = dir.join(format!(".{SURVEY_FILE}.tmp"));
-    std::fs::write(&tmp, &bytes).map_err(io)?;
-    std::fs::rename(&tmp, &path).map_err(io)?;
-    Ok(path)
+    write_framed(dir, SURVEY_FILE, SURVEY_MAGIC, header, &w.0)
 }
 
 /// Reads a survey file for this capture and these options; one made
@@ -569,13 +590,7 @@ fn read_survey(path: &Path, capture: &Capture, opts: &Options) -> Result<Survey>
         msg,
     };
     let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
-    if bytes.len() < 12 || &bytes[..8] != SURVEY_MAGIC {
-        return Err(bad("not an lfm survey file (no LFMSURV1 magic)".into()));
-    }
-    let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    let head = bytes
-        .get(12..12 + n)
-        .ok_or_else(|| bad("the header is cut short".into()))?;
+    let (head, packed) = unframe(path, &bytes, SURVEY_MAGIC, "survey")?;
     let header: serde_json::Value =
         serde_json::from_slice(head).map_err(|e| bad(format!("the header is not valid: {e}")))?;
     if header["version"] != VERSION {
@@ -592,7 +607,6 @@ fn read_survey(path: &Path, capture: &Capture, opts: &Options) -> Result<Survey>
     if header["options"] != options_digest(opts) {
         return Err(bad("made with other encode options: remove it, or run `lfm encode … --survey` again with these".into()));
     }
-    let packed = &bytes[12 + n..];
     if header["body_crc32c"] != crc32c::crc32c(packed) {
         return Err(bad(
             "the body's checksum does not match: the file is damaged; run the survey again".into(),
@@ -664,13 +678,7 @@ fn split<'a>(path: &Path, bytes: &'a [u8]) -> Result<(PartHeader, &'a [u8])> {
         path: path.to_path_buf(),
         msg,
     };
-    if bytes.len() < 12 || &bytes[..8] != MAGIC {
-        return Err(bad("not an lfm part file (no LFMPART1 magic)".into()));
-    }
-    let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    let head = bytes
-        .get(12..12 + n)
-        .ok_or_else(|| bad("the header is cut short".into()))?;
+    let (head, packed) = unframe(path, bytes, MAGIC, "part")?;
     let header: PartHeader =
         serde_json::from_slice(head).map_err(|e| bad(format!("the header is not valid: {e}")))?;
     if header.version != VERSION {
@@ -679,7 +687,7 @@ fn split<'a>(path: &Path, bytes: &'a [u8]) -> Result<(PartHeader, &'a [u8])> {
             header.version
         )));
     }
-    Ok((header, &bytes[12 + n..]))
+    Ok((header, packed))
 }
 
 /// Joins the part files of one sharded encode in `dir` into the model the
