@@ -20,6 +20,7 @@ mod manifest;
 mod parse;
 mod quantise;
 mod read;
+mod source;
 mod validate;
 mod writer;
 
@@ -33,5 +34,6 @@ pub use inspect::{Inspection, TermBytes, inspect_bytes};
 pub use layout::{GroupLayout, Layout};
 pub use manifest::{CaptureSummary, Manifest, Quantisation};
 pub use read::{read_bytes, read_file, read_stream};
+pub use source::{MapSource, ModelSource, TermMaps, TermRef};
 pub use validate::{Outcome, Validation, validate, validate_bytes};
-pub use writer::{WriteInfo, write, write_to};
+pub use writer::{WriteInfo, write, write_source, write_to};

@@ -14,7 +14,8 @@
 //! surfaces) then take a few levels instead of spreading their noise over
 //! 256, which is what zstd spent the bytes on.
 
-use crate::model::{ColourSpace, Model, disc_cells, texel_count, ycrcb_to_rgb};
+use super::source::{TermMaps, TermRef};
+use crate::model::{ColourSpace, Geometry, disc_cells, texel_count, ycrcb_to_rgb};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -93,8 +94,9 @@ fn rms(v: impl Iterator<Item = f32>) -> f32 {
     }
 }
 
-/// Per-term step floors, in each map's own units; all zero when the
-/// quantum is 0 (the range / 255 rule alone).
+/// Step floors, in each map's own units; all zero when the quantum is 0
+/// (the range / 255 rule alone). What they need of every term but the
+/// first is one term at a time ([`Floors::term`]).
 pub(super) struct Floors {
     /// Per triangle and channel: displayed error per unit of linear error
     /// in that channel (RMS over R, G, B).
@@ -102,23 +104,31 @@ pub(super) struct Floors {
     quantum: f32,
     /// Per channel: 1 / √(maps whose rounding meets at a pixel).
     share: [f32; 3],
-    /// Per element and channel, per term: its view map's RMS over the disc
-    /// cells, and whether another element holds the same map bit for bit
-    /// (a shared codeword: floored alike such maps would no longer repeat,
-    /// which is what makes them cheap).
-    views: Vec<[Vec<ViewStats>; 3]>,
 }
 
+/// One term's view statistics, per element and channel (`None` where the
+/// element holds no such term): its view map's RMS over the disc cells,
+/// and whether another element holds the same map bit for bit (a shared
+/// codeword: floored alike such maps would no longer repeat, which is
+/// what makes them cheap).
+pub(super) struct TermFloors(Vec<[Option<ViewStats>; 3]>);
+
 #[derive(Clone, Copy)]
-struct ViewStats {
+pub(super) struct ViewStats {
     rms: f32,
     shared: bool,
 }
 
 impl Floors {
-    /// `quantum`: the step in displayed sRGB units (1/255 = one 8-bit level).
-    pub(super) fn new(model: &Model, quantum: f32) -> Floors {
-        let g = &model.geometry;
+    /// `quantum`: the step in displayed sRGB units (1/255 = one 8-bit
+    /// level); `counts`: the terms each element holds per channel;
+    /// `first`: term 1 of every element.
+    pub(super) fn new(
+        g: &Geometry,
+        counts: &[[usize; 3]],
+        first: &TermMaps<'_>,
+        quantum: f32,
+    ) -> Floors {
         let disc = disc_cells(g.view_res);
         let quantum = if quantum.is_finite() && quantum > 0.0 {
             quantum
@@ -130,17 +140,15 @@ impl Floors {
                 gain: Vec::new(),
                 quantum,
                 share: [0.0; 3],
-                views: Vec::new(),
             };
         }
         // Term 1 at the mean view, per element and channel.
         // Each element's and triangle's figures are independent: in parallel.
-        let mean_view: Vec<[f32; 3]> = model
-            .maps
+        let mean_view: Vec<[f32; 3]> = first
             .par_iter()
             .map(|m| {
                 std::array::from_fn(|c| {
-                    m.channels[c].first().map_or(0.0, |t| {
+                    m[c].map_or(0.0, |t| {
                         let s: f64 = disc
                             .iter()
                             .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0) as f64)
@@ -163,7 +171,7 @@ impl Floors {
                     };
                     let off = el.texel_offsets[g.triangle_slots[t][slot] as usize] as usize;
                     for (c, l) in level.iter_mut().enumerate() {
-                        if let Some(t1) = model.maps[e as usize].channels[c].first()
+                        if let Some(t1) = first[e as usize][c]
                             && let Some(vals) = t1.surface.get(off..off + tex)
                         {
                             let m = vals.iter().map(|&x| x as f64).sum::<f64>() / tex.max(1) as f64;
@@ -182,61 +190,56 @@ impl Floors {
                 })
             })
             .collect();
-        // Each view map hashed once (a collision only leaves a map
-        // unfloored), then counted per term and channel.
-        let hashes: Vec<[Vec<u64>; 3]> = model
-            .maps
-            .par_iter()
-            .map(|m| {
-                std::array::from_fn(|c| m.channels[c].iter().map(|t| map_hash(&t.view)).collect())
-            })
-            .collect();
-        let mut count: HashMap<(usize, usize, u64), u32> = HashMap::new();
-        for h in &hashes {
-            for (c, per_term) in h.iter().enumerate() {
-                for (k, &x) in per_term.iter().enumerate() {
-                    *count.entry((k, c, x)).or_default() += 1;
-                }
-            }
-        }
-        let views = model
-            .maps
-            .par_iter()
-            .zip(&hashes)
-            .map(|(m, h)| {
-                std::array::from_fn(|c| {
-                    m.channels[c]
-                        .iter()
-                        .zip(&h[c])
-                        .enumerate()
-                        .map(|(k, (t, &x))| ViewStats {
-                            rms: rms(disc
-                                .iter()
-                                .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0))),
-                            shared: count[&(k, c, x)] > 1,
-                        })
-                        .collect()
-                })
-            })
-            .collect();
         // A pixel meets three elements (a triangle's slots), each with a
         // surface and a view map per term: independent roundings whose
         // variances add, so each gets 1/n of the budget's.
         let share = std::array::from_fn(|c| {
-            let n = model
-                .maps
-                .iter()
-                .map(|m| m.channels[c].len())
-                .max()
-                .unwrap_or(0);
+            let n = counts.iter().map(|m| m[c]).max().unwrap_or(0);
             1.0 / ((6 * n.max(1)) as f32).sqrt()
         });
         Floors {
             gain,
             quantum,
             share,
-            views,
         }
+    }
+
+    /// The view statistics of one term (`maps`: that term of every element).
+    pub(super) fn term(&self, g: &Geometry, maps: &TermMaps<'_>) -> TermFloors {
+        if self.quantum == 0.0 {
+            return TermFloors(Vec::new());
+        }
+        let disc = disc_cells(g.view_res);
+        // Each view map hashed once (a collision only leaves a map
+        // unfloored), then counted per channel.
+        let hashes: Vec<[Option<u64>; 3]> = maps
+            .par_iter()
+            .map(|m| m.map(|t| t.map(|t| map_hash(t.view))))
+            .collect();
+        let mut count: HashMap<(usize, u64), u32> = HashMap::new();
+        for h in &hashes {
+            for (c, x) in h.iter().enumerate() {
+                if let Some(x) = x {
+                    *count.entry((c, *x)).or_default() += 1;
+                }
+            }
+        }
+        TermFloors(
+            maps.par_iter()
+                .zip(&hashes)
+                .map(|(m, h)| {
+                    std::array::from_fn(|c| {
+                        let (t, x) = (m[c]?, h[c]?);
+                        Some(ViewStats {
+                            rms: rms(disc
+                                .iter()
+                                .map(|&i| t.view.get(i as usize).copied().unwrap_or(0.0))),
+                            shared: count[&(c, x)] > 1,
+                        })
+                    })
+                })
+                .collect(),
+        )
     }
 
     fn step(&self, gain: f32, c: usize) -> f32 {
@@ -244,22 +247,29 @@ impl Floors {
         if gain > 0.0 && s.is_finite() { s } else { 0.0 }
     }
 
-    /// Floor of triangle `t`'s patch in channel `c` of element `e`, term `k`.
-    pub(super) fn surface(&self, t: usize, e: usize, c: usize, k: usize) -> f32 {
-        match self.views.get(e).and_then(|v| v[c].get(k)) {
+    /// Floor of triangle `t`'s patch in channel `c` of element `e`, in
+    /// the term `tf` describes.
+    pub(super) fn surface(&self, tf: &TermFloors, t: usize, e: usize, c: usize) -> f32 {
+        match tf.0.get(e).and_then(|v| v[c]) {
             Some(v) => self.step(self.gain[t][c] * v.rms, c),
             None => 0.0,
         }
     }
 
-    /// Floor of element `e`'s view map in channel `c`, term `k`.
-    pub(super) fn view(&self, model: &Model, e: usize, c: usize, k: usize) -> f32 {
-        match self.views.get(e).and_then(|v| v[c].get(k)) {
+    /// Floor of element `e`'s view map in channel `c`, `term` being its
+    /// maps in the term `tf` describes.
+    pub(super) fn view(
+        &self,
+        tf: &TermFloors,
+        g: &Geometry,
+        term: TermRef<'_>,
+        e: usize,
+        c: usize,
+    ) -> f32 {
+        match tf.0.get(e).and_then(|v| v[c]) {
             Some(v) if !v.shared => {}
             _ => return 0.0,
         }
-        let term = &model.maps[e].channels[c][k];
-        let g = &model.geometry;
         let el = &g.elements[e];
         // RMS over the element's texels of surface value × display gain.
         let (mut s, mut n) = (0f64, 0usize);
@@ -286,8 +296,27 @@ impl Floors {
 
 #[cfg(test)]
 mod tests {
+    use super::super::source::{MapSource, ModelSource};
     use super::*;
-    use crate::model::{ElementMaps, Geometry, Partition, Term};
+    use crate::model::{ElementMaps, Geometry, Model, Partition, Term};
+
+    /// Element 0's floors in luma, term 1 (triangle 0's patch, then the
+    /// view map), as the writer finds them.
+    fn floors_of(model: &Model, quantum: f32) -> (f32, f32) {
+        let src = ModelSource::new(model);
+        let counts = src.counts().to_vec();
+        let g = model.geometry.clone();
+        let mut out = (f32::NAN, f32::NAN);
+        src.with_term(0, &mut |maps| {
+            let f = Floors::new(&g, &counts, maps, quantum);
+            let tf = f.term(&g, maps);
+            let t = maps[0][0].unwrap();
+            out = (f.surface(&tf, 0, 0, 0), f.view(&tf, &g, t, 0, 0));
+            Ok(())
+        })
+        .unwrap();
+        out
+    }
     use glam::Vec3;
 
     #[test]
@@ -354,7 +383,6 @@ mod tests {
     fn floors_follow_the_display_slope_and_the_other_map() {
         let quantum = 2.0 / 255.0;
         let model = one_triangle([0.4, 0.5, 0.6], 0.25);
-        let f = Floors::new(&model, quantum);
         // Level: mean surface 0.5 × mean view 0.25 = 0.125 in Y, so R = G = B
         // = 0.125, where sRGB's slope is 1.055 / 2.4 · 0.125^(1/2.4 − 1).
         let slope = 1.055 / 2.4 * 0.125f64.powf(1.0 / 2.4 - 1.0);
@@ -363,7 +391,8 @@ mod tests {
         let want_surface = share / (slope * 0.25);
         let rms_surface = ((0.16 + 0.25 + 0.36) / 3.0f64).sqrt();
         let want_view = share / (slope * rms_surface);
-        let got = (f.surface(0, 0, 0, 0) as f64, f.view(&model, 0, 0, 0) as f64);
+        let got = floors_of(&model, quantum);
+        let got = (got.0 as f64, got.1 as f64);
         assert!(
             (got.0 / want_surface - 1.0).abs() < 1e-4,
             "{got:?} vs {want_surface}"
@@ -375,17 +404,13 @@ mod tests {
         // A surface ten times dimmer is floored finer, by the sRGB curve's
         // steeper slope there (10^0.583 = 3.8 times).
         let dim = one_triangle([0.04, 0.05, 0.06], 0.25);
-        let ratio = got.0 / Floors::new(&dim, quantum).surface(0, 0, 0, 0) as f64;
+        let ratio = got.0 / floors_of(&dim, quantum).0 as f64;
         assert!(
             (ratio / 10f64.powf(1.0 - 1.0 / 2.4) - 1.0).abs() < 1e-3,
             "{ratio}"
         );
         // No quantum: no floor.
-        let none = Floors::new(&model, 0.0);
-        assert_eq!(
-            (none.surface(0, 0, 0, 0), none.view(&model, 0, 0, 0)),
-            (0.0, 0.0)
-        );
+        assert_eq!(floors_of(&model, 0.0), (0.0, 0.0));
     }
 
     #[test]
@@ -400,8 +425,8 @@ mod tests {
             rows: 0,
             ..model.geometry.elements[0].clone()
         });
-        let f = Floors::new(&model, 2.0 / 255.0);
-        assert_eq!(f.view(&model, 0, 0, 0), 0.0);
-        assert!(f.surface(0, 0, 0, 0) > 0.0);
+        let (surface, view) = floors_of(&model, 2.0 / 255.0);
+        assert_eq!(view, 0.0);
+        assert!(surface > 0.0);
     }
 }

@@ -3,9 +3,10 @@
 
 use super::format::*;
 use super::layout::Layout;
-use super::quantise::{Floors, quantise};
+use super::quantise::{Floors, TermFloors, quantise};
+use super::source::{MapSource, ModelSource, TermMaps, TermRef};
 use super::{CaptureSummary, Manifest, Quantisation, Result};
-use crate::model::{Model, Partition, texel_count};
+use crate::model::{Geometry, Model, Partition, texel_count};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
@@ -32,15 +33,32 @@ pub struct WriteInfo {
 
 /// Writes `model` to `path` atomically; returns the TOC written.
 pub fn write(path: &Path, model: &Model, info: &WriteInfo) -> Result<Vec<TocEntry>> {
+    write_source(path, &ModelSource::new(model), info)
+}
+
+/// Writes the maps `src` gives, term by term, to `path` atomically;
+/// returns the TOC written.
+pub fn write_source(path: &Path, src: &dyn MapSource, info: &WriteInfo) -> Result<Vec<TocEntry>> {
     // Refused before the temporary file exists, with the reason as it is.
-    check_writable(model).map_err(|why| super::ArchiveError::NotWritable {
-        path: path.to_path_buf(),
-        why,
-    })?;
+    let scan = match Scan::new(src, info.quantum) {
+        Ok(s) => s,
+        Err(Refusal::NotWritable(why)) => {
+            return Err(super::ArchiveError::NotWritable {
+                path: path.to_path_buf(),
+                why,
+            });
+        }
+        Err(Refusal::Io(e)) => {
+            return Err(super::ArchiveError::NotWritable {
+                path: path.to_path_buf(),
+                why: format!("cannot read the maps back: {e}"),
+            });
+        }
+    };
     let mut toc = Vec::new();
     crate::fsio::write_atomic_file(path, |f| {
         let mut w = std::io::BufWriter::new(f);
-        toc = write_to(&mut w, model, info)?;
+        toc = write_scanned(&mut w, src, &scan, info)?;
         w.flush()
     })?;
     Ok(toc)
@@ -60,33 +78,10 @@ fn put_f32(b: &mut Vec<u8>, v: f32) {
 struct Stored(Vec<[Vec<bool>; 3]>);
 
 impl Stored {
-    fn new(model: &Model) -> Stored {
-        let zero = |v: &[f32]| v.iter().all(|&x| x == 0.0);
-        Stored(
-            model
-                .maps
-                .iter()
-                .map(|m| {
-                    m.channels.each_ref().map(|ts| {
-                        ts.iter()
-                            .map(|t| !(zero(&t.surface) && zero(&t.view)))
-                            .collect()
-                    })
-                })
-                .collect(),
-        )
-    }
-
     /// Element `e`'s term `k` (0-based) in channel `ch`, when it is stored.
-    fn get<'m>(
-        &self,
-        model: &'m Model,
-        e: usize,
-        ch: usize,
-        k: usize,
-    ) -> Option<&'m crate::model::Term> {
+    fn get<'m>(&self, maps: &TermMaps<'m>, e: usize, ch: usize, k: usize) -> Option<TermRef<'m>> {
         let stored = self.0.get(e)?[ch].get(k).copied().unwrap_or(false);
-        stored.then(|| &model.maps[e].channels[ch][k])
+        if stored { maps.get(e)?[ch] } else { None }
     }
 
     /// Terms stored per element in luma: the manifest's histogram.
@@ -95,27 +90,101 @@ impl Stored {
     }
 }
 
-/// The number of terms stored: the most any element has in any channel.
-pub(crate) fn term_count(model: &Model) -> usize {
-    model
-        .maps
-        .iter()
-        .flat_map(|m| m.channels.iter().map(Vec::len))
-        .max()
-        .unwrap_or(0)
+/// Why maps cannot be written.
+enum Refusal {
+    NotWritable(String),
+    Io(std::io::Error),
 }
 
-/// Why `model` cannot be stored, if it cannot: a non-finite number (which
-/// 8-bit quantisation would silently turn into zeros), or a size class or
-/// view resolution outside what the spec allows.
-pub fn check_writable(model: &Model) -> std::result::Result<(), String> {
-    let g = &model.geometry;
-    if let Some((e, c, k)) = model.first_non_finite() {
-        return Err(format!(
-            "element {e}, channel {c}, term {}: a map holds a NaN or infinite value",
-            k + 1
-        ));
+impl From<Refusal> for std::io::Error {
+    fn from(r: Refusal) -> std::io::Error {
+        match r {
+            Refusal::NotWritable(why) => std::io::Error::new(std::io::ErrorKind::InvalidInput, why),
+            Refusal::Io(e) => e,
+        }
     }
+}
+
+/// What the writer learns from a first pass over the terms, before it
+/// writes anything: what is stored, how finely each map may be rounded.
+struct Scan {
+    stored: Stored,
+    floors: Floors,
+    terms: usize,
+}
+
+impl Scan {
+    fn new(src: &dyn MapSource, quantum: f32) -> std::result::Result<Scan, Refusal> {
+        let counts = src.counts();
+        let g = src.geometry();
+        let terms = counts
+            .iter()
+            .flat_map(|c| c.iter().copied())
+            .max()
+            .unwrap_or(0);
+        let zero = |v: &[f32]| v.iter().all(|&x| x == 0.0);
+        let mut stored = Stored(counts.iter().map(|c| c.map(Vec::with_capacity)).collect());
+        let mut bad: Option<(usize, usize, usize)> = None;
+        let mut floors = None;
+        for k in 0..terms {
+            src.with_term(k, &mut |maps| {
+                use rayon::prelude::*;
+                let found: Vec<([Option<bool>; 3], bool)> = maps
+                    .par_iter()
+                    .map(|m| {
+                        let finite = m
+                            .iter()
+                            .flatten()
+                            .all(|t| t.surface.iter().chain(t.view).all(|v| v.is_finite()));
+                        (
+                            m.map(|t| t.map(|t| !(zero(t.surface) && zero(t.view)))),
+                            finite,
+                        )
+                    })
+                    .collect();
+                for (e, (present, finite)) in found.into_iter().enumerate() {
+                    if !finite {
+                        let c = (0..3)
+                            .find(|&c| {
+                                maps[e][c].is_some_and(|t| {
+                                    t.surface.iter().chain(t.view).any(|v| !v.is_finite())
+                                })
+                            })
+                            .unwrap_or(0);
+                        let at = (e, c, k);
+                        bad = Some(bad.map_or(at, |b| b.min(at)));
+                    }
+                    for (c, p) in present.into_iter().enumerate() {
+                        if let (Some(p), Some(s)) = (p, stored.0.get_mut(e)) {
+                            s[c].push(p);
+                        }
+                    }
+                }
+                if k == 0 {
+                    floors = Some(Floors::new(g, counts, maps, quantum));
+                }
+                Ok(())
+            })
+            .map_err(Refusal::Io)?;
+        }
+        if let Some((e, c, k)) = bad {
+            return Err(Refusal::NotWritable(format!(
+                "element {e}, channel {c}, term {}: a map holds a NaN or infinite value",
+                k + 1
+            )));
+        }
+        check_geometry(g, terms).map_err(Refusal::NotWritable)?;
+        let floors = floors.unwrap_or_else(|| Floors::new(g, counts, &[], quantum));
+        Ok(Scan {
+            stored,
+            floors,
+            terms,
+        })
+    }
+}
+
+/// What the spec allows of the geometry with `terms` terms.
+fn check_geometry(g: &Geometry, terms: usize) -> std::result::Result<(), String> {
     let finite = |v: &glam::Vec3| v.is_finite();
     if let Some(i) = g.positions.iter().position(|p| !finite(p)) {
         return Err(format!("vertex {i}: non-finite position"));
@@ -137,7 +206,7 @@ pub fn check_writable(model: &Model) -> std::result::Result<(), String> {
     {
         return Err(format!("size class {s} outside 1..={MAX_SIZE_CLASS}"));
     }
-    let (terms, groups) = (term_count(model), g.size_classes.len());
+    let groups = g.size_classes.len();
     if terms > u16::MAX as usize
         || groups > u16::MAX as usize
         || 2 + terms * groups > MAX_CHUNKS as usize
@@ -161,16 +230,23 @@ pub fn write_to<W: Write + Seek>(
     model: &Model,
     info: &WriteInfo,
 ) -> std::io::Result<Vec<TocEntry>> {
-    check_writable(model)
-        .map_err(|why| std::io::Error::new(std::io::ErrorKind::InvalidInput, why))?;
-    let g = &model.geometry;
+    let src = ModelSource::new(model);
+    let scan = Scan::new(&src, info.quantum)?;
+    write_scanned(w, &src, &scan, info)
+}
+
+fn write_scanned<W: Write + Seek>(
+    w: &mut W,
+    src: &dyn MapSource,
+    scan: &Scan,
+    info: &WriteInfo,
+) -> std::io::Result<Vec<TocEntry>> {
+    let g = src.geometry();
     let layout = Layout::new(g);
-    let floors = Floors::new(model, info.quantum);
-    let stored = Stored::new(model);
-    let terms = term_count(model);
+    let terms = scan.terms;
     let groups = g.size_classes.len();
-    let coarse = !model.coarse.is_empty();
-    let n_chunks = 2 + usize::from(coarse) + terms * groups;
+    let coarse = src.coarse();
+    let n_chunks = 2 + usize::from(!coarse.is_empty()) + terms * groups;
     let start = (HEADER_LEN + TOC_ENTRY_LEN * n_chunks) as u64;
     w.seek(SeekFrom::Start(0))?;
     w.write_all(&vec![0u8; start as usize])?;
@@ -180,20 +256,17 @@ pub fn write_to<W: Write + Seek>(
     // each term's groups) and written in TOC order: the same bytes as one
     // at a time, with at most one term's chunks in memory.
     // A term chunk is encoded (quantised) inside the parallel map as well.
-    enum Raw {
-        Bytes(Vec<u8>),
-        Term(usize, usize),
-    }
-    let mut emit = |w: &mut W, batch: Vec<(u16, u16, u16, Raw)>| -> std::io::Result<()> {
+    let mut emit = |w: &mut W,
+                    batch: Vec<(u16, u16, u16)>,
+                    raw: &(dyn Fn(usize) -> Vec<u8> + Sync)|
+     -> std::io::Result<()> {
         use rayon::prelude::*;
         type Packed = (u16, u16, u16, u64, u16, Vec<u8>);
         let packed: Vec<std::io::Result<Packed>> = batch
             .into_par_iter()
-            .map(|(kind, term, group, raw)| {
-                let raw = match raw {
-                    Raw::Bytes(b) => b,
-                    Raw::Term(k, grp) => encode_term(model, &stored, &layout, &floors, k, grp),
-                };
+            .enumerate()
+            .map(|(i, (kind, term, group))| {
+                let raw = raw(i);
                 let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
                 let raw_len = raw.len() as u64;
                 Ok(if stored.len() < raw.len() {
@@ -221,34 +294,34 @@ pub fn write_to<W: Write + Seek>(
         }
         Ok(())
     };
-    let manifest = manifest(model, &stored, info, terms);
+    let manifest = manifest(g, &scan.stored, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
-    let mut head = vec![
-        (KIND_MANIFEST, 0, 0, Raw::Bytes(json)),
-        (
-            KIND_GEOMETRY,
-            0,
-            0,
-            Raw::Bytes(encode_geometry(model, &layout)),
-        ),
-    ];
-    if coarse {
-        let mut b = Vec::with_capacity(4 + 3 * model.coarse.len());
-        b.extend_from_slice(&(model.coarse.len() as u32).to_le_bytes());
-        for c in &model.coarse {
+    let mut head = vec![json, encode_geometry(g, &layout)];
+    let mut kinds = vec![(KIND_MANIFEST, 0, 0), (KIND_GEOMETRY, 0, 0)];
+    if !coarse.is_empty() {
+        let mut b = Vec::with_capacity(4 + 3 * coarse.len());
+        b.extend_from_slice(&(coarse.len() as u32).to_le_bytes());
+        for c in coarse {
             for v in c {
                 let q = crate::model::linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0;
                 b.push(q.round().clamp(0.0, 255.0) as u8);
             }
         }
-        head.push((KIND_COARSE, 0, 0, Raw::Bytes(b)));
+        head.push(b);
+        kinds.push((KIND_COARSE, 0, 0));
     }
-    emit(w, head)?;
+    emit(w, kinds, &|i| head[i].clone())?;
+    drop(head);
     for k in 0..terms {
-        let batch = (0..groups)
-            .map(|grp| (KIND_TERM, (k + 1) as u16, grp as u16, Raw::Term(k, grp)))
-            .collect();
-        emit(w, batch)?;
+        src.with_term(k, &mut |maps| {
+            let tf = scan.floors.term(g, maps);
+            let batch = (0..groups)
+                .map(|grp| (KIND_TERM, (k + 1) as u16, grp as u16))
+                .collect();
+            emit(w, batch, &|grp| {
+                encode_term(g, maps, &scan.stored, &layout, &scan.floors, &tf, k, grp)
+            })
+        })?;
     }
     let mut toc_bytes = Vec::with_capacity(TOC_ENTRY_LEN * toc.len());
     for e in &toc {
@@ -257,7 +330,7 @@ pub fn write_to<W: Write + Seek>(
     let header = Header {
         major: MAJOR,
         // The oldest minor that holds what was written: 2.0 without a coarse chunk.
-        minor: if coarse { MINOR } else { 0 },
+        minor: if coarse.is_empty() { 0 } else { MINOR },
         flags: 0,
         chunks: toc.len() as u32,
         toc_crc: crc32c::crc32c(&toc_bytes),
@@ -272,8 +345,7 @@ pub fn write_to<W: Write + Seek>(
     Ok(toc)
 }
 
-fn manifest(model: &Model, stored: &Stored, info: &WriteInfo, terms: usize) -> Manifest {
-    let g = &model.geometry;
+fn manifest(g: &Geometry, stored: &Stored, info: &WriteInfo, terms: usize) -> Manifest {
     let mut hist = std::collections::BTreeMap::new();
     for n in stored.luma_counts() {
         *hist.entry(n.to_string()).or_insert(0u64) += 1;
@@ -302,8 +374,7 @@ fn manifest(model: &Model, stored: &Stored, info: &WriteInfo, terms: usize) -> M
     }
 }
 
-fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
-    let g = &model.geometry;
+fn encode_geometry(g: &Geometry, layout: &Layout) -> Vec<u8> {
     let mut b = Vec::new();
     for v in [
         g.positions.len() as u32,
@@ -357,15 +428,17 @@ fn encode_geometry(model: &Model, layout: &Layout) -> Vec<u8> {
     b
 }
 
+#[allow(clippy::too_many_arguments)]
 fn encode_term(
-    model: &Model,
+    g: &Geometry,
+    maps: &TermMaps<'_>,
     stored: &Stored,
     layout: &Layout,
     floors: &Floors,
+    tf: &TermFloors,
     k: usize,
     group: usize,
 ) -> Vec<u8> {
-    let g = &model.geometry;
     let grp = &layout.groups[group];
     let s = grp.s;
     let n_t = grp.triangles.len();
@@ -395,14 +468,14 @@ fn encode_term(
                         let off =
                             el.texel_offsets[g.triangle_slots[t as usize][slot] as usize] as usize;
                         stored
-                            .get(model, e as usize, ch, k)
+                            .get(maps, e as usize, ch, k)
                             .map(|term| &term.surface[off..off + tex])
                     })
                     .flatten();
                 let (q, scale, bias) = match term {
                     Some(vals) => quantise(
                         vals.iter().copied(),
-                        floors.surface(t as usize, e as usize, ch, k),
+                        floors.surface(tf, t as usize, e as usize, ch),
                     ),
                     None => (Vec::new(), 0.0, 0.0),
                 };
@@ -433,13 +506,13 @@ fn encode_term(
     for &e in &grp.elements {
         let mut mask = 0u8;
         for ch in 0..3 {
-            match stored.get(model, e as usize, ch, k) {
+            match stored.get(maps, e as usize, ch, k) {
                 Some(term) => {
                     mask |= 1 << ch;
                     let (q, scale, bias) = quantise(
                         disc.iter()
                             .map(|&c| term.view.get(c as usize).copied().unwrap_or(0.0)),
-                        floors.view(model, e as usize, ch, k),
+                        floors.view(tf, g, term, e as usize, ch),
                     );
                     views.extend_from_slice(&q);
                     put_f32(&mut vparams, scale);
