@@ -310,11 +310,11 @@ mod tests {
         src.with_term(0, &mut |maps| {
             let f = Floors::new(&g, &counts, maps, quantum);
             let tf = f.term(&g, maps);
-            let t = maps[0][0].unwrap();
+            let t = maps[0][0].expect("element 0 holds a luma term");
             out = (f.surface(&tf, 0, 0, 0), f.view(&tf, &g, t, 0, 0));
             Ok(())
         })
-        .unwrap();
+        .expect("a model in memory reads");
         out
     }
     use glam::Vec3;
