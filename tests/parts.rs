@@ -140,8 +140,10 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
     opts.factor.approximation_errors = false;
     let whole = lfm::encode::encode(&cap, &opts).unwrap();
     for n in [2, 5] {
+        // The maps set aside term by term and read back.
         let batched = lfm::encode::encode_batches(&cap, &opts, n).unwrap();
-        assert!(batched.model == whole.model, "{n} batches: another model");
+        let model = batched.into_model().unwrap();
+        assert!(model == whole.model, "{n} batches: another model");
     }
     // Through the CLI: too small a budget is refused with the size it
     // needs, and nothing is written; that size is enough.

@@ -13,9 +13,12 @@
 //! A part is only ever read back by the same version of lfm that wrote it.
 
 use super::element::FactoredElement;
-use super::pipeline::{ElementMeta, Frame, Global, Part, factor_range, finish, finish_spilled};
+use super::pipeline::{
+    ElementMeta, Frame, Global, JOIN_PIECE, Part, factor_range, finish_streamed,
+};
 use super::sample::{Survey, SurveyData};
-use super::{EncodeError, Encoded, Options, PoseCorrection, Result, RowError, codebook::Basis};
+use super::spill::Streamed;
+use super::{EncodeError, Options, PoseCorrection, Result, RowError, codebook::Basis};
 use crate::capture::{Capture, Mesh};
 use glam::Vec3;
 use std::ops::Range;
@@ -189,13 +192,14 @@ pub fn encode_shard(
 /// model as [`super::encode`], with the photos read once per batch more.
 /// Returns the encode and how many batches it took; refuses a budget that
 /// cannot hold the kept part and one element's samples, naming the size.
-pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<(Encoded, usize)> {
+pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<(Streamed, usize)> {
     opts.check()?;
     check_parts_options(opts)?;
     let survey = Survey::new(capture, opts)?;
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
-    let (element_bytes, joined) = kept_bytes(&frame, opts);
+    let kept = kept_bytes(&frame, opts);
+    let element_bytes = &kept.per_element[..];
     let base = PROCESS_BYTES
         + survey_bytes(&survey, mesh)
         + frame.elements.len() as u64 * 160
@@ -206,7 +210,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
     let largest = frame
         .elements
         .iter()
-        .zip(&element_bytes)
+        .zip(element_bytes)
         .map(|(el, &own)| {
             own + el
                 .triangles
@@ -218,7 +222,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         .unwrap_or(0);
     let votes =
         slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
-    let join = slack(joined + base) + writer_bytes(joined, opts);
+    let join = slack(kept.streamed + base) + writer_bytes(kept.maps, opts);
     let need = slack(base + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
@@ -275,7 +279,7 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
 /// Encodes in `n` batches of about equal factoring work, as
 /// [`encode_bounded`] does under a budget: the same model as a whole
 /// encode.
-pub fn encode_batches(capture: &Capture, opts: &Options, n: usize) -> Result<Encoded> {
+pub fn encode_batches(capture: &Capture, opts: &Options, n: usize) -> Result<Streamed> {
     opts.check()?;
     check_parts_options(opts)?;
     let survey = Survey::new(capture, opts)?;
@@ -291,7 +295,7 @@ fn run_batches(
     survey: &Survey,
     frame: &Frame,
     batches: &[Range<usize>],
-) -> Result<Encoded> {
+) -> Result<Streamed> {
     // Each batch's factors go to a temporary file until the join, so that
     // the batches' samples have the budget but for the survey.
     let spill_err = |e: std::io::Error| {
@@ -300,7 +304,9 @@ fn run_batches(
         ))
     };
     let mut spill = tempfile::tempfile().map_err(spill_err)?;
-    let mut offsets: Vec<(u64, u64)> = Vec::with_capacity(batches.len());
+    // Per batch, its pieces' places in the file (JOIN_PIECE elements each),
+    // so that the join reads one piece at a time.
+    let mut offsets: Vec<Vec<(u64, u64, usize)>> = Vec::with_capacity(batches.len());
     let mut parts = Vec::with_capacity(batches.len());
     let mut global = None;
     for range in batches {
@@ -308,38 +314,47 @@ fn run_batches(
         global.get_or_insert_with(|| Global::of(&sampled));
         let mut part = factor_range(frame, &sampled, opts, range.clone())?;
         drop(sampled);
-        let mut w = Writer::default();
-        for f in &part.factored {
-            w.element(f);
+        let mut pieces = Vec::new();
+        for piece in part.factored.chunks(JOIN_PIECE) {
+            let mut w = Writer::default();
+            for f in piece {
+                w.element(f);
+            }
+            use std::io::{Seek, Write};
+            let at = spill.stream_position().map_err(spill_err)?;
+            spill.write_all(&w.0).map_err(spill_err)?;
+            pieces.push((at, w.0.len() as u64, piece.len()));
         }
-        use std::io::{Seek, Write};
-        let at = spill.stream_position().map_err(spill_err)?;
-        spill.write_all(&w.0).map_err(spill_err)?;
-        offsets.push((at, w.0.len() as u64));
+        offsets.push(pieces);
         part.factored = Vec::new();
         parts.push(part);
     }
     let global = global.expect("at least one batch");
     let rows = super::pipeline::row_count(opts);
-    let mut load = |i: usize| -> Result<Vec<FactoredElement>> {
-        use std::io::{Read as _, Seek, SeekFrom};
-        let (at, len) = offsets[i];
-        let mut bytes = vec![0u8; len as usize];
-        spill.seek(SeekFrom::Start(at)).map_err(spill_err)?;
-        spill.read_exact(&mut bytes).map_err(spill_err)?;
-        let mut r = Reader {
-            bytes: &bytes,
-            at: 0,
+    let mut load =
+        |i: usize, sink: &mut dyn FnMut(Vec<FactoredElement>) -> Result<()>| -> Result<()> {
+            use std::io::{Read as _, Seek, SeekFrom};
+            for &(at, len, n) in &offsets[i] {
+                let mut bytes = vec![0u8; len as usize];
+                spill.seek(SeekFrom::Start(at)).map_err(spill_err)?;
+                spill.read_exact(&mut bytes).map_err(spill_err)?;
+                let mut r = Reader {
+                    bytes: &bytes,
+                    at: 0,
+                };
+                let piece = (0..n)
+                    .map(|_| {
+                        r.element(rows).map_err(|m| {
+                            EncodeError::Input(format!("a batch's factors came back damaged: {m}"))
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                drop(bytes);
+                sink(piece)?;
+            }
+            Ok(())
         };
-        (0..batches[i].len())
-            .map(|_| {
-                r.element(rows).map_err(|m| {
-                    EncodeError::Input(format!("a batch's factors came back damaged: {m}"))
-                })
-            })
-            .collect()
-    };
-    finish_spilled(capture, &global, frame, parts, opts, &mut load)
+    finish_streamed(&global, frame, parts, opts, &mut load)
 }
 
 /// About what a whole encode's samples and factors take (an upper bound:
@@ -353,8 +368,10 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
         .zip(&tps)
         .map(|(&n, &s)| n as u64 * triangle_sample_bytes(s))
         .sum();
-    let (elements, joined) = kept_bytes(&frame, opts);
-    Ok(samples + elements.iter().sum::<u64>().max(joined) + writer_bytes(joined, opts))
+    let kept = kept_bytes(&frame, opts);
+    Ok(samples
+        + kept.per_element.iter().sum::<u64>().max(kept.model)
+        + writer_bytes(kept.maps, opts))
 }
 
 /// What any encode holds before its data: the program, its threads, the
@@ -387,9 +404,25 @@ fn survey_bytes(survey: &Survey, mesh: &Mesh) -> u64 {
         + survey.train.len() as u64 * 256
 }
 
-/// What the factors of every element take until the parts join (every
-/// term found, f32), and the model's maps and geometry beside them.
-fn kept_bytes(frame: &Frame, opts: &Options) -> (Vec<u64>, u64) {
+/// What the elements' factors and maps take: per element in its batch,
+/// and at the join.
+struct Kept {
+    /// Per element, while its batch is sampled and factored.
+    per_element: Vec<u64>,
+    /// A whole encode's join: every kept map (f32, views on the full
+    /// grid) beside the factors of the channels that share view maps and
+    /// the codebook's refitted surface maps.
+    model: u64,
+    /// A bounded encode's join: the shared channels' factors and refitted
+    /// surface maps; the other maps are set aside and read back a term at
+    /// a time (the largest term's, once), a chunk of elements in flight.
+    streamed: u64,
+    /// The kept maps at f32, whichever way they are held.
+    maps: u64,
+}
+
+/// [`Kept`] for `frame`'s elements under `opts`.
+fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
     let n2 = crate::model::disc_cells(opts.views.res).len() as u64;
     let grid = (opts.views.res * opts.views.res) as u64;
     let sizes = opts.codebook_sizes();
@@ -408,29 +441,52 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> (Vec<u64>, u64) {
         .filter(|(_, s)| *s > 0)
         .map(|(v, _)| *v)
         .sum::<u64>();
-    let kept_vectors = found + 2 * found.div_ceil(2);
+    let kept = [found, found.div_ceil(2), found.div_ceil(2)];
+    let kept_vectors = kept.iter().sum::<u64>();
+    let shared_kept: u64 = kept
+        .iter()
+        .zip(sizes)
+        .filter(|(_, s)| *s > 0)
+        .map(|(v, _)| *v)
+        .sum();
+    // Own-channel maps of one term, read back beside the references to them.
+    let own_channels = sizes.iter().filter(|&&s| s == 0).count() as u64;
     // Each vector's heap block and bookkeeping.
     let v = |n: u64, len: u64| n * (4 * len + 48);
-    let mut joined = 0u64;
+    let (mut model, mut streamed, mut maps, mut own_term) = (0u64, 0u64, 0u64, 0u64);
+    let mut chunk = Vec::with_capacity(frame.elements.len());
     let per_element = frame
         .elements
         .iter()
         .map(|el| {
             let rows = el.rows as u64;
-            // At the join: the kept maps (views on the full grid) beside
-            // the factors of the channels that share, and the codebook's
-            // refitted surface maps.
-            joined += v(kept_vectors, rows + grid)
-                + v(shared_vectors, rows + n2)
-                + v(shared_vectors, rows)
-                + 256;
+            let factors = v(shared_vectors, rows + n2);
+            let refitted = v(shared_kept, rows);
+            maps += 4 * kept_vectors * (rows + grid);
+            model += v(kept_vectors, rows + grid) + factors + refitted + 256;
+            streamed += factors + refitted + 256;
+            own_term += own_channels * (4 * (rows + grid) + 24) + 3 * 40;
             // In its batch: every term found (views over the disc cells),
             // its cells' blends (a few views each) and its matrices while
             // it is factored.
-            v(y + 2 * c, rows + n2) + n2 * (24 + 4 * 8) + 256
+            let found = v(y + 2 * c, rows + n2);
+            // At the join, a piece in flight: its factors as read back
+            // (the bytes and the vectors) and its maps.
+            chunk.push(2 * found + v(kept_vectors, rows + grid));
+            found + n2 * (24 + 4 * 8) + 256
         })
         .collect();
-    (per_element, joined)
+    let in_flight = chunk
+        .chunks(JOIN_PIECE)
+        .map(|c| c.iter().sum::<u64>())
+        .max()
+        .unwrap_or(0);
+    Kept {
+        per_element,
+        model,
+        streamed: streamed + own_term + in_flight,
+        maps,
+    }
 }
 
 /// What each thread holds while it samples a photo: the decoded photo
@@ -445,14 +501,14 @@ fn photo_bytes(capture: &Capture) -> u64 {
     rayon::current_num_threads() as u64 * px * (16 + 8)
 }
 
-/// The archive writer's zstd contexts, one per thread: at level 19 zstd
-/// sizes its window and tables to the input, about 12 × the window
+/// The archive writer's zstd contexts, one per thread: zstd sizes its
+/// window and tables to the input, about 12 × the window
 /// (the chunk rounded up to a power of two, at most 8 MiB), a chunk being
 /// one term's maps of one size group: of the kept maps' bytes, about a
 /// term's share spread over the groups, twice for unevenness.
-fn writer_bytes(joined: u64, opts: &Options) -> u64 {
+fn writer_bytes(maps: u64, opts: &Options) -> u64 {
     let groups = opts.sample.size_classes.len().max(1) as u64;
-    let chunk = (2 * joined / (opts.terms.k.max(1) as u64 * groups)).clamp(1 << 16, 8 << 20);
+    let chunk = (2 * maps / (opts.terms.k.max(1) as u64 * groups)).clamp(1 << 16, 8 << 20);
     rayon::current_num_threads() as u64 * 12 * chunk.next_power_of_two()
 }
 
@@ -690,57 +746,72 @@ fn split<'a>(path: &Path, bytes: &'a [u8]) -> Result<(PartHeader, &'a [u8])> {
     Ok((header, packed))
 }
 
-/// Joins the part files of one sharded encode in `dir` into the model the
+/// Reads and checks one part file: made from `capture_digest`'s capture
+/// with `options_digest`'s options, its body intact.
+fn read_part(
+    path: &Path,
+    opts: &Options,
+    want_capture: &str,
+    want_options: &str,
+) -> Result<(PartHeader, Global, Part)> {
+    let bytes = std::fs::read(path).map_err(|e| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg: format!("cannot read: {e}"),
+    })?;
+    let (header, packed) = split(path, &bytes)?;
+    let bad = |msg: String| EncodeError::Part {
+        path: path.to_path_buf(),
+        msg,
+    };
+    if header.capture != want_capture {
+        return Err(bad(format!(
+            "made from another capture (digest {}, this one {want_capture})",
+            header.capture
+        )));
+    }
+    if header.options != want_options {
+        return Err(bad(format!(
+            "made with other encode options (digest {}, these {want_options})",
+            header.options
+        )));
+    }
+    if crc32c::crc32c(packed) != header.body_crc32c {
+        return Err(bad(
+            "the body's checksum does not match: the file is damaged; encode this shard again"
+                .into(),
+        ));
+    }
+    let body = zstd::stream::decode_all(packed)
+        .map_err(|e| bad(format!("the body does not decompress: {e}")))?;
+    let mut r = Reader {
+        bytes: &body,
+        at: 0,
+    };
+    let global = r.global().map_err(|m| bad(m.into()))?;
+    let part = r.part(opts).map_err(|m| bad(m.into()))?;
+    if r.at != body.len() {
+        return Err(bad("bytes after the part's end".into()));
+    }
+    if [part.range.start, part.range.end] != header.elements {
+        return Err(bad("the header's element range is not the body's".into()));
+    }
+    Ok((header, global, part))
+}
+
+/// Joins the part files of one sharded encode in `dir` into the maps the
 /// whole encode gives: every shard present once, all of the same capture
-/// and options (which `opts` and `capture` must be too).
-pub fn merge(capture: &Capture, opts: &Options, dir: &Path) -> Result<Encoded> {
+/// and options (which `opts` and `capture` must be too). Each part's
+/// factors are read when the join reaches it and set aside term by term
+/// ([`Streamed`]), so the merge holds one part's factors at a time.
+pub fn merge(capture: &Capture, opts: &Options, dir: &Path) -> Result<Streamed> {
     check_parts_options(opts)?;
     let files = part_files(dir)?;
     let want_capture = capture_digest(capture)?;
     let want_options = options_digest(opts);
     let mut loaded: Vec<(PartHeader, Global, Part, PathBuf)> = Vec::new();
     for path in files {
-        let bytes = std::fs::read(&path).map_err(|e| EncodeError::Part {
-            path: path.clone(),
-            msg: format!("cannot read: {e}"),
-        })?;
-        let (header, packed) = split(&path, &bytes)?;
-        let bad = |msg: String| EncodeError::Part {
-            path: path.clone(),
-            msg,
-        };
-        if header.capture != want_capture {
-            return Err(bad(format!(
-                "made from another capture (digest {}, this one {want_capture})",
-                header.capture
-            )));
-        }
-        if header.options != want_options {
-            return Err(bad(format!(
-                "made with other encode options (digest {}, these {want_options})",
-                header.options
-            )));
-        }
-        if crc32c::crc32c(packed) != header.body_crc32c {
-            return Err(bad(
-                "the body's checksum does not match: the file is damaged; encode this shard again"
-                    .into(),
-            ));
-        }
-        let body = zstd::stream::decode_all(packed)
-            .map_err(|e| bad(format!("the body does not decompress: {e}")))?;
-        let mut r = Reader {
-            bytes: &body,
-            at: 0,
-        };
-        let global = r.global().map_err(|m| bad(m.into()))?;
-        let part = r.part(opts).map_err(|m| bad(m.into()))?;
-        if r.at != body.len() {
-            return Err(bad("bytes after the part's end".into()));
-        }
-        if [part.range.start, part.range.end] != header.elements {
-            return Err(bad("the header's element range is not the body's".into()));
-        }
+        let (header, global, mut part) = read_part(&path, opts, &want_capture, &want_options)?;
+        part.factored = Vec::new();
         loaded.push((header, global, part, path));
     }
     let Some(first) = loaded.first() else {
@@ -804,15 +875,21 @@ pub fn merge(capture: &Capture, opts: &Options, dir: &Path) -> Result<Encoded> {
             msg: "the parts' elements are not this capture's".into(),
         });
     }
-    let mut parts: Vec<(usize, Part)> = loaded
+    let mut parts: Vec<(usize, Part, PathBuf)> = loaded
         .into_iter()
-        .map(|(h, _, p, _)| (h.shard, p))
+        .map(|(h, _, p, path)| (h.shard, p, path))
         .collect();
-    parts.sort_by_key(|(i, _)| *i);
-    let parts: Vec<Part> = parts.into_iter().map(|(_, p)| p).collect();
+    parts.sort_by_key(|(i, _, _)| *i);
+    let paths: Vec<PathBuf> = parts.iter().map(|(_, _, p)| p.clone()).collect();
+    let parts: Vec<Part> = parts.into_iter().map(|(_, p, _)| p).collect();
     let mut global = global;
     global.train = None;
-    finish(capture, &global, &frame, parts, opts)
+    let mut load =
+        |i: usize, sink: &mut dyn FnMut(Vec<FactoredElement>) -> Result<()>| -> Result<()> {
+            let (_, _, part) = read_part(&paths[i], opts, &want_capture, &want_options)?;
+            sink(part.factored)
+        };
+    finish_streamed(&global, &frame, parts, opts, &mut load)
 }
 
 /// The part files in a folder, by name.

@@ -352,35 +352,196 @@ fn classes(mean_y: &[f32], back: &[bool]) -> Vec<ElementClass> {
     class
 }
 
-/// Joins the parts (in element order, covering every element once) into
-/// the model: classes over all elements, the terms each keeps, the shared
-/// view maps, the coarse level, and the report.
+/// Joins the parts (in element order, covering every element once, each
+/// holding its factors) into the model: classes over all elements, the
+/// terms each keeps, the shared view maps, the coarse level, and the
+/// report.
 pub(crate) fn finish(
-    capture: &Capture,
-    global: &Global,
-    frame: &Frame,
-    parts: Vec<Part>,
-    opts: &Options,
-) -> Result<Encoded> {
-    finish_spilled(capture, global, frame, parts, opts, &mut |_| {
-        Err(EncodeError::Input(
-            "a part's factors were set aside and nothing can load them".into(),
-        ))
-    })
-}
-
-/// [`finish`] for parts whose factors may have been set aside: `load(i)`
-/// gives part i's back, when it needs them, one part at a time.
-pub(crate) fn finish_spilled(
     capture: &Capture,
     global: &Global,
     frame: &Frame,
     mut parts: Vec<Part>,
     opts: &Options,
-    load: &mut dyn FnMut(usize) -> Result<Vec<FactoredElement>>,
 ) -> Result<Encoded> {
+    let (mut report, class) = join_report(global, frame, &mut parts, opts)?;
+    let n = opts.views.res;
+    let sizes = opts.codebook_sizes();
+    let shared = sizes.map(|s| s > 0);
+    // Part by part, each part's factors dropped once in its maps.
+    let mut maps: Vec<crate::model::ElementMaps> = Vec::with_capacity(frame.elements.len());
+    let mut bases: Vec<[codebook::Basis; 3]> = Vec::with_capacity(frame.elements.len());
+    for (i, p) in parts.iter_mut().enumerate() {
+        let factored = std::mem::take(&mut p.factored);
+        if factored.len() != p.range.len() {
+            return Err(EncodeError::Input(format!(
+                "part {i} holds {} elements for its range of {}",
+                factored.len(),
+                p.range.len()
+            )));
+        }
+        let (m, b): (Vec<_>, Vec<_>) = factored
+            .into_par_iter()
+            .zip(&class[p.range.clone()])
+            .map(|(f, &c)| f.into_maps(c, opts, shared))
+            .unzip();
+        maps.extend(m);
+        bases.extend(b);
+    }
+    if shared.contains(&true) {
+        let keep: Vec<[usize; 3]> = maps
+            .iter()
+            .map(|m| std::array::from_fn(|c| m.channels[c].len()))
+            .collect();
+        let (books, sh) = codebook::share_views(&bases, &keep, sizes, 12, opts.factor.power.seed);
+        drop(bases);
+        let sources = crate::model::disc_sources(n);
+        for (m, sh) in maps.iter_mut().zip(&sh) {
+            for c in 0..3 {
+                for (k, t) in m.channels[c].iter_mut().enumerate() {
+                    if sh[c].word[k] == codebook::NOT_SHARED {
+                        continue;
+                    }
+                    t.surface = sh[c].surface[k].clone();
+                    let w = &books[k][c].words[sh[c].word[k] as usize];
+                    t.view = crate::model::expand_disc(&sources, w);
+                }
+            }
+        }
+    }
+    let coarse = join_coarse(global, &mut parts, opts)?;
+    let mut model = Model {
+        geometry: join_geometry(global, frame, opts),
+        maps,
+        coarse,
+    };
+    // NMF's maps stay non-negative: the fit is for the ordered YCrCb terms.
+    let t_refit = Instant::now();
+    report.refit = if opts.factor.method == Factoring::Nmf || opts.refit.iterations == 0 {
+        RefitTrace::default()
+    } else {
+        let Some(train) = global.train.clone() else {
+            return Err(EncodeError::Options(
+                "the fit through the renderer (--refit) needs the samples' poses: encode in one part".into(),
+            ));
+        };
+        // Through the poses the samples were taken with.
+        let posed = Capture {
+            train,
+            ..capture.clone()
+        };
+        refit::refit(&mut model, &posed, &global.exposure_gains, &opts.refit)?
+    };
+    report.timings.refit = t_refit.elapsed();
+    Ok(Encoded { model, report })
+}
+
+/// Part i's factors, loaded back in pieces (in element order) into `sink`.
+pub(crate) type LoadFactors<'a> =
+    dyn FnMut(usize, &mut dyn FnMut(Vec<FactoredElement>) -> Result<()>) -> Result<()> + 'a;
+
+/// The join of [`finish`] with the maps set aside term by term as each
+/// piece of each part is joined, for the writer to read back one term at
+/// a time ([`super::spill::SpilledMaps`]), rather than into a model: the
+/// join then holds only what the chroma codebook needs of every element
+/// (the factors of the channels that share view maps, and their refitted
+/// surface maps). Parts whose factors were set aside come back through
+/// `load`. No fit through the renderer (it needs the whole model).
+pub(crate) fn finish_streamed(
+    global: &Global,
+    frame: &Frame,
+    mut parts: Vec<Part>,
+    opts: &Options,
+    load: &mut LoadFactors<'_>,
+) -> Result<super::spill::Streamed> {
+    if opts.refit.iterations > 0 && opts.factor.method != Factoring::Nmf {
+        return Err(EncodeError::Options(
+            "the fit through the renderer (--refit) needs the whole model in memory".into(),
+        ));
+    }
+    let (report, class) = join_report(global, frame, &mut parts, opts)?;
+    let n = opts.views.res;
+    let sizes = opts.codebook_sizes();
+    let shared = sizes.map(|s| s > 0);
+    let mut spill = super::spill::Spill::new(shared);
+    let mut bases: Vec<[codebook::Basis; 3]> = Vec::with_capacity(frame.elements.len());
+    for (i, p) in parts.iter_mut().enumerate() {
+        let mut done = p.range.start;
+        let mut join = |factored: Vec<FactoredElement>| -> Result<()> {
+            let end = done + factored.len();
+            if end > p.range.end {
+                return Err(EncodeError::Input(format!(
+                    "part {i} holds more elements than its range of {}",
+                    p.range.len()
+                )));
+            }
+            let mut factored = factored.into_iter();
+            // A piece at a time: its factors freed as its maps are set aside.
+            while done < end {
+                let piece: Vec<FactoredElement> = factored.by_ref().take(JOIN_PIECE).collect();
+                let (m, b): (Vec<_>, Vec<_>) = piece
+                    .into_par_iter()
+                    .zip(&class[done..])
+                    .map(|(f, &c)| f.into_maps(c, opts, shared))
+                    .unzip();
+                done += m.len();
+                spill.append(&m)?;
+                bases.extend(b);
+            }
+            Ok(())
+        };
+        if p.factored.is_empty() && !p.range.is_empty() {
+            load(i, &mut join)?;
+        } else {
+            join(std::mem::take(&mut p.factored))?;
+        }
+        if done != p.range.end {
+            return Err(EncodeError::Input(format!(
+                "part {i} holds {} elements for its range of {}",
+                done - p.range.start,
+                p.range.len()
+            )));
+        }
+    }
+    let (books, sh) = if shared.contains(&true) {
+        let (books, sh) =
+            codebook::share_views(&bases, spill.counts(), sizes, 12, opts.factor.power.seed);
+        drop(bases);
+        let sources = crate::model::disc_sources(n);
+        let words = books
+            .iter()
+            .map(|b| {
+                b.each_ref().map(|b| {
+                    b.words
+                        .iter()
+                        .map(|w| crate::model::expand_disc(&sources, w))
+                        .collect()
+                })
+            })
+            .collect();
+        (words, sh)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let coarse = join_coarse(global, &mut parts, opts)?;
+    let maps = spill.finish(join_geometry(global, frame, opts), coarse, books, sh)?;
+    Ok(super::spill::Streamed { report, maps })
+}
+
+/// Elements whose factors become maps at a time in [`finish_streamed`]
+/// (`encode::parts` sets batches aside in pieces of this size too).
+pub(crate) const JOIN_PIECE: usize = 256;
+
+/// The join before the maps: the parts checked to cover every element
+/// once, the classes over all elements, the report (no fit through the
+/// renderer yet).
+fn join_report(
+    global: &Global,
+    frame: &Frame,
+    parts: &mut [Part],
+    opts: &Options,
+) -> Result<(EncodeReport, Vec<ElementClass>)> {
     let mut next = 0;
-    for p in &parts {
+    for p in parts.iter() {
         if p.range.start != next {
             return Err(EncodeError::Input(format!(
                 "the parts do not cover elements {next}..{} once",
@@ -395,8 +556,6 @@ pub(crate) fn finish_spilled(
             frame.elements.len()
         )));
     }
-    let mesh = &global.mesh;
-    let n = opts.views.res;
     let mean_y: Vec<f32> = parts
         .iter()
         .flat_map(|p| p.mean_y.iter().copied())
@@ -448,73 +607,62 @@ pub(crate) fn finish_spilled(
             acc.n_highlight += r.n_highlight;
         }
     }
-    drop(meta);
-    let sizes = opts.codebook_sizes();
-    let shared = sizes.map(|s| s > 0);
-    // Part by part, each part's factors dropped once in its maps.
-    let mut maps: Vec<crate::model::ElementMaps> = Vec::with_capacity(frame.elements.len());
-    let mut bases: Vec<[codebook::Basis; 3]> = Vec::with_capacity(frame.elements.len());
-    for (i, p) in parts.iter_mut().enumerate() {
-        let factored = if p.factored.is_empty() && !p.range.is_empty() {
-            load(i)?
-        } else {
-            std::mem::take(&mut p.factored)
-        };
-        if factored.len() != p.range.len() {
-            return Err(EncodeError::Input(format!(
-                "part {i} holds {} elements for its range of {}",
-                factored.len(),
-                p.range.len()
-            )));
-        }
-        let (m, b): (Vec<_>, Vec<_>) = factored
-            .into_par_iter()
-            .zip(&class[p.range.clone()])
-            .map(|(f, &c)| f.into_maps(c, opts, shared))
-            .unzip();
-        maps.extend(m);
-        bases.extend(b);
-    }
-    if shared.contains(&true) {
-        let keep: Vec<[usize; 3]> = maps
-            .iter()
-            .map(|m| std::array::from_fn(|c| m.channels[c].len()))
-            .collect();
-        let (books, sh) = codebook::share_views(&bases, &keep, sizes, 12, opts.factor.power.seed);
-        drop(bases);
-        let sources = crate::model::disc_sources(n);
-        for (m, sh) in maps.iter_mut().zip(&sh) {
-            for c in 0..3 {
-                for (k, t) in m.channels[c].iter_mut().enumerate() {
-                    if sh[c].word[k] == codebook::NOT_SHARED {
-                        continue;
-                    }
-                    t.surface = sh[c].surface[k].clone();
-                    let w = &books[k][c].words[sh[c].word[k] as usize];
-                    t.view = crate::model::expand_disc(&sources, w);
-                }
-            }
-        }
-    }
-    let coarse = if opts.store.coarse {
-        let mut per_triangle: Vec<(Vec<[f32; 3]>, Vec<bool>)> =
-            vec![(Vec::new(), Vec::new()); mesh.triangles.len()];
-        for p in &mut parts {
-            for (t, median, seen) in std::mem::take(&mut p.coarse) {
-                let Some(slot) = per_triangle.get_mut(t as usize) else {
-                    return Err(EncodeError::Input(format!(
-                        "a part's coarse level names triangle {t} of {}",
-                        mesh.triangles.len()
-                    )));
-                };
-                *slot = (median, seen);
-            }
-        }
-        coarse::coarse_colours(mesh, &global.texels_per_side, &per_triangle)
-    } else {
-        Vec::new()
+    let report = EncodeReport {
+        refit: RefitTrace::default(),
+        raw,
+        class: class.clone(),
+        psnr_terms,
+        row_terms,
+        row_k,
+        row_error,
+        timings: Timings {
+            setup: global.setup + frame.setup,
+            visibility: global.visibility,
+            view_resampling,
+            factoring,
+            row_factoring_seconds,
+            refit: Duration::ZERO,
+        },
+        view_samples: global.view_samples,
+        part_views_added: part_added,
+        part_views_tried: part_tried,
+        seen_area_share: global.seen_area_share,
+        back_sides: global.back_sides,
+        exposure_gains: global.exposure_gains.clone(),
+        pose_fits: global.pose_fits.clone(),
     };
-    let geometry = Geometry {
+    Ok((report, class))
+}
+
+/// The coarse level from the parts' texel summaries (empty when not stored).
+fn join_coarse(global: &Global, parts: &mut [Part], opts: &Options) -> Result<Vec<[f32; 3]>> {
+    if !opts.store.coarse {
+        return Ok(Vec::new());
+    }
+    let mesh = &global.mesh;
+    let mut per_triangle: Vec<(Vec<[f32; 3]>, Vec<bool>)> =
+        vec![(Vec::new(), Vec::new()); mesh.triangles.len()];
+    for p in parts.iter_mut() {
+        for (t, median, seen) in std::mem::take(&mut p.coarse) {
+            let Some(slot) = per_triangle.get_mut(t as usize) else {
+                return Err(EncodeError::Input(format!(
+                    "a part's coarse level names triangle {t} of {}",
+                    mesh.triangles.len()
+                )));
+            };
+            *slot = (median, seen);
+        }
+    }
+    Ok(coarse::coarse_colours(
+        mesh,
+        &global.texels_per_side,
+        &per_triangle,
+    ))
+}
+
+fn join_geometry(global: &Global, frame: &Frame, opts: &Options) -> Geometry {
+    let mesh = &global.mesh;
+    Geometry {
         positions: mesh.positions.clone(),
         normals: mesh.normals.clone(),
         triangles: mesh.triangles.clone(),
@@ -524,61 +672,11 @@ pub(crate) fn finish_spilled(
         triangle_slots: frame.triangle_slots.clone(),
         size_classes: opts.sample.size_classes.clone(),
         triangle_class: global.triangle_class.clone(),
-        view_res: n,
+        view_res: opts.views.res,
         colour: if opts.factor.method == Factoring::Nmf {
             crate::model::ColourSpace::Rgb
         } else {
             crate::model::ColourSpace::YCrCb
         },
-    };
-    let mut model = Model {
-        geometry,
-        maps,
-        coarse,
-    };
-    // NMF's maps stay non-negative: the fit is for the ordered YCrCb terms.
-    let t_refit = Instant::now();
-    let refit = if opts.factor.method == Factoring::Nmf || opts.refit.iterations == 0 {
-        RefitTrace::default()
-    } else {
-        let Some(train) = global.train.clone() else {
-            return Err(EncodeError::Options(
-                "the fit through the renderer (--refit) needs the samples' poses: encode in one part".into(),
-            ));
-        };
-        // Through the poses the samples were taken with.
-        let posed = Capture {
-            train,
-            ..capture.clone()
-        };
-        refit::refit(&mut model, &posed, &global.exposure_gains, &opts.refit)?
-    };
-    let refit_time = t_refit.elapsed();
-    Ok(Encoded {
-        model,
-        report: EncodeReport {
-            refit,
-            raw,
-            class,
-            psnr_terms,
-            row_terms,
-            row_k,
-            row_error,
-            timings: Timings {
-                setup: global.setup + frame.setup,
-                visibility: global.visibility,
-                view_resampling,
-                factoring,
-                row_factoring_seconds,
-                refit: refit_time,
-            },
-            view_samples: global.view_samples,
-            part_views_added: part_added,
-            part_views_tried: part_tried,
-            seen_area_share: global.seen_area_share,
-            back_sides: global.back_sides,
-            exposure_gains: global.exposure_gains.clone(),
-            pose_fits: global.pose_fits.clone(),
-        },
-    })
+    }
 }

@@ -177,7 +177,8 @@ fn run_demo(out: &Path, verbose: bool, no_serve: bool, addr: &str) -> Result<()>
     let report = lfm::bench::report(&capture, &enc, &opts)?;
     println!("{report}\n");
     let archive = out.join("demo.lfm");
-    write_archive(&archive, &capture, &enc.model, "uniform", opts.quantum())?;
+    let maps = lfm::archive::ModelSource::new(&enc.model);
+    write_archive(&archive, &capture, &maps, "uniform", opts.quantum())?;
     run_eval(&archive.display().to_string(), out, None, false)?;
     if no_serve {
         return Ok(());
@@ -294,29 +295,32 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
         Some(s) => Some(parse_size(s)?),
         None => default_budget(&capture, &opts)?,
     };
-    let enc = match budget {
-        Some(b) => {
-            if a.report || a.json || a.renders.is_some() {
-                anyhow::bail!(
-                    "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
-                );
-            }
-            let (enc, batches) = lfm::encode::encode_bounded(&capture, &opts, b)?;
-            eprintln!(
-                "lfm: encoded in {batches} batch{} within {}",
-                if batches == 1 { "" } else { "es" },
-                show_size(b)
+    if let Some(b) = budget {
+        if a.report || a.json || a.renders.is_some() {
+            anyhow::bail!(
+                "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
             );
-            enc
         }
-        None => lfm::encode::encode(&capture, &opts)?,
-    };
+        let (enc, batches) = lfm::encode::encode_bounded(&capture, &opts, b)?;
+        eprintln!(
+            "lfm: encoded in {batches} batch{} within {}",
+            if batches == 1 { "" } else { "es" },
+            show_size(b)
+        );
+        warn_partial(&a.capture, enc.report.seen_area_share);
+        if let Some(out) = &a.out {
+            let rule = opts.terms.rule.to_string();
+            write_archive(out, &capture, &enc.maps, &rule, opts.quantum())?;
+        }
+        return Ok(());
+    }
+    let enc = lfm::encode::encode(&capture, &opts)?;
     warn_partial(&a.capture, enc.report.seen_area_share);
     if let Some(out) = &a.out {
         write_archive(
             out,
             &capture,
-            &enc.model,
+            &lfm::archive::ModelSource::new(&enc.model),
             &opts.terms.rule.to_string(),
             opts.quantum(),
         )?;
@@ -415,7 +419,7 @@ fn run_merge(dir: &Path, out: &Path, capture: Option<&Path>) -> Result<()> {
     write_archive(
         out,
         &capture,
-        &merged.model,
+        &merged.maps,
         &opts.terms.rule.to_string(),
         opts.quantum(),
     )?;
@@ -576,7 +580,7 @@ fn read_archive_bytes(path: &Path) -> Result<Vec<u8>> {
 fn write_archive(
     out: &Path,
     capture: &Capture,
-    model: &lfm::model::Model,
+    maps: &dyn lfm::archive::MapSource,
     rule: &str,
     quantum: f32,
 ) -> Result<()> {
@@ -598,7 +602,7 @@ fn write_archive(
             .map(|c| c.width as u64 * c.height as u64 * 3)
             .sum(),
     };
-    let toc = lfm::archive::write(out, model, &info)?;
+    let toc = lfm::archive::write_source(out, maps, &info)?;
     let bytes = toc.last().map(|e| e.end()).unwrap_or(0);
     eprintln!(
         "wrote {} ({bytes} bytes, {} chunks)",
