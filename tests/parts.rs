@@ -145,6 +145,18 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
         let model = batched.into_model().unwrap();
         assert!(model == whole.model, "{n} batches: another model");
     }
+    // Every channel set aside (no codebook), and luma shared too: each way
+    // the join can hold a channel's maps.
+    for sizes in [(0, 0), (16, 8)] {
+        let mut o = opts.clone();
+        (o.store.luma_codebook, o.store.chroma_codebook) = sizes;
+        let whole = lfm::encode::encode(&cap, &o).unwrap();
+        let model = lfm::encode::encode_batches(&cap, &o, 3)
+            .unwrap()
+            .into_model()
+            .unwrap();
+        assert!(model == whole.model, "codebooks {sizes:?}: another model");
+    }
     // Through the CLI: too small a budget is refused with the size it
     // needs, and nothing is written; that size is enough.
     let root = cap.root.clone();

@@ -20,6 +20,14 @@ mod render_cmd;
 #[cfg(feature = "gpu")]
 mod view;
 
+/// mimalloc rather than glibc's allocator: an encode frees millions of
+/// small blocks (a batch's samples) and then allocates others (the join's
+/// factors); glibc keeps the freed heap, spread over its per-thread
+/// arenas, so `--max-memory` was exceeded by what it held back (measured
+/// in docs/performance.md), while mimalloc hands freed pages back.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let cli = Cli::parse();
     match run(cli) {
