@@ -309,16 +309,25 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
                 "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
             );
         }
+        let t0 = std::time::Instant::now();
         let (enc, batches) = lfm::encode::encode_bounded(&capture, &opts, b)?;
+        let t = &enc.report.timings;
         eprintln!(
-            "lfm: encoded in {batches} batch{} within {}",
+            "lfm: encoded in {batches} batch{} within {} ({:.1} s: setup {:.1}, survey {:.1}, view resampling {:.1}, factoring {:.1})",
             if batches == 1 { "" } else { "es" },
-            show_size(b)
+            show_size(b),
+            t0.elapsed().as_secs_f64(),
+            t.setup.as_secs_f64(),
+            t.visibility.as_secs_f64(),
+            t.view_resampling.as_secs_f64(),
+            t.factoring.as_secs_f64(),
         );
         warn_partial(&a.capture, enc.report.seen_area_share);
         if let Some(out) = &a.out {
+            let t1 = std::time::Instant::now();
             let rule = opts.terms.rule.to_string();
             write_archive(out, &capture, &enc.maps, &rule, opts.quantum())?;
+            eprintln!("lfm: writing took {:.1} s", t1.elapsed().as_secs_f64());
         }
         return Ok(());
     }
