@@ -102,6 +102,7 @@ fn info() -> WriteInfo {
             ..Default::default()
         },
         photo_bytes: 2 * 64 * 48 * 3,
+        ..Default::default()
     }
 }
 
@@ -273,6 +274,15 @@ fn contents(a: &Assembler) -> Value {
                 .collect::<Vec<_>>()
         );
     }
+    // The manifest's orientation, when it has one.
+    if let Some(m) = a.manifest() {
+        if let Some(up) = m.up {
+            v["up"] = json!(up.map(round6));
+        }
+        if let Some(d) = &m.default_view {
+            v["default_view"] = serde_json::to_value(d).unwrap();
+        }
+    }
     v
 }
 
@@ -332,7 +342,81 @@ fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
             gap_model(disc_model(tetra_model(Partition::Edge))),
             info(),
         ),
+        (
+            "tetra-edge-v2.1-view",
+            with_coarse(disc_model(tetra_model(Partition::Edge))),
+            info_with_view(),
+        ),
     ]
+}
+
+/// [`info`] with the manifest's orientation: +Z up, a camera 15° above the
+/// horizon at distance 3 looking at the origin.
+fn info_with_view() -> WriteInfo {
+    let el = 15f32.to_radians();
+    let eye = [3.0 * el.cos(), 0.0, 3.0 * el.sin()];
+    let forward = [-el.cos(), 0.0, -el.sin()];
+    let up = [-el.sin(), 0.0, el.cos()];
+    WriteInfo {
+        up: Some([0.0, 0.0, 1.0]),
+        default_view: Some(archive::DefaultView {
+            camera: "r_007".into(),
+            eye,
+            forward,
+            up,
+            fov_deg: 40.0,
+            target_distance: 3.0,
+        }),
+        ..info()
+    }
+}
+
+#[test]
+fn the_manifests_orientation_is_optional_and_changes_nothing_else() {
+    let read = |name: &str| {
+        let bytes = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        let (a, status) = read_bytes(&bytes, None);
+        assert_eq!(status.stopped, None, "{name}");
+        a
+    };
+    let (with, without) = (read("tetra-edge-v2.1-view"), read("tetra-edge-v2.1"));
+    let m = with.manifest().unwrap().clone();
+    assert_eq!(m.up, Some([0.0, 0.0, 1.0]));
+    let d = m.default_view.clone().unwrap();
+    assert_eq!(
+        (d.camera.as_str(), d.fov_deg, d.target_distance),
+        ("r_007", 40.0, 3.0)
+    );
+    let old = without.manifest().unwrap().clone();
+    assert_eq!((old.up, old.default_view.clone()), (None, None));
+    // The same model either way.
+    assert!(with.into_model().unwrap() == without.into_model().unwrap());
+    // A reader that knows neither member reads the same manifest.
+    let mut json = serde_json::to_value(&m).unwrap();
+    let obj = json.as_object_mut().unwrap();
+    obj.remove("up");
+    obj.remove("default_view");
+    let bare: archive::Manifest = serde_json::from_value(json).unwrap();
+    assert_eq!(bare, old);
+    // Bad values are violations.
+    let mut bad = m.clone();
+    bad.up = Some([0.0, 0.0, 2.0]);
+    bad.default_view.as_mut().unwrap().fov_deg = 0.0;
+    let mut info = info();
+    info.up = bad.up;
+    info.default_view = bad.default_view;
+    let bytes = write_with(
+        &with_coarse(disc_model(tetra_model(Partition::Edge))),
+        &info,
+    );
+    let v = archive::validate(&bytes);
+    assert_eq!(v.outcome(), archive::Outcome::Invalid, "{:?}", v.violations);
+    let all = v.violations.join("\n");
+    assert!(
+        all.contains("up [0.0, 0.0, 2.0] is not a unit vector"),
+        "{all}"
+    );
+    assert!(all.contains("fov_deg 0 outside"), "{all}");
 }
 
 /// The model with channels that skip terms: element 2 (three luma terms,

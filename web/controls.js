@@ -1,6 +1,8 @@
-// Orbit camera about the model's bounding sphere, as the native viewer's:
-// drag (mouse, one finger) orbits, wheel or pinch zooms, R resets, U swaps
-// the up axis (captures differ: +Y or +Z).
+// Orbit camera, as the native viewer's: it opens at the archive's default
+// view (a capture camera the manifest names) turning about the capture's up
+// direction, or, for an archive that says neither, at a fixed view of the
+// bounding sphere with +Y up. Drag (mouse, one finger) orbits, wheel or
+// pinch zooms, R resets, U cycles the up axis (the archive's, +Y, +Z).
 
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
@@ -22,11 +24,16 @@ export function lookAt(eye, target, up, fovX, width, height) {
   return { width, height, fx, fy: fx, cx: 0.5 * width, cy: 0.5 * height, rotation, translation };
 }
 
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const unit = (v) => (Array.isArray(v) && v.length === 3 && v.every(Number.isFinite) && Math.hypot(...v) > 1e-6 ? norm(v) : null);
+const AXES = ['archive', 'y', 'z'];
+
 export class Orbit {
   constructor(element, onChange) {
     this.onChange = onChange;
-    this.zUp = false;
-    this.reset();
+    this.axis = 'archive';
+    this.opening = { up: null, view: null, bounds: { centre: [0, 0, 0], radius: 1 } };
+    this.open();
     const pointers = new Map();
     let pinch = null;
     element.addEventListener('pointerdown', (e) => {
@@ -59,32 +66,70 @@ export class Orbit {
       this.zoom(Math.exp(e.deltaY * 0.001));
       this.onChange();
     }, { passive: false });
-    window.addEventListener('keydown', (e) => {
-      if (e.key === 'r' || e.key === 'R') this.reset();
-      else if (e.key === 'u' || e.key === 'U') this.zUp = !this.zUp;
+    this.keys = (e) => {
+      if (e.key === 'r' || e.key === 'R') this.open();
+      else if (e.key === 'u' || e.key === 'U') this.open(AXES[(AXES.indexOf(this.axis) + 1) % AXES.length]);
       else return;
       this.onChange();
-    });
+    };
+    window.addEventListener('keydown', this.keys);
     element.style.touchAction = 'none';
   }
-  reset() {
+  /** The manifest's word: `up` (a unit vector) and `default_view`. */
+  setManifest(manifest) {
+    this.opening.up = unit(manifest?.up);
+    this.opening.view = manifest?.default_view ?? null;
+  }
+  /** The model's bounding sphere; opens there. */
+  setBounds(bounds) {
+    this.opening.bounds = bounds;
+    this.open(this.axis);
+  }
+  /** The opening view about `axis` ('archive', 'y' or 'z'). */
+  open(axis = this.axis) {
+    this.axis = axis;
+    const { up: archiveUp, view, bounds } = this.opening;
+    const up = axis === 'y' ? [0, 1, 0] : axis === 'z' ? [0, 0, 1] : archiveUp ?? unit(view?.up) ?? [0, 1, 0];
+    // The frame about `up`: `a` as near the view's side as it can be.
+    const side = Math.abs(up[2]) < 0.9 ? [0, 0, 1] : [0, -1, 0];
+    const s = dot(side, up);
+    this.up = up;
+    this.a = norm([side[0] - up[0] * s, side[1] - up[1] * s, side[2] - up[2] * s]);
+    this.b = cross(up, this.a);
     this.yaw = 0.6;
     this.pitch = 0.35;
-    this.distance = 2.8;
+    this.radius = bounds.radius;
+    this.distance = 2.8 * bounds.radius;
+    this.target = bounds.centre;
+    this.fov = (45 * Math.PI) / 180;
+    const forward = unit(view?.forward);
+    const eye = view?.eye;
+    if (axis === 'archive' && forward && Array.isArray(eye) && eye.every(Number.isFinite)) {
+      const target = [0, 1, 2].map((i) => eye[i] + forward[i] * view.target_distance);
+      const d = sub(eye, target);
+      const dist = Math.hypot(...d);
+      if (dist > 0) {
+        const n = d.map((x) => x / dist);
+        this.pitch = Math.asin(Math.max(-1, Math.min(1, dot(n, up))));
+        this.yaw = Math.atan2(dot(n, this.b), dot(n, this.a));
+        this.distance = dist;
+        this.target = target;
+        const fov = (view.fov_deg * Math.PI) / 180;
+        if (fov > 0 && fov < Math.PI) this.fov = fov;
+      }
+    }
   }
   zoom(f) {
-    this.distance = Math.max(1.05, Math.min(20, this.distance * f));
+    const r = Math.max(this.radius, 1e-9);
+    this.distance = Math.max(1.05 * r, Math.min(50 * r, this.distance * f));
   }
-  camera(bounds, width, height) {
-    const { centre: c, radius: r } = bounds;
+  eye() {
     const [sy, cy] = [Math.sin(this.yaw), Math.cos(this.yaw)];
     const [sp, cp] = [Math.sin(this.pitch), Math.cos(this.pitch)];
-    const dir = this.zUp ? [cp * sy, -cp * cy, sp] : [cp * sy, sp, cp * cy];
-    const up = this.zUp ? [0, 0, 1] : [0, 1, 0];
-    const eye = [0, 1, 2].map((i) => c[i] + dir[i] * this.distance * r);
-    // 45° across the narrower side.
-    const fov = (45 * Math.PI) / 180;
-    const fovX = width >= height ? 2 * Math.atan(Math.tan(0.5 * fov) * width / Math.max(height, 1)) : fov;
-    return lookAt(eye, c, up, fovX, Math.max(width, 1), Math.max(height, 1));
+    return [0, 1, 2].map((i) => this.target[i] + (cp * (cy * this.a[i] + sy * this.b[i]) + sp * this.up[i]) * this.distance);
+  }
+  camera(width, height) {
+    const fovX = width >= height ? 2 * Math.atan(Math.tan(0.5 * this.fov) * width / Math.max(height, 1)) : this.fov;
+    return lookAt(this.eye(), this.target, this.up, fovX, Math.max(width, 1), Math.max(height, 1));
   }
 }

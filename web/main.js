@@ -117,9 +117,13 @@ function startViewer(source, streamUrl) {
   let session = null;
   const onMessage = (msg) => {
     if (msg.generation !== generation) return;
-    if (msg.type === 'geometry') {
+    if (msg.type === 'manifest') {
+      // Upright, at the capture's default view, once the geometry is here.
+      orbit.setManifest(msg.manifest);
+    } else if (msg.type === 'geometry') {
       renderer.setGeometry(msg.layout);
       bounds = msg.layout.bounds;
+      orbit.setBounds(bounds);
       state.gpuBytes = renderer.bytes;
       if (state.phase === 'loading') state.phase = 'geometry';
       dirty = true;
@@ -279,7 +283,7 @@ function startViewer(source, streamUrl) {
     }
     if (dirty || force) {
       const k = state.termsWanted === null ? state.termsArrived : Math.min(state.termsWanted, state.termsArrived);
-      const cam = fixedCamera || orbit.camera(bounds, canvas.width, canvas.height);
+      const cam = fixedCamera || orbit.camera(canvas.width, canvas.height);
       // The frame's cost, to the end of its GPU work (the HUD's fps is
       // what the renderer could sustain; frames are drawn only on change).
       const t0 = performance.now();

@@ -32,7 +32,7 @@ pub use format::{Header, TocEntry};
 pub use head::read_head;
 pub use inspect::{Inspection, TermBytes, inspect_bytes};
 pub use layout::{GroupLayout, Layout};
-pub use manifest::{CaptureSummary, Manifest, Quantisation};
+pub use manifest::{CaptureSummary, DefaultView, Manifest, Quantisation};
 pub use read::{read_bytes, read_file, read_stream};
 pub use source::{MapSource, ModelSource, TermMaps, TermRef};
 pub use validate::{Outcome, Validation, validate, validate_bytes};

@@ -234,6 +234,7 @@ fn manifest_violations(
             m.terms, h.terms
         ));
     }
+    v.extend(orientation_violations(m));
     if h.minor < 1 {
         return v;
     }
@@ -266,6 +267,55 @@ fn manifest_violations(
             v.push(format!(
                 "manifest: terms_per_element {:?} but the terms give {hist:?}",
                 m.terms_per_element
+            ));
+        }
+    }
+    v
+}
+
+/// The optional `up` and `default_view` members (spec: *Manifest chunk*):
+/// unit vectors where the spec says unit (within 10⁻³), `forward` and the
+/// view's `up` perpendicular, a field of view and a distance that a camera
+/// can have.
+fn orientation_violations(m: &Manifest) -> Vec<String> {
+    let mut v = Vec::new();
+    let len = |a: [f32; 3]| glam::Vec3::from(a).length();
+    let unit = |a: [f32; 3]| a.iter().all(|x| x.is_finite()) && (len(a) - 1.0).abs() <= 1e-3;
+    if let Some(up) = m.up
+        && !unit(up)
+    {
+        v.push(format!("manifest: up {up:?} is not a unit vector"));
+    }
+    if let Some(d) = &m.default_view {
+        if !d.eye.iter().all(|x| x.is_finite()) {
+            v.push(format!(
+                "manifest: default_view eye {:?} is not finite",
+                d.eye
+            ));
+        }
+        for (what, a) in [("forward", d.forward), ("up", d.up)] {
+            if !unit(a) {
+                v.push(format!(
+                    "manifest: default_view {what} {a:?} is not a unit vector"
+                ));
+            }
+        }
+        let dot = glam::Vec3::from(d.forward).dot(glam::Vec3::from(d.up));
+        if dot.is_nan() || dot.abs() > 1e-3 {
+            v.push(format!(
+                "manifest: default_view forward and up are not perpendicular (dot {dot})"
+            ));
+        }
+        if !(d.fov_deg > 0.0 && d.fov_deg < 180.0) {
+            v.push(format!(
+                "manifest: default_view fov_deg {} outside (0, 180)",
+                d.fov_deg
+            ));
+        }
+        if !(d.target_distance > 0.0 && d.target_distance.is_finite()) {
+            v.push(format!(
+                "manifest: default_view target_distance {} is not positive",
+                d.target_distance
             ));
         }
     }

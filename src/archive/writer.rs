@@ -29,6 +29,10 @@ pub struct WriteInfo {
     pub capture: CaptureSummary,
     /// Σ width × height × 3 over the training photos.
     pub photo_bytes: u64,
+    /// The capture's up direction (`None`: the manifest says nothing).
+    pub up: Option<[f32; 3]>,
+    /// Where viewers open (`None`: the manifest says nothing).
+    pub default_view: Option<super::DefaultView>,
 }
 
 /// Writes `model` to `path` atomically; returns the TOC written.
@@ -371,6 +375,8 @@ fn manifest(g: &Geometry, stored: &Stored, info: &WriteInfo, terms: usize) -> Ma
         },
         raw_resampled_bytes: g.raw_resampled_bytes(),
         photo_bytes: info.photo_bytes,
+        up: info.up,
+        default_view: info.default_view.clone(),
     }
 }
 

@@ -7,7 +7,7 @@
 //! `open` finds a capture's files, `split` divides views without a named split; `nerf`, `colmap`,
 //! `metashape` and `realitycapture` read the camera files, `obj` and `ply` the meshes, `image` the photos;
 //! `mesh` and `topology` hold the mesh and its edges, `mesh_file` reads one; `info` the summary
-//! `lfm capture info` prints; `error` what can be wrong.
+//! `lfm capture info` prints; `orient` the up direction and opening view; `error` what can be wrong.
 
 mod camera;
 pub mod colmap;
@@ -20,6 +20,7 @@ pub mod metashape;
 pub mod nerf;
 mod obj;
 mod open;
+mod orient;
 mod ply;
 pub mod realitycapture;
 mod split;
@@ -33,5 +34,6 @@ pub use info::CaptureInfo;
 pub use mesh::{Aabb, Mesh, area_weighted_normals};
 pub use obj::write_obj;
 pub use open::{CameraFormat, Capture};
+pub use orient::{ONE_SIDED, OPENING_ELEVATION_DEG, Orientation, orientation};
 pub use split::HOLDOUT_EVERY;
 pub use topology::{EdgeTable, NO_EDGE};

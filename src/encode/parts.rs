@@ -369,10 +369,18 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
         .map(|(&n, &s)| n as u64 * triangle_sample_bytes(s))
         .sum();
     let kept = kept_bytes(&frame, opts);
-    Ok(samples
+    let sum = samples
         + kept.per_element.iter().sum::<u64>().max(kept.model)
-        + writer_bytes(kept.maps, opts))
+        + writer_bytes(kept.maps, opts);
+    Ok((sum as f64 * WHOLE_SLACK) as u64)
 }
+
+/// A whole encode's peak RSS over the sum above: blob-50k peaked at 6.27
+/// GB where the sum is 4.09 GB (1.53×: the samples' vectors grow by
+/// doubling, the allocator's slack, the photos and buffers in flight);
+/// blob-200k passed 20 GB on 13.8 GB, so that under-counting sent a
+/// whole encode past the machine's memory instead of into batches.
+const WHOLE_SLACK: f64 = 1.6;
 
 /// What any encode holds before its data: the program, its threads, the
 /// capture's cameras and mesh as read (measured: the teapot's 2-batch

@@ -87,8 +87,12 @@ pub(crate) enum Command {
         /// The archive: a file or an http:// URL (HTTP ranges, or the stream with --stream).
         archive: String,
         /// A capture folder (its test views and photos) or a transforms.json.
-        #[arg(long)]
-        cameras: PathBuf,
+        #[arg(long, required_unless_present = "orbit", conflicts_with = "orbit")]
+        cameras: Option<PathBuf>,
+        /// Instead of cameras: N frames of a turn about the archive's up
+        /// axis from its default view (orbit-000.png …; 512x512 unless --size).
+        #[arg(long, value_name = "N")]
+        orbit: Option<usize>,
         /// Output folder.
         #[arg(short, long)]
         out: PathBuf,

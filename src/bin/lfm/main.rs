@@ -16,6 +16,8 @@ mod encode_args;
 #[cfg(feature = "gpu")]
 mod hud;
 #[cfg(feature = "gpu")]
+mod orbit;
+#[cfg(feature = "gpu")]
 mod render_cmd;
 #[cfg(feature = "gpu")]
 mod view;
@@ -70,6 +72,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render {
             archive,
             cameras,
+            orbit,
             out,
             terms,
             every_term,
@@ -79,6 +82,7 @@ fn run(cli: Cli) -> Result<()> {
         } => render_cmd::run(render_cmd::RenderArgs {
             archive,
             cameras,
+            orbit,
             out,
             terms,
             every_term,
@@ -602,6 +606,7 @@ fn write_archive(
     quantum: f32,
 ) -> Result<()> {
     let first = capture.train.first();
+    let orientation = lfm::capture::orientation(capture);
     let info = lfm::archive::WriteInfo {
         quantum,
         terms_rule: rule.to_string(),
@@ -618,6 +623,12 @@ fn write_archive(
             .iter()
             .map(|c| c.width as u64 * c.height as u64 * 3)
             .sum(),
+        up: orientation.as_ref().map(|o| o.up.as_vec3().to_array()),
+        default_view: orientation.as_ref().map(|o| {
+            let b = capture.mesh.bounds();
+            let centre = 0.5 * (b.min.as_dvec3() + b.max.as_dvec3());
+            lfm::archive::DefaultView::of(&capture.train[o.camera], centre)
+        }),
     };
     let toc = lfm::archive::write_source(out, maps, &info)?;
     let bytes = toc.last().map(|e| e.end()).unwrap_or(0);

@@ -2,6 +2,7 @@
 //! camera (per completed term with `--every-term`), and with a capture
 //! `psnr.csv` against its test photos computed as `lfm eval` does.
 
+use crate::orbit::{Opening, Orbit, Up};
 use anyhow::{Context, Result, bail};
 use lfm::capture::{Capture, Photo};
 use lfm::client::LoadStatus;
@@ -15,7 +16,10 @@ use std::time::Instant;
 /// What to render.
 pub struct RenderArgs {
     pub archive: String,
-    pub cameras: PathBuf,
+    /// `None` with `orbit`.
+    pub cameras: Option<PathBuf>,
+    /// Frames of a turn about the archive's up axis from its default view.
+    pub orbit: Option<usize>,
     pub out: PathBuf,
     pub terms: Option<usize>,
     pub every_term: bool,
@@ -76,11 +80,31 @@ fn cameras(path: &Path) -> Result<(Vec<Camera>, bool)> {
     }
 }
 
+/// `n` frames of a turn about the archive's up axis, the first at its
+/// default view, named `orbit-000` …
+fn orbit_cameras(o: &Opening, n: usize, size: (u32, u32)) -> Vec<Camera> {
+    let mut orbit = Orbit::open(o, Up::Archive);
+    (0..n)
+        .map(|i| {
+            let mut c = orbit.camera(size);
+            c.name = format!("orbit-{i:03}");
+            orbit.turn(std::f64::consts::TAU / n as f64);
+            c
+        })
+        .collect()
+}
+
 pub fn run(a: RenderArgs) -> Result<()> {
     if a.every_term && a.terms.is_some() {
         bail!("--terms and --every-term exclude each other");
     }
-    let (mut cams, have_photos) = cameras(&a.cameras)?;
+    let (mut cams, have_photos) = match (&a.cameras, a.orbit) {
+        (Some(path), None) => cameras(path)?,
+        // The turn's cameras come with the geometry (the manifest's view).
+        (None, Some(n)) if n >= 1 => (Vec::new(), false),
+        (None, Some(_)) => bail!("--orbit needs at least one frame"),
+        _ => bail!("give either --cameras or --orbit N"),
+    };
     let mut compare = have_photos;
     if let Some(size) = a.size {
         if compare && cams.iter().any(|c| (c.width, c.height) != size) {
@@ -114,6 +138,7 @@ pub fn run(a: RenderArgs) -> Result<()> {
     let mut complete = 0usize;
     let mut last_bytes = 0u64;
     let mut render_at = |gpu: &mut Headless,
+                         cams: &[Camera],
                          k: usize,
                          (declared, total): (usize, u64),
                          bytes: u64,
@@ -160,12 +185,25 @@ pub fn run(a: RenderArgs) -> Result<()> {
                 data,
                 bounds,
                 bytes,
+                up,
+                default_view,
             } => {
                 gpu.set_geometry(&data, bounds)?;
                 have_geometry = true;
+                if let Some(n) = a.orbit {
+                    cams = orbit_cameras(
+                        &Opening {
+                            up,
+                            view: default_view,
+                            bounds,
+                        },
+                        n,
+                        a.size.unwrap_or((512, 512)),
+                    );
+                }
                 // The coarse level is the first picture: K = 0.
                 if a.every_term && data.coarse {
-                    render_at(&mut gpu, 0, (declared, total), bytes, true)?;
+                    render_at(&mut gpu, &cams, 0, (declared, total), bytes, true)?;
                 }
             }
             Update::Term { k, uploads, bytes } => {
@@ -175,7 +213,7 @@ pub fn run(a: RenderArgs) -> Result<()> {
                 complete = k;
                 last_bytes = bytes;
                 if a.every_term {
-                    render_at(&mut gpu, k, (declared, total), bytes, true)?;
+                    render_at(&mut gpu, &cams, k, (declared, total), bytes, true)?;
                     rendered_k = Some(k);
                 }
             }
@@ -197,7 +235,14 @@ pub fn run(a: RenderArgs) -> Result<()> {
         // The final render: K terms (or all that arrived), K = 0 showing the
         // geometry alone.
         let k = a.terms.map_or(complete, |t| t.min(complete));
-        render_at(&mut gpu, k, (declared, total), last_bytes, a.every_term)?;
+        render_at(
+            &mut gpu,
+            &cams,
+            k,
+            (declared, total),
+            last_bytes,
+            a.every_term,
+        )?;
     }
     if photos.is_some() {
         let mut csv = String::from("k,image_psnr_db,bytes\n");

@@ -5,7 +5,6 @@
 
 use anyhow::{Context as _, Result};
 use lfm::client::LoadStatus;
-use lfm::model::Camera;
 use lfm::render::gpu::feed::{self, Update};
 use lfm::render::gpu::{Context, GpuModel, Output, Renderer};
 use std::sync::Arc;
@@ -18,6 +17,7 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use crate::hud::{self, Hud};
+use crate::orbit::{Opening, Orbit, Up};
 
 /// Prints a progress line; a closed stdout (the reader went away) is not
 /// worth stopping the window for.
@@ -48,56 +48,6 @@ pub struct ViewArgs {
 
 /// Linear background colour: a dark grey that no lit surface is mistaken for.
 const BACKGROUND: [f32; 4] = [0.02, 0.025, 0.03, 1.0];
-
-/// An orbit camera of our own (40 lines, no dependency): yaw and pitch
-/// about the model's centre, distance in multiples of its radius.
-#[derive(Debug, Clone, Copy)]
-struct Orbit {
-    yaw: f64,
-    pitch: f64,
-    distance: f64,
-    /// World up: +Y, or +Z (U toggles), as captures differ.
-    z_up: bool,
-}
-
-impl Orbit {
-    fn reset(z_up: bool) -> Orbit {
-        Orbit {
-            yaw: 0.6,
-            pitch: 0.35,
-            distance: 2.8,
-            z_up,
-        }
-    }
-
-    fn camera(&self, bounds: (glam::DVec3, f64), (w, h): (u32, u32)) -> Camera {
-        let (c, r) = bounds;
-        let (sy, cy) = self.yaw.sin_cos();
-        let (sp, cp) = self.pitch.sin_cos();
-        let (dir, up) = if self.z_up {
-            (glam::DVec3::new(cp * sy, -cp * cy, sp), glam::DVec3::Z)
-        } else {
-            (glam::DVec3::new(cp * sy, sp, cp * cy), glam::DVec3::Y)
-        };
-        // 45° across the narrower side.
-        let fov = 45f64.to_radians();
-        let fov_x = if w >= h {
-            2.0 * ((0.5 * fov).tan() * w as f64 / h.max(1) as f64).atan()
-        } else {
-            fov
-        };
-        Camera::look_at(
-            "view".into(),
-            Default::default(),
-            c + dir * (self.distance * r),
-            c,
-            up,
-            fov_x,
-            w.max(1),
-            h.max(1),
-        )
-    }
-}
 
 /// What the display shows about the load.
 #[derive(Default)]
@@ -131,6 +81,8 @@ struct App {
     updates: Option<Receiver<Update>>,
     status: Status,
     orbit: Orbit,
+    /// Where the orbit opens and R returns to.
+    opening: Opening,
     dragging: Option<(f64, f64)>,
     cursor: (f64, f64),
     started: Instant,
@@ -214,12 +166,21 @@ impl App {
                     data,
                     bounds,
                     bytes,
+                    up,
+                    default_view,
                 } => {
                     self.status.bytes = bytes;
                     match GpuModel::new(&gpu.ctx.device, gpu.renderer.layouts(), &data) {
                         Ok(m) => {
                             gpu.model = Some(m);
                             gpu.bounds = bounds;
+                            // Opens where the manifest says, upright.
+                            self.opening = Opening {
+                                up,
+                                view: default_view,
+                                bounds,
+                            };
+                            self.orbit = Orbit::open(&self.opening, Up::Archive);
                         }
                         Err(e) => self.status.error = Some(e.to_string()),
                     }
@@ -319,7 +280,7 @@ impl App {
             ..Default::default()
         });
         let size = (gpu.config.width, gpu.config.height);
-        let cam = self.orbit.camera(gpu.bounds, size);
+        let cam = self.orbit.camera(size);
         gpu.renderer.render(
             &gpu.ctx.device,
             &gpu.ctx.queue,
@@ -425,10 +386,15 @@ impl ApplicationHandler<()> for App {
                 match event.logical_key {
                     Key::Named(NamedKey::Escape) => el.exit(),
                     Key::Character(c) if c.eq_ignore_ascii_case("r") => {
-                        self.orbit = Orbit::reset(self.orbit.z_up)
+                        self.orbit = Orbit::open(&self.opening, self.orbit.axis)
                     }
                     Key::Character(c) if c.eq_ignore_ascii_case("u") => {
-                        self.orbit = Orbit::reset(!self.orbit.z_up)
+                        let next = match self.orbit.axis {
+                            Up::Archive => Up::Y,
+                            Up::Y => Up::Z,
+                            Up::Z => Up::Archive,
+                        };
+                        self.orbit = Orbit::open(&self.opening, next)
                     }
                     _ => {}
                 }
@@ -444,9 +410,8 @@ impl ApplicationHandler<()> for App {
                 self.cursor = (position.x, position.y);
                 if let Some((x0, y0)) = self.dragging {
                     let h = gpu.config.height.max(1) as f64;
-                    self.orbit.yaw -= 3.0 * (position.x - x0) / h;
-                    self.orbit.pitch =
-                        (self.orbit.pitch + 3.0 * (position.y - y0) / h).clamp(-1.55, 1.55);
+                    self.orbit
+                        .drag((position.x - x0) / h, (position.y - y0) / h);
                     self.dragging = Some(self.cursor);
                 }
             }
@@ -455,7 +420,7 @@ impl ApplicationHandler<()> for App {
                     MouseScrollDelta::LineDelta(_, y) => y as f64,
                     MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
                 };
-                self.orbit.distance = (self.orbit.distance * 0.9f64.powf(lines)).clamp(1.05, 50.0);
+                self.orbit.zoom(lines);
             }
             _ => {}
         }
@@ -473,7 +438,8 @@ pub fn run(args: ViewArgs) -> Result<()> {
         gpu: None,
         updates: None,
         status: Status::default(),
-        orbit: Orbit::reset(false),
+        orbit: Orbit::open(&Opening::default(), Up::Archive),
+        opening: Opening::default(),
         dragging: None,
         cursor: (0.0, 0.0),
         started: Instant::now(),

@@ -27,6 +27,10 @@ pub enum Update {
         bounds: (glam::DVec3, f64),
         /// Bytes received so far.
         bytes: u64,
+        /// What the manifest says of the capture's up direction.
+        up: Option<[f32; 3]>,
+        /// Where the manifest says to open.
+        default_view: Option<crate::archive::DefaultView>,
     },
     /// Term `k` is complete; its slot (k − 1) packed for upload (none when
     /// the load holds fewer slots).
@@ -182,10 +186,13 @@ fn send_geometry(
         Ok((data, bounds, bytes)) => {
             *kept.0 = vec![false; data.layout.layers as usize];
             *kept.1 = Some(data.layout.clone());
+            let m = asm.manifest();
             send(Update::Geometry {
                 data: Box::new(data),
                 bounds,
                 bytes,
+                up: m.and_then(|m| m.up),
+                default_view: m.and_then(|m| m.default_view.clone()),
             })
         }
         Err(e) => {
