@@ -654,16 +654,121 @@ fn tool(name: &str) -> Option<PathBuf> {
     })
 }
 
+/// An Xvfb server on a free display, killed (SIGTERM, so that it removes
+/// its lock file) when dropped.
+struct Xvfb {
+    display: String,
+    server: std::process::Child,
+}
+
+impl Xvfb {
+    /// `None` (or a panic under `LFM_REQUIRE_XVFB`) when Xvfb is missing.
+    fn start() -> Option<Xvfb> {
+        let Some(xvfb) = tool("Xvfb") else {
+            if std::env::var_os("LFM_REQUIRE_XVFB").is_some() {
+                panic!("Xvfb is missing and LFM_REQUIRE_XVFB is set");
+            }
+            eprintln!("note: Xvfb not found; skipping the window test");
+            return None;
+        };
+        // A display no server holds: a killed Xvfb leaves its lock file behind,
+        // and a second server on that display would refuse to start.
+        let display = (0..200)
+            .map(|i| 70 + (std::process::id() + i) % 200)
+            .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
+            .map(|n| format!(":{n}"))
+            .expect("a free X display");
+        let server = std::process::Command::new(xvfb)
+            .args([&display, "-screen", "0", "800x600x24", "-nolisten", "tcp"])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{}", &display[1..]));
+        for _ in 0..100 {
+            if socket.exists() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        Some(Xvfb { display, server })
+    }
+
+    /// `lfm view ARGS…` on this display: its stdout lines arrive on the
+    /// receiver.
+    fn view(
+        &self,
+        dir: &Path,
+        args: &[&str],
+    ) -> (std::process::Child, std::sync::mpsc::Receiver<String>) {
+        let runtime = dir.join("xdg");
+        std::fs::create_dir_all(&runtime).unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
+        }
+        let mut view = std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
+            .arg("view")
+            .args(args)
+            .env("DISPLAY", &self.display)
+            .env("XDG_RUNTIME_DIR", &runtime)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stdout = view.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufRead::lines(std::io::BufReader::new(stdout)) {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        (view, rx)
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("kill")
+            .arg(self.server.id().to_string())
+            .status();
+        let _ = self.server.wait();
+    }
+}
+
+/// The lines of `rx` until one starts with `until` (or two minutes pass).
+fn lines_until(rx: &std::sync::mpsc::Receiver<String>, until: &str) -> String {
+    let mut log = String::new();
+    while let Ok(line) = rx.recv_timeout(std::time::Duration::from_secs(120)) {
+        log.push_str(&line);
+        log.push('\n');
+        if line.starts_with(until) {
+            break;
+        }
+    }
+    log
+}
+
+/// The background is linear (0.02, 0.025, 0.03): about (39, 44, 48) in sRGB.
+fn is_background(p: &image::Rgb<u8>) -> bool {
+    p[0].abs_diff(39) <= 3 && p[1].abs_diff(44) <= 3 && p[2].abs_diff(48) <= 3
+}
+
 /// The window for real: Xvfb, `lfm view` on the demo archive (a small
 /// torus when the demo has not been run), a screenshot of the screen after
 /// the last term, with the object lit and the display drawn.
 #[test]
 fn the_window_shows_the_object_and_the_display_under_xvfb() {
-    let (Some(xvfb), Some(import)) = (tool("Xvfb"), tool("import")) else {
+    let Some(import) = tool("import") else {
         if std::env::var_os("LFM_REQUIRE_XVFB").is_some() {
-            panic!("Xvfb or ImageMagick's import is missing and LFM_REQUIRE_XVFB is set");
+            panic!("ImageMagick's import is missing and LFM_REQUIRE_XVFB is set");
         }
-        eprintln!("note: Xvfb or import not found; skipping the window test");
+        eprintln!("note: import not found; skipping the window test");
+        return;
+    };
+    let Some(x) = Xvfb::start() else {
         return;
     };
     let dir = util::tmp();
@@ -671,71 +776,24 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
         Some((_, a)) => a,
         None => torus_archive(dir.path()).1,
     };
-    // A display no server holds: a killed Xvfb leaves its lock file behind,
-    // and a second server on that display would refuse to start.
-    let display = (0..200)
-        .map(|i| 70 + (std::process::id() + i) % 200)
-        .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
-        .map(|n| format!(":{n}"))
-        .expect("a free X display");
-    let mut x = std::process::Command::new(xvfb)
-        .args([&display, "-screen", "0", "800x600x24", "-nolisten", "tcp"])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let socket = PathBuf::from(format!("/tmp/.X11-unix/X{}", &display[1..]));
-    for _ in 0..100 {
-        if socket.exists() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    }
-    let runtime = dir.path().join("xdg");
-    std::fs::create_dir_all(&runtime).unwrap();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
-    }
-    let mut view = std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
-        .args([
-            "view",
+    let (mut view, rx) = x.view(
+        dir.path(),
+        &[
             archive.to_str().unwrap(),
             "--size",
             "640x480",
             "--quit-after",
             "4",
-        ])
-        .env("DISPLAY", &display)
-        .env("XDG_RUNTIME_DIR", &runtime)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stdout = view.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufRead::lines(std::io::BufReader::new(stdout)) {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    let mut log = String::new();
-    while let Ok(line) = rx.recv_timeout(std::time::Duration::from_secs(120)) {
-        log.push_str(&line);
-        log.push('\n');
-        if line.starts_with("loaded:") {
-            break;
-        }
-    }
+        ],
+    );
+    let log = lines_until(&rx, "loaded:");
     // A few frames after the last term.
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let shot = dir.path().join("shot.png");
     let took = std::process::Command::new(import)
         .args([
             "-display",
-            &display,
+            &x.display,
             "-window",
             "root",
             shot.to_str().unwrap(),
@@ -743,24 +801,16 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
         .status()
         .unwrap();
     let status = view.wait().unwrap();
-    // SIGTERM, so that Xvfb removes its lock file.
-    let _ = std::process::Command::new("kill")
-        .arg(x.id().to_string())
-        .status();
-    let _ = x.wait();
+    drop(x);
     assert!(took.success(), "the screenshot failed; {log}");
     assert!(status.success(), "lfm view exited with {status}; {log}");
     assert!(log.contains("loaded:") && log.contains("term 1/"), "{log}");
     let img = image::open(&shot).unwrap().to_rgb8();
-    // The background is linear (0.02, 0.025, 0.03): about (39, 44, 48) in sRGB.
-    let bg = |p: &image::Rgb<u8>| {
-        p[0].abs_diff(39) <= 3 && p[1].abs_diff(44) <= 3 && p[2].abs_diff(48) <= 3
-    };
     let (mut lit, mut n) = (0, 0);
     for y in 200..280 {
         for x in 280..360 {
             n += 1;
-            if !bg(img.get_pixel(x, y)) {
+            if !is_background(img.get_pixel(x, y)) {
                 lit += 1;
             }
         }
@@ -777,6 +827,90 @@ fn the_window_shows_the_object_and_the_display_under_xvfb() {
     assert!(
         text > 100,
         "no display text in the top-left corner ({text} light pixels)"
+    );
+}
+
+/// `lfm view` opens the teapot (a Z-up capture) upright at the default
+/// view its manifest names: the window's first full picture (its S-key
+/// screenshot, taken by `--screenshot` when the last term is in) has the
+/// silhouette the CPU renderer gives from that capture camera.
+#[test]
+fn the_window_opens_the_teapot_upright_at_its_default_view() {
+    let Some(cap_dir) = util::shared_capture("teapot") else {
+        return;
+    };
+    let Some(x) = Xvfb::start() else {
+        return;
+    };
+    let dir = util::tmp();
+    let archive = dir.path().join("teapot.lfm");
+    let o = util::lfm(&[
+        "encode",
+        cap_dir.to_str().unwrap(),
+        "-o",
+        archive.to_str().unwrap(),
+        "--terms",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", util::text(&o));
+    let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
+    let m = a.manifest().unwrap().clone();
+    let up = m.up.expect("the manifest's up");
+    assert!(up[2] > 0.99, "the teapot is Z-up: {up:?}");
+    let view = m.default_view.expect("the manifest's default view");
+    let cap = Capture::open(&cap_dir).unwrap();
+    let cam = cap
+        .train
+        .iter()
+        .find(|c| c.name == view.camera)
+        .unwrap_or_else(|| panic!("no training camera {}", view.camera))
+        .clone();
+    let size = format!("{}x{}", cam.width, cam.height);
+    let (mut child, rx) = x.view(
+        dir.path(),
+        &[
+            archive.to_str().unwrap(),
+            "--size",
+            &size,
+            "--screenshot",
+            "--quit-after",
+            "1",
+        ],
+    );
+    let log = lines_until(&rx, "screenshot:");
+    let status = child.wait().unwrap();
+    drop(x);
+    assert!(status.success(), "lfm view exited with {status}; {log}");
+    let shot = dir.path().join(format!("teapot-{}-k1.png", view.camera));
+    let img = image::open(&shot)
+        .unwrap_or_else(|e| panic!("{}: {e}; {log}", shot.display()))
+        .to_rgb8();
+    assert_eq!((img.width(), img.height()), (cam.width, cam.height));
+    // The silhouette the capture camera sees, by the CPU renderer.
+    let model = a.into_model().unwrap();
+    let g = &model.geometry;
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let terms = vec![[1; 3]; g.elements.len()];
+    let cpu = lfm::render::GBuffer::new(g, &bvh, &cam).shade(
+        g,
+        &lfm::model::Truncated {
+            model: &model,
+            terms: &terms,
+        },
+    );
+    let (mut both, mut either) = (0usize, 0usize);
+    for (i, p) in cpu.iter().enumerate() {
+        let (x, y) = (i as u32 % cam.width, i as u32 / cam.width);
+        let win = !is_background(img.get_pixel(x, y));
+        both += usize::from(win && p.is_some());
+        either += usize::from(win || p.is_some());
+    }
+    let iou = both as f64 / either.max(1) as f64;
+    eprintln!("default view {}: silhouette IoU {iou:.4}", view.camera);
+    assert!(
+        iou >= 0.95,
+        "silhouette IoU {iou:.4} against {}",
+        view.camera
     );
 }
 

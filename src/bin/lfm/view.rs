@@ -44,6 +44,9 @@ pub struct ViewArgs {
     /// Close the window this many seconds after the last term arrived (for scripts).
     #[arg(long)]
     pub quit_after: Option<f64>,
+    /// Save a screenshot once the last term has arrived, as the S key does.
+    #[arg(long)]
+    pub screenshot: bool,
 }
 
 /// Linear background colour: a dark grey that no lit surface is mistaken for.
@@ -93,6 +96,10 @@ struct App {
     shown_frame_ms: f64,
     shown_at: Option<Instant>,
     failure: Option<anyhow::Error>,
+    /// A screenshot is wanted with the next frame (S, or `--screenshot`).
+    shot: bool,
+    /// The orbit has moved since it opened: screenshots are named "view".
+    moved: bool,
 }
 
 impl App {
@@ -120,6 +127,14 @@ impl App {
         // Draw through an sRGB view so the hardware encodes, whatever the surface offers.
         let view_format = config.format.add_srgb_suffix();
         config.view_formats = vec![view_format];
+        // Screenshots copy the frame out, where the surface allows it.
+        if surface
+            .get_capabilities(&ctx.adapter)
+            .usages
+            .contains(wgpu::TextureUsages::COPY_SRC)
+        {
+            config.usage |= wgpu::TextureUsages::COPY_SRC;
+        }
         surface.configure(&ctx.device, &config);
         let renderer = Renderer::new(&ctx.device, view_format, Output::Display(BACKGROUND));
         let hud = Hud::new(&ctx.device, view_format);
@@ -213,6 +228,7 @@ impl App {
                 }
                 Update::Status(LoadStatus::Done { bytes }) => {
                     self.status.bytes = self.status.bytes.max(bytes);
+                    self.shot |= self.args.screenshot;
                     say!(
                         "loaded: {} of {} terms, {bytes} bytes",
                         self.status.terms,
@@ -247,7 +263,7 @@ impl App {
             out.push((format!("error: {e}"), hud::ERROR));
         }
         out.push((
-            "drag: orbit · wheel: zoom · R: reset · U: up axis · Esc: quit".into(),
+            "drag: orbit · wheel: zoom · R: reset · U: up axis · S: screenshot · Esc: quit".into(),
             hud::TEXT,
         ));
         out
@@ -293,6 +309,21 @@ impl App {
         );
         if self.status.terms > 0 && self.status.first_frame_with_terms.is_none() {
             self.status.first_frame_with_terms = Some(self.started.elapsed());
+        }
+        if self.shot {
+            // The picture alone, without the display.
+            self.shot = false;
+            gpu.ctx.queue.submit([encoder.finish()]);
+            let name = self.screenshot_name();
+            let gpu = self.gpu.as_ref().expect("checked above");
+            match screenshot(gpu, &frame.texture, &name) {
+                Ok(()) => say!("screenshot: {}", name.display()),
+                Err(e) => self.status.error = Some(format!("screenshot: {e}")),
+            }
+            let gpu = self.gpu.as_mut().expect("checked above");
+            gpu.window.pre_present_notify();
+            gpu.ctx.queue.present(frame);
+            return Ok(());
         }
         // The display.
         let gpu_bytes =
@@ -386,7 +417,12 @@ impl ApplicationHandler<()> for App {
                 match event.logical_key {
                     Key::Named(NamedKey::Escape) => el.exit(),
                     Key::Character(c) if c.eq_ignore_ascii_case("r") => {
-                        self.orbit = Orbit::open(&self.opening, self.orbit.axis)
+                        self.orbit = Orbit::open(&self.opening, self.orbit.axis);
+                        self.moved = false;
+                    }
+                    Key::Character(c) if c.eq_ignore_ascii_case("s") => {
+                        self.shot = true;
+                        gpu.window.request_redraw();
                     }
                     Key::Character(c) if c.eq_ignore_ascii_case("u") => {
                         let next = match self.orbit.axis {
@@ -394,7 +430,8 @@ impl ApplicationHandler<()> for App {
                             Up::Y => Up::Z,
                             Up::Z => Up::Archive,
                         };
-                        self.orbit = Orbit::open(&self.opening, next)
+                        self.orbit = Orbit::open(&self.opening, next);
+                        self.moved = next != Up::Archive;
                     }
                     _ => {}
                 }
@@ -412,6 +449,7 @@ impl ApplicationHandler<()> for App {
                     let h = gpu.config.height.max(1) as f64;
                     self.orbit
                         .drag((position.x - x0) / h, (position.y - y0) / h);
+                    self.moved = true;
                     self.dragging = Some(self.cursor);
                 }
             }
@@ -421,10 +459,122 @@ impl ApplicationHandler<()> for App {
                     MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
                 };
                 self.orbit.zoom(lines);
+                self.moved = true;
             }
             _ => {}
         }
     }
+}
+
+impl App {
+    /// Beside the archive (in the working folder for a URL), named by
+    /// the camera (the default view's, or "view" once the orbit moved)
+    /// and the terms shown: `teapot-r_012-k4.png`.
+    fn screenshot_name(&self) -> std::path::PathBuf {
+        let camera = match (&self.opening.view, self.moved) {
+            (Some(v), false) => v.camera.clone(),
+            _ => "view".into(),
+        };
+        let camera: String = camera
+            .chars()
+            .map(|c| {
+                if c.is_alphanumeric() || "-_.".contains(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let k = self.status.terms;
+        if lfm::client::http::is_url(&self.args.archive) {
+            let stem = self
+                .args
+                .archive
+                .trim_end_matches('/')
+                .rsplit('/')
+                .next()
+                .unwrap_or("archive")
+                .trim_end_matches(".lfm")
+                .to_string();
+            std::path::PathBuf::from(format!("{stem}-{camera}-k{k}.png"))
+        } else {
+            let path = std::path::Path::new(&self.args.archive);
+            let stem = path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("archive");
+            path.with_file_name(format!("{stem}-{camera}-k{k}.png"))
+        }
+    }
+}
+
+/// Copies `texture` (the frame, drawn and submitted) out and writes it to
+/// `path` as an 8-bit sRGB PNG.
+fn screenshot(gpu: &Gpu, texture: &wgpu::Texture, path: &std::path::Path) -> Result<()> {
+    if !texture.usage().contains(wgpu::TextureUsages::COPY_SRC) {
+        anyhow::bail!("this window's surface cannot be copied from");
+    }
+    let (w, h) = (texture.width(), texture.height());
+    let row = (w * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let device = &gpu.ctx.device;
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("lfm screenshot"),
+        size: row as u64 * h as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = device.create_command_encoder(&Default::default());
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(h),
+            },
+        },
+        wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+    );
+    gpu.ctx.queue.submit([enc.finish()]);
+    let (tx, rx) = std::sync::mpsc::channel();
+    buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| anyhow::anyhow!("waiting for the frame: {e}"))?;
+    rx.recv()
+        .context("the readback was dropped")?
+        .map_err(|e| anyhow::anyhow!("mapping the readback: {e}"))?;
+    let data = buffer
+        .slice(..)
+        .get_mapped_range()
+        .map_err(|e| anyhow::anyhow!("reading the readback: {e}"))?;
+    // The surface holds sRGB bytes already (drawn through an sRGB view).
+    let bgra = matches!(
+        texture.format().remove_srgb_suffix(),
+        wgpu::TextureFormat::Bgra8Unorm
+    );
+    let mut rgba = Vec::with_capacity((w * h * 4) as usize);
+    for y in 0..h as usize {
+        for px in data[y * row as usize..][..w as usize * 4].chunks_exact(4) {
+            let (r, b) = if bgra { (px[2], px[0]) } else { (px[0], px[2]) };
+            rgba.extend_from_slice(&[r, px[1], b, 255]);
+        }
+    }
+    let png = lfm::png::write_png_rgba8(w, h, &rgba)?;
+    lfm::fsio::write_atomic(path, &png)?;
+    Ok(())
 }
 
 pub fn run(args: ViewArgs) -> Result<()> {
@@ -440,6 +590,8 @@ pub fn run(args: ViewArgs) -> Result<()> {
         status: Status::default(),
         orbit: Orbit::open(&Opening::default(), Up::Archive),
         opening: Opening::default(),
+        shot: false,
+        moved: false,
         dragging: None,
         cursor: (0.0, 0.0),
         started: Instant::now(),
