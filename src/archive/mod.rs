@@ -20,10 +20,10 @@ mod manifest;
 mod parse;
 mod quantise;
 mod read;
-mod source;
 mod validate;
 mod writer;
 
+pub use crate::model::{MapSource, ModelSource, TermMaps, TermRef};
 pub use assemble::{Assembler, Status};
 pub use chunks::{AtlasPlace, GeometryChunk, TermChunk, ViewPlace};
 pub use decode::{Decoder, Event};
@@ -34,6 +34,5 @@ pub use inspect::{Inspection, TermBytes, inspect_bytes};
 pub use layout::{GroupLayout, Layout};
 pub use manifest::{CaptureSummary, DefaultView, Manifest, Quantisation};
 pub use read::{read_bytes, read_file, read_stream};
-pub use source::{MapSource, ModelSource, TermMaps, TermRef};
 pub use validate::{Outcome, Validation, validate, validate_bytes};
 pub use writer::{WriteInfo, write, write_source, write_to};

@@ -14,8 +14,8 @@
 //! surfaces) then take a few levels instead of spreading their noise over
 //! 256, which is what zstd spent the bytes on.
 
-use super::source::{TermMaps, TermRef};
 use crate::model::{ColourSpace, Geometry, disc_cells, texel_count, ycrcb_to_rgb};
+use crate::model::{TermMaps, TermRef};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -296,9 +296,9 @@ impl Floors {
 
 #[cfg(test)]
 mod tests {
-    use super::super::source::{MapSource, ModelSource};
     use super::*;
     use crate::model::{ElementMaps, Geometry, Model, Partition, Term};
+    use crate::model::{MapSource, ModelSource};
 
     /// Element 0's floors in luma, term 1 (triangle 0's patch, then the
     /// view map), as the writer finds them.

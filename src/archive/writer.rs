@@ -4,9 +4,9 @@
 use super::format::*;
 use super::layout::Layout;
 use super::quantise::{Floors, TermFloors, quantise};
-use super::source::{MapSource, ModelSource, TermMaps, TermRef};
 use super::{CaptureSummary, Manifest, Quantisation, Result};
 use crate::model::{Geometry, Model, Partition, texel_count};
+use crate::model::{MapSource, ModelSource, TermMaps, TermRef};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 

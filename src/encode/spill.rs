@@ -7,13 +7,12 @@
 
 use super::codebook;
 use super::{EncodeError, EncodeReport, Result};
-use crate::archive::{MapSource, TermMaps, TermRef};
-use crate::model::{ElementMaps, Geometry, Model, Term};
+use crate::model::{ElementMaps, Geometry, MapSource, Model, Term, TermMaps, TermRef};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 
 /// An encode whose maps are set aside: its report, and the maps for the
-/// writer ([`crate::archive::write_source`]).
+/// archive writer (`archive::write_source`).
 pub struct Streamed {
     /// How the encode went (no unfactored field: parts keep no samples).
     pub report: EncodeReport,
@@ -22,15 +21,6 @@ pub struct Streamed {
 }
 
 impl Streamed {
-    /// Writes the archive to `path` atomically.
-    pub fn write(
-        &self,
-        path: &std::path::Path,
-        info: &crate::archive::WriteInfo,
-    ) -> crate::archive::Result<Vec<crate::archive::TocEntry>> {
-        crate::archive::write_source(path, &self.maps, info)
-    }
-
     /// The model the maps make, read back whole (for tests and tools that
     /// need it in memory).
     pub fn into_model(self) -> Result<Model> {

@@ -16,6 +16,7 @@ mod colour;
 mod disc;
 mod lattice;
 mod light_field;
+mod source;
 
 pub use camera::{Camera, Distortion, reprojection_rms};
 pub use colour::{linear_to_srgb, rgb_to_ycrcb, srgb_to_linear, ycrcb_to_rgb};
@@ -24,3 +25,4 @@ pub use lattice::{texel_barycentrics, texel_count, texel_index, texel_taps};
 pub use light_field::{
     ColourSpace, Element, ElementMaps, Geometry, LightField, Model, Partition, Term, Truncated,
 };
+pub use source::{MapSource, ModelSource, TermMaps, TermRef};

@@ -1,10 +1,9 @@
-//! Where the writer reads the maps from: a model in memory, or an
-//! encode's maps one term at a time from wherever it set them aside, so
-//! that writing a large capture never holds every map at once (the
-//! chunks are term-major: term k of every element makes one term's
-//! chunks).
+//! Maps one term at a time: a model in memory, or an encode's maps from
+//! wherever it set them aside, so that the archive writer never needs
+//! every map at once (its chunks are term-major: term k of every element
+//! makes one term's chunks).
 
-use crate::model::{Geometry, Model};
+use super::{Geometry, Model};
 
 /// One element's term in one channel, as the writer reads it.
 #[derive(Debug, Clone, Copy)]
