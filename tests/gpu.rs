@@ -974,3 +974,67 @@ fn a_channel_that_skips_a_term_renders_on_the_gpu_as_on_the_cpu() {
     let d = both(&imgs[2], &plain[2]);
     assert!(d < 40.0, "the gap changes nothing at K = 2 ({d:.2} dB)");
 }
+
+/// `lfm render --orbit N`: N frames of a turn about the capture's up, the
+/// first from the training camera the manifest names (the same picture as
+/// rendering that camera), each turned from the last.
+#[test]
+fn render_orbit_turns_from_the_default_view() {
+    let dir = util::tmp();
+    let (cap, archive) = torus_archive(dir.path());
+    let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
+    let view = a.manifest().unwrap().default_view.clone().unwrap();
+    let capture = Capture::open(&cap).unwrap();
+    let cam = capture
+        .train
+        .iter()
+        .find(|c| c.name == view.camera)
+        .unwrap()
+        .clone();
+    let size = format!("{}x{}", cam.width, cam.height);
+    let out = dir.path().join("orbit");
+    let o = lfm_cmd(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--orbit",
+        "4",
+        "--size",
+        &size,
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frames: Vec<_> = (0..4)
+        .map(|i| {
+            image::open(out.join(format!("orbit-{i:03}.png")))
+                .unwrap()
+                .to_rgba8()
+        })
+        .collect();
+    // The first frame is the named camera's picture, by the CPU renderer.
+    let model = a.into_model().unwrap();
+    let g = &model.geometry;
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let terms = model.term_counts();
+    let cpu = lfm::render::GBuffer::new(g, &bvh, &cam).shade(
+        g,
+        &lfm::model::Truncated {
+            model: &model,
+            terms: &terms,
+        },
+    );
+    let gpu0: Vec<Option<[f32; 3]>> = frames[0]
+        .pixels()
+        .map(|p| {
+            (p[3] > 127)
+                .then(|| [0, 1, 2].map(|c| lfm::capture::srgb_to_linear(p[c] as f32 / 255.0)))
+        })
+        .collect();
+    let p = render_psnr(&gpu0, &cpu);
+    assert!(p >= 35.0, "orbit-000 against {}: {p:.2} dB", view.camera);
+    // Each frame turned: a different picture of the object.
+    for w in frames.windows(2) {
+        assert!(w[0] != w[1]);
+        assert!(w[1].pixels().filter(|p| p[3] > 127).count() > 100);
+    }
+}

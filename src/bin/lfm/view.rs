@@ -515,62 +515,17 @@ fn screenshot(gpu: &Gpu, texture: &wgpu::Texture, path: &std::path::Path) -> Res
         anyhow::bail!("this window's surface cannot be copied from");
     }
     let (w, h) = (texture.width(), texture.height());
-    let row = (w * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-    let device = &gpu.ctx.device;
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("lfm screenshot"),
-        size: row as u64 * h as u64,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut enc = device.create_command_encoder(&Default::default());
-    enc.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture,
-            mip_level: 0,
-            origin: wgpu::Origin3d::ZERO,
-            aspect: wgpu::TextureAspect::All,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(row),
-                rows_per_image: Some(h),
-            },
-        },
-        wgpu::Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: 1,
-        },
-    );
-    gpu.ctx.queue.submit([enc.finish()]);
-    let (tx, rx) = std::sync::mpsc::channel();
-    buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| anyhow::anyhow!("waiting for the frame: {e}"))?;
-    rx.recv()
-        .context("the readback was dropped")?
-        .map_err(|e| anyhow::anyhow!("mapping the readback: {e}"))?;
-    let data = buffer
-        .slice(..)
-        .get_mapped_range()
-        .map_err(|e| anyhow::anyhow!("reading the readback: {e}"))?;
+    let enc = gpu.ctx.device.create_command_encoder(&Default::default());
+    let data = lfm::render::gpu::read_texture(&gpu.ctx.device, &gpu.ctx.queue, enc, texture, 4)?;
     // The surface holds sRGB bytes already (drawn through an sRGB view).
     let bgra = matches!(
         texture.format().remove_srgb_suffix(),
         wgpu::TextureFormat::Bgra8Unorm
     );
     let mut rgba = Vec::with_capacity((w * h * 4) as usize);
-    for y in 0..h as usize {
-        for px in data[y * row as usize..][..w as usize * 4].chunks_exact(4) {
-            let (r, b) = if bgra { (px[2], px[0]) } else { (px[0], px[2]) };
-            rgba.extend_from_slice(&[r, px[1], b, 255]);
-        }
+    for px in data.chunks_exact(4) {
+        let (r, b) = if bgra { (px[2], px[0]) } else { (px[0], px[2]) };
+        rgba.extend_from_slice(&[r, px[1], b, 255]);
     }
     let png = lfm::png::write_png_rgba8(w, h, &rgba)?;
     lfm::fsio::write_atomic(path, &png)?;
