@@ -878,8 +878,22 @@ fn the_window_opens_the_teapot_upright_at_its_default_view() {
         ],
     );
     let log = lines_until(&rx, "screenshot:");
+    // The window's title shows the load (where xwininfo can read it).
+    let title = tool("xwininfo").map(|xwininfo| {
+        let o = std::process::Command::new(xwininfo)
+            .args(["-display", &x.display, "-root", "-tree"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    });
     let status = child.wait().unwrap();
     drop(x);
+    if let Some(tree) = title {
+        assert!(
+            tree.contains("lfm view teapot.lfm — term 1/1, "),
+            "no progress in the window's title: {tree}"
+        );
+    }
     assert!(status.success(), "lfm view exited with {status}; {log}");
     let shot = dir.path().join(format!("teapot-{}-k1.png", view.camera));
     let img = image::open(&shot)

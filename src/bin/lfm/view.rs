@@ -138,19 +138,8 @@ impl App {
         surface.configure(&ctx.device, &config);
         let renderer = Renderer::new(&ctx.device, view_format, Output::Display(BACKGROUND));
         let hud = Hud::new(&ctx.device, view_format);
-        let source =
-            lfm::client::loader::open(&self.args.archive, self.args.stream, self.args.rate)?;
-        let proxy = self.proxy.clone();
-        self.updates = Some(feed::spawn(
-            source,
-            None,
-            ctx.device.clone(),
-            ctx.device.limits(),
-            move || {
-                let _ = proxy.send_event(());
-            },
-        ));
         say!("lfm view: {} on {}", self.args.archive, ctx.describe());
+        self.updates = Some(Self::feed(&self.args, &self.proxy, &ctx)?);
         self.gpu = Some(Gpu {
             window,
             surface,
@@ -165,13 +154,87 @@ impl App {
         Ok(())
     }
 
+    /// The feed of `args.archive` onto `ctx`'s device, waking `proxy`.
+    fn feed(
+        args: &ViewArgs,
+        proxy: &EventLoopProxy<()>,
+        ctx: &Context,
+    ) -> Result<Receiver<Update>> {
+        let source = lfm::client::loader::open(&args.archive, args.stream, args.rate)?;
+        let proxy = proxy.clone();
+        Ok(feed::spawn(
+            source,
+            None,
+            ctx.device.clone(),
+            ctx.device.limits(),
+            move || {
+                let _ = proxy.send_event(());
+            },
+        ))
+    }
+
+    /// Opens `archive` in place of the one shown (a file dropped on the
+    /// window): the old feed is dropped, its thread stops at its next send.
+    fn open(&mut self, archive: String) {
+        let old = std::mem::replace(&mut self.args.archive, archive);
+        let Some(gpu) = self.gpu.as_ref() else {
+            return;
+        };
+        match Self::feed(&self.args, &self.proxy, &gpu.ctx) {
+            Ok(rx) => {
+                say!("lfm view: {}", self.args.archive);
+                self.updates = Some(rx);
+                let gpu = self.gpu.as_mut().expect("checked above");
+                gpu.model = None;
+                self.status = Status::default();
+                self.opening = Opening::default();
+                self.orbit = Orbit::open(&self.opening, Up::Archive);
+                self.moved = false;
+                self.started = Instant::now();
+                self.title();
+            }
+            Err(e) => {
+                self.status.error = Some(format!("{}: {e:#}", self.args.archive));
+                self.args.archive = old;
+            }
+        }
+    }
+
+    /// The window's title: the archive and how much of it has arrived.
+    fn title(&self) {
+        let Some(gpu) = self.gpu.as_ref() else {
+            return;
+        };
+        let s = &self.status;
+        let name = std::path::Path::new(&self.args.archive)
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or(&self.args.archive);
+        let progress = if s.error.is_some() {
+            " — error".to_string()
+        } else if s.declared_terms == 0 {
+            " — loading".to_string()
+        } else {
+            format!(
+                " — term {}/{}, {:.1} of {:.1} MB",
+                s.terms,
+                s.declared_terms,
+                s.bytes as f64 / 1e6,
+                s.total as f64 / 1e6
+            )
+        };
+        gpu.window.set_title(&format!("lfm view {name}{progress}"));
+    }
+
     /// Applies pending updates: everything but term uploads at once, and at
     /// most one term's copies (recorded into `encoder`) per frame.
     fn drain(&mut self, encoder: &mut wgpu::CommandEncoder) {
         let (Some(rx), Some(gpu)) = (self.updates.as_ref(), self.gpu.as_mut()) else {
             return;
         };
+        let mut changed = false;
         while let Ok(u) = rx.try_recv() {
+            changed = true;
             match u {
                 Update::Head { terms, bytes } => {
                     self.status.declared_terms = terms;
@@ -237,6 +300,9 @@ impl App {
                     self.status.done_at.get_or_insert_with(Instant::now);
                 }
             }
+        }
+        if changed {
+            self.title();
         }
     }
 
@@ -391,6 +457,14 @@ impl ApplicationHandler<()> for App {
         };
         match event {
             WindowEvent::CloseRequested => el.exit(),
+            // A file dropped on the window opens in its place (winit
+            // delivers files only: a dropped URL does nothing).
+            WindowEvent::DroppedFile(path) => {
+                self.open(path.display().to_string());
+                if let Some(g) = &self.gpu {
+                    g.window.request_redraw();
+                }
+            }
             WindowEvent::Resized(s) => {
                 gpu.config.width = s.width.max(1);
                 gpu.config.height = s.height.max(1);
