@@ -433,3 +433,56 @@ fn web_viewer_reports_a_corrupt_chunk_and_keeps_term_one() {
     assert_eq!(st["termsArrived"], 1, "{st}");
     compare_all(&out, &cams[..1], &[("kept", 1)], "after a corrupt term 2");
 }
+
+/// The page opens where `lfm render --orbit` does: at the archive's
+/// default view, about its up (`web/controls.js` against
+/// `src/bin/lfm/orbit.rs`, two implementations of the manifest's rule).
+#[test]
+fn web_viewer_opens_at_the_archives_default_view() {
+    let Some(driver) = browser() else { return };
+    let d = util::tmp();
+    let cap = util::simulate_into(
+        d.path(),
+        &util::torus_scene(r#""diffuse", "glossy""#, 96, 96, 24, 2),
+    );
+    let site = d.path().join("site");
+    std::fs::create_dir_all(&site).unwrap();
+    let archive = site.join("torus.lfm");
+    let o = util::lfm(&[
+        "encode",
+        cap.to_str().unwrap(),
+        "-o",
+        archive.to_str().unwrap(),
+        "--terms",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", util::text(&o));
+    let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
+    assert!(a.manifest().unwrap().default_view.is_some());
+    let native = d.path().join("native");
+    let o = util::lfm(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--orbit",
+        "1",
+        "--size",
+        "160x120",
+        "-o",
+        native.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", util::text(&o));
+    let s = serve(&site);
+    let out = d.path().join("page");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/?archive=torus&bg=000000&size=160x120", s.port),
+            "capture": [{"when": "done", "name": "opening"}],
+        }),
+    );
+    assert_eq!(r["points"]["done"]["error"], serde_json::Value::Null, "{r}");
+    let (p, n) = psnr_object(&out.join("opening.rgba"), &native.join("orbit-000.png"));
+    eprintln!("web opening view against lfm render --orbit: {p:.2} dB over {n} pixels");
+    assert!(p >= 35.0, "the page's opening view: {p:.2} dB");
+}
