@@ -112,13 +112,6 @@ fn gpu_matches_cpu_on_a_small_capture() {
     }
 }
 
-fn lfm_cmd(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_lfm"))
-        .args(args)
-        .output()
-        .expect("lfm runs")
-}
-
 /// A small simulated capture in `dir/out` and its 3-term archive `dir/torus.lfm`.
 fn torus_archive(dir: &Path) -> (PathBuf, PathBuf) {
     let cap = util::simulate_into(
@@ -126,7 +119,7 @@ fn torus_archive(dir: &Path) -> (PathBuf, PathBuf) {
         &util::torus_scene(r#""diffuse", "glossy", "shadows""#, 64, 56, 24, 3),
     );
     let archive = dir.join("torus.lfm");
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "encode",
         cap.to_str().unwrap(),
         "-o",
@@ -230,7 +223,7 @@ fn psnr_csv(path: &Path) -> Vec<(usize, f64)> {
 }
 
 fn eval_rows(archive: &Path, capture: &Path) -> Vec<(usize, f64)> {
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "eval",
         archive.to_str().unwrap(),
         capture.to_str().unwrap(),
@@ -260,7 +253,7 @@ fn lfm_render_psnr_csv_agrees_with_lfm_eval() {
     let dir = util::tmp();
     let (cap, archive) = torus_archive(dir.path());
     let out_dir = dir.path().join("render");
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "render",
         archive.to_str().unwrap(),
         "--cameras",
@@ -301,7 +294,7 @@ fn lfm_render_psnr_csv_agrees_with_lfm_eval() {
     }
     // --terms K writes NAME.png; --size rescales (and drops psnr.csv).
     let out2 = dir.path().join("render2");
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "render",
         archive.to_str().unwrap(),
         "--cameras",
@@ -329,7 +322,7 @@ fn lfm_render_psnr_csv_agrees_with_lfm_eval_on_the_demo() {
         return;
     };
     let tmp = util::tmp();
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "render",
         archive.to_str().unwrap(),
         "--cameras",
@@ -388,7 +381,7 @@ fn a_throttled_stream_refines_term_by_term_like_prefix_files() {
     let out_dir = dir.path().join("stream");
     // About two seconds for the whole archive, on a real socket.
     let rate = (bytes.len() / 2).max(1000).to_string();
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "render",
         &url,
         "--stream",
@@ -439,7 +432,7 @@ fn a_throttled_stream_refines_term_by_term_like_prefix_files() {
         let prefix = dir.path().join(format!("prefix-{k}.lfm"));
         std::fs::write(&prefix, &bytes[..end]).unwrap();
         let pdir = dir.path().join(format!("prefix-{k}"));
-        let out = lfm_cmd(&[
+        let out = util::lfm(&[
             "render",
             prefix.to_str().unwrap(),
             "--cameras",
@@ -566,7 +559,7 @@ fn faults_keep_the_good_terms_and_say_what_broke() {
     assert!(render_psnr(&imgs[1], &full[1]) >= 60.0);
     // And the CLI: term 1's renders written, exit non-zero, the chunk named.
     let out_dir = dir.path().join("flipped");
-    let out = lfm_cmd(&[
+    let out = util::lfm(&[
         "render",
         bad_path.to_str().unwrap(),
         "--cameras",
@@ -844,7 +837,7 @@ fn the_window_opens_the_teapot_upright_at_its_default_view() {
     };
     let dir = util::tmp();
     let archive = dir.path().join("teapot.lfm");
-    let o = util::lfm(&[
+    util::lfm_ok(&[
         "encode",
         cap_dir.to_str().unwrap(),
         "-o",
@@ -852,7 +845,6 @@ fn the_window_opens_the_teapot_upright_at_its_default_view() {
         "--terms",
         "1",
     ]);
-    assert!(o.status.success(), "{}", util::text(&o));
     let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
     let m = a.manifest().unwrap().clone();
     let up = m.up.expect("the manifest's up");
@@ -1007,7 +999,7 @@ fn render_orbit_turns_from_the_default_view() {
         .clone();
     let size = format!("{}x{}", cam.width, cam.height);
     let out = dir.path().join("orbit");
-    let o = lfm_cmd(&[
+    util::lfm_ok(&[
         "render",
         archive.to_str().unwrap(),
         "--orbit",
@@ -1017,7 +1009,6 @@ fn render_orbit_turns_from_the_default_view() {
         "-o",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let frames: Vec<_> = (0..4)
         .map(|i| {
             image::open(out.join(format!("orbit-{i:03}.png")))

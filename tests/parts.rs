@@ -2,7 +2,7 @@
 //! give the archive of the whole encode byte for byte; a merge refuses
 //! parts that are missing, damaged or from another encode, by name.
 
-use crate::util::{self, lfm, text};
+use crate::util::{self, lfm, lfm_ok, text};
 use std::path::Path;
 use std::process::Output;
 
@@ -40,12 +40,6 @@ fn ok_shard(cap: &Path, spec: &str, parts: &Path, flags: &[&str]) {
     assert!(o.status.success(), "shard {spec} {flags:?}: {}", text(&o));
 }
 
-fn ok(args: &[&str]) -> Output {
-    let o = lfm(args);
-    assert!(o.status.success(), "lfm {args:?}: {}", text(&o));
-    o
-}
-
 #[test]
 fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
     let dir = util::tmp();
@@ -54,14 +48,14 @@ fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
     // The brightness rule, so that the classes the merge decides matter.
     let flags = ["--terms", "2", "--terms-rule", "brightness"];
     let whole = d.join("whole.lfm");
-    ok(&[&["encode", &s(&cap), "-o", &s(&whole)], &flags[..]].concat());
+    lfm_ok(&[&["encode", &s(&cap), "-o", &s(&whole)], &flags[..]].concat());
     let parts = d.join("parts");
     for i in 0..4 {
         let shard = format!("{i}/4");
         ok_shard(&cap, &shard, &parts, &flags);
     }
     let merged = d.join("merged.lfm");
-    ok(&["merge", &s(&parts), "-o", &s(&merged)]);
+    lfm_ok(&["merge", &s(&parts), "-o", &s(&merged)]);
     assert_eq!(
         std::fs::read(&whole).unwrap(),
         std::fs::read(&merged).unwrap()
@@ -81,7 +75,7 @@ fn shards_merge_into_the_whole_encodes_archive_and_a_missing_one_is_named() {
     );
     assert!(!again.exists());
     ok_shard(&cap, "2/4", &parts, &flags);
-    ok(&["merge", &s(&parts), "-o", &s(&again)]);
+    lfm_ok(&["merge", &s(&parts), "-o", &s(&again)]);
     assert_eq!(
         std::fs::read(&whole).unwrap(),
         std::fs::read(&again).unwrap()
@@ -181,7 +175,7 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no size in {msg}"));
     let budget = need.to_string();
-    ok(&[
+    lfm_ok(&[
         "encode",
         &s(&root),
         "-o",
@@ -192,7 +186,7 @@ fn batches_give_the_whole_encodes_model_and_a_small_budget_is_refused_by_size() 
         &budget,
     ]);
     let whole = d.join("whole.lfm");
-    ok(&["encode", &s(&root), "-o", &s(&whole), "--terms", "2"]);
+    lfm_ok(&["encode", &s(&root), "-o", &s(&whole), "--terms", "2"]);
     assert_eq!(
         std::fs::read(&whole).unwrap(),
         std::fs::read(&bounded).unwrap()
@@ -205,9 +199,9 @@ fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
     let d = dir.path();
     let cap = capture(d);
     let whole = d.join("whole.lfm");
-    ok(&["encode", &s(&cap), "-o", &s(&whole), "--terms", "2"]);
+    lfm_ok(&["encode", &s(&cap), "-o", &s(&whole), "--terms", "2"]);
     let parts = d.join("parts");
-    ok(&[
+    lfm_ok(&[
         "encode",
         &s(&cap),
         "--survey",
@@ -222,7 +216,7 @@ fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
         ok_shard(&cap, &shard, &parts, &["--terms", "2"]);
     }
     let merged = d.join("merged.lfm");
-    ok(&["merge", &s(&parts), "-o", &s(&merged)]);
+    lfm_ok(&["merge", &s(&parts), "-o", &s(&merged)]);
     assert_eq!(
         std::fs::read(&whole).unwrap(),
         std::fs::read(&merged).unwrap()

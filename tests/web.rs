@@ -448,7 +448,7 @@ fn web_viewer_opens_at_the_archives_default_view() {
     let site = d.path().join("site");
     std::fs::create_dir_all(&site).unwrap();
     let archive = site.join("torus.lfm");
-    let o = util::lfm(&[
+    util::lfm_ok(&[
         "encode",
         cap.to_str().unwrap(),
         "-o",
@@ -456,11 +456,10 @@ fn web_viewer_opens_at_the_archives_default_view() {
         "--terms",
         "2",
     ]);
-    assert!(o.status.success(), "{}", util::text(&o));
     let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
     assert!(a.manifest().unwrap().default_view.is_some());
     let native = d.path().join("native");
-    let o = util::lfm(&[
+    util::lfm_ok(&[
         "render",
         archive.to_str().unwrap(),
         "--orbit",
@@ -470,7 +469,6 @@ fn web_viewer_opens_at_the_archives_default_view() {
         "-o",
         native.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", util::text(&o));
     let s = serve(&site);
     let out = d.path().join("page");
     let r = drive(

@@ -259,9 +259,10 @@ fn write_scanned<W: Write + Seek>(
     // Chunks are compressed in parallel a batch at a time (the head, then
     // each term's groups) and written in TOC order: the same bytes as one
     // at a time, with at most one term's chunks in memory.
-    // A term chunk is encoded (quantised) inside the parallel map as well.
+    // A term chunk is encoded (quantised) inside the parallel map as well:
+    // an entry without its bytes gets them from `raw(its index)`.
     let mut emit = |w: &mut W,
-                    batch: Vec<(u16, u16, u16)>,
+                    batch: Vec<(u16, u16, u16, Option<Vec<u8>>)>,
                     raw: &(dyn Fn(usize) -> Vec<u8> + Sync)|
      -> std::io::Result<()> {
         use rayon::prelude::*;
@@ -269,8 +270,8 @@ fn write_scanned<W: Write + Seek>(
         let packed: Vec<std::io::Result<Packed>> = batch
             .into_par_iter()
             .enumerate()
-            .map(|(i, (kind, term, group))| {
-                let raw = raw(i);
+            .map(|(i, (kind, term, group, bytes))| {
+                let raw = bytes.unwrap_or_else(|| raw(i));
                 let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
                 let raw_len = raw.len() as u64;
                 Ok(if stored.len() < raw.len() {
@@ -300,8 +301,10 @@ fn write_scanned<W: Write + Seek>(
     };
     let manifest = manifest(g, &scan.stored, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;
-    let mut head = vec![json, encode_geometry(g, &layout)];
-    let mut kinds = vec![(KIND_MANIFEST, 0, 0), (KIND_GEOMETRY, 0, 0)];
+    let mut head = vec![
+        (KIND_MANIFEST, 0, 0, Some(json)),
+        (KIND_GEOMETRY, 0, 0, Some(encode_geometry(g, &layout))),
+    ];
     if !coarse.is_empty() {
         let mut b = Vec::with_capacity(4 + 3 * coarse.len());
         b.extend_from_slice(&(coarse.len() as u32).to_le_bytes());
@@ -311,16 +314,14 @@ fn write_scanned<W: Write + Seek>(
                 b.push(q.round().clamp(0.0, 255.0) as u8);
             }
         }
-        head.push(b);
-        kinds.push((KIND_COARSE, 0, 0));
+        head.push((KIND_COARSE, 0, 0, Some(b)));
     }
-    emit(w, kinds, &|i| head[i].clone())?;
-    drop(head);
+    emit(w, head, &|_| Vec::new())?;
     for k in 0..terms {
         src.with_term(k, &mut |maps| {
             let tf = scan.floors.term(g, maps);
             let batch = (0..groups)
-                .map(|grp| (KIND_TERM, (k + 1) as u16, grp as u16))
+                .map(|grp| (KIND_TERM, (k + 1) as u16, grp as u16, None))
                 .collect();
             emit(w, batch, &|grp| {
                 encode_term(g, maps, &scan.stored, &layout, &scan.floors, &tf, k, grp)

@@ -12,6 +12,8 @@ pub struct Orientation {
     pub up: DVec3,
     /// Index of the opening camera in `Capture::train`.
     pub camera: usize,
+    /// The mesh's bounding-box centre, which the views turn about.
+    pub centre: DVec3,
 }
 
 /// Cameras whose mean direction from the object is at least this long sit
@@ -46,12 +48,11 @@ pub fn orientation(capture: &Capture) -> Option<Orientation> {
         .map(|c| (c.center() - centre).normalize_or_zero())
         .collect();
     let mean = dirs.iter().copied().sum::<DVec3>() / dirs.len() as f64;
-    let score: Box<dyn Fn(DVec3) -> f64> = if mean.length() >= ONE_SIDED {
-        let m = mean.normalize();
-        Box::new(move |d| d.dot(m))
-    } else {
-        let want = OPENING_ELEVATION_DEG.to_radians();
-        Box::new(move |d| -(d.dot(up).clamp(-1.0, 1.0).asin() - want).abs())
+    let one_side = (mean.length() >= ONE_SIDED).then(|| mean.normalize());
+    let want = OPENING_ELEVATION_DEG.to_radians();
+    let score = |d: DVec3| match one_side {
+        Some(m) => d.dot(m),
+        None => -(d.dot(up).clamp(-1.0, 1.0).asin() - want).abs(),
     };
     // The first camera of the best score: the same one on every run.
     let mut best = (0, f64::NEG_INFINITY);
@@ -61,5 +62,9 @@ pub fn orientation(capture: &Capture) -> Option<Orientation> {
             best = (i, s);
         }
     }
-    Some(Orientation { up, camera: best.0 })
+    Some(Orientation {
+        up,
+        camera: best.0,
+        centre,
+    })
 }

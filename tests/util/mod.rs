@@ -12,6 +12,13 @@ pub fn lfm(args: &[&str]) -> std::process::Output {
         .expect("run lfm")
 }
 
+/// [`lfm`], which must succeed.
+pub fn lfm_ok(args: &[&str]) -> std::process::Output {
+    let o = lfm(args);
+    assert!(o.status.success(), "lfm {args:?}: {}", text(&o));
+    o
+}
+
 /// A run's stdout and stderr, for messages and assertions.
 pub fn text(o: &std::process::Output) -> String {
     format!(

@@ -624,11 +624,9 @@ fn write_archive(
             .map(|c| c.width as u64 * c.height as u64 * 3)
             .sum(),
         up: orientation.as_ref().map(|o| o.up.as_vec3().to_array()),
-        default_view: orientation.as_ref().map(|o| {
-            let b = capture.mesh.bounds();
-            let centre = 0.5 * (b.min.as_dvec3() + b.max.as_dvec3());
-            lfm::archive::DefaultView::of(&capture.train[o.camera], centre)
-        }),
+        default_view: orientation
+            .as_ref()
+            .map(|o| lfm::archive::DefaultView::of(&capture.train[o.camera], o.centre)),
     };
     let toc = lfm::archive::write_source(out, maps, &info)?;
     let bytes = toc.last().map(|e| e.end()).unwrap_or(0);
