@@ -83,21 +83,17 @@ fn assert_json_error(r: &Reply, status: StatusCode, root: &Path) {
 #[tokio::test]
 async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
     let (_d, root) = folder();
-    // Every file the page imports, byte for byte what web/ holds, as JavaScript.
+    // Every module in web/ (the page's and the element's), byte for byte
+    // what web/ holds, as JavaScript; and the example page.
     let web = Path::new(env!("CARGO_MANIFEST_DIR")).join("web");
-    for f in [
-        "main.js",
-        "archive.js",
-        "controls.js",
-        "decoder.js",
-        "model.js",
-        "renderer.js",
-        "routes.js",
-        "session.js",
-        "source.js",
-        "worker.js",
-        "vendor/zstd/fzstd.js",
-    ] {
+    let mut files: Vec<String> = std::fs::read_dir(&web)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|f| f.ends_with(".js"))
+        .collect();
+    assert!(files.len() >= 14, "{files:?}");
+    files.push("vendor/zstd/fzstd.js".into());
+    for f in &files {
         let r = get(&root, &format!("/{f}"), &[]).await;
         assert_eq!(r.status, StatusCode::OK, "{f}");
         assert!(
@@ -106,7 +102,11 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
         );
         assert_eq!(r.body, std::fs::read(web.join(f)).unwrap(), "{f}");
     }
-    for f in ["/nope.js", "/vendor/zstd/nope", "/node_modules"] {
+    let r = get(&root, "/examples/embed.html", &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert!(r.header("content-type").starts_with("text/html"));
+    assert_eq!(r.body, std::fs::read(web.join("examples/embed.html")).unwrap());
+    for f in ["/nope.js", "/vendor/zstd/nope", "/node_modules", "/examples/nope.html"] {
         assert_json_error(&get(&root, f, &[]).await, StatusCode::NOT_FOUND, &root);
     }
     // A page on another origin reads a range and sees the validators.

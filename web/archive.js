@@ -25,13 +25,38 @@ export function invalidateHead(key) {
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
+/**
+ * Whether the load may go on past the head: an embedded viewer scrolled out
+ * of view closes its gate, and the loader waits there (after the piece in
+ * flight) until it opens again.
+ */
+export class Gate {
+  constructor(open = true) {
+    this.open = open;
+    this.waiters = [];
+  }
+  set(open) {
+    this.open = open;
+    if (open) for (const w of this.waiters.splice(0)) w();
+  }
+  wait(signal) {
+    if (this.open) return Promise.resolve();
+    return new Promise((resolve, reject) => {
+      this.waiters.push(resolve);
+      signal?.addEventListener('abort', () => reject(new DOMException('stopped', 'AbortError')), { once: true });
+    });
+  }
+}
+
 export class Loader {
   /**
    * `source`: a byte source (source.js). `stream`: optional URL of
    * lfm-serve's stream route for the same archive. `on`: callbacks
    * { header(h, toc), chunk(entry, stored), progress(bytes, total), note(text) }.
+   * `gate`: optional Gate; the head is read regardless, the rest while it is open.
    */
-  constructor(source, { stream = null, on = {}, terms = Infinity } = {}) {
+  constructor(source, { stream = null, on = {}, terms = Infinity, gate = null } = {}) {
+    this.gate = gate;
     this.source = source;
     this.streamUrl = stream;
     this.on = on;
@@ -86,7 +111,10 @@ export class Loader {
       this.feed(head.bytes);
     }
     try {
-      if (this.streamUrl && !this.decoder.header) await this.runStream();
+      if (this.streamUrl && !this.decoder.header) {
+        await this.gate?.wait(this.abort.signal);
+        await this.runStream();
+      }
       await this.runRanges();
     } catch (err) {
       if (err instanceof EtagMismatch && !this.restarted) {
@@ -112,6 +140,12 @@ export class Loader {
     heads.set(key, { etag, bytes: this.headBytes.subarray(0, manifest.end) });
   }
 
+  /** Whether the head (header, TOC, manifest) has been read. */
+  pastHead() {
+    const d = this.decoder;
+    return !!d.toc && d.next > 0;
+  }
+
   async runRanges() {
     let failures = 0;
     for (;;) {
@@ -122,6 +156,10 @@ export class Loader {
       this.decoder.dropPartial();
       const start = this.decoder.resumeAt;
       if (end <= start) return;
+      if (this.pastHead() && this.gate && !this.gate.open) {
+        await this.gate.wait(this.abort.signal);
+        continue;
+      }
       let got;
       try {
         got = await this.source.getBytes(start, end - start, this.abort.signal);
@@ -183,6 +221,12 @@ export class Loader {
           this.headBytes = all;
           this.rememberHead(etag);
           head = null;
+        }
+        if (this.gate && !this.gate.open && this.pastHead()) {
+          // Out of view: the rest by ranges once back in view.
+          reader.cancel().catch(() => {});
+          this.on.note?.(`paused at byte ${this.decoder.resumeAt} (out of view)`);
+          break;
         }
       }
     } catch (err) {

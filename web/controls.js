@@ -3,6 +3,8 @@
 // direction, or, for an archive that says neither, at a fixed view of the
 // bounding sphere with +Y up. Drag (mouse, one finger) orbits, wheel or
 // pinch zooms, R resets, U cycles the up axis (the archive's, +Y, +Z).
+// An embedding page may name the up axis and the opening orbit instead
+// (`<lfm-viewer up camera-orbit>`) and turn the model slowly (auto-rotate).
 
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
@@ -28,28 +30,85 @@ const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 const unit = (v) => (Array.isArray(v) && v.length === 3 && v.every(Number.isFinite) && Math.hypot(...v) > 1e-6 ? norm(v) : null);
 const AXES = ['archive', 'y', 'z'];
 
+/**
+ * `camera-orbit`: "θ φ r" as model-viewer writes it — θ the azimuth about up
+ * counted from the opening view's, φ the polar angle from up (90deg: level),
+ * r a distance or a percentage of the opening's; any of them `auto`. Angles
+ * in deg or rad (bare numbers are degrees). Returns { yaw, polar, distance,
+ * distanceScale } with nulls for auto, or null when it cannot be read.
+ */
+export function parseOrbit(text) {
+  if (!text) return null;
+  const parts = String(text).trim().split(/\s+/);
+  if (parts.length > 3) return null;
+  const angle = (p) => {
+    if (p === undefined || p === 'auto') return null;
+    const m = /^(-?[\d.]+(?:e-?\d+)?)(deg|rad)?$/.exec(p);
+    if (!m) return NaN;
+    const v = Number(m[1]);
+    return m[2] === 'rad' ? v : (v * Math.PI) / 180;
+  };
+  const out = { yaw: angle(parts[0]), polar: angle(parts[1]), distance: null, distanceScale: null };
+  const r = parts[2];
+  if (r !== undefined && r !== 'auto') {
+    const m = /^([\d.]+(?:e-?\d+)?)(%|m)?$/.exec(r);
+    if (!m) return null;
+    if (m[2] === '%') out.distanceScale = Number(m[1]) / 100;
+    else out.distance = Number(m[1]);
+  }
+  if (Number.isNaN(out.yaw) || Number.isNaN(out.polar)) return null;
+  return out;
+}
+
+/** `up`: "x y z" (normalised) or an axis name (x, y, z, -x, +y, …); null when it cannot be read. */
+export function parseUp(text) {
+  if (!text) return null;
+  const t = String(text).trim().toLowerCase();
+  const axis = /^([+-]?)([xyz])$/.exec(t);
+  if (axis) {
+    const v = [0, 0, 0];
+    v['xyz'.indexOf(axis[2])] = axis[1] === '-' ? -1 : 1;
+    return v;
+  }
+  const v = t.split(/[\s,]+/).map(Number);
+  return unit(v);
+}
+
 export class Orbit {
-  constructor(element, onChange) {
+  /**
+   * `keys`: where the R and U keys are heard (the page: window); `up`, a
+   * unit vector, and `orbit` (parseOrbit's) override the archive's opening;
+   * `autoRotate`: radians per second about up, paused while the user drags;
+   * `wheel(event)`: whether a wheel event zooms (an embedded viewer leaves
+   * the page's scrolling alone unless focused or with ctrl).
+   */
+  constructor(element, onChange, { keys = window, up = null, orbit = null, autoRotate = 0, wheel = () => true } = {}) {
     this.onChange = onChange;
     this.axis = 'archive';
+    this.override = { up, orbit };
+    this.autoRotate = autoRotate;
+    this.lastTouch = -Infinity;
+    this.lastSpin = null;
     this.opening = { up: null, view: null, bounds: { centre: [0, 0, 0], radius: 1 } };
     this.open();
     const pointers = new Map();
     let pinch = null;
     element.addEventListener('pointerdown', (e) => {
+      this.lastTouch = performance.now();
       element.setPointerCapture(e.pointerId);
       pointers.set(e.pointerId, [e.clientX, e.clientY]);
     });
-    const up = (e) => {
+    const release = (e) => {
       pointers.delete(e.pointerId);
       pinch = null;
     };
-    element.addEventListener('pointerup', up);
-    element.addEventListener('pointercancel', up);
+    element.addEventListener('pointerup', release);
+    element.addEventListener('pointercancel', release);
     element.addEventListener('pointermove', (e) => {
       const last = pointers.get(e.pointerId);
       if (!last) return;
       pointers.set(e.pointerId, [e.clientX, e.clientY]);
+      this.lastTouch = performance.now();
       if (pointers.size === 1) {
         this.yaw -= (e.clientX - last[0]) * 0.008;
         this.pitch = Math.max(-1.5, Math.min(1.5, this.pitch + (e.clientY - last[1]) * 0.008));
@@ -62,6 +121,7 @@ export class Orbit {
       this.onChange();
     });
     element.addEventListener('wheel', (e) => {
+      if (!wheel(e)) return;
       e.preventDefault();
       this.zoom(Math.exp(e.deltaY * 0.001));
       this.onChange();
@@ -72,8 +132,21 @@ export class Orbit {
       else return;
       this.onChange();
     };
-    window.addEventListener('keydown', this.keys);
+    this.keyTarget = keys;
+    keys.addEventListener('keydown', this.keys);
     element.style.touchAction = 'none';
+  }
+  detach() {
+    this.keyTarget.removeEventListener('keydown', this.keys);
+  }
+  /** Auto-rotation's step at `now` (ms); true when the view moved. */
+  spin(now) {
+    const last = this.lastSpin;
+    this.lastSpin = now;
+    // Still for three seconds after the user's last drag, as model-viewer.
+    if (!this.autoRotate || last === null || now - this.lastTouch < 3000) return false;
+    this.yaw += (this.autoRotate * Math.min(now - last, 100)) / 1000;
+    return true;
   }
   /** The manifest's word: `up` (a unit vector) and `default_view`. */
   setManifest(manifest) {
@@ -89,7 +162,8 @@ export class Orbit {
   open(axis = this.axis) {
     this.axis = axis;
     const { up: archiveUp, view, bounds } = this.opening;
-    const up = axis === 'y' ? [0, 1, 0] : axis === 'z' ? [0, 0, 1] : archiveUp ?? unit(view?.up) ?? [0, 1, 0];
+    const chosen = this.override.up;
+    const up = axis === 'y' ? [0, 1, 0] : axis === 'z' ? [0, 0, 1] : chosen ?? archiveUp ?? unit(view?.up) ?? [0, 1, 0];
     // The frame about `up`: `a` as near the view's side as it can be.
     const side = Math.abs(up[2]) < 0.9 ? [0, 0, 1] : [0, -1, 0];
     const s = dot(side, up);
@@ -117,6 +191,14 @@ export class Orbit {
         const fov = (view.fov_deg * Math.PI) / 180;
         if (fov > 0 && fov < Math.PI) this.fov = fov;
       }
+    }
+    const o = this.override.orbit;
+    if (o) {
+      if (o.yaw !== null) this.yaw += o.yaw;
+      if (o.polar !== null) this.pitch = Math.max(-1.5, Math.min(1.5, Math.PI / 2 - o.polar));
+      if (o.distance !== null) this.distance = o.distance;
+      else if (o.distanceScale !== null) this.distance *= o.distanceScale;
+      this.zoom(1);
     }
   }
   zoom(f) {

@@ -364,6 +364,14 @@ export class Renderer {
     gl.bindVertexArray(null);
   }
 
+  /** Gives the GPU objects and the context back (an element taken off the page). */
+  destroy() {
+    this.clear();
+    this.gl.deleteProgram(this.prog);
+    // Browsers hold a few WebGL contexts per page; drop this one now.
+    this.gl.getExtension('WEBGL_lose_context')?.loseContext();
+  }
+
   /** The canvas as RGBA rows, top row first (for tests and screenshots). */
   pixels() {
     const gl = this.gl;

@@ -16,3 +16,26 @@ export const ROUTES = {
 export function route(kind, name = '') {
   return ROUTES[kind].slice(1).replace('{name}', encodeURIComponent(name));
 }
+
+/**
+ * An archive URL as the viewer reads it: { file, stream }. lfm-serve's
+ * stream route (any prefix, any query) is read as a stream, and resumed by
+ * ranges of the same archive's file route; anything else by ranges.
+ */
+export function archiveSources(src, base) {
+  const url = new URL(src, base);
+  const [before, after] = ROUTES.stream.split('{name}');
+  const path = url.pathname;
+  const at = path.lastIndexOf(before);
+  if (at >= 0 && path.endsWith(after) && path.length > at + before.length + after.length) {
+    const name = path.slice(at + before.length, path.length - after.length);
+    if (!name.includes('/')) {
+      const file = new URL(url.href);
+      file.pathname = path.slice(0, at) + ROUTES.file.replace('{name}', name);
+      file.search = '';
+      file.hash = '';
+      return { file: file.href, stream: url.href };
+    }
+  }
+  return { file: url.href, stream: null };
+}

@@ -1,33 +1,39 @@
 // Decoding off the page's thread: chunks in (stored bytes, transferred),
-// messages out (layer data transferred). One session at a time; `begin`
-// starts another (a restart from the head drops the old one).
+// messages out (layer data transferred). A worker of the pool (pool.js)
+// decodes for several viewers, each a session named by `id`; `begin`
+// (re)starts a session (a restart from the head drops the old one), `end`
+// drops it. Each session's chunks are decoded in order, one at a time.
 
 import { DecodeSession, transferables } from './session.js';
 
-let session = null;
-let queue = Promise.resolve();
-let generation = 0;
+const sessions = new Map(); // id → { session, generation, queue }
 
 self.onmessage = (ev) => {
   const msg = ev.data;
+  const id = msg.id ?? 0;
   if (msg.type === 'begin') {
-    generation = msg.generation;
-    session = new DecodeSession(msg.header, msg.limits);
+    sessions.set(id, { session: new DecodeSession(msg.header, msg.limits), generation: msg.generation, queue: Promise.resolve() });
+    return;
+  }
+  if (msg.type === 'end') {
+    sessions.delete(id);
     return;
   }
   if (msg.type !== 'chunk') return;
+  const s = sessions.get(id);
+  if (!s || s.generation !== msg.generation) return;
   const gen = msg.generation;
-  // In order, one chunk at a time.
-  queue = queue.then(async () => {
-    if (gen !== generation || !session) return;
+  s.queue = s.queue.then(async () => {
+    if (sessions.get(id) !== s || !s.session) return;
     try {
-      for (const out of await session.chunk(msg.entry, msg.stored)) {
+      for (const out of await s.session.chunk(msg.entry, msg.stored)) {
         out.generation = gen;
+        out.id = id;
         self.postMessage(out, transferables(out));
       }
     } catch (err) {
-      session = null;
-      self.postMessage({ type: 'error', generation: gen, message: err && err.message ? err.message : String(err), where: err && err.where });
+      s.session = null;
+      self.postMessage({ type: 'error', id, generation: gen, message: err && err.message ? err.message : String(err), where: err && err.where });
     }
   });
 };

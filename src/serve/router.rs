@@ -102,6 +102,7 @@ fn dispatch(dir: &Path, config: &Config) -> Result<Dispatch, ServeError> {
         .route("/", get(web::index))
         .route("/{file}", get(web::file))
         .route("/vendor/zstd/{file}", get(web::vendored))
+        .route("/examples/{file}", get(web::example))
         .route(routes::HEALTH, get(healthz))
         .route(routes::LIST, get(list))
         .route(routes::pattern::MANIFEST, get(manifest))

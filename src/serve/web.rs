@@ -18,6 +18,10 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("main.js", JS, include_str!("../../web/main.js")),
     ("archive.js", JS, include_str!("../../web/archive.js")),
     ("controls.js", JS, include_str!("../../web/controls.js")),
+    ("hud.js", JS, include_str!("../../web/hud.js")),
+    ("lfm-viewer.js", JS, include_str!("../../web/lfm-viewer.js")),
+    ("pool.js", JS, include_str!("../../web/pool.js")),
+    ("viewer.js", JS, include_str!("../../web/viewer.js")),
     ("decoder.js", JS, include_str!("../../web/decoder.js")),
     ("model.js", JS, include_str!("../../web/model.js")),
     ("renderer.js", JS, include_str!("../../web/renderer.js")),
@@ -25,6 +29,11 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("session.js", JS, include_str!("../../web/session.js")),
     ("source.js", JS, include_str!("../../web/source.js")),
     ("worker.js", JS, include_str!("../../web/worker.js")),
+    (
+        "examples/embed.html",
+        "text/html; charset=utf-8",
+        include_str!("../../web/examples/embed.html"),
+    ),
     (
         "vendor/zstd/fzstd.js",
         JS,
@@ -61,6 +70,10 @@ pub(super) async fn index() -> Result<Response, ApiError> {
 
 pub(super) async fn file(UrlPath(file): UrlPath<String>) -> Result<Response, ApiError> {
     asset(&file)
+}
+
+pub(super) async fn example(UrlPath(file): UrlPath<String>) -> Result<Response, ApiError> {
+    asset(&format!("examples/{file}"))
 }
 
 pub(super) async fn vendored(UrlPath(file): UrlPath<String>) -> Result<Response, ApiError> {
