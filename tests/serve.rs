@@ -105,8 +105,16 @@ async fn the_web_viewer_is_served_beside_the_archives_with_cors() {
     let r = get(&root, "/examples/embed.html", &[]).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(r.header("content-type").starts_with("text/html"));
-    assert_eq!(r.body, std::fs::read(web.join("examples/embed.html")).unwrap());
-    for f in ["/nope.js", "/vendor/zstd/nope", "/node_modules", "/examples/nope.html"] {
+    assert_eq!(
+        r.body,
+        std::fs::read(web.join("examples/embed.html")).unwrap()
+    );
+    for f in [
+        "/nope.js",
+        "/vendor/zstd/nope",
+        "/node_modules",
+        "/examples/nope.html",
+    ] {
         assert_json_error(&get(&root, f, &[]).await, StatusCode::NOT_FOUND, &root);
     }
     // A page on another origin reads a range and sees the validators.

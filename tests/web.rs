@@ -484,3 +484,147 @@ fn web_viewer_opens_at_the_archives_default_view() {
     eprintln!("web opening view against lfm render --orbit: {p:.2} dB over {n} pixels");
     assert!(p >= 35.0, "the page's opening view: {p:.2} dB");
 }
+
+/// A folder for lfm-serve with the demo archive under each of `names`.
+fn served_copies(dir: &Path, archive: &Path, names: &[&str]) -> PathBuf {
+    let site = dir.join("served");
+    std::fs::create_dir_all(&site).unwrap();
+    for n in names {
+        std::fs::copy(archive, site.join(format!("{n}.lfm"))).unwrap();
+    }
+    site
+}
+
+/// `web/examples/embed.html`: two `<lfm-viewer>` elements in a text column,
+/// one reading by ranges, one by lfm-serve's stream route. Both reach their
+/// last term, each matches `lfm render` from the same cameras, and they
+/// decode in one shared worker pool.
+#[test]
+fn two_embedded_viewers_on_one_page_both_match_the_native_renderer() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let cams = native_renders(&archive, d.path());
+    let s = serve(&served_copies(d.path(), &archive, &["demo", "other"]));
+    let out = d.path().join("embed");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!(
+                "http://127.0.0.1:{}/examples/embed.html?src=../archives/demo.lfm&src=../api/archives/other/stream",
+                s.port
+            ),
+            // Tall enough that both are in view.
+            "viewport": {"width": 800, "height": 2400},
+            "targets": ["#first", "#second"],
+            "attrs": [["#first", "background", "black"], ["#second", "background", "#000"]],
+            "cameras": cameras_spec(&cams[..1]),
+            "capture": [
+                {"when": "done", "terms": 1, "name": "k1"},
+                {"when": "done", "terms": 4, "name": "k4"},
+            ],
+        }),
+    );
+    let done = &r["points"]["done"];
+    for id in ["first", "second"] {
+        let st = &done["elements"][id];
+        assert_eq!(st["phase"], "loaded", "{id}: {st}");
+        assert_eq!(st["termsArrived"], 4, "{id}: {st}");
+        assert_eq!(st["error"], serde_json::Value::Null, "{id}: {st}");
+    }
+    let pool = &done["pool"];
+    eprintln!("embedded viewers' decoder pool: {pool}");
+    assert_eq!(pool["sessions"], 2, "{pool}");
+    assert!(
+        pool["workers"].as_u64().unwrap() <= pool["size"].as_u64().unwrap(),
+        "{pool}"
+    );
+    let urls: Vec<&str> = r["requests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|q| q["url"].as_str())
+        .collect();
+    assert!(
+        urls.iter()
+            .any(|u| u.ends_with("/api/archives/other/stream")),
+        "the second element did not use the stream route: {urls:?}"
+    );
+    for id in ["first", "second"] {
+        for (cap, k) in [("k1", 1), ("k4", 4)] {
+            let c = &cams[0].0;
+            let (p, n) = psnr_object(
+                &out.join(format!("{id}-{}-{cap}.rgba", c.name)),
+                &cams[0].1.join(format!("{}-k{k}.png", c.name)),
+            );
+            eprintln!(
+                "<lfm-viewer id={id}>: {} K={k}: {p:.2} dB over {n} pixels",
+                c.name
+            );
+            assert!(p >= 35.0, "{id}: {} K={k}: {p:.2} dB < 35 dB", c.name);
+        }
+    }
+}
+
+/// An element far below the fold reads its archive's head and nothing else
+/// while the page's reader is elsewhere, and loads in full once scrolled to.
+#[test]
+fn an_embedded_viewer_out_of_view_fetches_only_the_head() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let s = serve(&served_copies(d.path(), &archive, &["near", "far"]));
+    let out = d.path().join("far");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!(
+                "http://127.0.0.1:{}/examples/embed.html?src=../archives/near.lfm&src=../archives/far.lfm",
+                s.port
+            ),
+            // Short: the second figure is well over a viewport below.
+            "viewport": {"width": 800, "height": 400},
+            "targets": ["#first"],
+            "capture": [],
+            "screenshot": [{"when": "done", "name": "near"}],
+            "hold_ms": 2000,
+            "then": "#second",
+        }),
+    );
+    let far = format!("http://127.0.0.1:{}/archives/far.lfm", s.port);
+    let far_requests = |upto: usize| -> Vec<(String, Option<String>)> {
+        r["requests"].as_array().unwrap()[..upto]
+            .iter()
+            .filter(|q| q["url"].as_str().unwrap().starts_with(&far))
+            .map(|q| {
+                (
+                    q["url"].as_str().unwrap().to_owned(),
+                    q["range"].as_str().map(str::to_owned),
+                )
+            })
+            .collect()
+    };
+    let held = r["heldRequests"].as_u64().unwrap() as usize;
+    let before = far_requests(held);
+    let st = &r["held"]["elements"]["second"];
+    eprintln!(
+        "out of view: {} bytes, {} terms, requests {before:?}",
+        st["bytes"], st["termsArrived"]
+    );
+    assert_eq!(r["held"]["elements"]["first"]["phase"], "loaded", "{r}");
+    assert!(!before.is_empty(), "the far element did not read its head");
+    for (url, range) in &before {
+        let range = range
+            .as_deref()
+            .unwrap_or_else(|| panic!("{url} without a range"));
+        let end: u64 = range.rsplit('-').next().unwrap().parse().unwrap();
+        assert!(end < 16384, "out of view, {url} read {range}");
+    }
+    assert!(st["bytes"].as_u64().unwrap() <= 16384, "{st}");
+    assert_eq!(st["termsArrived"], 0, "{st}");
+    let after = &r["then"]["elements"]["second"];
+    assert_eq!(after["phase"], "loaded", "{after}");
+    assert_eq!(after["termsArrived"], 4, "{after}");
+}

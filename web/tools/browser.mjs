@@ -9,7 +9,8 @@
 // targets (optional: CSS selectors of <lfm-viewer> elements to wait on and
 // capture instead of the page's window.lfm; captures are then named
 // TARGET-CAMERA-NAME with the selector's id), hold_ms (a pause after the
-// last point, to see what an out-of-view element does), then (a selector:
+// last point, to see what an out-of-view element does), attrs ([selector,
+// name, value] set on elements once the page is up), then (a selector:
 // scrolled into view after that, and waited on until done) }.
 // `when` is "term1" (the first term on screen), "done" (every term on
 // screen), or "error" (the page reports one). For each capture it writes
@@ -66,6 +67,7 @@ try {
   const cameras = spec.cameras && spec.cameras.length ? spec.cameras : [null];
   // In the page: the viewer a selector names (null: the page's own).
   await page.evaluate(() => { window.__viewerOf = (t) => (t ? document.querySelector(t) : window.lfm); });
+  await page.evaluate((list) => list.forEach(([sel, name, value]) => document.querySelector(sel).setAttribute(name, value)), spec.attrs || []);
   if (cameras[0]) await page.evaluate(([c, ts]) => ts.forEach((t) => window.__viewerOf(t).setCamera(c)), [cameras[0].camera, targets]);
   const when = {
     term1: (ts) => ts.every((t) => { const s = window.__viewerOf(t).state(); return s.termsShown >= 1 || !!s.error; }),
