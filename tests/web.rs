@@ -628,3 +628,67 @@ fn an_embedded_viewer_out_of_view_fetches_only_the_head() {
     assert_eq!(after["phase"], "loaded", "{after}");
     assert_eq!(after["termsArrived"], 4, "{after}");
 }
+
+/// Chroma in every term (NMF's R, G, B) and no shared chroma view maps:
+/// the page's chroma textures grow as the terms arrive (layers copied into
+/// bigger arrays), and every term count still matches `lfm render`.
+#[test]
+fn web_viewer_grows_its_chroma_textures_and_still_matches() {
+    let Some(driver) = browser() else { return };
+    let d = util::tmp();
+    let cap = util::simulate_into(
+        d.path(),
+        &util::torus_scene(r#""diffuse", "glossy""#, 96, 96, 24, 2),
+    );
+    let site = d.path().join("site");
+    std::fs::create_dir_all(&site).unwrap();
+    let archive = site.join("nmf.lfm");
+    util::lfm_ok(&[
+        "encode",
+        cap.to_str().unwrap(),
+        "-o",
+        archive.to_str().unwrap(),
+        "--factor",
+        "nmf",
+        "--terms",
+        "3",
+    ]);
+    let cams = lfm::capture::nerf::read_file(&cap.join("transforms_test.json")).unwrap();
+    let cams: Vec<Camera> = cams.into_iter().take(1).collect();
+    let json = d.path().join("cameras.json");
+    std::fs::write(&json, lfm::capture::nerf::to_json(&cams, d.path())).unwrap();
+    let native = d.path().join("native");
+    util::lfm_ok(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--cameras",
+        json.to_str().unwrap(),
+        "-o",
+        native.to_str().unwrap(),
+        "--every-term",
+    ]);
+    let cams: Vec<(Camera, PathBuf)> = cams.into_iter().map(|c| (c, native.clone())).collect();
+    let s = serve(&site);
+    let out = d.path().join("page");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/?archive=nmf&bg=000000", s.port),
+            "cameras": cameras_spec(&cams),
+            "capture": [
+                {"when": "done", "terms": 1, "name": "k1"},
+                {"when": "done", "terms": 2, "name": "k2"},
+                {"when": "done", "terms": 3, "name": "k3"},
+            ],
+        }),
+    );
+    let st = &r["points"]["done"];
+    assert_eq!(st["error"], serde_json::Value::Null, "{r}");
+    let total = std::fs::metadata(&archive).unwrap().len();
+    eprintln!(
+        "NMF archive {total} B: GPU {} B, per term {}",
+        st["gpuBytes"], st["gpuTermBytes"]
+    );
+    compare_all(&out, &cams, &[("k1", 1), ("k2", 2), ("k3", 3)], "NMF");
+}

@@ -46,7 +46,8 @@ export class Hud {
     e.bar.style.width = `${(100 * frac).toFixed(1)}%`;
     e.bytes.textContent = `${fmtBytes(s.bytes)} of ${fmtBytes(s.total)}`;
     e.terms.textContent = `terms ${s.termsShown} shown · ${s.termsArrived} of ${s.declaredTerms} arrived${s.coarse && s.termsArrived === 0 ? ' · coarse level' : ''}`;
-    e.fps.textContent = `frame ${s.drawMs.toFixed(1)} ms (${s.fps.toFixed(1)} fps) · drawn ${s.drawnPerSecond.toFixed(0)}/s · GPU ${fmtBytes(s.gpuBytes)}`;
+    const per = s.gpuTermBytes.length ? ` (${fmtBytes(s.gpuTermBytes.reduce((a, b) => a + b, 0) / s.gpuTermBytes.length)} per term)` : '';
+    e.fps.textContent = `frame ${s.drawMs.toFixed(1)} ms (${s.fps.toFixed(1)} fps) · drawn ${s.drawnPerSecond.toFixed(0)}/s · GPU ${fmtBytes(s.gpuBytes)}${per}`;
     e.slider.max = String(Math.max(s.termsArrived, 1));
     e.slider.disabled = s.termsArrived < 1;
     e.slider.value = String(s.termsWanted === null ? s.termsArrived : s.termsWanted);

@@ -10,10 +10,12 @@
 // test. (The native renderer accumulates one pass per term into a float
 // target, the paper's texture-sorted loop; summing in the shader gives the
 // same value per pixel and needs no float render target, which WebGL2 has
-// only as an extension.) Textures are allocated once, at the geometry, and
-// filled per term with texSubImage3D.
+// only as an extension.) The maps are 8-bit textures, each map's scale and
+// bias applied after the filter from a record texture (model.js). Luma
+// textures are allocated once, at the geometry, and filled per term with
+// texSubImage3D; the chroma ones grow as terms with chroma arrive.
 
-import { FLOATS } from './model.js';
+import { FLOATS, INTS, RECORD_ROW } from './model.js';
 
 const VS = `#version 300 es
 precision highp float;
@@ -26,14 +28,14 @@ layout(location = 1) in float a_corner;
 layout(location = 2) in vec3 a_sq0;
 layout(location = 3) in vec3 a_sq1;
 layout(location = 4) in vec3 a_sq2;
-layout(location = 5) in ivec3 a_elem;
+layout(location = 5) in ivec4 a_elem;
 layout(location = 6) in vec3 a_coarse;
 out vec2 v_b;
 out vec2 v_view0;
 out vec2 v_view1;
 out vec2 v_view2;
 out vec3 v_coarse;
-flat out ivec3 v_elem;
+flat out ivec4 v_elem;
 flat out vec3 v_sq0;
 flat out vec3 v_sq1;
 flat out vec3 v_sq2;
@@ -79,22 +81,34 @@ const FS = `#version 300 es
 precision highp float;
 precision highp int;
 precision highp sampler2DArray;
-uniform sampler2DArray u_surface;
-uniform sampler2DArray u_view;
+precision highp sampler2D;
+uniform sampler2DArray u_surfY;
+uniform sampler2DArray u_surfC;
+uniform sampler2DArray u_viewY;
+uniform sampler2DArray u_viewC;
+uniform sampler2D u_surfRec;
+uniform sampler2D u_viewRec;
 uniform float u_s;
 uniform vec2 u_texel;
 uniform vec2 u_viewTexel;
+uniform vec2 u_chromaTexel;
 uniform float u_viewRes;
 uniform int u_slots;
+uniform int u_chromaSlots;
+uniform int u_chromaCols;
+uniform int u_chromaRows;
+uniform int u_surfRows;
+uniform int u_viewRows;
 uniform int u_terms;
 uniform int u_coarse;
 uniform int u_colour;
+uniform highp uvec4 u_chromaMask; // bit t: term t + 1 carries chroma (terms past 128: read the record)
 in vec2 v_b;
 in vec2 v_view0;
 in vec2 v_view1;
 in vec2 v_view2;
 in vec3 v_coarse;
-flat in ivec3 v_elem;
+flat in ivec4 v_elem;
 flat in vec3 v_sq0;
 flat in vec3 v_sq1;
 flat in vec3 v_sq2;
@@ -106,19 +120,47 @@ out vec4 outColour;
 float srgb(float v) {
   return v <= 0.0031308 ? 12.92 * v : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
 }
-vec3 slotSum(int e, vec3 sq, vec2 uv, vec3 cell, vec2 xy) {
+// Texel i of term t's block of records (rows of ${RECORD_ROW}).
+vec4 record(sampler2D tex, int rows, int t, int i) {
+  return texelFetch(tex, ivec2(i % ${RECORD_ROW}, t * rows + i / ${RECORD_ROW}), 0);
+}
+vec3 slotSum(int j, int e, vec3 sq, vec2 uv, vec3 cell, vec2 xy) {
   if (e < 0) return vec3(0.0);
   vec2 suv = (sq.xy + xy + 0.5) * u_texel;
   float vx = clamp(uv.x * u_viewRes - 0.5, 0.0, u_viewRes - 1.0);
   float vy = clamp(uv.y * u_viewRes - 0.5, 0.0, u_viewRes - 1.0);
   vec2 vuv = (cell.xy + vec2(vx, vy) + 0.5) * u_viewTexel;
   float sBase = sq.z * float(u_slots);
+  float cBase = sq.z * float(u_chromaSlots);
   float vBase = cell.z * float(u_slots);
+  int ri = 2 * (3 * v_elem.w + j);
   vec3 sum = vec3(0.0);
   for (int t = 0; t < u_terms; t++) {
-    vec3 s = texture(u_surface, vec3(suv, sBase + float(t))).xyz;
-    vec3 v = texture(u_view, vec3(vuv, vBase + float(t))).xyz;
-    sum += s * v;
+    vec4 sa = record(u_surfRec, u_surfRows, t, ri); // Y scale, bias; Cr scale, bias
+    vec4 va = record(u_viewRec, u_viewRows, t, 2 * e); // Y scale, bias; chroma cell; Cr scale
+    float sy = texture(u_surfY, vec3(suv, sBase + float(t))).r;
+    float vly = texture(u_viewY, vec3(vuv, vBase + float(t))).r;
+    vec3 S = vec3(sa.x * sy + sa.y, 0.0, 0.0);
+    vec3 V = vec3(va.x * vly + va.y, 0.0, 0.0);
+    // A term without chroma (half of them, by the paper's rule) costs two fetches fewer.
+    bool chroma = t >= 128 || ((u_chromaMask[t / 32] >> uint(t % 32)) & 1u) != 0u;
+    if (chroma) {
+      vec4 sb = record(u_surfRec, u_surfRows, t, ri + 1); // Cb scale, bias; chroma slot
+      if (sb.z >= 0.0) {
+        vec2 c = texture(u_surfC, vec3(suv, cBase + sb.z)).rg;
+        S.yz = vec2(sa.z * c.x + sa.w, sb.x * c.y + sb.y);
+      }
+    }
+    if (va.z >= 0.0) {
+      vec4 vb = record(u_viewRec, u_viewRows, t, 2 * e + 1); // Cr bias; Cb scale, bias
+      int q = int(va.z);
+      int perPage = u_chromaCols * u_chromaRows;
+      int r = q % perPage;
+      vec2 at = (vec2(float(r % u_chromaCols), float(r / u_chromaCols)) * u_viewRes + vec2(vx, vy) + 0.5) * u_chromaTexel;
+      vec2 c = texture(u_viewC, vec3(at, float(q / perPage))).rg;
+      V.yz = vec2(va.w * c.x + vb.x, vb.y * c.y + vb.z);
+    }
+    sum += S * V;
   }
   return sum;
 }
@@ -132,9 +174,9 @@ void main() {
     float x = clamp(v_b.x * u_s - 0.5, 0.0, u_s - 1.0);
     float y = clamp(v_b.y * u_s - 0.5, 0.0, u_s - 1.0);
     vec2 xy = vec2(x, y);
-    vec3 sum = slotSum(v_elem.x, v_sq0, v_view0, v_cell0, xy)
-             + slotSum(v_elem.y, v_sq1, v_view1, v_cell1, xy)
-             + slotSum(v_elem.z, v_sq2, v_view2, v_cell2, xy);
+    vec3 sum = slotSum(0, v_elem.x, v_sq0, v_view0, v_cell0, xy)
+             + slotSum(1, v_elem.y, v_sq1, v_view1, v_cell1, xy)
+             + slotSum(2, v_elem.z, v_sq2, v_view2, v_cell2, xy);
     rgb = sum;
     if (u_colour == 0) {
       float r = sum.x + 1.402 * sum.y;
@@ -182,6 +224,12 @@ export function eyeOf(cam) {
   return [0, 1, 2].map((c) => -(R[c] * t[0] + R[3 + c] * t[1] + R[6 + c] * t[2]));
 }
 
+// Internal format → [format, type, bytes per texel].
+const FORMATS = {
+  R8: ['RED', 'UNSIGNED_BYTE', 1],
+  RG8: ['RG', 'UNSIGNED_BYTE', 2],
+};
+
 export class Renderer {
   constructor(canvas) {
     const gl = canvas.getContext('webgl2', { antialias: false, alpha: false, depth: true, preserveDrawingBuffer: true, premultipliedAlpha: false });
@@ -195,7 +243,7 @@ export class Renderer {
     if (!gl.getProgramParameter(prog, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(prog)}`);
     this.prog = prog;
     this.u = {};
-    for (const n of ['u_clip', 'u_eye', 'u_elements', 'u_surface', 'u_view', 'u_s', 'u_texel', 'u_viewTexel', 'u_viewRes', 'u_slots', 'u_terms', 'u_coarse', 'u_colour']) {
+    for (const n of ['u_clip', 'u_eye', 'u_elements', 'u_surfY', 'u_surfC', 'u_viewY', 'u_viewC', 'u_surfRec', 'u_viewRec', 'u_s', 'u_texel', 'u_viewTexel', 'u_chromaTexel', 'u_viewRes', 'u_slots', 'u_chromaSlots', 'u_chromaCols', 'u_chromaRows', 'u_surfRows', 'u_viewRows', 'u_terms', 'u_coarse', 'u_colour', 'u_chromaMask']) {
       this.u[n] = gl.getUniformLocation(prog, n);
     }
     this.limits = {
@@ -204,19 +252,46 @@ export class Renderer {
     };
     this.model = null;
     this.bytes = 0;
+    this.termBytes = []; // the GPU bytes each term's maps occupy
     this.background = [0.08, 0.08, 0.1];
+    this.readFb = gl.createFramebuffer();
+    // Bound where a texture is not there yet (chroma before a term has any).
+    this.empty = this.texture2dArray('RG8', 1, 1, 1);
+    this.bytes = 0;
   }
 
-  texture2dArray(w, h, layers) {
+  /** An R8 or RG8 2D array, linear filtering, zero-filled (WebGL initialises storage). */
+  texture2dArray(fmt, w, h, layers) {
     const gl = this.gl;
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
-    gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, gl.RGBA16F, Math.max(w, 1), Math.max(h, 1), Math.max(layers, 1));
+    const [W, H, L] = [Math.max(w, 1), Math.max(h, 1), Math.max(layers, 1)];
+    gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, gl[fmt], W, H, L);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
-    this.bytes += Math.max(w, 1) * Math.max(h, 1) * Math.max(layers, 1) * 8;
+    const bytes = W * H * L * FORMATS[fmt][2];
+    this.bytes += bytes;
+    return { tex, fmt, w: W, h: H, layers: L, bytes };
+  }
+
+  free(t) {
+    if (!t) return;
+    this.gl.deleteTexture(t.tex);
+    this.bytes -= t.bytes;
+  }
+
+  /** An RGBA32F 2D texture, nearest, for texelFetch. */
+  floatTexture(w, h, data) {
+    const gl = this.gl;
+    const tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, w, h);
+    if (data) gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, w, h, gl.RGBA, gl.FLOAT, data);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    this.bytes += w * h * 16;
     return tex;
   }
 
@@ -224,38 +299,41 @@ export class Renderer {
   clear() {
     const gl = this.gl;
     if (this.model) {
-      for (const g of this.model.groups) {
+      const m = this.model;
+      for (const g of m.groups) {
         gl.deleteVertexArray(g.vao);
         gl.deleteBuffer(g.floats);
         gl.deleteBuffer(g.ints);
         gl.deleteBuffer(g.coarse);
-        gl.deleteTexture(g.surface);
+        this.free(g.surfY);
+        this.free(g.surfC);
       }
-      gl.deleteTexture(this.model.view);
-      gl.deleteTexture(this.model.elements);
+      this.free(m.viewY);
+      this.free(m.viewC);
+      for (const t of [m.elements, m.surfRec, m.viewRec]) gl.deleteTexture(t);
     }
     this.model = null;
     this.bytes = 0;
+    this.termBytes = [];
   }
 
-  /** The geometry's layout (model.js): buffers and every texture, allocated once. */
+  /** The geometry's layout (model.js): buffers, the luma textures and the records. */
   setGeometry(layout) {
     const gl = this.gl;
     this.clear();
-    const m = { layout, groups: [], slotsReady: 0, hasCoarse: false };
+    const m = { layout, groups: [], slotsReady: 0, hasCoarse: false, chromaSlots: 0, chromaCells: 0, chromaMask: new Uint32Array(4) };
     // Element records: three RGBA32F texels each, rows of 1024.
     const texels = Math.max(layout.elements * 3, 1);
     const rows = Math.ceil(texels / 1024);
     const data = new Float32Array(1024 * rows * 4);
     data.set(layout.elementData.subarray(0, layout.elements * 12));
-    m.elements = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D, m.elements);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, 1024, rows, 0, gl.RGBA, gl.FLOAT, data);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
-    this.bytes += data.byteLength;
+    m.elements = this.floatTexture(1024, rows, data);
+    const rec = layout.records;
+    m.surfRec = this.floatTexture(RECORD_ROW, rec.surfaceRows * layout.slots, null);
+    m.viewRec = this.floatTexture(RECORD_ROW, rec.viewRows * layout.slots, null);
     const V = layout.view;
-    m.view = this.texture2dArray(V.width, V.height, V.pages * layout.slots);
+    m.viewY = this.texture2dArray('R8', V.width, V.height, V.pages * layout.slots);
+    m.viewC = null;
     for (const g of layout.groups) {
       const vao = gl.createVertexArray();
       gl.bindVertexArray(vao);
@@ -275,7 +353,7 @@ export class Renderer {
       gl.bindBuffer(gl.ARRAY_BUFFER, ints);
       gl.bufferData(gl.ARRAY_BUFFER, g.ints, gl.STATIC_DRAW);
       gl.enableVertexAttribArray(5);
-      gl.vertexAttribIPointer(5, 3, gl.INT, 12, 0);
+      gl.vertexAttribIPointer(5, 4, gl.INT, INTS * 4, 0);
       const coarse = gl.createBuffer();
       gl.bindBuffer(gl.ARRAY_BUFFER, coarse);
       gl.bufferData(gl.ARRAY_BUFFER, new Float32Array(g.triangles * 9), gl.STATIC_DRAW);
@@ -283,8 +361,8 @@ export class Renderer {
       gl.vertexAttribPointer(6, 3, gl.FLOAT, false, 12, 0);
       gl.bindVertexArray(null);
       this.bytes += g.floats.byteLength + g.ints.byteLength + g.triangles * 36;
-      const surface = g.pages ? this.texture2dArray(g.width, g.height, g.pages * layout.slots) : null;
-      m.groups.push({ ...g, vao, floats, ints, coarse, surface, count: g.triangles * 3 });
+      const surfY = g.pages ? this.texture2dArray('R8', g.width, g.height, g.pages * layout.slots) : null;
+      m.groups.push({ ...g, vao, floats, ints, coarse, surfY, surfC: null, count: g.triangles * 3 });
     }
     this.model = m;
   }
@@ -298,20 +376,94 @@ export class Renderer {
     this.model.hasCoarse = true;
   }
 
-  /** A completed term's layer uploads. */
-  upload(term, uploads) {
+  /** Room for `slots` chroma slots per group page; existing layers kept. */
+  ensureChromaSlots(slots) {
+    const m = this.model;
+    if (slots <= m.chromaSlots) return;
+    // Half the terms at first (the paper's chroma rule), then doubling.
+    const want = Math.min(m.layout.slots, Math.max(slots, Math.ceil(m.layout.slots / 2), 2 * m.chromaSlots));
+    for (const g of m.groups) {
+      if (!g.pages) continue;
+      if (!g.surfC) {
+        g.surfC = this.texture2dArray('RG8', g.width, g.height, g.pages * want);
+        continue;
+      }
+      // Layer = page · slots + slot: with more slots per page every layer moves, so copy one by one.
+      const next = this.texture2dArray('RG8', g.width, g.height, g.pages * want);
+      this.copyLayers(g.surfC, next, (l) => Math.floor(l / m.chromaSlots) * want + (l % m.chromaSlots));
+      this.free(g.surfC);
+      g.surfC = next;
+    }
+    m.chromaSlots = want;
+  }
+
+  copyLayers(from, to, where) {
+    const gl = this.gl;
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, this.readFb);
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, to.tex);
+    for (let l = 0; l < from.layers; l++) {
+      gl.framebufferTextureLayer(gl.READ_FRAMEBUFFER, gl.COLOR_ATTACHMENT0, from.tex, 0, l);
+      gl.copyTexSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, where(l), 0, 0, from.w, from.h);
+    }
+    gl.framebufferTextureLayer(gl.READ_FRAMEBUFFER, gl.COLOR_ATTACHMENT0, null, 0, 0);
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
+  }
+
+  /** Room for `cells` chroma view cells. */
+  ensureChromaCells(cells) {
+    const m = this.model;
+    if (cells <= m.chromaCells) return;
+    const R = m.layout.viewRes;
+    const CV = m.layout.chromaView;
+    const perPage = CV.cols * CV.rows;
+    const pages = Math.ceil(cells / perPage);
+    // One page grows by rows (doubling); more than one are whole pages.
+    const haveRows = m.viewC ? m.viewC.h / R : 0;
+    const rows = pages > 1 ? CV.rows : Math.min(CV.rows, Math.max(Math.ceil(cells / CV.cols), 2 * haveRows));
+    const next = this.texture2dArray('RG8', CV.cols * R, rows * R, pages);
+    if (m.viewC) {
+      this.copyLayers(m.viewC, next, (l) => l);
+      this.free(m.viewC);
+    }
+    m.viewC = next;
+    m.chromaCells = pages > 1 ? pages * perPage : rows * CV.cols;
+  }
+
+  /** A completed term's uploads (model.js TermAssembler). */
+  upload(term, uploads, info = {}) {
     const gl = this.gl;
     const m = this.model;
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    const before = this.bytes;
+    if (info.chromaSlots) this.ensureChromaSlots(info.chromaSlots);
+    if (info.chromaCells) this.ensureChromaCells(info.chromaCells);
+    const put = (t, x, y, layer, w, h, data) => {
+      const [format, type] = FORMATS[t.fmt];
+      gl.bindTexture(gl.TEXTURE_2D_ARRAY, t.tex);
+      gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, x, y, layer, w, h, 1, gl[format], gl[type], data);
+    };
+    const R = m.layout.viewRes;
     for (const u of uploads) {
-      if (u.target === 'view') {
-        gl.bindTexture(gl.TEXTURE_2D_ARRAY, m.view);
-        gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, u.layer, m.layout.view.width, m.layout.view.height, 1, gl.RGBA, gl.HALF_FLOAT, u.data);
-      } else {
+      if (u.target === 'viewY') put(m.viewY, 0, 0, u.layer, m.viewY.w, m.viewY.h, u.data);
+      else if (u.target === 'viewC') put(m.viewC, 0, u.row * R, u.page, m.viewC.w, u.rows * R, u.data);
+      else if (u.target === 'surfaceY') {
         const g = m.groups[u.group];
-        gl.bindTexture(gl.TEXTURE_2D_ARRAY, g.surface);
-        gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, u.layer, g.width, g.height, 1, gl.RGBA, gl.HALF_FLOAT, u.data);
+        put(g.surfY, 0, 0, u.layer, g.width, g.height, u.data);
+      } else if (u.target === 'surfaceC') {
+        const g = m.groups[u.group];
+        put(g.surfC, 0, 0, u.page * m.chromaSlots + u.chromaSlot, g.width, g.height, u.data);
+      } else if (u.target === 'records') {
+        const rec = m.layout.records;
+        gl.bindTexture(gl.TEXTURE_2D, m.surfRec);
+        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, u.slot * rec.surfaceRows, RECORD_ROW, rec.surfaceRows, gl.RGBA, gl.FLOAT, u.surface);
+        gl.bindTexture(gl.TEXTURE_2D, m.viewRec);
+        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, u.slot * rec.viewRows, RECORD_ROW, rec.viewRows, gl.RGBA, gl.FLOAT, u.view);
       }
     }
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    if (info.chromaSlot >= 0 && term <= 128) m.chromaMask[(term - 1) >> 5] |= 1 << ((term - 1) & 31);
+    // What this term's maps hold (its luma layers were allocated with the geometry).
+    this.termBytes[term - 1] = info.bytes ?? this.bytes - before;
     m.slotsReady = Math.min(term, m.layout.slots);
   }
 
@@ -339,23 +491,35 @@ export class Renderer {
     gl.useProgram(this.prog);
     gl.uniformMatrix4fv(this.u.u_clip, false, clipFromWorld(camera, near, far));
     gl.uniform3fv(this.u.u_eye, eye);
-    gl.uniform1i(this.u.u_elements, 0);
-    gl.uniform1i(this.u.u_surface, 1);
-    gl.uniform1i(this.u.u_view, 2);
-    gl.uniform1f(this.u.u_viewRes, m.layout.viewRes);
-    gl.uniform2f(this.u.u_viewTexel, 1 / m.layout.view.width, 1 / m.layout.view.height);
-    gl.uniform1i(this.u.u_slots, m.layout.slots);
+    const L = m.layout;
+    const R = L.viewRes;
+    [['u_elements', 0], ['u_surfY', 1], ['u_surfC', 2], ['u_viewY', 3], ['u_viewC', 4], ['u_surfRec', 5], ['u_viewRec', 6]].forEach(([n, unit]) => gl.uniform1i(this.u[n], unit));
+    gl.uniform1f(this.u.u_viewRes, R);
+    gl.uniform2f(this.u.u_viewTexel, 1 / m.viewY.w, 1 / m.viewY.h);
+    gl.uniform2f(this.u.u_chromaTexel, m.viewC ? 1 / m.viewC.w : 0, m.viewC ? 1 / m.viewC.h : 0);
+    gl.uniform1i(this.u.u_slots, L.slots);
+    gl.uniform1i(this.u.u_chromaSlots, Math.max(m.chromaSlots, 1));
+    gl.uniform1i(this.u.u_chromaCols, L.chromaView.cols);
+    gl.uniform1i(this.u.u_chromaRows, L.chromaView.rows);
+    gl.uniform1i(this.u.u_surfRows, L.records.surfaceRows);
+    gl.uniform1i(this.u.u_viewRows, L.records.viewRows);
     gl.uniform1i(this.u.u_terms, K);
     gl.uniform1i(this.u.u_coarse, m.hasCoarse ? 1 : 0);
-    gl.uniform1i(this.u.u_colour, m.layout.colour);
-    gl.activeTexture(gl.TEXTURE0);
-    gl.bindTexture(gl.TEXTURE_2D, m.elements);
-    gl.activeTexture(gl.TEXTURE2);
-    gl.bindTexture(gl.TEXTURE_2D_ARRAY, m.view);
+    gl.uniform1i(this.u.u_colour, L.colour);
+    gl.uniform4uiv(this.u.u_chromaMask, m.chromaMask);
+    const bind = (unit, target, tex) => {
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(target, tex);
+    };
+    bind(0, gl.TEXTURE_2D, m.elements);
+    bind(3, gl.TEXTURE_2D_ARRAY, m.viewY.tex);
+    bind(4, gl.TEXTURE_2D_ARRAY, (m.viewC || this.empty).tex);
+    bind(5, gl.TEXTURE_2D, m.surfRec);
+    bind(6, gl.TEXTURE_2D, m.viewRec);
     for (const g of m.groups) {
       if (!g.count) continue;
-      gl.activeTexture(gl.TEXTURE1);
-      gl.bindTexture(gl.TEXTURE_2D_ARRAY, g.surface);
+      bind(1, gl.TEXTURE_2D_ARRAY, (g.surfY || this.empty).tex);
+      bind(2, gl.TEXTURE_2D_ARRAY, (g.surfC || this.empty).tex);
       gl.uniform1f(this.u.u_s, g.s);
       gl.uniform2f(this.u.u_texel, 1 / g.width, 1 / g.height);
       gl.bindVertexArray(g.vao);

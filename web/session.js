@@ -93,7 +93,7 @@ export class DecodeSession {
         if (done) {
           this.termsDone = done.term;
           if (done.term === this.header.terms) this.assembler.release();
-          out.push({ type: 'term', term: done.term, uploads: done.uploads });
+          out.push({ type: 'term', term: done.term, uploads: done.uploads, info: { bytes: done.bytes, chromaSlot: done.chromaSlot, chromaSlots: done.chromaSlots, chromaCells: done.chromaCells } });
         }
         break;
       }
@@ -111,7 +111,10 @@ export function transferables(msg) {
   if (msg.type === 'coarse') {
     for (const g of msg.groups) list.push(g.buffer);
   } else if (msg.type === 'term') {
-    for (const u of msg.uploads) list.push(u.data.buffer);
+    for (const u of msg.uploads) {
+      if (u.data) list.push(u.data.buffer);
+      if (u.surface) list.push(u.surface.buffer, u.view.buffer);
+    }
   }
   return list;
 }

@@ -64,6 +64,7 @@ export class Viewer {
       drawMs: 0,
       drawnPerSecond: 0,
       gpuBytes: this.renderer.bytes,
+      gpuTermBytes: [], // what each term's maps occupy of it
       decoder: nativeZstd() ? 'DecompressionStream(zstd)' : 'fzstd 0.1.1',
       decoding: '',
     };
@@ -196,9 +197,10 @@ export class Viewer {
     // what was fetched is on the GPU when it comes back into view).
     const u = this.uploads.shift();
     if (u) {
-      this.renderer.upload(u.term, u.uploads);
+      this.renderer.upload(u.term, u.uploads, u.info);
       s.termsArrived = u.term;
       s.gpuBytes = this.renderer.bytes;
+      s.gpuTermBytes = [...this.renderer.termBytes];
       this.dirty = true;
       this.settle();
       this.on.change?.(s);

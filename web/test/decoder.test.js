@@ -19,7 +19,46 @@ import { FetchSource, MemorySource, parseContentRange } from '../source.js';
 const here = dirname(fileURLToPath(import.meta.url));
 const fixture = (name) => new Uint8Array(readFileSync(join(here, '../../format-spec/fixtures', name)));
 
-/** Decodes a whole archive by hand, keeping the assembler's slot arrays. */
+/**
+ * What the renderer's textures hold, applied from the assembler's uploads as
+ * renderer.js applies them: R8/RG8 bytes by layer, records by slot.
+ */
+class Mirror {
+  constructor(layout) {
+    this.layout = layout;
+    this.surfY = layout.groups.map(() => new Map()); // layer → bytes
+    this.surfC = layout.groups.map(() => new Map()); // `page:chromaSlot` → bytes
+    this.viewY = new Map(); // layer → bytes
+    this.viewC = new Map(); // page → bytes
+    this.records = []; // slot → { surface, view }
+  }
+  apply(uploads) {
+    const CV = this.layout.chromaView;
+    const R = this.layout.viewRes;
+    for (const u of uploads) {
+      if (u.target === 'surfaceY') this.surfY[u.group].set(u.layer, u.data);
+      else if (u.target === 'surfaceC') this.surfC[u.group].set(`${u.page}:${u.chromaSlot}`, u.data);
+      else if (u.target === 'viewY') this.viewY.set(u.layer, u.data);
+      else if (u.target === 'viewC') {
+        if (!this.viewC.has(u.page)) this.viewC.set(u.page, new Uint8Array(2 * CV.cols * R * CV.rows * R));
+        this.viewC.get(u.page).set(u.data, u.row * 2 * CV.cols * R * R);
+      } else if (u.target === 'records') this.records[u.slot] = { surface: u.surface, view: u.view };
+    }
+  }
+  /** Everything, as plain arrays, for deepEqual. */
+  dump() {
+    const m = (map) => [...map.entries()].sort((a, b) => String(a[0]).localeCompare(String(b[0]))).map(([k, v]) => [k, Array.from(v)]);
+    return {
+      surfY: this.surfY.map(m),
+      surfC: this.surfC.map(m),
+      viewY: m(this.viewY),
+      viewC: m(this.viewC),
+      records: this.records.map((r) => r && [Array.from(r.surface), Array.from(r.view)]),
+    };
+  }
+}
+
+/** Decodes a whole archive by hand, keeping what the GPU would hold. */
 async function decodeAll(bytes, split = bytes.length) {
   const d = new PushDecoder();
   let header;
@@ -27,6 +66,7 @@ async function decodeAll(bytes, split = bytes.length) {
   let geometry;
   let layout;
   let asm;
+  let gpu;
   const terms = [];
   for (let o = 0; o < bytes.length; o += split) {
     for (const ev of d.push(bytes.subarray(o, o + split))) {
@@ -39,13 +79,17 @@ async function decodeAll(bytes, split = bytes.length) {
         geometry.declaredTerms = header.terms;
         layout = layoutModel(geometry, manifest, header.terms);
         asm = new TermAssembler(geometry, layout);
+        gpu = new Mirror(layout);
       } else if (ev.entry.kind === KIND.term) {
         const done = asm.add(parseTerm(raw, ev.entry, geometry));
-        if (done) terms.push(done.term);
+        if (done) {
+          terms.push(done.term);
+          gpu.apply(done.uploads);
+        }
       }
     }
   }
-  return { d, header, manifest, geometry, layout, asm, terms };
+  return { d, header, manifest, geometry, layout, asm, gpu, terms };
 }
 
 test('crc32c matches the spec check value', () => {
@@ -67,22 +111,22 @@ test('every fixture decodes, whole and split into 7-byte pieces', async () => {
     assert.ok(a.d.done, name);
     assert.deepEqual(a.terms, Array.from({ length: a.header.terms }, (_, i) => i + 1), name);
     assert.deepEqual(b.terms, a.terms, name);
-    for (const [g, list] of a.asm.surface.entries()) {
-      list.forEach((arr, slot) => assert.deepEqual(b.asm.surface[g][slot], arr, `${name} group ${g} slot ${slot}`));
-    }
+    assert.deepEqual(b.gpu.dump(), a.gpu.dump(), name);
   }
 });
 
-// The spec's *Worked example*, evaluated from the texture layout: surface
-// taps read the square (the unused half's fill included), view taps the
-// expanded cells, as the WebGL2 shader's hardware filter does.
+// The spec's *Worked example*, evaluated from what the textures hold:
+// surface taps read the square (the unused half's fill included), view taps
+// the expanded cells, as the shader's hardware filter does over the bytes;
+// then each map's scale and bias from the records, as the shader applies them.
 function evalPixel(m, t, b, eye) {
-  const { geometry: g, layout, asm } = m;
+  const { geometry: g, layout, gpu } = m;
   const cls = g.triClass[t];
   const s = g.classes[cls];
   const L = layout.groups[cls];
   const R = g.viewRes;
   const V = layout.view;
+  const CV = layout.chromaView;
   const x = Math.min(Math.max(b[1] * s - 0.5, 0), s - 1);
   const y = Math.min(Math.max(b[2] * s - 0.5, 0), s - 1);
   const i0 = Math.floor(x);
@@ -121,22 +165,38 @@ function evalPixel(m, t, b, eye) {
     const sx = g.place[4 * t + 1] + slot * s;
     const sy = g.place[4 * t + 2];
     for (let n = 0; n < layout.slots; n++) {
-      const surf = asm.surface[cls][n];
-      const views = asm.views[n];
-      if (!surf || !views) continue;
+      const rec = gpu.records[n];
+      if (!rec) continue;
+      const sr = rec.surface.subarray(8 * (3 * t + slot), 8 * (3 * t + slot) + 8);
+      const vr = rec.view.subarray(8 * e, 8 * e + 8);
+      const sScale = [sr[0], sr[2], sr[4]];
+      const sBias = [sr[1], sr[3], sr[5]];
+      const vScale = [vr[0], vr[3], vr[5]];
+      const vBias = [vr[1], vr[4], vr[6]];
+      const Y = gpu.surfY[cls].get(p * layout.slots + n);
+      const C = sr[6] >= 0 ? gpu.surfC[cls].get(`${p}:${sr[6]}`) : null;
+      const VY = gpu.viewY.get(cell[2] * layout.slots + n);
+      const q = vr[2];
+      const perPage = CV.cols * CV.rows;
+      const VC = q >= 0 ? gpu.viewC.get(Math.floor(q / perPage)) : null;
+      const cx = ((q % perPage) % CV.cols) * R;
+      const cy = Math.floor((q % perPage) / CV.cols) * R;
       for (let c = 0; c < 3; c++) {
         let S = 0;
         for (const [i, j, w] of taps) {
           // The hardware reads the square as laid out: clamp to it, no step-back here.
           const ii = Math.min(i, s - 1);
           const jj = Math.min(j, s - 1);
-          S += w * fromHalf(surf[4 * (p * L.width * L.height + (sy + jj) * L.width + sx + ii) + c]);
+          const at = (sy + jj) * L.width + sx + ii;
+          const byte = c === 0 ? Y[at] : C ? C[2 * at + c - 1] : 0;
+          S += (w * byte) / 255;
         }
         let Vv = 0;
         for (const [cu, cv, w] of cells) {
-          Vv += w * fromHalf(views[4 * (cell[2] * V.width * V.height + (cell[1] + cv) * V.width + cell[0] + cu) + c]);
+          const byte = c === 0 ? VY[(cell[1] + cv) * V.width + cell[0] + cu] : VC ? VC[2 * ((cy + cv) * CV.cols * R + cx + cu) + c - 1] : 0;
+          Vv += (w * byte) / 255;
         }
-        sum[c] += S * Vv;
+        sum[c] += (sScale[c] * S + sBias[c]) * (vScale[c] * Vv + vBias[c]);
       }
     }
   }
@@ -152,7 +212,7 @@ test('the spec worked example comes out of the texture layout', async () => {
   const bl = sum[0] + 1.772 * sum[2];
   const gr = (sum[0] - 0.299 * r - 0.114 * bl) / 0.587;
   const srgb = (v) => Math.round(255 * (v <= 0.0031308 ? 12.92 * v : 1.055 * v ** (1 / 2.4) - 0.055));
-  // Within one 8-bit step of the spec's (105, 224, 0): the maps are held as half floats.
+  // Within one 8-bit step of the spec's (105, 224, 0).
   [r, gr, bl].map((v) => srgb(Math.min(Math.max(v, 0), 1))).forEach((v, c) => assert.ok(Math.abs(v - [105, 224, 0][c]) <= 1, `sRGB ${c}: ${v}`));
 });
 
@@ -313,16 +373,26 @@ test('a channel that skips a term leaves that term slot at zero', async () => {
   assert.deepEqual(gap.terms, [1, 2, 3]);
   const { layout, geometry: g } = gap;
   const V = layout.view;
-  const cell = layout.elementData.subarray(12 * 2 + 8, 12 * 2 + 11);
+  const CV = layout.chromaView;
   const R = g.viewRes;
-  const at = (slot, c, u, v) => fromHalf(gap.asm.views[slot][4 * (cell[2] * V.width * V.height + (cell[1] + v) * V.width + cell[0] + u) + c]);
-  const want = (slot, c, u, v) => fromHalf(full.asm.views[slot][4 * (cell[2] * V.width * V.height + (cell[1] + v) * V.width + cell[0] + u) + c]);
+  // Element 2's view map value in `slot`, channel c, texel (u, v): scale · byte / 255 + bias.
+  const value = (m, slot, c, u, v) => {
+    const cell = m.layout.elementData.subarray(12 * 2 + 8, 12 * 2 + 11);
+    const r = m.gpu.records[slot].view.subarray(16, 24);
+    if (c === 0) return r[0] * m.gpu.viewY.get(cell[2] * m.layout.slots + slot)[(cell[1] + v) * V.width + cell[0] + u] / 255 + r[1];
+    if (r[2] < 0) return 0;
+    const q = r[2];
+    const page = m.gpu.viewC.get(Math.floor(q / (CV.cols * CV.rows)));
+    const k = q % (CV.cols * CV.rows);
+    const byte = page[2 * ((Math.floor(k / CV.cols) * R + v) * CV.cols * R + (k % CV.cols) * R + u) + c - 1];
+    return c === 1 ? r[3] * byte / 255 + r[4] : r[5] * byte / 255 + r[6];
+  };
   for (let v = 0; v < R; v++) {
     for (let u = 0; u < R; u++) {
-      assert.equal(at(1, 0, u, v), 0, 'luma term 2 skipped');
-      assert.equal(at(0, 1, u, v), 0, 'Cr term 1 skipped');
-      assert.equal(at(2, 0, u, v), want(2, 0, u, v), 'luma term 3 in slot 2');
-      assert.equal(at(1, 1, u, v), want(1, 1, u, v), 'Cr term 2 in slot 1');
+      assert.equal(value(gap, 1, 0, u, v), 0, 'luma term 2 skipped');
+      assert.equal(value(gap, 0, 1, u, v), 0, 'Cr term 1 skipped');
+      assert.equal(value(gap, 2, 0, u, v), value(full, 2, 0, u, v), 'luma term 3 in slot 2');
+      assert.equal(value(gap, 1, 1, u, v), value(full, 1, 1, u, v), 'Cr term 2 in slot 1');
     }
   }
 });
@@ -378,10 +448,7 @@ test('crafted archives are read or refused as the native reader does', async (t)
     if (valid) {
       assert.equal(error, null, `${name}: ${error}`);
       assert.deepEqual(m.terms, [1, 2, 3], name);
-      for (const [g, list2] of base.asm.surface.entries()) {
-        list2.forEach((arr, slot) => assert.deepEqual(m.asm.surface[g][slot], arr, `${name} group ${g} slot ${slot}`));
-      }
-      base.asm.views.forEach((arr, slot) => assert.deepEqual(m.asm.views[slot], arr, `${name} views slot ${slot}`));
+      assert.deepEqual(m.gpu.dump(), base.gpu.dump(), name);
     } else {
       assert.ok(error && error.name === 'FormatError', `${name}: ${error}`);
     }
