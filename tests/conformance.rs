@@ -282,6 +282,12 @@ fn contents(a: &Assembler) -> Value {
         if let Some(d) = &m.default_view {
             v["default_view"] = serde_json::to_value(d).unwrap();
         }
+        if let Some(p) = &m.poster {
+            v["poster"] = json!({
+                "type": p.media_type, "width": p.width, "height": p.height,
+                "camera": p.camera, "terms": p.terms, "bytes": p.bytes().unwrap().len(),
+            });
+        }
     }
     v
 }
@@ -347,7 +353,37 @@ fn known_fixtures() -> Vec<(&'static str, Model, WriteInfo)> {
             with_coarse(disc_model(tetra_model(Partition::Edge))),
             info_with_view(),
         ),
+        (
+            "tetra-edge-v2.1-poster",
+            with_coarse(disc_model(tetra_model(Partition::Edge))),
+            info_with_poster(),
+        ),
     ]
+}
+
+/// A 1 × 1 PNG (one transparent pixel): a fixed image file, so that the
+/// fixture's bytes do not depend on an image encoder.
+const ONE_PIXEL_PNG: [u8; 67] = [
+    0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48, 0x44, 0x52,
+    0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x06, 0x00, 0x00, 0x00, 0x1f, 0x15, 0xc4,
+    0x89, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9c, 0x63, 0x00, 0x01, 0x00, 0x00,
+    0x05, 0x00, 0x01, 0x0d, 0x0a, 0x2d, 0xb4, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4e, 0x44, 0xae,
+    0x42, 0x60, 0x82,
+];
+
+/// [`info_with_view`] with a poster: [`ONE_PIXEL_PNG`].
+fn info_with_poster() -> WriteInfo {
+    WriteInfo {
+        poster: Some(archive::Poster::new(
+            "image/png",
+            1,
+            1,
+            "r_007",
+            3,
+            &ONE_PIXEL_PNG,
+        )),
+        ..info_with_view()
+    }
 }
 
 /// [`info`] with the manifest's orientation: +Z up, a camera 15° above the
@@ -437,6 +473,132 @@ fn gap_model(mut model: Model) -> Model {
 /// Term numbers are global: a channel that skips a term has zero maps in
 /// its place, so the first K terms of every element are the terms of the
 /// K-term prefix, and every reader counts the presence bits alike.
+#[test]
+fn the_manifests_poster_is_optional_checked_and_changes_nothing_else() {
+    let read = |name: &str| {
+        let bytes = std::fs::read(fixtures_dir().join(format!("{name}.lfm"))).unwrap();
+        let (a, status) = read_bytes(&bytes, None);
+        assert_eq!(status.stopped, None, "{name}");
+        a
+    };
+    let (with, without) = (read("tetra-edge-v2.1-poster"), read("tetra-edge-v2.1-view"));
+    let m = with.manifest().unwrap().clone();
+    let old = without.manifest().unwrap().clone();
+    let p = m.poster.clone().unwrap();
+    assert_eq!(p.bytes().unwrap(), ONE_PIXEL_PNG);
+    assert_eq!(
+        (p.media_type.as_str(), p.width, p.height),
+        ("image/png", 1, 1)
+    );
+    assert!(with.into_model().unwrap() == without.into_model().unwrap());
+    // A reader that does not know the member reads the older manifest.
+    let mut json = serde_json::to_value(&m).unwrap();
+    json.as_object_mut().unwrap().remove("poster");
+    let bare: archive::Manifest = serde_json::from_value(json).unwrap();
+    assert_eq!(bare, old);
+    // What the validator refuses: not base64, not the type it names, an
+    // unknown type, too big, no size.
+    let model = with_coarse(disc_model(tetra_model(Partition::Edge)));
+    let bad = |poster: archive::Poster| {
+        let info = WriteInfo {
+            poster: Some(poster),
+            ..info_with_view()
+        };
+        validate_bytes(&write_with(&model, &info))
+    };
+    let good = archive::Poster::new("image/png", 1, 1, "r_007", 3, &ONE_PIXEL_PNG);
+    assert_eq!(bad(good.clone()), Vec::<String>::new());
+    let cases = [
+        (
+            archive::Poster {
+                data: "not base64!".into(),
+                ..good.clone()
+            },
+            "not base64",
+        ),
+        (
+            archive::Poster {
+                media_type: "image/jpeg".into(),
+                ..good.clone()
+            },
+            "not a image/jpeg file",
+        ),
+        (
+            archive::Poster {
+                media_type: "image/gif".into(),
+                ..good.clone()
+            },
+            "\"image/gif\" is not one of",
+        ),
+        (
+            archive::Poster::new(
+                "image/png",
+                1,
+                1,
+                "r_007",
+                3,
+                &[ONE_PIXEL_PNG.as_slice(), &[0u8; 13_000]].concat(),
+            ),
+            "more than 12288",
+        ),
+        (
+            archive::Poster {
+                width: 0,
+                ..good.clone()
+            },
+            "each side must be 1..=1024",
+        ),
+    ];
+    for (poster, want) in cases {
+        let v = bad(poster);
+        assert!(v.len() == 1 && v[0].contains(want), "{want}: {v:?}");
+    }
+}
+
+/// The poster renderer adds the terms one at a time (as the writer reads
+/// them); the sum is the CPU reference renderer's picture.
+#[test]
+fn the_poster_is_the_reference_render_drawn_term_by_term() {
+    let model = with_coarse(disc_model(tetra_model(Partition::Edge)));
+    let v = info_with_view().default_view.unwrap();
+    let cam = lfm::render::poster::camera(&model.geometry, Some(&v), (64, 48), 64);
+    assert_eq!((cam.width, cam.height), (64, 48));
+    let (rgb, terms) =
+        lfm::render::poster::draw(&lfm::model::ModelSource::new(&model), &cam).unwrap();
+    assert_eq!(terms, 3);
+    let g = &model.geometry;
+    let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
+    let counts: Vec<[usize; 3]> = model
+        .maps
+        .iter()
+        .map(|m| m.channels.each_ref().map(Vec::len))
+        .collect();
+    let field = lfm::model::Truncated {
+        model: &model,
+        terms: &counts,
+    };
+    let want = lfm::render::render(g, &bvh, &field, &cam);
+    let mut covered = 0;
+    for (i, px) in want.iter().enumerate() {
+        let got = &rgb[3 * i..3 * i + 3];
+        match px {
+            None => assert_eq!(got, lfm::render::poster::BACKGROUND, "pixel {i}"),
+            Some(c) => {
+                covered += 1;
+                for ch in 0..3 {
+                    let w = (lfm::model::linear_to_srgb(c[ch].clamp(0.0, 1.0)) * 255.0).round();
+                    assert!(
+                        (got[ch] as f32 - w).abs() <= 1.0,
+                        "pixel {i} channel {ch}: {} vs {w}",
+                        got[ch]
+                    );
+                }
+            }
+        }
+    }
+    assert!(covered > 200, "{covered} pixels of the tetrahedron");
+}
+
 #[test]
 fn a_channel_that_skips_a_term_renders_by_term_number() {
     let bytes = std::fs::read(fixtures_dir().join("tetra-gap-v2.0.lfm")).unwrap();

@@ -35,6 +35,81 @@ pub struct Manifest {
     /// Where viewers open: one of the capture's cameras.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub default_view: Option<DefaultView>,
+    /// A small picture of the model to show before its geometry arrives.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poster: Option<Poster>,
+}
+
+/// The media types a poster may have: what every browser decodes.
+pub const POSTER_TYPES: [&str; 4] = ["image/jpeg", "image/png", "image/webp", "image/avif"];
+
+/// Largest poster image the spec allows, decoded: it travels in the head,
+/// whose prefetch is 16 KiB.
+pub const POSTER_MAX_BYTES: usize = 12 * 1024;
+
+/// A picture of the model (spec: *Manifest chunk*): an image file, base64
+/// in the JSON, so that it arrives with the head and a reader that does not
+/// know it skips it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Poster {
+    /// Its media type, one of [`POSTER_TYPES`].
+    #[serde(rename = "type")]
+    pub media_type: String,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// The camera it was drawn from (the default view's, or `overview`).
+    pub camera: String,
+    /// Terms it was drawn with.
+    pub terms: u32,
+    /// The image file, base64 (RFC 4648, padded).
+    pub data: String,
+}
+
+impl Poster {
+    /// A poster of image file `bytes`.
+    pub fn new(
+        media_type: &str,
+        width: u32,
+        height: u32,
+        camera: &str,
+        terms: u32,
+        bytes: &[u8],
+    ) -> Poster {
+        use base64::Engine;
+        Poster {
+            media_type: media_type.to_string(),
+            width,
+            height,
+            camera: camera.to_string(),
+            terms,
+            data: base64::engine::general_purpose::STANDARD.encode(bytes),
+        }
+    }
+
+    /// The image file, or why `data` is not one of the type it says.
+    pub fn bytes(&self) -> Result<Vec<u8>, String> {
+        use base64::Engine;
+        let b = base64::engine::general_purpose::STANDARD
+            .decode(&self.data)
+            .map_err(|e| format!("data is not base64 ({e})"))?;
+        let magic_ok = match self.media_type.as_str() {
+            "image/jpeg" => b.starts_with(&[0xff, 0xd8, 0xff]),
+            "image/png" => b.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "image/webp" => b.len() >= 12 && &b[..4] == b"RIFF" && &b[8..12] == b"WEBP",
+            "image/avif" => {
+                b.len() >= 12
+                    && &b[4..8] == b"ftyp"
+                    && (&b[8..12] == b"avif" || &b[8..12] == b"avis")
+            }
+            other => return Err(format!("type {other:?} is not one of {POSTER_TYPES:?}")),
+        };
+        if !magic_ok {
+            return Err(format!("data is not a {} file", self.media_type));
+        }
+        Ok(b)
+    }
 }
 
 /// A camera to open at (spec: *Manifest chunk*): a pinhole at `eye`

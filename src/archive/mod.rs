@@ -32,7 +32,9 @@ pub use format::{Header, TocEntry};
 pub use head::read_head;
 pub use inspect::{Inspection, TermBytes, inspect_bytes};
 pub use layout::{GroupLayout, Layout};
-pub use manifest::{CaptureSummary, DefaultView, Manifest, Quantisation};
+pub use manifest::{
+    CaptureSummary, DefaultView, Manifest, POSTER_MAX_BYTES, POSTER_TYPES, Poster, Quantisation,
+};
 pub use read::{read_bytes, read_file, read_stream};
 pub use validate::{Outcome, Validation, validate, validate_bytes};
 pub use writer::{WriteInfo, write, write_source, write_to};

@@ -235,6 +235,7 @@ fn manifest_violations(
         ));
     }
     v.extend(orientation_violations(m));
+    v.extend(poster_violations(m));
     if h.minor < 1 {
         return v;
     }
@@ -269,6 +270,31 @@ fn manifest_violations(
                 m.terms_per_element
             ));
         }
+    }
+    v
+}
+
+/// The optional `poster` (spec: *Manifest chunk*): an image file of the
+/// type it names, within the size the head allows, with a size to show it at.
+fn poster_violations(m: &Manifest) -> Vec<String> {
+    let Some(p) = &m.poster else {
+        return Vec::new();
+    };
+    let mut v = Vec::new();
+    match p.bytes() {
+        Ok(b) if b.len() > super::manifest::POSTER_MAX_BYTES => v.push(format!(
+            "manifest: poster is {} bytes, more than {}",
+            b.len(),
+            super::manifest::POSTER_MAX_BYTES
+        )),
+        Ok(_) => {}
+        Err(why) => v.push(format!("manifest: poster {why}")),
+    }
+    if !(1..=1024).contains(&p.width) || !(1..=1024).contains(&p.height) {
+        v.push(format!(
+            "manifest: poster is {}x{}; each side must be 1..=1024",
+            p.width, p.height
+        ));
     }
     v
 }

@@ -33,6 +33,8 @@ pub struct WriteInfo {
     pub up: Option<[f32; 3]>,
     /// Where viewers open (`None`: the manifest says nothing).
     pub default_view: Option<super::DefaultView>,
+    /// A picture of the model for viewers to show first (`None`: none).
+    pub poster: Option<super::Poster>,
 }
 
 /// Writes `model` to `path` atomically; returns the TOC written.
@@ -378,6 +380,7 @@ fn manifest(g: &Geometry, stored: &Stored, info: &WriteInfo, terms: usize) -> Ma
         photo_bytes: info.photo_bytes,
         up: info.up,
         default_view: info.default_view.clone(),
+        poster: info.poster.clone(),
     }
 }
 

@@ -3,11 +3,12 @@
 //! on wgpu ([`gpu`], behind the default `gpu` feature), which the native
 //! viewer (`lfm view`) and the headless `lfm render` share line for line;
 //! [`atlas`] is the GPU renderer's texture layout and packing, which needs no
-//! device (the fuzzers run it).
+//! device (the fuzzers run it); [`poster`] draws the archive's poster.
 
 pub mod atlas;
 mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
+pub mod poster;
 
 pub use cpu::*;

@@ -627,6 +627,25 @@ fn write_archive(
         default_view: orientation
             .as_ref()
             .map(|o| lfm::archive::DefaultView::of(&capture.train[o.camera], o.centre)),
+        poster: None,
+    };
+    let t0 = std::time::Instant::now();
+    let poster = lfm::render::poster::poster(
+        maps,
+        info.default_view.as_ref(),
+        (info.capture.image_width, info.capture.image_height),
+    )?;
+    eprintln!(
+        "poster: {}x{} from {}, {} bytes, {:.2} s",
+        poster.width,
+        poster.height,
+        poster.camera,
+        poster.bytes().map(|b| b.len()).unwrap_or(0),
+        t0.elapsed().as_secs_f64()
+    );
+    let info = lfm::archive::WriteInfo {
+        poster: Some(poster),
+        ..info
     };
     let toc = lfm::archive::write_source(out, maps, &info)?;
     let bytes = toc.last().map(|e| e.end()).unwrap_or(0);
