@@ -4,12 +4,13 @@
 
 /// Each route as a template: `{name}` is an archive's name (its file name
 /// without `.lfm`), percent-encoded where it goes into a URL.
-pub const TEMPLATES: [(&str, &str); 5] = [
+pub const TEMPLATES: [(&str, &str); 6] = [
     ("health", HEALTH),
     ("list", LIST),
     ("file", FILE),
     ("manifest", MANIFEST),
     ("stream", STREAM),
+    ("poster", POSTER),
 ];
 
 /// An archive's file, as plain bytes with ranges.
@@ -18,6 +19,8 @@ const FILE: &str = "/archives/{name}.lfm";
 const MANIFEST: &str = "/api/archives/{name}";
 /// An archive's progressive stream.
 const STREAM: &str = "/api/archives/{name}/stream";
+/// An archive's poster image (from its manifest).
+const POSTER: &str = "/api/archives/{name}/poster";
 
 /// Health check: 200 while the server runs.
 pub const HEALTH: &str = "/healthz";
@@ -37,6 +40,8 @@ pub mod pattern {
     pub const MANIFEST: &str = "/api/archives/{name}";
     /// [`super::stream`]'s.
     pub const STREAM: &str = "/api/archives/{name}/stream";
+    /// [`super::poster`]'s.
+    pub const POSTER: &str = "/api/archives/{name}/poster";
 }
 
 /// The path of archive `name`'s file.
@@ -52,6 +57,11 @@ pub fn manifest(name: &str) -> String {
 /// The path of archive `name`'s progressive stream.
 pub fn stream(name: &str) -> String {
     STREAM.replace("{name}", name)
+}
+
+/// The path of archive `name`'s poster.
+pub fn poster(name: &str) -> String {
+    POSTER.replace("{name}", name)
 }
 
 /// A file URL `BASE/archives/NAME.lfm` split into `BASE` and `NAME`
@@ -72,6 +82,7 @@ mod tests {
         assert_eq!(file("NAME"), pattern::FILE.replace("{file}", "NAME.lfm"));
         assert_eq!(manifest("{name}"), pattern::MANIFEST);
         assert_eq!(stream("{name}"), pattern::STREAM);
+        assert_eq!(poster("{name}"), pattern::POSTER);
         assert_eq!(file("a"), format!("{FILE_PREFIX}a{EXT}"));
         assert_eq!(
             split_file_url("http://h:1/x/archives/demo.lfm"),

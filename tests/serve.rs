@@ -1127,3 +1127,68 @@ fn lfm_serve_runs_one_loop_per_worker_and_stops_them_all_on_sigterm() {
     // New connections are refused once it has gone.
     assert!(std::net::TcpStream::connect(&addr).is_err());
 }
+
+/// The poster in an archive's manifest: its own route (the image file,
+/// typed), named in the list, and the page for that archive carries the Open
+/// Graph tags a link preview reads; an archive without one has none of it.
+#[tokio::test]
+async fn the_poster_is_served_listed_and_named_for_link_previews() {
+    let (_d, root) = folder();
+    std::fs::write(
+        root.join("posted.lfm"),
+        fixture("format-spec/fixtures/tetra-edge-v2.1-poster.lfm"),
+    )
+    .unwrap();
+    let (a, _) = lfm::archive::read_bytes(
+        &fixture("format-spec/fixtures/tetra-edge-v2.1-poster.lfm"),
+        None,
+    );
+    let want = a.manifest().unwrap().poster.clone().unwrap();
+    let r = get(&root, &lfm::routes::poster("posted"), &[]).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(r.header("content-type"), "image/png");
+    assert_eq!(r.body, want.bytes().unwrap());
+    assert!(!r.header("etag").is_empty());
+    assert_json_error(
+        &get(&root, &lfm::routes::poster("tetra"), &[]).await,
+        StatusCode::NOT_FOUND,
+        &root,
+    );
+    let list = get(&root, lfm::routes::LIST, &[]).await.json();
+    let entry = |name: &str| {
+        list["archives"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|a| a["name"] == name)
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(entry("posted")["poster"], lfm::routes::poster("posted"));
+    assert_eq!(entry("tetra")["poster"], serde_json::Value::Null);
+    let page = get(&root, "/?archive=posted", &[("host", "lfm.example:8080")]).await;
+    let html = String::from_utf8(page.body.clone()).unwrap();
+    assert!(page.header("content-type").starts_with("text/html"));
+    assert!(
+        html.contains(r#"<meta property="og:image" content="http://lfm.example:8080/api/archives/posted/poster">"#),
+        "{html}"
+    );
+    assert!(html.contains(r#"<meta property="og:image:width" content="1">"#));
+    // Behind a TLS proxy, and with a host that tries to break out of the attribute.
+    let page = get(
+        &root,
+        "/?archive=posted",
+        &[("host", "a\"b"), ("x-forwarded-proto", "https")],
+    )
+    .await;
+    let html = String::from_utf8(page.body).unwrap();
+    assert!(
+        html.contains(r#"content="https://a&quot;b/api/archives/posted/poster""#),
+        "{html}"
+    );
+    for uri in ["/?archive=tetra", "/?archive=missing", "/"] {
+        let html = String::from_utf8(get(&root, uri, &[]).await.body).unwrap();
+        assert!(!html.contains("og:image"), "{uri}");
+        assert!(html.contains("<canvas id=\"canvas\">"), "{uri}");
+    }
+}

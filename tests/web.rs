@@ -624,9 +624,17 @@ fn an_embedded_viewer_out_of_view_fetches_only_the_head() {
     }
     assert!(st["bytes"].as_u64().unwrap() <= 16384, "{st}");
     assert_eq!(st["termsArrived"], 0, "{st}");
+    // Its head brought the archive's poster, on show in the meantime.
+    assert!(
+        st["poster"]
+            .as_str()
+            .is_some_and(|p| p.starts_with("blob:")),
+        "no poster while out of view: {st}"
+    );
     let after = &r["then"]["elements"]["second"];
     assert_eq!(after["phase"], "loaded", "{after}");
     assert_eq!(after["termsArrived"], 4, "{after}");
+    assert_eq!(after["poster"], serde_json::Value::Null, "{after}");
 }
 
 /// Chroma in every term (NMF's R, G, B) and no shared chroma view maps:

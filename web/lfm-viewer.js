@@ -8,7 +8,8 @@
 // stream route `…/api/archives/NAME/stream[?rate=B]`), terms (a cap),
 // camera-orbit ("θ φ r", controls.js), up ("x y z" or an axis), background
 // (a CSS colour), auto-rotate (boolean, or degrees per second), poster (an
-// image shown until the model draws), hud ("none" hides it). Events:
+// image shown until the model draws; without it the archive's own poster,
+// which comes with the head), hud ("none" hides it). Events:
 // progress {bytes, total, terms, shown}, load, error {message}. Every
 // element on the page decodes in one shared worker pool (pool.js), and one
 // that is out of view reads its archive's head only, until it scrolls near.
@@ -114,10 +115,33 @@ export class LfmViewer extends HTMLElement {
     return ((Number.isFinite(deg) ? deg : AUTO_ROTATE_DEG) * Math.PI) / 180;
   }
 
+  /** The `poster` attribute's image, else the archive's own (its manifest's), until the model draws. */
   showPoster(show) {
-    const url = this.getAttribute('poster');
+    const url = this.getAttribute('poster') || this.archivePoster;
     if (url && this.posterImg.getAttribute('src') !== url) this.posterImg.src = url;
     this.posterImg.hidden = !(show && url);
+  }
+
+  /** The manifest's poster as an object URL (it arrives with the head). */
+  takePoster(manifest) {
+    const p = manifest && manifest.poster;
+    if (!p || typeof p.data !== 'string') return;
+    try {
+      const bin = atob(p.data);
+      const bytes = new Uint8Array(bin.length);
+      for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+      this.dropPoster();
+      this.archivePoster = URL.createObjectURL(new Blob([bytes], { type: p.type }));
+      const v = this.viewer;
+      this.showPoster(!v || (!v.s.coarse && v.s.termsShown === 0));
+    } catch {
+      // Not base64: the validator names it; the element just shows no poster.
+    }
+  }
+
+  dropPoster() {
+    if (this.archivePoster) URL.revokeObjectURL(this.archivePoster);
+    this.archivePoster = null;
   }
 
   start() {
@@ -149,6 +173,7 @@ export class LfmViewer extends HTMLElement {
           drawn: (s) => {
             if (s.coarse || s.termsShown > 0) this.showPoster(false);
           },
+          manifest: (m) => this.takePoster(m),
           load: (s) => this.dispatchEvent(new CustomEvent('load', { detail: { bytes: s.bytes, terms: s.termsArrived } })),
           error: () => {
             // After this task: the HUD's text has the terms kept before it.
@@ -170,6 +195,7 @@ export class LfmViewer extends HTMLElement {
   stop() {
     this.viewer?.destroy();
     this.viewer = null;
+    this.dropPoster();
   }
 
   /** Called by the page's IntersectionObserver. */
@@ -180,7 +206,9 @@ export class LfmViewer extends HTMLElement {
 
   // The page's script interface (window.lfm's), for tests and scripts.
   state() {
-    return this.viewer ? this.viewer.state() : { phase: 'error', error: this.failure || 'no src', notes: [], termsShown: 0, termsArrived: 0, declaredTerms: 0 };
+    // `poster`: the image on show, or null.
+    if (this.viewer) return { ...this.viewer.state(), poster: this.posterImg.hidden ? null : this.posterImg.src };
+    return { phase: 'error', error: this.failure || 'no src', notes: [], termsShown: 0, termsArrived: 0, declaredTerms: 0 };
   }
   setCamera(cam) {
     this.viewer?.setCamera(cam);

@@ -31,6 +31,15 @@ function showList() {
       link.href = `?archive=${encodeURIComponent(a.name)}`;
       link.textContent = a.name;
       const td = document.createElement('td');
+      if (a.poster) {
+        // The archive's poster, from its manifest (lfm-serve's poster route).
+        const img = document.createElement('img');
+        img.src = a.poster.replace(/^\//, '');
+        img.alt = '';
+        img.loading = 'lazy';
+        img.className = 'thumb';
+        link.prepend(img);
+      }
       td.append(link);
       tr.append(td);
       for (const v of [fmtBytes(a.bytes), a.terms, a.triangles ?? '']) {

@@ -7,6 +7,7 @@ export const ROUTES = {
   file: '/archives/{name}.lfm',
   manifest: '/api/archives/{name}',
   stream: '/api/archives/{name}/stream',
+  poster: '/api/archives/{name}/poster',
 };
 
 /**

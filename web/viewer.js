@@ -24,7 +24,7 @@ export class Viewer {
    * `worker` (false: decode on this thread), `keys` (the element that takes
    * the orbit's keys), `wheel` (whether a wheel event zooms), `visible` (false: read the head only, until
    * setVisible(true)), `size` ([w, h] fixed), `on` { change(state), load(state),
-   * error(message), drawn(state) }.
+   * error(message), drawn(state), manifest(manifest) }.
    */
   constructor(canvas, source, opts = {}) {
     this.canvas = canvas;
@@ -121,6 +121,7 @@ export class Viewer {
     if (msg.type === 'manifest') {
       // Upright, at the capture's default view, once the geometry is here.
       this.orbit.setManifest(msg.manifest);
+      this.on.manifest?.(msg.manifest);
     } else if (msg.type === 'geometry') {
       this.renderer.setGeometry(msg.layout);
       this.orbit.setBounds(msg.layout.bounds);

@@ -168,6 +168,17 @@ impl std::fmt::Display for Inspection {
                 m.capture.image_width,
                 m.capture.image_height
             )?;
+            if let Some(p) = &m.poster {
+                let size = p
+                    .bytes()
+                    .map(|b| format!("{} bytes", b.len()))
+                    .unwrap_or_else(|why| format!("unreadable: {why}"));
+                writeln!(
+                    f,
+                    "poster: {}x{} {}, {size}, drawn from {} with {} terms",
+                    p.width, p.height, p.media_type, p.camera, p.terms
+                )?;
+            }
         }
         writeln!(
             f,

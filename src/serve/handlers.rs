@@ -40,6 +40,7 @@ pub(super) async fn list(State(st): State<AppState>) -> ApiResult<Response> {
                 "etag": m.etag,
                 "url": crate::routes::file(&m.name),
                 "stream": crate::routes::stream(&m.name),
+                "poster": m.manifest.as_ref().and_then(|x| x.poster.as_ref()).map(|_| crate::routes::poster(&m.name)),
             })
         })
         .collect();
@@ -52,6 +53,32 @@ pub(super) async fn list(State(st): State<AppState>) -> ApiResult<Response> {
 pub(super) async fn open(st: &AppState, name: String) -> ApiResult<library::Opened> {
     let lib = Arc::clone(&st.library);
     blocking(move || lib.open(&name)).await
+}
+
+/// The poster in an archive's manifest, as the image file it is: for the
+/// list page's thumbnails and link previews.
+pub(super) async fn poster(
+    State(st): State<AppState>,
+    UrlPath(name): UrlPath<String>,
+) -> ApiResult<Response> {
+    let o = open(&st, name.clone()).await?;
+    let m = &o.meta;
+    let Some(p) = m.manifest.as_ref().and_then(|x| x.poster.as_ref()) else {
+        return Err(ApiError::not_found("this archive has no poster"));
+    };
+    let bytes = p.bytes().map_err(|why| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("the archive's poster: {why}"),
+        )
+    })?;
+    let mut res = Bytes::from(bytes).into_response();
+    let h = res.headers_mut();
+    if let Ok(v) = HeaderValue::from_str(&p.media_type) {
+        h.insert(header::CONTENT_TYPE, v);
+    }
+    add_validators(h, m);
+    Ok(res)
 }
 
 pub(super) async fn manifest(

@@ -5,7 +5,7 @@
 use super::Config;
 use super::error::{ApiError, ServeError};
 use super::front::{Front, FrontLayer};
-use super::handlers::{healthz, list, manifest, raw, raw_now, stream};
+use super::handlers::{healthz, list, manifest, poster, raw, raw_now, stream};
 use super::library::Library;
 use super::state::AppState;
 use super::web;
@@ -107,6 +107,7 @@ fn dispatch(dir: &Path, config: &Config) -> Result<Dispatch, ServeError> {
         .route(routes::LIST, get(list))
         .route(routes::pattern::MANIFEST, get(manifest))
         .route(routes::pattern::STREAM, get(stream))
+        .route(routes::pattern::POSTER, get(poster))
         .route(routes::pattern::FILE, get(raw))
         .fallback(fallback)
         .method_not_allowed_fallback(method_not_allowed)
