@@ -700,3 +700,90 @@ fn web_viewer_grows_its_chroma_textures_and_still_matches() {
     );
     compare_all(&out, &cams, &[("k1", 1), ("k2", 2), ("k3", 3)], "NMF");
 }
+
+/// `&capture=URL`: the page jumps to the capture camera nearest its view
+/// (from the opening view, the default view's own photo) and reports the
+/// photo's PSNR against the render, which matches the same figure computed
+/// here from `lfm render`'s image of that camera.
+#[test]
+fn web_viewer_compares_the_view_with_the_nearest_photo() {
+    let Some(driver) = browser() else { return };
+    let Some(archive) = demo() else { return };
+    let d = util::tmp();
+    let demo_dir = archive.parent().unwrap();
+    let site = d.path().join("site");
+    std::fs::create_dir(&site).unwrap();
+    for e in std::fs::read_dir(root().join("web")).unwrap() {
+        let e = e.unwrap();
+        if e.file_name() != "node_modules" {
+            std::os::unix::fs::symlink(e.path(), site.join(e.file_name())).unwrap();
+        }
+    }
+    std::os::unix::fs::symlink(&archive, site.join("demo.lfm")).unwrap();
+    std::os::unix::fs::symlink(demo_dir, site.join("capture")).unwrap();
+    let work = d.path().join("nginx");
+    std::fs::create_dir(&work).unwrap();
+    let Some(ng) = crate::serve::start_nginx(&site, &work) else {
+        return;
+    };
+    let out = d.path().join("compare");
+    let r = drive(
+        &driver,
+        &out,
+        serde_json::json!({
+            "url": format!("http://127.0.0.1:{}/index.html?url=archives/demo.lfm&capture=capture/", ng.port),
+            "capture": [{"when": "done", "name": "k4"}],
+            "compare": true,
+        }),
+    );
+    let c = &r["compare"];
+    let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
+    let want = a.manifest().unwrap().default_view.clone().unwrap().camera;
+    assert_eq!(c["camera"], want.as_str(), "{c}");
+    assert_eq!(c["split"], "train", "{c}");
+    assert_eq!(c["terms"], 4, "{c}");
+    // The same figure from the native renderer's picture of that camera.
+    let cams = lfm::capture::nerf::read_file(&demo_dir.join("transforms_train.json")).unwrap();
+    let cam = cams.into_iter().find(|x| x.name == want).unwrap();
+    let json = d.path().join("camera.json");
+    std::fs::write(
+        &json,
+        lfm::capture::nerf::to_json(std::slice::from_ref(&cam), d.path()),
+    )
+    .unwrap();
+    let native = d.path().join("native");
+    util::lfm_ok(&[
+        "render",
+        archive.to_str().unwrap(),
+        "--cameras",
+        json.to_str().unwrap(),
+        "-o",
+        native.to_str().unwrap(),
+    ]);
+    let png = std::fs::read_dir(&native)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "png"))
+        .unwrap();
+    let got = image::open(&png).unwrap().to_rgb8();
+    let photo = image::open(&cam.image_path).unwrap().to_rgba8();
+    let (mut se, mut n) = (0f64, 0u64);
+    for (g, p) in got.pixels().zip(photo.pixels()) {
+        if p.0[3] <= 127 {
+            continue;
+        }
+        for ch in 0..3 {
+            let e = (g.0[ch] as f64 - p.0[ch] as f64) / 255.0;
+            se += e * e;
+        }
+        n += 3;
+    }
+    let native_psnr = -10.0 * (se / n as f64).log10();
+    let page_psnr = c["psnr"].as_f64().unwrap();
+    eprintln!("photo {want}: page {page_psnr:.3} dB, native render {native_psnr:.3} dB");
+    assert!(
+        (page_psnr - native_psnr).abs() < 0.3,
+        "page {page_psnr:.3} dB vs native {native_psnr:.3} dB"
+    );
+    assert!(page_psnr > 20.0, "{page_psnr}");
+}

@@ -3,12 +3,15 @@
 // filling the window with its HUD.
 //
 // Parameters: archive, url, stream=1 (lfm-serve's stream route), rate=B
-// (bytes/s, with stream), terms=K (stop after K terms), bg=RRGGBB, size=WxH.
+// (bytes/s, with stream), terms=K (stop after K terms), bg=RRGGBB, size=WxH,
+// capture=URL (a capture folder served beside it: P compares the view with
+// the nearest photo).
 
 import { FetchSource, FileSource } from './source.js';
 import { route } from './routes.js';
 import { Viewer, fmtBytes } from './viewer.js';
 import { HUD_CSS, Hud } from './hud.js';
+import { hasAlpha, loadCapture, nearestCamera, photoPixels, psnr } from './compare.js';
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -84,14 +87,105 @@ function startViewer(source, streamUrl, title) {
     worker: params.get('worker') !== '0',
     on: { change: (s) => hud?.update(s) },
   });
-  hud = new Hud($('hud'), viewer, { title });
+  hud = new Hud($('hud'), viewer, { title, help: 'drag: orbit · wheel/pinch: zoom · R: reset · U: up axis · P: compare with the photos' });
+  const compare = comparer(viewer);
   // Tests and scripts: read the state, fix the camera, read the pixels.
   window.lfm = {
-    state: () => viewer.state(),
+    state: () => ({ ...viewer.state(), compare: compare.state() }),
     setCamera: (cam) => viewer.setCamera(cam),
     setTerms: (k) => viewer.setTerms(k),
     pixels: () => viewer.pixels(),
+    compare: (i) => compare.open(i),
   };
+}
+
+/**
+ * P: the capture camera nearest the view, its photo over the render (drag
+ * moves the split), and their PSNR; , and . step through the cameras; P or
+ * Escape go back to the orbit. The capture is `&capture=URL`.
+ */
+function comparer(viewer) {
+  const url = params.get('capture');
+  let cams = null;
+  let failed = null;
+  let at = null; // camera index while comparing
+  let result = null;
+  const overlay = document.createElement('img');
+  overlay.id = 'photo';
+  overlay.alt = 'the capture photo';
+  overlay.hidden = true;
+  $('viewer').insertBefore(overlay, $('hud'));
+  // The line between photo (left) and render (right).
+  const line = document.createElement('div');
+  line.id = 'split';
+  line.hidden = true;
+  $('viewer').insertBefore(line, $('hud'));
+  let split = 0.5;
+  const place = () => {
+    overlay.style.clipPath = `inset(0 ${(100 * (1 - split)).toFixed(2)}% 0 0)`;
+    line.style.left = `${split * overlay.offsetWidth - 1}px`;
+    line.style.height = overlay.style.height;
+    line.hidden = overlay.hidden;
+  };
+  overlay.addEventListener('pointermove', (e) => {
+    if (!e.buttons) return;
+    const r = overlay.getBoundingClientRect();
+    split = Math.min(1, Math.max(0, (e.clientX - r.left) / r.width));
+    place();
+  });
+  const ready = url
+    ? loadCapture(url).then((c) => {
+      cams = c;
+      viewer.s.notes.push(`capture: ${c.length} cameras from ${url} (P: compare with the nearest photo)`);
+    }).catch((err) => {
+      failed = err.message;
+      viewer.s.notes.push(`capture: ${err.message}`);
+    })
+    : Promise.resolve();
+  async function show(i) {
+    at = i;
+    result = null;
+    const cam = cams[i];
+    viewer.setCamera(cam);
+    overlay.src = cam.photo;
+    overlay.style.width = `${cam.width}px`;
+    overlay.style.height = `${cam.height}px`;
+    overlay.hidden = false;
+    overlay.onload = place;
+    place();
+    const photo = await photoPixels(cam.photo);
+    if (at !== i) return result;
+    if (photo.width !== cam.width || photo.height !== cam.height) throw new Error(`${cam.photo} is ${photo.width}×${photo.height}, its camera ${cam.width}×${cam.height}`);
+    // The render on black, where `lfm eval` counts empty pixels as black.
+    const got = viewer.rgba([0, 0, 0]);
+    const terms = viewer.s.termsShown;
+    result = { camera: cam.name, split: cam.split, index: i, terms, psnr: psnr(got, photo.rgba, hasAlpha(photo.rgba)) };
+    viewer.s.notes.push(`photo ${cam.name} (${cam.split}), K = ${terms}: ${result.psnr.toFixed(2)} dB · , . other photos · P back`);
+    return result;
+  }
+  function close() {
+    at = null;
+    result = null;
+    overlay.hidden = true;
+    line.hidden = true;
+    viewer.freeCamera();
+  }
+  async function open(i) {
+    await ready;
+    if (!cams) throw new Error(failed || 'no capture: open the page with &capture=URL of a capture folder');
+    const o = viewer.orbit;
+    return show(i ?? nearestCamera(cams, o.eye(), o.target));
+  }
+  window.addEventListener('keydown', (e) => {
+    if (e.key === 'p' || e.key === 'P') {
+      if (at !== null) close();
+      else open().catch((err) => viewer.s.notes.push(err.message));
+    } else if (e.key === 'Escape' && at !== null) close();
+    else if ((e.key === ',' || e.key === '.') && at !== null) {
+      show((at + (e.key === '.' ? 1 : cams.length - 1)) % cams.length).catch((err) => viewer.s.notes.push(err.message));
+    }
+  });
+  return { open, state: () => (at === null ? null : { ...result, index: at }) };
 }
 
 function main() {

@@ -182,6 +182,28 @@ export class Viewer {
     this.dirty = true;
   }
 
+  /** Back to the orbit (after setCamera), at the size option's or the canvas's. */
+  freeCamera() {
+    this.fixedCamera = null;
+    this.fixedSize = this.opts.size || null;
+    if (!this.fixedSize) {
+      this.canvas.style.width = '';
+      this.canvas.style.height = '';
+    }
+    this.dirty = true;
+  }
+
+  /** Draws now on `background` and returns the canvas's RGBA rows, top first; then draws as before. */
+  rgba(background = null) {
+    const keep = this.renderer.background;
+    if (background) this.renderer.background = background;
+    this.frame(performance.now(), true);
+    const px = this.renderer.pixels();
+    this.renderer.background = keep;
+    this.dirty = true;
+    return px;
+  }
+
   /** Draws now and returns the canvas as base64 RGBA rows, top first. */
   pixels() {
     this.frame(performance.now(), true);

@@ -18,6 +18,7 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ),
     ("main.js", JS, include_str!("../../web/main.js")),
     ("archive.js", JS, include_str!("../../web/archive.js")),
+    ("compare.js", JS, include_str!("../../web/compare.js")),
     ("controls.js", JS, include_str!("../../web/controls.js")),
     ("hud.js", JS, include_str!("../../web/hud.js")),
     ("lfm-viewer.js", JS, include_str!("../../web/lfm-viewer.js")),

@@ -13,6 +13,7 @@ import { Gate, HEAD_BYTES, Loader } from '../archive.js';
 import { MemorySource } from '../source.js';
 import { archiveSources } from '../routes.js';
 import { parseOrbit, parseUp } from '../controls.js';
+import { nearestCamera, parseTransforms, psnr } from '../compare.js';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const fixture = (name) => new Uint8Array(readFileSync(join(here, '../../format-spec/fixtures', name)));
@@ -80,4 +81,31 @@ test('camera-orbit and up parse as model-viewer writes them', () => {
   assert.deepEqual(parseUp('0 0 2'), [0, 0, 1]);
   assert.deepEqual(parseUp('0, 3, 4'), [0, 0.6, 0.8]);
   for (const bad of ['up', '0 0 0', '1 2']) assert.equal(parseUp(bad), null, bad);
+});
+
+test('capture cameras read as the native reader reads them; the nearest one and the PSNR rule', () => {
+  // A camera at (0, 0, 5) looking down −z with +y up (OpenGL axes): ours
+  // looks along +z_cam = −z world, +y_cam = −y world.
+  const json = { camera_angle_x: Math.PI / 2, w: 64, h: 48, frames: [
+    { file_path: 'train/a', transform_matrix: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 5], [0, 0, 0, 1]] },
+    { file_path: 'train/b.jpg', fl_x: 40, transform_matrix: [[0, 0, 1, 5], [0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 1]] },
+  ] };
+  const cams = parseTransforms(json, 'http://h/cap/transforms_train.json', 'train');
+  assert.equal(cams.length, 2);
+  const [a, b] = cams;
+  assert.equal(a.name, 'a');
+  assert.equal(a.photo, 'http://h/cap/train/a.png');
+  assert.equal(b.photo, 'http://h/cap/train/b.jpg');
+  assert.ok(Math.abs(a.fx - 32) < 1e-9 && a.fy === a.fx && a.cx === 32 && a.cy === 24);
+  assert.equal(b.fx, 40);
+  assert.deepEqual(a.rotation, [1, 0, 0, -0, -1, -0, -0, -0, -1]);
+  assert.deepEqual(a.translation, [-0, 0, 5]);
+  // The world origin projects to the principal point: R·0 + t = (0, 0, 5).
+  assert.deepEqual(nearestCamera(cams, [0, 0.1, 3], [0, 0, 0]), 0);
+  assert.deepEqual(nearestCamera(cams, [2, 0, 0.1], [0, 0, 0]), 1);
+  // PSNR over opaque pixels only: one pixel off by 255 is skipped where transparent.
+  const photo = new Uint8Array([10, 20, 30, 255, 0, 0, 0, 0]);
+  const got = new Uint8Array([10, 20, 30, 255, 255, 255, 255, 255]);
+  assert.equal(psnr(got, photo, true), Infinity);
+  assert.ok(Math.abs(psnr(got, photo, false) - -10 * Math.log10(0.5)) < 1e-9);
 });

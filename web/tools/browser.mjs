@@ -11,7 +11,9 @@
 // TARGET-CAMERA-NAME with the selector's id), hold_ms (a pause after the
 // last point, to see what an out-of-view element does), attrs ([selector,
 // name, value] set on elements once the page is up), then (a selector:
-// scrolled into view after that, and waited on until done) }.
+// scrolled into view after that, and waited on until done), compare (true:
+// after the last point, window.lfm.compare() — the photo nearest the view
+// and its PSNR — into result.compare) }.
 // `when` is "term1" (the first term on screen), "done" (every term on
 // screen), or "error" (the page reports one). For each capture it writes
 // CAMERA-NAME.rgba (the canvas, RGBA rows top first, drawn with `terms`
@@ -123,6 +125,7 @@ try {
     result.held = await everything();
     result.heldRequests = result.requests.length;
   }
+  if (spec.compare) result.compare = await page.evaluate(() => window.lfm.compare());
   if (spec.then) {
     await page.evaluate((t) => document.querySelector(t).scrollIntoView(), spec.then);
     await page.waitForFunction(when.done, [spec.then], { timeout, polling: 20 });
