@@ -31,11 +31,12 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
         rayon::current_num_threads()
     );
     println!(
-        "{} triangles, {} elements, {} terms; GPU memory {:.1} MB",
+        "{} triangles, {} elements, {} terms; GPU memory {:.1} MB ({:.1} MB per term)",
         g.triangles.len(),
         g.elements.len(),
         kmax,
-        gpu.model().map_or(0, |m| m.gpu_bytes()) as f64 / 1e6
+        gpu.model().map_or(0, |m| m.gpu_bytes()) as f64 / 1e6,
+        gpu.model().map_or(0, |m| m.term_bytes()) as f64 / 1e6
     );
     println!();
     println!(

@@ -132,12 +132,9 @@ impl Context {
         })?;
         check(&adapter)?;
         let mut features = wgpu::Features::empty();
-        // Exact f32 sums and f32 maps where the device blends and filters
-        // them; the renderer falls back to f16 otherwise.
-        for f in [
-            wgpu::Features::FLOAT32_BLENDABLE,
-            wgpu::Features::FLOAT32_FILTERABLE,
-        ] {
+        // Exact f32 sums where the device blends them; the renderer falls
+        // back to f16 otherwise. (The maps are RGBA16F everywhere.)
+        for f in [wgpu::Features::FLOAT32_BLENDABLE] {
             if adapter.features().contains(f) && allow.contains(f) {
                 features |= f;
             }

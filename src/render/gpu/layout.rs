@@ -17,18 +17,12 @@ impl From<TooLarge> for super::GpuError {
     }
 }
 
-/// Format of the map textures: RGBA32F where the device filters it
-/// (float32-filterable), else RGBA16F (1e-3 relative, finer than the
-/// archive's 8-bit maps).
-pub fn map_format(device: &wgpu::Device) -> wgpu::TextureFormat {
-    if device
-        .features()
-        .contains(wgpu::Features::FLOAT32_FILTERABLE)
-    {
-        wgpu::TextureFormat::Rgba32Float
-    } else {
-        wgpu::TextureFormat::Rgba16Float
-    }
+/// Format of the map textures: RGBA16F on every device. Its 11-bit
+/// mantissa (1e-3 relative) is finer than the archive's 8-bit maps, and
+/// every device filters it; RGBA32F, where a device filters that too, only
+/// doubled the memory (the teapot's 106.7 MB in `lfm view`).
+pub fn map_format(_device: &wgpu::Device) -> wgpu::TextureFormat {
+    wgpu::TextureFormat::Rgba16Float
 }
 
 /// Bytes per texel of a map format (RGBA32F or RGBA16F).

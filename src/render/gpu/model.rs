@@ -263,6 +263,18 @@ impl GpuModel {
         self.uploaded.len()
     }
 
+    /// Bytes of GPU memory one term slot's maps take (every slot is
+    /// allocated with the geometry).
+    pub fn term_bytes(&self) -> u64 {
+        let l = &self.layout;
+        let (vw, vh) = l.view_size();
+        let mut texels = vw as u64 * vh as u64 * l.view_pages as u64;
+        for g in &l.groups {
+            texels += g.width() as u64 * g.height() as u64 * g.pages as u64;
+        }
+        texels * texel_bytes(wgpu::TextureFormat::Rgba16Float) as u64
+    }
+
     /// Bytes of GPU memory the model holds (textures and buffers).
     pub fn gpu_bytes(&self) -> u64 {
         self.bytes
