@@ -665,9 +665,13 @@ impl Xvfb {
             return None;
         };
         // A display no server holds: a killed Xvfb leaves its lock file behind,
-        // and a second server on that display would refuse to start.
+        // and a second server on that display would refuse to start. Tests
+        // in this process start servers at once, before either lock file
+        // exists: each takes its own offset.
+        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let offset = NEXT.fetch_add(7, std::sync::atomic::Ordering::Relaxed);
         let display = (0..200)
-            .map(|i| 70 + (std::process::id() + i) % 200)
+            .map(|i| 70 + (std::process::id() + offset + i) % 200)
             .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
             .map(|n| format!(":{n}"))
             .expect("a free X display");
@@ -867,9 +871,14 @@ fn the_window_opens_the_teapot_upright_at_its_default_view() {
             "--screenshot",
             "--quit-after",
             "1",
+            "--capture",
+            cap_dir.to_str().unwrap(),
+            "--compare",
         ],
     );
     let log = lines_until(&rx, "screenshot:");
+    // --compare follows once every term is in; by then the title is set.
+    let log = log + &lines_until(&rx, "compare:");
     // The window's title shows the load (where xwininfo can read it).
     let title = tool("xwininfo").map(|xwininfo| {
         let o = std::process::Command::new(xwininfo)
@@ -917,6 +926,37 @@ fn the_window_opens_the_teapot_upright_at_its_default_view() {
         iou >= 0.95,
         "silhouette IoU {iou:.4} against {}",
         view.camera
+    );
+    // --compare (P): the photo nearest the opening view is the default
+    // view's own, and its PSNR is the CPU renderer's against that photo on
+    // `lfm eval`'s rule.
+    let line = log
+        .lines()
+        .find(|l| l.starts_with("compare: "))
+        .unwrap_or_else(|| panic!("no compare line: {log}"));
+    assert!(
+        line.starts_with(&format!("compare: {} (train), K = 1: ", view.camera)),
+        "{line}"
+    );
+    let shown: f64 = line
+        .rsplit(": ")
+        .next()
+        .unwrap()
+        .trim_end_matches(" dB")
+        .parse()
+        .unwrap();
+    let photo = lfm::capture::Photo::load_image(&cam).unwrap();
+    let mut sse = lfm::eval::Sse::default();
+    lfm::eval::image_sse(&cpu, &photo, &mut sse);
+    eprintln!(
+        "lfm view --compare {}: {shown:.3} dB, CPU renderer {:.3} dB",
+        view.camera,
+        sse.psnr()
+    );
+    assert!(
+        (shown - sse.psnr()).abs() < 0.1,
+        "{line} vs {:.3} dB",
+        sse.psnr()
     );
 }
 

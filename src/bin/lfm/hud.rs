@@ -4,6 +4,8 @@
 //! changes, then copied onto the frame pixel for pixel. A UI toolkit would
 //! bring a text stack (font parsing, shaping, rasterisation) that made up a
 //! fifth of a release build's compile time for a dozen lines of text.
+//! The same pipeline lays a capture photo over the render (`draw_photo`),
+//! scaled by nearest texel, for comparing the two.
 
 use font8x8::UnicodeFonts;
 
@@ -21,7 +23,7 @@ const GLYPH: u32 = 8;
 const LEADING: u32 = 3;
 
 const SHADER: &str = r"
-struct Place { ndc_min: vec2f, ndc_max: vec2f, origin: vec2f, _pad: vec2f };
+struct Place { ndc_min: vec2f, ndc_max: vec2f, origin: vec2f, texels_per_pixel: vec2f };
 @group(0) @binding(0) var<uniform> place: Place;
 @group(0) @binding(1) var panel: texture_2d<f32>;
 
@@ -35,7 +37,7 @@ struct Out { @builtin(position) pos: vec4f };
 }
 
 @fragment fn fs(v: Out) -> @location(0) vec4f {
-    let p = vec2i(floor(v.pos.xy - place.origin));
+    let p = vec2i(floor((v.pos.xy - place.origin) * place.texels_per_pixel));
     return textureLoad(panel, p, 0);
 }
 ";
@@ -48,11 +50,20 @@ struct Panel {
     bind_group: wgpu::BindGroup,
 }
 
+/// A photo's texture, by the file it came from.
+struct Photo {
+    key: std::path::PathBuf,
+    size: (u32, u32),
+    bind_group: wgpu::BindGroup,
+}
+
 pub(crate) struct Hud {
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
     place: wgpu::Buffer,
     panel: Option<Panel>,
+    photo_place: wgpu::Buffer,
+    photo: Option<Photo>,
 }
 
 impl Hud {
@@ -125,12 +136,86 @@ impl Hud {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let photo_place = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("lfm photo place"),
+            size: 32,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         Hud {
             pipeline,
             layout,
             place,
             panel: None,
+            photo_place,
+            photo: None,
         }
+    }
+
+    /// Draws photo `key` (sRGB `rgba`, `photo` pixels) over `view` (`size`
+    /// pixels) from its top-left corner at `scale` window pixels per photo
+    /// pixel, its left `share` only (the rest shows the render beneath).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn draw_photo(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        size: (u32, u32),
+        key: &std::path::Path,
+        rgba: &[u8],
+        photo: (u32, u32),
+        scale: f32,
+        share: f32,
+    ) {
+        if self.photo.as_ref().is_none_or(|p| p.key != key) {
+            let bind_group = self.texture_bind(device, queue, rgba, photo);
+            self.photo = Some(Photo {
+                key: key.to_path_buf(),
+                size: photo,
+                bind_group,
+            });
+        }
+        let Some(p) = &self.photo else { return };
+        let (w, h) = (size.0.max(1) as f32, size.1.max(1) as f32);
+        let ndc = |x: f32, y: f32| [2.0 * x / w - 1.0, 1.0 - 2.0 * y / h];
+        let (pw, ph) = (p.size.0 as f32 * scale, p.size.1 as f32 * scale);
+        let (a, b) = (ndc(0.0, 0.0), ndc(pw * share.clamp(0.0, 1.0), ph));
+        let inv = 1.0 / scale.max(1e-6);
+        let place: [f32; 8] = [a[0], a[1], b[0], b[1], 0.0, 0.0, inv, inv];
+        let bytes: Vec<u8> = place.iter().flat_map(|f| f.to_le_bytes()).collect();
+        queue.write_buffer(&self.photo_place, 0, &bytes);
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("lfm photo"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &p.bind_group, &[]);
+        pass.draw(0..4, 0..1);
+    }
+
+    /// An sRGB texture of `pixels` bound with `uniform` (the panel's or the photo's place).
+    fn texture_bind(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        pixels: &[u8],
+        size: (u32, u32),
+    ) -> wgpu::BindGroup {
+        self.bind(device, queue, pixels, size, &self.photo_place)
     }
 
     /// Draws `lines` over `view` (`size` pixels), at `scale` pixels per font pixel.
@@ -159,7 +244,7 @@ impl Hud {
         let (pw, ph) = (panel.size.0 as f32, panel.size.1 as f32);
         let ndc = |x: f32, y: f32| [2.0 * x / w - 1.0, 1.0 - 2.0 * y / h];
         let (a, b) = (ndc(o, o), ndc(o + pw, o + ph));
-        let place: [f32; 8] = [a[0], a[1], b[0], b[1], o, o, 0.0, 0.0];
+        let place: [f32; 8] = [a[0], a[1], b[0], b[1], o, o, 1.0, 1.0];
         let bytes: Vec<u8> = place.iter().flat_map(|f| f.to_le_bytes()).collect();
         queue.write_buffer(&self.place, 0, &bytes);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -191,11 +276,31 @@ impl Hud {
         scale: u32,
     ) -> Panel {
         let (pixels, size) = rasterise(&lines, scale);
+        let bind_group = self.bind(device, queue, &pixels, size, &self.place);
+        Panel {
+            lines,
+            scale,
+            size,
+            bind_group,
+        }
+    }
+}
+
+impl Hud {
+    /// An sRGB texture of `pixels` (`size`), bound with the `place` uniform.
+    fn bind(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        pixels: &[u8],
+        size: (u32, u32),
+        place: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("lfm hud"),
             size: wgpu::Extent3d {
-                width: size.0,
-                height: size.1,
+                width: size.0.max(1),
+                height: size.1.max(1),
                 depth_or_array_layers: 1,
             },
             mip_level_count: 1,
@@ -207,35 +312,29 @@ impl Hud {
         });
         queue.write_texture(
             texture.as_image_copy(),
-            &pixels,
+            pixels,
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
-                bytes_per_row: Some(4 * size.0),
+                bytes_per_row: Some(4 * size.0.max(1)),
                 rows_per_image: None,
             },
             texture.size(),
         );
         let tv = texture.create_view(&Default::default());
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("lfm hud"),
             layout: &self.layout,
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
-                    resource: self.place.as_entire_binding(),
+                    resource: place.as_entire_binding(),
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
                     resource: wgpu::BindingResource::TextureView(&tv),
                 },
             ],
-        });
-        Panel {
-            lines,
-            scale,
-            size,
-            bind_group,
-        }
+        })
     }
 }
 

@@ -125,6 +125,11 @@ impl Orbit {
         self.yaw += angle;
     }
 
+    /// The point the orbit turns about.
+    pub fn target(&self) -> DVec3 {
+        self.target
+    }
+
     pub fn eye(&self) -> DVec3 {
         let (sy, cy) = self.yaw.sin_cos();
         let (sp, cp) = self.pitch.sin_cos();

@@ -47,6 +47,25 @@ pub struct ViewArgs {
     /// Save a screenshot once the last term has arrived, as the S key does.
     #[arg(long)]
     pub screenshot: bool,
+    /// The capture folder the archive was made from: P lays the photo of
+    /// the capture camera nearest the view over the render, with their PSNR.
+    #[arg(long)]
+    pub capture: Option<std::path::PathBuf>,
+    /// With --capture: once the last term has arrived, compare with the
+    /// photo nearest the opening view (as P does) and print its PSNR.
+    #[arg(long, requires = "capture")]
+    pub compare: bool,
+}
+
+/// The photo the view is compared with.
+struct Compare {
+    /// Index into `App::cameras`.
+    index: usize,
+    /// The photo, sRGB bytes.
+    rgba: Vec<u8>,
+    size: (u32, u32),
+    /// The PSNR against the render and the terms it was measured at.
+    psnr: Option<(usize, f64)>,
 }
 
 /// Linear background colour: a dark grey that no lit surface is mistaken for.
@@ -100,6 +119,15 @@ struct App {
     shot: bool,
     /// The orbit has moved since it opened: screenshots are named "view".
     moved: bool,
+    /// The capture's cameras (train, then test) and which split each is from.
+    cameras: Vec<(lfm::model::Camera, &'static str)>,
+    /// Comparing with a photo (P).
+    compare: Option<Compare>,
+    /// The renderer that measures the PSNR (into a float target).
+    measure: Option<Renderer>,
+    /// `--compare` has been done, and its PSNR printed.
+    compared: bool,
+    printed: bool,
 }
 
 impl App {
@@ -327,13 +355,29 @@ impl App {
             ),
             adapter.to_string(),
         ];
+        if let Some(c) = &self.compare {
+            let (cam, split) = &self.cameras[c.index];
+            lines.push(match c.psnr {
+                Some((k, p)) => format!(
+                    "photo {} ({split}) left, render right: {p:.2} dB at K = {k}",
+                    cam.name
+                ),
+                None => format!("photo {} ({split}) left, render right", cam.name),
+            });
+            lines.push(", . other photos   P back".into());
+        }
         lines.extend(s.note.clone());
         let mut out: Vec<(String, [u8; 3])> = lines.into_iter().map(|l| (l, hud::TEXT)).collect();
         if let Some(e) = &s.error {
             out.push((format!("error: {e}"), hud::ERROR));
         }
+        let photo = if self.cameras.is_empty() {
+            ""
+        } else {
+            " · P: photo"
+        };
         out.push((
-            "drag: orbit · wheel: zoom · R: reset · U: up axis · S: screenshot · Esc: quit".into(),
+            format!("drag: orbit · wheel: zoom · R: reset · U: up axis · S: screenshot{photo} · Esc: quit"),
             hud::TEXT,
         ));
         out
@@ -366,7 +410,22 @@ impl App {
             ..Default::default()
         });
         let size = (gpu.config.width, gpu.config.height);
-        let cam = self.orbit.camera(size);
+        // Comparing: the photo's camera, fitted to the window from its top-left.
+        let fit = self.compare.as_ref().map(|c| {
+            let cam = &self.cameras[c.index].0;
+            let s = (size.0 as f64 / cam.width as f64).min(size.1 as f64 / cam.height as f64);
+            let mut fitted = cam.clone();
+            fitted.width = size.0;
+            fitted.height = size.1;
+            fitted.fx *= s;
+            fitted.fy *= s;
+            fitted.cx *= s;
+            fitted.cy *= s;
+            (fitted, s)
+        });
+        let cam = fit
+            .as_ref()
+            .map_or_else(|| self.orbit.camera(size), |f| f.0.clone());
         gpu.renderer.render(
             &gpu.ctx.device,
             &gpu.ctx.queue,
@@ -394,6 +453,21 @@ impl App {
             gpu.window.pre_present_notify();
             gpu.ctx.queue.present(frame);
             return Ok(());
+        }
+        if let (Some(c), Some((_, scale))) = (&self.compare, &fit) {
+            let path = &self.cameras[c.index].0.image_path;
+            gpu.hud.draw_photo(
+                &gpu.ctx.device,
+                &gpu.ctx.queue,
+                &mut encoder,
+                &view,
+                size,
+                path,
+                &c.rgba,
+                c.size,
+                *scale as f32,
+                0.5,
+            );
         }
         // The display.
         let gpu_bytes =
@@ -477,6 +551,24 @@ impl ApplicationHandler<()> for App {
                 gpu.window.request_redraw();
             }
             WindowEvent::RedrawRequested => {
+                // --compare: the photo nearest the opening view, once every term is in.
+                if self.args.compare && !self.compared && self.status.done_at.is_some() {
+                    self.compared = true;
+                    let i = self.nearest_camera();
+                    self.compare_with(i);
+                }
+                if let Err(e) = self.measure_psnr() {
+                    self.status.note = Some(format!("PSNR: {e}"));
+                }
+                if let Some(c) = &self.compare
+                    && let Some((k, p)) = c.psnr
+                    && self.args.compare
+                    && !self.printed
+                {
+                    self.printed = true;
+                    let (cam, split) = &self.cameras[c.index];
+                    say!("compare: {} ({split}), K = {k}: {p:.3} dB", cam.name);
+                }
                 if let Err(e) = self.frame() {
                     self.failure = Some(e);
                     el.exit();
@@ -503,6 +595,27 @@ impl ApplicationHandler<()> for App {
                         self.shot = true;
                         gpu.window.request_redraw();
                     }
+                    Key::Character(c) if c.eq_ignore_ascii_case("p") => {
+                        if self.compare.is_some() {
+                            self.compare = None;
+                        } else if self.cameras.is_empty() {
+                            self.status.note = Some(
+                                "no capture to compare with: lfm view ARCHIVE --capture DIR".into(),
+                            );
+                        } else {
+                            let i = self.nearest_camera();
+                            self.compare_with(i);
+                        }
+                    }
+                    Key::Character(c) if (c == "," || c == ".") && self.compare.is_some() => {
+                        let n = self.cameras.len();
+                        let i = self.compare.as_ref().map_or(0, |c| c.index);
+                        self.compare_with(if c == "." {
+                            (i + 1) % n
+                        } else {
+                            (i + n - 1) % n
+                        });
+                    }
                     Key::Character(c) if c.eq_ignore_ascii_case("u") => {
                         let next = match self.orbit.axis {
                             Up::Archive => Up::Y,
@@ -521,6 +634,10 @@ impl ApplicationHandler<()> for App {
                 ..
             } => {
                 self.dragging = (state == ElementState::Pressed).then_some(self.cursor);
+                // Orbiting leaves the photo.
+                if state == ElementState::Pressed {
+                    self.compare = None;
+                }
             }
             WindowEvent::CursorMoved { position, .. } => {
                 self.cursor = (position.x, position.y);
@@ -546,6 +663,83 @@ impl ApplicationHandler<()> for App {
 }
 
 impl App {
+    /// The capture camera whose direction from the orbit's target is nearest the eye's.
+    fn nearest_camera(&self) -> usize {
+        let (eye, target) = (self.orbit.eye(), self.orbit.target());
+        let d = (eye - target).normalize_or_zero();
+        let mut best = (0, f64::NEG_INFINITY);
+        for (i, (c, _)) in self.cameras.iter().enumerate() {
+            let s = (c.center() - target).normalize_or_zero().dot(d);
+            if s > best.1 {
+                best = (i, s);
+            }
+        }
+        best.0
+    }
+
+    /// Compares with camera `i`'s photo.
+    fn compare_with(&mut self, i: usize) {
+        use lfm::capture::Photo;
+        let cam = &self.cameras[i].0;
+        match cam.load_image() {
+            Ok(img) => {
+                let rgba = img
+                    .pixels
+                    .iter()
+                    .flat_map(|p| {
+                        let b = |v: f32| {
+                            (lfm::model::linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0).round() as u8
+                        };
+                        [b(p[0]), b(p[1]), b(p[2]), 255]
+                    })
+                    .collect();
+                self.compare = Some(Compare {
+                    index: i,
+                    rgba,
+                    size: (img.width, img.height),
+                    psnr: None,
+                });
+            }
+            Err(e) => self.status.note = Some(format!("photo: {e}")),
+        }
+    }
+
+    /// The PSNR of the compared photo against the render from its camera at
+    /// its size, on `lfm eval`'s rule; measured again when terms arrive.
+    fn measure_psnr(&mut self) -> Result<()> {
+        use lfm::capture::Photo;
+        let (Some(c), Some(gpu)) = (self.compare.as_mut(), self.gpu.as_ref()) else {
+            return Ok(());
+        };
+        let terms = gpu.model.as_ref().map_or(0, |m| m.terms_ready());
+        if c.psnr.is_some_and(|(k, _)| k == terms) {
+            return Ok(());
+        }
+        let cam = &self.cameras[c.index].0;
+        let (device, queue) = (&gpu.ctx.device, &gpu.ctx.queue);
+        let r = self.measure.get_or_insert_with(|| {
+            Renderer::new(device, lfm::render::gpu::FLOAT_TARGET, Output::Float)
+        });
+        let target = lfm::render::gpu::FloatTarget::new(device, cam.width, cam.height);
+        let mut enc = device.create_command_encoder(&Default::default());
+        r.render(
+            device,
+            queue,
+            &mut enc,
+            gpu.model.as_ref(),
+            cam,
+            gpu.bounds,
+            usize::MAX,
+            &target.view,
+        );
+        let img = target.read(device, queue, enc)?;
+        let photo = cam.load_image()?;
+        let mut sse = lfm::eval::Sse::default();
+        lfm::eval::image_sse(&img, &photo, &mut sse);
+        c.psnr = Some((terms, sse.psnr()));
+        Ok(())
+    }
+
     /// Beside the archive (in the working folder for a URL), named by
     /// the camera (the default view's, or "view" once the orbit moved)
     /// and the terms shown: `teapot-r_012-k4.png`.
@@ -612,6 +806,20 @@ fn screenshot(gpu: &Gpu, texture: &wgpu::Texture, path: &std::path::Path) -> Res
 }
 
 pub fn run(args: ViewArgs) -> Result<()> {
+    let cameras = match &args.capture {
+        Some(dir) => {
+            let c = lfm::capture::Capture::open(dir)?;
+            let mut cams: Vec<_> = c.train.into_iter().map(|x| (x, "train")).collect();
+            cams.extend(c.test.into_iter().map(|x| (x, "test")));
+            say!(
+                "capture: {} cameras from {} (P compares)",
+                cams.len(),
+                dir.display()
+            );
+            cams
+        }
+        None => Vec::new(),
+    };
     let event_loop = EventLoop::<()>::with_user_event()
         .build()
         .context("starting the window system (is DISPLAY set? under CI use xvfb-run)")?;
@@ -634,6 +842,11 @@ pub fn run(args: ViewArgs) -> Result<()> {
         shown_frame_ms: 0.0,
         shown_at: None,
         failure: None,
+        cameras,
+        compare: None,
+        measure: None,
+        compared: false,
+        printed: false,
     };
     event_loop.run_app(&mut app).context("running the window")?;
     if let Some(e) = app.failure {

@@ -25,7 +25,7 @@ pub use context::Context;
 pub use error::GpuError;
 pub use headless::Headless;
 pub use model::GpuModel;
-pub use readback::read_texture;
+pub use readback::{FLOAT_TARGET, FloatTarget, read_texture};
 pub use renderer::{Output, Renderer};
 pub use upload::{GeometryData, TermUpload, pack_term};
 /// The wgpu this renderer is built on, for callers that pass its types.
