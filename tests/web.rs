@@ -345,19 +345,7 @@ fn web_viewer_works_from_a_static_host_and_across_origins() {
     let Some(archive) = demo() else { return };
     let d = util::tmp();
     let cams = native_renders(&archive, d.path());
-    // nginx's root: web/'s files and the archive, as one would deploy them.
-    let site = d.path().join("site");
-    std::fs::create_dir(&site).unwrap();
-    for e in std::fs::read_dir(root().join("web")).unwrap() {
-        let e = e.unwrap();
-        if e.file_name() != "node_modules" {
-            std::os::unix::fs::symlink(e.path(), site.join(e.file_name())).unwrap();
-        }
-    }
-    std::os::unix::fs::symlink(&archive, site.join("demo.lfm")).unwrap();
-    let work = d.path().join("nginx");
-    std::fs::create_dir(&work).unwrap();
-    let Some(ng) = crate::serve::start_nginx(&site, &work) else {
+    let Some((_, ng)) = static_site(d.path(), &archive) else {
         return;
     };
     let out = d.path().join("nginx-out");
@@ -441,21 +429,7 @@ fn web_viewer_reports_a_corrupt_chunk_and_keeps_term_one() {
 fn web_viewer_opens_at_the_archives_default_view() {
     let Some(driver) = browser() else { return };
     let d = util::tmp();
-    let cap = util::simulate_into(
-        d.path(),
-        &util::torus_scene(r#""diffuse", "glossy""#, 96, 96, 24, 2),
-    );
-    let site = d.path().join("site");
-    std::fs::create_dir_all(&site).unwrap();
-    let archive = site.join("torus.lfm");
-    util::lfm_ok(&[
-        "encode",
-        cap.to_str().unwrap(),
-        "-o",
-        archive.to_str().unwrap(),
-        "--terms",
-        "2",
-    ]);
+    let (_, site, archive) = torus_archive(d.path(), "torus", &["--terms", "2"]);
     let (a, _) = lfm::archive::read_file(&archive, None).unwrap();
     assert!(a.manifest().unwrap().default_view.is_some());
     let native = d.path().join("native");
@@ -483,6 +457,45 @@ fn web_viewer_opens_at_the_archives_default_view() {
     let (p, n) = psnr_object(&out.join("opening.rgba"), &native.join("orbit-000.png"));
     eprintln!("web opening view against lfm render --orbit: {p:.2} dB over {n} pixels");
     assert!(p >= 35.0, "the page's opening view: {p:.2} dB");
+}
+
+/// nginx serving `dir/site`: web/'s files and `archive` as `/demo.lfm`, as
+/// one would deploy them; None where nginx is missing.
+fn static_site(dir: &Path, archive: &Path) -> Option<(PathBuf, crate::serve::Nginx)> {
+    let site = dir.join("site");
+    std::fs::create_dir(&site).unwrap();
+    for e in std::fs::read_dir(root().join("web")).unwrap() {
+        let e = e.unwrap();
+        if e.file_name() != "node_modules" {
+            std::os::unix::fs::symlink(e.path(), site.join(e.file_name())).unwrap();
+        }
+    }
+    std::os::unix::fs::symlink(archive, site.join("demo.lfm")).unwrap();
+    let work = dir.join("nginx");
+    std::fs::create_dir(&work).unwrap();
+    let ng = crate::serve::start_nginx(&site, &work)?;
+    Some((site, ng))
+}
+
+/// A small glossy torus simulated under `dir` and encoded with `args` into
+/// `dir/site/NAME.lfm`: (the capture, the site, the archive).
+fn torus_archive(dir: &Path, name: &str, args: &[&str]) -> (PathBuf, PathBuf, PathBuf) {
+    let cap = util::simulate_into(
+        dir,
+        &util::torus_scene(r#""diffuse", "glossy""#, 96, 96, 24, 2),
+    );
+    let site = dir.join("site");
+    std::fs::create_dir_all(&site).unwrap();
+    let archive = site.join(format!("{name}.lfm"));
+    let mut all = vec![
+        "encode",
+        cap.to_str().unwrap(),
+        "-o",
+        archive.to_str().unwrap(),
+    ];
+    all.extend_from_slice(args);
+    util::lfm_ok(&all);
+    (cap, site, archive)
 }
 
 /// A folder for lfm-serve with the demo archive under each of `names`.
@@ -644,23 +657,7 @@ fn an_embedded_viewer_out_of_view_fetches_only_the_head() {
 fn web_viewer_grows_its_chroma_textures_and_still_matches() {
     let Some(driver) = browser() else { return };
     let d = util::tmp();
-    let cap = util::simulate_into(
-        d.path(),
-        &util::torus_scene(r#""diffuse", "glossy""#, 96, 96, 24, 2),
-    );
-    let site = d.path().join("site");
-    std::fs::create_dir_all(&site).unwrap();
-    let archive = site.join("nmf.lfm");
-    util::lfm_ok(&[
-        "encode",
-        cap.to_str().unwrap(),
-        "-o",
-        archive.to_str().unwrap(),
-        "--factor",
-        "nmf",
-        "--terms",
-        "3",
-    ]);
+    let (cap, site, archive) = torus_archive(d.path(), "nmf", &["--factor", "nmf", "--terms", "3"]);
     let cams = lfm::capture::nerf::read_file(&cap.join("transforms_test.json")).unwrap();
     let cams: Vec<Camera> = cams.into_iter().take(1).collect();
     let json = d.path().join("cameras.json");
@@ -711,21 +708,10 @@ fn web_viewer_compares_the_view_with_the_nearest_photo() {
     let Some(archive) = demo() else { return };
     let d = util::tmp();
     let demo_dir = archive.parent().unwrap();
-    let site = d.path().join("site");
-    std::fs::create_dir(&site).unwrap();
-    for e in std::fs::read_dir(root().join("web")).unwrap() {
-        let e = e.unwrap();
-        if e.file_name() != "node_modules" {
-            std::os::unix::fs::symlink(e.path(), site.join(e.file_name())).unwrap();
-        }
-    }
-    std::os::unix::fs::symlink(&archive, site.join("demo.lfm")).unwrap();
-    std::os::unix::fs::symlink(demo_dir, site.join("capture")).unwrap();
-    let work = d.path().join("nginx");
-    std::fs::create_dir(&work).unwrap();
-    let Some(ng) = crate::serve::start_nginx(&site, &work) else {
+    let Some((site, ng)) = static_site(d.path(), &archive) else {
         return;
     };
+    std::os::unix::fs::symlink(demo_dir, site.join("capture")).unwrap();
     let out = d.path().join("compare");
     let r = drive(
         &driver,

@@ -170,7 +170,7 @@ impl Hud {
         share: f32,
     ) {
         if self.photo.as_ref().is_none_or(|p| p.key != key) {
-            let bind_group = self.texture_bind(device, queue, rgba, photo);
+            let bind_group = self.bind(device, queue, rgba, photo, &self.photo_place);
             self.photo = Some(Photo {
                 key: key.to_path_buf(),
                 size: photo,
@@ -186,36 +186,7 @@ impl Hud {
         let place: [f32; 8] = [a[0], a[1], b[0], b[1], 0.0, 0.0, inv, inv];
         let bytes: Vec<u8> = place.iter().flat_map(|f| f.to_le_bytes()).collect();
         queue.write_buffer(&self.photo_place, 0, &bytes);
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("lfm photo"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Load,
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &p.bind_group, &[]);
-        pass.draw(0..4, 0..1);
-    }
-
-    /// An sRGB texture of `pixels` bound with `uniform` (the panel's or the photo's place).
-    fn texture_bind(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        pixels: &[u8],
-        size: (u32, u32),
-    ) -> wgpu::BindGroup {
-        self.bind(device, queue, pixels, size, &self.photo_place)
+        self.quad(encoder, view, &p.bind_group);
     }
 
     /// Draws `lines` over `view` (`size` pixels), at `scale` pixels per font pixel.
@@ -247,6 +218,16 @@ impl Hud {
         let place: [f32; 8] = [a[0], a[1], b[0], b[1], o, o, 1.0, 1.0];
         let bytes: Vec<u8> = place.iter().flat_map(|f| f.to_le_bytes()).collect();
         queue.write_buffer(&self.place, 0, &bytes);
+        self.quad(encoder, view, &panel.bind_group);
+    }
+
+    /// One pass over `view` (kept, not cleared) drawing `bind_group`'s texture at its place.
+    fn quad(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        bind_group: &wgpu::BindGroup,
+    ) {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("lfm hud"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -264,7 +245,7 @@ impl Hud {
             multiview_mask: None,
         });
         pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &panel.bind_group, &[]);
+        pass.set_bind_group(0, bind_group, &[]);
         pass.draw(0..4, 0..1);
     }
 
