@@ -21,6 +21,13 @@ struct Frame {
     // Terms one draw adds, from its instance index on (1: the paper's one
     // pass per term; more: the same sum with the taps computed once).
     batch: u32,
+    // Term slots whose chroma textures are uploaded, from the first.
+    chroma_terms: u32,
+    // View pages: chroma view layer = term * view_pages + page.
+    view_pages: u32,
+    // Elements: the scales of element e in term t are scales[t * elements + e].
+    elements: u32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;

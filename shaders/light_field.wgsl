@@ -20,7 +20,8 @@
 struct Group {
     // Texels per side.
     s: u32,
-    _pad: u32,
+    // Pages: chroma layer = term * pages + page.
+    pages: u32,
     // 1 / the atlas's width and height, in texels.
     texel: vec2<f32>,
 }
@@ -44,22 +45,35 @@ struct Element {
     cell: vec4<u32>,
 }
 
+// One element's maps in one term, per channel (Y, Cr, Cb): a stored byte q
+// (the texture's q / 255) reads as bias + scale * q / 255, as (surface
+// scale, surface bias, view scale, view bias); a channel without the term
+// has zeros. Channel-major, so a term without chroma reads one vec4.
+struct MapScale {
+    channel: array<vec4<f32>, 3>,
+}
+
 const NONE: u32 = 0xffffffffu;
 
 // The model: written once, at the geometry (buffers) and per term (view maps).
 @group(1) @binding(0) var<storage, read> positions: array<vec4<f32>>;
 @group(1) @binding(1) var<storage, read> triangles: array<Triangle>;
 @group(1) @binding(2) var<storage, read> elements: array<Element>;
-@group(1) @binding(3) var view_maps: texture_2d_array<f32>;
+// The maps at 8 bits: R8 luma (channel 0), RG8 chroma (channels 1, 2) with
+// layers only for the term slots that have chroma.
+@group(1) @binding(3) var view_luma: texture_2d_array<f32>;
 // Bilinear, clamp to edge. Each surface square's unused half holds the
 // texels the spec's step-back would read, and every coordinate is clamped
 // to its square's or cell's texel centres first, so the filter's four taps
 // are exactly the spec's (src/render/gpu/upload.rs fills the squares).
 @group(1) @binding(4) var maps_sampler: sampler;
+@group(1) @binding(5) var view_chroma: texture_2d_array<f32>;
+@group(1) @binding(6) var<storage, read> scales: array<MapScale>;
 
 // One size group.
 @group(2) @binding(0) var<uniform> group: Group;
-@group(2) @binding(1) var surface_maps: texture_2d_array<f32>;
+@group(2) @binding(1) var surface_luma: texture_2d_array<f32>;
+@group(2) @binding(2) var surface_chroma: texture_2d_array<f32>;
 
 struct Varyings {
     @builtin(position) @invariant clip: vec4<f32>,
@@ -79,6 +93,10 @@ struct Varyings {
     @location(7) @interpolate(flat) slot0: vec4<u32>,
     @location(8) @interpolate(flat) slot1: vec4<u32>,
     @location(9) @interpolate(flat) slot2: vec4<u32>,
+    // Per slot: the element (its scales' index in term 0) and the pages of
+    // its square and view cell (surface | view << 16), for the chroma layers.
+    @location(10) @interpolate(flat) elem: vec3<u32>,
+    @location(11) @interpolate(flat) pages: vec3<u32>,
 }
 
 fn srgb_to_linear(v: f32) -> f32 {
@@ -104,6 +122,15 @@ fn slot_record(tri: Triangle, k: u32) -> vec4<u32> {
     return vec4<u32>(tri.origin[k], tri.page[k] * frame.layers, cell.x | (cell.y << 16u), cell.z * frame.layers);
 }
 
+// Slot k's pages (surface | view << 16), 0 without an element.
+fn slot_pages(tri: Triangle, k: u32) -> u32 {
+    let e = tri.e[k];
+    if e == NONE {
+        return 0u;
+    }
+    return tri.page[k] | (elements[e].cell.z << 16u);
+}
+
 // Triangles are drawn unindexed, three vertices each, in group order; the
 // instance index is the term.
 @vertex
@@ -126,6 +153,8 @@ fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -
     out.slot0 = slot_record(tri, 0u);
     out.slot1 = slot_record(tri, 1u);
     out.slot2 = slot_record(tri, 2u);
+    out.elem = vec3<u32>(tri.e[0], tri.e[1], tri.e[2]);
+    out.pages = vec3<u32>(slot_pages(tri, 0u), slot_pages(tri, 1u), slot_pages(tri, 2u));
     let bits = bitcast<u32>(positions[tri.v[c]].w);
     let srgb = vec3<f32>(f32(bits & 0xffu), f32((bits >> 8u) & 0xffu), f32((bits >> 16u) & 0xffu)) / 255.0;
     out.coarse = vec4<f32>(
@@ -179,6 +208,8 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
     let y = clamp(in.b.y * sf - 0.5, 0.0, sf - 1.0);
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
     var slots = array<vec4<u32>, 3>(in.slot0, in.slot1, in.slot2);
+    var elems = array<u32, 3>(in.elem.x, in.elem.y, in.elem.z);
+    var pages = array<u32, 3>(in.pages.x, in.pages.y, in.pages.z);
     let last = min(in.term + max(frame.batch, 1u), frame.terms);
     let nf = f32(frame.view_res);
     var sum = vec3<f32>(0.0);
@@ -196,10 +227,22 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
         let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
         let cell = vec2<f32>(f32(q.z & 0xffffu), f32(q.z >> 16u));
         let vuv = (cell + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
+        let spage = pages[k] & 0xffffu;
+        let vpage = pages[k] >> 16u;
         for (var t = in.term; t < last; t++) {
-            let surf = textureSampleLevel(surface_maps, maps_sampler, suv, q.y + t, 0.0).xyz;
-            let view = textureSampleLevel(view_maps, maps_sampler, vuv, q.w + t, 0.0).xyz;
-            sum += surf * view;
+            let m = &scales[t * frame.elements + elems[k]];
+            let y = (*m).channel[0];
+            let ys = y.y + y.x * textureSampleLevel(surface_luma, maps_sampler, suv, q.y + t, 0.0).x;
+            let yv = y.w + y.z * textureSampleLevel(view_luma, maps_sampler, vuv, q.w + t, 0.0).x;
+            sum.x += ys * yv;
+            if t < frame.chroma_terms {
+                let sc = textureSampleLevel(surface_chroma, maps_sampler, suv, t * group.pages + spage, 0.0).xy;
+                let vc = textureSampleLevel(view_chroma, maps_sampler, vuv, t * frame.view_pages + vpage, 0.0).xy;
+                let cr = (*m).channel[1];
+                let cb = (*m).channel[2];
+                sum.y += (cr.y + cr.x * sc.x) * (cr.w + cr.z * vc.x);
+                sum.z += (cb.y + cb.x * sc.y) * (cb.w + cb.z * vc.y);
+            }
         }
     }
     return sum;

@@ -64,15 +64,14 @@ fn gpu_matches_cpu_on_a_small_capture() {
         },
     )
     .unwrap();
-    let model = &enc.model;
+    let model = &through_archive(&enc.model, dir.path());
     let g = &model.geometry;
     let bvh = lfm::raycast::Bvh::new(&g.positions, &g.triangles);
     let mut gpu = Headless::new().unwrap();
     gpu.load(model).unwrap();
     // Both ways of drawing: every term of a group in one draw (the
     // default), and the paper's one additive pass per term; and the
-    // fallback of a device that neither blends nor filters float32 (RGBA16F
-    // maps and sums).
+    // fallback of a device that cannot blend float32 (RGBA16F sums).
     let ctx = lfm::render::gpu::Context::headless_with(lfm::render::gpu::wgpu::Features::empty())
         .unwrap();
     let mut f16 = Headless::with_context(ctx).unwrap();
@@ -110,6 +109,44 @@ fn gpu_matches_cpu_on_a_small_capture() {
             }
         }
     }
+    // The maps stay at 8 bits, chroma only for the terms that have it (K = 3:
+    // two), grown as they arrive: a byte a texel per term for luma, two more
+    // for each chroma term.
+    let m = gpu.model().unwrap();
+    assert_eq!(m.chroma_terms(), 2);
+    let texels = m.layout().slot_texels();
+    let scales = g.elements.len() as u64 * 48;
+    assert_eq!(
+        m.term_bytes(),
+        vec![3 * texels + scales, 3 * texels + scales, texels + scales]
+    );
+    // NMF: R, G and B in every term, so the chroma textures hold them all.
+    let nmf = encode(
+        &cap,
+        &Options {
+            terms: TermOptions::with_k(2),
+            factor: lfm::encode::FactorOptions {
+                method: lfm::encode::Factoring::Nmf,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let nmf = through_archive(&nmf.model, dir.path());
+    let worst = parity(&nmf, &cap.test, 2);
+    assert!(worst >= 45.0, "NMF: worst {worst:.2} dB");
+}
+
+/// `model` as a viewer gets it: written to an archive in `dir` (its maps at
+/// 8 bits) and read back. The GPU keeps those 8 bits, so it is compared
+/// with the CPU on the same maps.
+fn through_archive(model: &lfm::model::Model, dir: &Path) -> lfm::model::Model {
+    let p = dir.join("parity.lfm");
+    lfm::archive::write(&p, model, &Default::default()).unwrap();
+    let (asm, status) = lfm::archive::read_file(&p, None).unwrap();
+    assert!(status.stopped.is_none(), "{status:?}");
+    asm.into_model().unwrap()
 }
 
 /// A small simulated capture in `dir/out` and its 3-term archive `dir/torus.lfm`.
@@ -191,7 +228,8 @@ fn gpu_matches_cpu_on_the_teapot_at_every_term_count() {
     };
     let cap = Capture::open(&dir).unwrap();
     let enc = encode(&cap, &Options::default()).unwrap();
-    let worst = parity(&enc.model, &cap.test, 4);
+    let tmp = util::tmp();
+    let worst = parity(&through_archive(&enc.model, tmp.path()), &cap.test, 4);
     eprintln!("teapot: worst {worst:.2} dB");
     assert!(worst >= 45.0, "worst {worst:.2} dB");
 }

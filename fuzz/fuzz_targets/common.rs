@@ -68,9 +68,10 @@ pub fn exercise(b: &[u8]) {
 }
 
 /// The GPU renderer's path without a device: its texture layout at WebGPU's
-/// default limits and every term slot packed as f16 texels, as the feed
-/// packs them for upload. Term k sits in slot k − 1 for every element that
-/// has it (list position k − 1 of the model), zero for the others.
+/// default limits and every term slot packed at 8 bits with its scales, as
+/// the feed packs them for upload. Term k sits in slot k − 1 for every
+/// element that has it (list position k − 1 of the model), zero for the
+/// others.
 fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
     use lfm::render::atlas::{GpuLayout, pack_slot};
     let g = &model.geometry;
@@ -78,31 +79,34 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
         return;
     };
     // Inputs of a few KiB can declare atlases of hundreds of MB.
-    if layout.texture_bytes() > 256 << 20 {
+    if layout.texture_bytes(kmax as u32) > 256 << 20 {
         return;
     }
     let (vw, vh) = layout.view_size();
     for slot in 0..kmax {
-        let (copies, bytes) = pack_slot(&layout, g, &model.maps, slot, 8);
-        // Each element's first view cell, luma, is its term slot + 1's.
+        let p = pack_slot(&layout, g, &model.maps, slot);
+        assert_eq!(p.scales.len(), g.elements.len());
+        // Each element's first view cell, luma, is its term slot + 1's,
+        // within half a step of its map's 8-bit grid.
         for (e, m) in model.maps.iter().enumerate() {
             let (page, x, y) = layout.view_cell(e as u32);
-            let c = copies
+            let c = p
+                .copies
                 .iter()
-                .filter(|c| c.group.is_none())
+                .filter(|c| c.plane.group.is_none() && !c.plane.chroma)
                 .nth(page as usize)
                 .unwrap();
             assert_eq!((c.width, c.height), (vw, vh));
-            let at = (c.offset + y as u64 * c.bytes_per_row as u64 + x as u64 * 8) as usize;
-            let got = half_at(&bytes, at);
+            let at = (c.offset + y as u64 * c.bytes_per_row as u64 + x as u64) as usize;
+            let [_, _, scale, bias] = p.scales[e].channel[0];
+            let got = bias + scale * p.bytes[at] as f32 / 255.0;
             let want = m.channels[0]
                 .get(slot)
                 .and_then(|t| t.view.first())
                 .copied()
                 .unwrap_or(0.0);
-            // Within half a binary16 step (finite values below its range).
-            if want.is_finite() && want.abs() < 65504.0 {
-                let tol = want.abs() * 2f32.powi(-11) + 2f32.powi(-25);
+            if want.is_finite() && scale.is_finite() && bias.is_finite() {
+                let tol = scale / 510.0 * 1.001 + want.abs() * 1e-6 + 1e-30;
                 assert!(
                     (got - want).abs() <= tol,
                     "element {e} slot {slot}: packed {got}, the model {want}"
@@ -110,8 +114,4 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
             }
         }
     }
-}
-
-fn half_at(b: &[u8], at: usize) -> f32 {
-    half::f16::from_le_bytes([b[at], b[at + 1]]).to_f32()
 }

@@ -7,14 +7,18 @@
 //! packs. Keep the structs in sync with `shaders/light_field.wgsl` and
 //! `shaders/resolve.wgsl`.
 //!
-//! Surface maps: per size group one 2D texture array of RGBA texels
-//! (Y, Cr, Cb of one term; alpha unused). Each triangle has three `s × s`
-//! squares (one per slot, its texels in the lower-left half, texel (i, j) at
-//! column i, row j), numbered `3·rank + slot` and laid row by row into pages
-//! of at most 4096 texels a side. Layer `page · layers + slot` holds that
-//! page's term slot `slot`, term `slot + 1`. View maps: one texture array for
-//! all elements, element `e` in cell `e` of `view_res × view_res` cells laid
-//! the same way.
+//! Maps stay at the archive's 8 bits: every map is quantised on its own
+//! range, and its scale and bias ([`MapScale`], per element and term slot)
+//! are applied in the shader. Surface maps: per size group two 2D texture
+//! arrays, R8 for luma (channel 0) and RG8 for chroma (channels 1 and 2),
+//! the latter only with layers for the term slots that have chroma (by the
+//! paper's rule half of them). Each triangle has three `s × s` squares (one
+//! per slot, its texels in the lower-left half, texel (i, j) at column i,
+//! row j), numbered `3·rank + slot` and laid row by row into pages of at
+//! most 4096 texels a side. Luma layer `page · layers + slot` holds that
+//! page's term slot `slot`, term `slot + 1`; chroma layer `slot · pages +
+//! page`. View maps: the same two textures for all elements, element `e` in
+//! cell `e` of `view_res × view_res` cells laid the same way.
 
 use crate::model::{ElementMaps, Geometry, texel_index};
 use bytemuck::{Pod, Zeroable};
@@ -118,6 +122,8 @@ pub struct GpuLayout {
     pub view_rows: u32,
     /// View pages.
     pub view_pages: u32,
+    /// Elements (one view cell and one [`MapScale`] per term slot each).
+    pub element_count: u32,
 }
 
 /// Texture array layers allocated for `pages` pages of `layers` terms: at
@@ -184,6 +190,7 @@ impl GpuLayout {
             view_cols,
             view_rows,
             view_pages,
+            element_count: g.elements.len() as u32,
         })
     }
 
@@ -206,14 +213,22 @@ impl GpuLayout {
         )
     }
 
-    /// Bytes of the textures this layout allocates at RGBA32F (16 per texel).
-    pub fn texture_bytes(&self) -> u64 {
+    /// Texels of one term slot's maps: the view pages and every size
+    /// group's pages (an empty group's one texel included).
+    pub fn slot_texels(&self) -> u64 {
         let (vw, vh) = self.view_size();
-        let mut b = vw as u64 * vh as u64 * array_layers(self.view_pages, self.layers) as u64;
+        let mut b = vw as u64 * vh as u64 * self.view_pages as u64;
         for g in &self.groups {
-            b += g.width() as u64 * g.height() as u64 * array_layers(g.pages, self.layers) as u64;
+            b += g.width().max(1) as u64 * g.height().max(1) as u64 * g.pages as u64;
         }
-        16 * b
+        b
+    }
+
+    /// Bytes of the textures this layout takes with `chroma` of its term
+    /// slots holding chroma: a byte a texel per slot for luma, two more per
+    /// chroma slot.
+    pub fn texture_bytes(&self, chroma: u32) -> u64 {
+        self.slot_texels() * (self.layers as u64 + 2 * chroma as u64)
     }
 
     /// The per-element records.
@@ -288,6 +303,14 @@ pub struct FrameUniform {
     pub terms: u32,
     /// Terms one draw adds (1: one pass per term).
     pub batch: u32,
+    /// Term slots whose chroma textures are uploaded (from the first).
+    pub chroma_terms: u32,
+    /// View pages (chroma view layer = slot · view_pages + page).
+    pub view_pages: u32,
+    /// Elements (the [`MapScale`] of element e, slot t is at t · elements + e).
+    pub elements: u32,
+    /// Padding.
+    pub _pad: u32,
 }
 
 /// One size group's uniform (`Group` in the shader).
@@ -296,8 +319,8 @@ pub struct FrameUniform {
 pub struct GroupUniform {
     /// Texels per side.
     pub s: u32,
-    /// Padding.
-    pub _pad: u32,
+    /// Pages (chroma layer = slot · pages + page).
+    pub pages: u32,
     /// 1 / the atlas's width and height.
     pub texel: [f32; 2],
 }
@@ -333,17 +356,37 @@ pub struct ElementGpu {
     pub cell: [u32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 144);
 const _: () = assert!(std::mem::size_of::<GroupUniform>() == 16);
 const _: () = assert!(std::mem::size_of::<TriangleGpu>() == 64);
 const _: () = assert!(std::mem::size_of::<ElementGpu>() == 48);
 
+/// Which texture a copy fills: luma (channel 0: Y, or R for RGB models,
+/// one byte a texel) or chroma (channels 1 and 2, two bytes), of the view
+/// maps or of one size group's surface maps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Plane {
+    /// `None`: the view maps; `Some(g)`: size group `g`'s surface maps.
+    pub group: Option<usize>,
+    /// Channels 1 and 2 rather than channel 0.
+    pub chroma: bool,
+}
+
+impl Plane {
+    /// Bytes per texel: R8 for luma, RG8 for chroma.
+    pub fn texel_bytes(self) -> u32 {
+        if self.chroma { 2 } else { 1 }
+    }
+}
+
 /// Where one page's layer lies in a staging buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PageCopy {
-    /// `None`: the view maps; `Some(g)`: size group `g`'s surface maps.
-    pub group: Option<usize>,
-    /// Array layer.
+    /// The texture.
+    pub plane: Plane,
+    /// Array layer: `page · layers + slot` in a luma texture, `slot · pages`
+    /// plus `page` in a chroma one (so that its layers grow at the end as
+    /// terms with chroma arrive).
     pub layer: u32,
     /// Offset in the buffer.
     pub offset: u64,
@@ -355,40 +398,79 @@ pub struct PageCopy {
     pub height: u32,
 }
 
+/// Per element and term slot, each map's dequantisation (`MapScale` in the
+/// shader): per channel (Y, Cr, Cb, or R, G, B) the surface map's scale and
+/// bias, then the view map's, a stored byte q reading as `bias + scale · q /
+/// 255`. A channel without that term has zeros, so it adds nothing.
+/// Channel-major, so that the shader reads one vec4 for a term without
+/// chroma.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct MapScale {
+    /// Per channel: surface scale, surface bias, view scale, view bias.
+    pub channel: [[f32; 4]; 3],
+}
+
+const _: () = assert!(std::mem::size_of::<MapScale>() == 48);
+
 fn pitch(width: u32, texel: u32) -> u32 {
     (width * texel).next_multiple_of(ROW_ALIGN)
 }
 
-/// The copies term slot `slot` needs and the buffer size they take.
-pub fn plan(layout: &GpuLayout, slot: u32, texel: u32) -> (Vec<PageCopy>, u64) {
+/// The copies term slot `slot` needs (chroma ones only when `chroma`) and
+/// the buffer size they take.
+pub fn plan(layout: &GpuLayout, slot: u32, chroma: bool) -> (Vec<PageCopy>, u64) {
     let mut copies = Vec::new();
     let mut offset = 0u64;
+    let planes = if chroma {
+        &[false, true][..]
+    } else {
+        &[false][..]
+    };
+    let mut add = |plane: Plane, pages: u32, w: u32, h: u32| {
+        for page in 0..pages {
+            let bytes_per_row = pitch(w, plane.texel_bytes());
+            copies.push(PageCopy {
+                plane,
+                layer: if plane.chroma {
+                    slot * pages + page
+                } else {
+                    page * layout.layers + slot
+                },
+                offset,
+                bytes_per_row,
+                width: w,
+                height: h,
+            });
+            offset += bytes_per_row as u64 * h as u64;
+        }
+    };
     let (vw, vh) = layout.view_size();
-    for page in 0..layout.view_pages {
-        copies.push(PageCopy {
-            group: None,
-            layer: page * layout.layers + slot,
-            offset,
-            bytes_per_row: pitch(vw, texel),
-            width: vw,
-            height: vh,
-        });
-        offset += pitch(vw, texel) as u64 * vh as u64;
+    for &chroma in planes {
+        add(
+            Plane {
+                group: None,
+                chroma,
+            },
+            layout.view_pages,
+            vw,
+            vh,
+        );
     }
     for (gi, g) in layout.groups.iter().enumerate() {
         if g.count == 0 {
             continue;
         }
-        for page in 0..g.pages {
-            copies.push(PageCopy {
-                group: Some(gi),
-                layer: page * layout.layers + slot,
-                offset,
-                bytes_per_row: pitch(g.width(), texel),
-                width: g.width(),
-                height: g.height(),
-            });
-            offset += pitch(g.width(), texel) as u64 * g.height() as u64;
+        for &chroma in planes {
+            add(
+                Plane {
+                    group: Some(gi),
+                    chroma,
+                },
+                g.pages,
+                g.width(),
+                g.height(),
+            );
         }
     }
     (copies, offset)
@@ -405,49 +487,110 @@ pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
     (i, j)
 }
 
-/// Writes term slot `slot` of `model` (each element's `slot`-th term per
-/// channel, zero where a channel has fewer) into `out`, laid as `copies`.
-pub fn pack(
+/// 8-bit affine quantisation of one map onto its own range: (scale, bias)
+/// with `value ≈ bias + scale · q / 255`. A map decoded from an archive is
+/// already on such a grid, with the same bias and a step no finer, so its
+/// bytes come back as stored where the writer used the full range (and
+/// within half of this grid's step where a quantisation floor widened the
+/// writer's).
+fn range_of(values: &[f32]) -> (f32, f32) {
+    let (lo, hi) = values
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    if lo.is_finite() && hi.is_finite() {
+        (hi - lo, lo)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+fn quantise(v: f32, (scale, bias): (f32, f32)) -> u8 {
+    if scale > 0.0 {
+        ((v - bias) / scale * 255.0).round().clamp(0.0, 255.0) as u8
+    } else {
+        0
+    }
+}
+
+/// Whether any element has a chroma (channel 1 or 2) term in slot `slot`.
+pub fn slot_has_chroma(maps: &[ElementMaps], slot: usize) -> bool {
+    maps.iter()
+        .any(|m| m.channels[1].len() > slot || m.channels[2].len() > slot)
+}
+
+/// One term slot, packed: the copies, their bytes, and each element's
+/// dequantisation for this slot (indexed by element).
+#[derive(Debug, Clone)]
+pub struct PackedSlot {
+    /// The copies out of `bytes`.
+    pub copies: Vec<PageCopy>,
+    /// The staging bytes.
+    pub bytes: Vec<u8>,
+    /// Per element, its maps' scale and bias in this slot.
+    pub scales: Vec<MapScale>,
+    /// Whether the slot has chroma (its chroma textures are written).
+    pub chroma: bool,
+}
+
+/// Term slot `slot` of a model (each element's `slot`-th term per channel,
+/// zero where a channel has fewer) packed as [`plan`] lays it: every map
+/// quantised to 8 bits on its own range.
+pub fn pack_slot(
     layout: &GpuLayout,
     g: &Geometry,
     maps: &[ElementMaps],
     slot: usize,
-    copies: &[PageCopy],
-    texel: u32,
-    out: &mut [u8],
-) {
-    let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, v: [f32; 3]| {
-        let at =
-            (copy.offset + y as u64 * copy.bytes_per_row as u64 + x as u64 * texel as u64) as usize;
-        for (c, value) in v.iter().enumerate() {
-            if texel == 16 {
-                out[at + 4 * c..at + 4 * c + 4].copy_from_slice(&value.to_le_bytes());
-            } else {
-                let h = half::f16::from_f32(*value).to_le_bytes();
-                out[at + 2 * c..at + 2 * c + 2].copy_from_slice(&h);
+) -> PackedSlot {
+    let chroma = slot_has_chroma(maps, slot);
+    let (copies, size) = plan(layout, slot as u32, chroma);
+    let mut out = vec![0u8; size as usize];
+    let scales: Vec<MapScale> = (0..layout.element_count as usize)
+        .map(|e| {
+            let mut r = MapScale::default();
+            let Some(m) = maps.get(e) else {
+                return r;
+            };
+            for c in 0..3 {
+                if let Some(t) = m.channels[c].get(slot) {
+                    let (ss, sb) = range_of(&t.surface);
+                    let (vs, vb) = range_of(&t.view);
+                    r.channel[c] = [ss, sb, vs, vb];
+                }
             }
-        }
+            r
+        })
+        .collect();
+    let first_page = |plane: Plane| copies.iter().position(|c| c.plane == plane);
+    // Writes channel `c`'s byte of texel (x, y) of a page.
+    let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, c: usize, q: u8| {
+        let texel = copy.plane.texel_bytes() as u64;
+        let lane = if copy.plane.chroma { c - 1 } else { 0 } as u64;
+        out[(copy.offset + y as u64 * copy.bytes_per_row as u64 + x as u64 * texel + lane)
+            as usize] = q;
     };
-    let first_page = |group: Option<usize>| {
-        copies
-            .iter()
-            .position(|c| c.group == group)
-            .expect("the plan has every page")
-    };
+    let channels = if chroma { 0..3 } else { 0..1 };
     let n = layout.view_res;
-    let view0 = first_page(None);
-    for (e, maps) in maps.iter().enumerate() {
-        let (page, ox, oy) = layout.view_cell(e as u32);
-        let copy = &copies[view0 + page as usize];
-        let terms = maps.channels.each_ref().map(|c| c.get(slot));
-        if terms.iter().all(Option::is_none) {
+    for c in channels.clone() {
+        let Some(page0) = first_page(Plane {
+            group: None,
+            chroma: c > 0,
+        }) else {
             continue;
-        }
-        for j in 0..n {
-            for i in 0..n {
-                let k = (j * n + i) as usize;
-                let v = terms.map(|t| t.and_then(|t| t.view.get(k).copied()).unwrap_or(0.0));
-                put(out, copy, ox + i, oy + j, v);
+        };
+        for (e, m) in maps.iter().enumerate() {
+            let Some(t) = m.channels[c].get(slot) else {
+                continue;
+            };
+            let sb = (scales[e].channel[c][2], scales[e].channel[c][3]);
+            let (page, ox, oy) = layout.view_cell(e as u32);
+            let copy = &copies[page0 + page as usize];
+            for j in 0..n {
+                for i in 0..n {
+                    let v = t.view.get((j * n + i) as usize).copied().unwrap_or(0.0);
+                    put(&mut out, copy, ox + i, oy + j, c, quantise(v, sb));
+                }
             }
         }
     }
@@ -455,56 +598,54 @@ pub fn pack(
         if grp.count == 0 {
             continue;
         }
-        let page0 = first_page(Some(gi));
         let s = grp.s;
-        for rank in 0..grp.count {
-            let t = layout.order[(grp.start + rank) as usize] as usize;
-            for k in 0..3 {
-                let e = g.triangle_elements[t][k];
-                if e == NONE {
-                    continue;
-                }
-                let el = &g.elements[e as usize];
-                let Some(&off) = el.texel_offsets.get(g.triangle_slots[t][k] as usize) else {
-                    continue;
-                };
-                let Some(m) = maps.get(e as usize) else {
-                    continue;
-                };
-                let terms = m.channels.each_ref().map(|c| c.get(slot));
-                if terms.iter().all(Option::is_none) {
-                    continue;
-                }
-                let (page, ox, oy) = grp.square(3 * rank + k as u32);
-                let copy = &copies[page0 + page as usize];
-                // The whole square: a texel past the hypotenuse holds the one
-                // the spec's step-back reads there, so bilinear sampling
-                // reproduces the spec's taps.
-                for j in 0..s {
-                    for i in 0..s {
-                        let (si, sj) = step_back(s, i, j);
-                        let at = off as usize + texel_index(s, si, sj) as usize;
-                        let v = terms
-                            .map(|t| t.and_then(|t| t.surface.get(at).copied()).unwrap_or(0.0));
-                        put(out, copy, ox + i, oy + j, v);
+        for c in channels.clone() {
+            let Some(page0) = first_page(Plane {
+                group: Some(gi),
+                chroma: c > 0,
+            }) else {
+                continue;
+            };
+            for rank in 0..grp.count {
+                let t = layout.order[(grp.start + rank) as usize] as usize;
+                for k in 0..3 {
+                    let e = g.triangle_elements[t][k];
+                    if e == NONE {
+                        continue;
+                    }
+                    let el = &g.elements[e as usize];
+                    let Some(&off) = el.texel_offsets.get(g.triangle_slots[t][k] as usize) else {
+                        continue;
+                    };
+                    let Some(term) = maps.get(e as usize).and_then(|m| m.channels[c].get(slot))
+                    else {
+                        continue;
+                    };
+                    let sb = (
+                        scales[e as usize].channel[c][0],
+                        scales[e as usize].channel[c][1],
+                    );
+                    let (page, ox, oy) = grp.square(3 * rank + k as u32);
+                    let copy = &copies[page0 + page as usize];
+                    // The whole square: a texel past the hypotenuse holds the
+                    // one the spec's step-back reads there, so bilinear
+                    // sampling reproduces the spec's taps.
+                    for j in 0..s {
+                        for i in 0..s {
+                            let (si, sj) = step_back(s, i, j);
+                            let at = off as usize + texel_index(s, si, sj) as usize;
+                            let v = term.surface.get(at).copied().unwrap_or(0.0);
+                            put(&mut out, copy, ox + i, oy + j, c, quantise(v, sb));
+                        }
                     }
                 }
             }
         }
     }
-}
-
-/// Term slot `slot` of a model packed as [`plan`] lays it, with `texel`
-/// bytes per texel (16: RGBA32F, 8: RGBA16F): the copies and their bytes.
-pub fn pack_slot(
-    layout: &GpuLayout,
-    g: &Geometry,
-    maps: &[ElementMaps],
-    slot: usize,
-    texel: u32,
-) -> (Vec<PageCopy>, Vec<u8>) {
-    let (copies, size) = plan(layout, slot as u32, texel);
-    let mut bytes = vec![0u8; size as usize];
-    pack(layout, g, maps, slot, &copies, texel, &mut bytes);
-    (copies, bytes)
+    PackedSlot {
+        copies,
+        bytes: out,
+        scales,
+        chroma,
+    }
 }

@@ -31,12 +31,12 @@ pub fn run(archive: &std::path::Path, sizes: &[u32], frames: usize, rate: u64) -
         rayon::current_num_threads()
     );
     println!(
-        "{} triangles, {} elements, {} terms; GPU memory {:.1} MB ({:.1} MB per term)",
+        "{} triangles, {} elements, {} terms; GPU memory {:.1} MB (terms {} MB)",
         g.triangles.len(),
         g.elements.len(),
         kmax,
         gpu.model().map_or(0, |m| m.gpu_bytes()) as f64 / 1e6,
-        gpu.model().map_or(0, |m| m.term_bytes()) as f64 / 1e6
+        crate::per_term_mb(&gpu.model().map(|m| m.term_bytes()).unwrap_or_default())
     );
     println!();
     println!(

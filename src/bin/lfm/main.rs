@@ -471,6 +471,18 @@ fn parse_size(s: &str) -> Result<u64> {
     Ok((v * scale) as u64)
 }
 
+/// GPU bytes per term slot, as "2.70, 2.81, 1.63" (MB).
+fn per_term_mb(bytes: &[u64]) -> String {
+    if bytes.is_empty() {
+        return "none".into();
+    }
+    let v: Vec<String> = bytes
+        .iter()
+        .map(|&b| format!("{:.2}", b as f64 / 1e6))
+        .collect();
+    v.join(", ")
+}
+
 fn show_size(b: u64) -> String {
     format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
 }

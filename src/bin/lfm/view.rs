@@ -294,7 +294,9 @@ impl App {
                 Update::Term { k, uploads, bytes } => {
                     if let Some(m) = gpu.model.as_mut() {
                         for up in &uploads {
-                            if let Err(e) = m.apply(encoder, up) {
+                            if let Err(e) =
+                                m.apply(&gpu.ctx.device, gpu.renderer.layouts(), encoder, up)
+                            {
                                 self.status.error = Some(e.to_string());
                             }
                         }
@@ -336,7 +338,12 @@ impl App {
 
     /// The display's lines: the archive, the terms and bytes received, the
     /// frame time, GPU memory, the adapter, any note or error, the keys.
-    fn hud_lines(&self, gpu_bytes: u64, term_bytes: u64, adapter: &str) -> Vec<(String, [u8; 3])> {
+    fn hud_lines(
+        &self,
+        gpu_bytes: u64,
+        term_bytes: &[u64],
+        adapter: &str,
+    ) -> Vec<(String, [u8; 3])> {
         let s = &self.status;
         let mb = |b: u64| b as f64 / 1e6;
         let mut lines = vec![
@@ -349,9 +356,9 @@ impl App {
                 1e3 / self.shown_frame_ms.max(1e-3)
             ),
             format!(
-                "GPU memory {:.1} MB ({:.1} MB per term)",
+                "GPU memory {:.1} MB (terms {} MB)",
                 mb(gpu_bytes),
-                mb(term_bytes)
+                crate::per_term_mb(term_bytes)
             ),
             adapter.to_string(),
         ];
@@ -473,8 +480,12 @@ impl App {
         let gpu_bytes =
             gpu.model.as_ref().map_or(0, |m| m.gpu_bytes()) + size.0 as u64 * size.1 as u64 * 24;
         let adapter = gpu.ctx.describe();
-        let term_bytes = gpu.model.as_ref().map_or(0, |m| m.term_bytes());
-        let lines = self.hud_lines(gpu_bytes, term_bytes, &adapter);
+        let term_bytes = gpu
+            .model
+            .as_ref()
+            .map(|m| m.term_bytes())
+            .unwrap_or_default();
+        let lines = self.hud_lines(gpu_bytes, &term_bytes, &adapter);
         let gpu = self.gpu.as_mut().expect("checked above");
         let scale = gpu.window.scale_factor().round().max(1.0) as u32;
         gpu.hud.draw(

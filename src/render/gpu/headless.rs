@@ -62,7 +62,7 @@ impl Headless {
             .as_mut()
             .ok_or_else(|| GpuError::Model("a term before the geometry".into()))?;
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        model.apply(&mut enc, up)?;
+        model.apply(&self.ctx.device, self.renderer.layouts(), &mut enc, up)?;
         self.ctx.queue.submit([enc.finish()]);
         self.ctx
             .take_error()

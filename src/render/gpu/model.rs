@@ -1,8 +1,10 @@
 //! The model on the GPU: buffers written once from the geometry, texture
-//! arrays allocated once at full size, and each term slot copied in once.
+//! arrays allocated once (luma at full size; chroma grown as the term slots
+//! that carry it arrive), and each term slot copied in once, at the 8 bits
+//! the archive stores.
 
 use super::GpuError;
-use super::layout::{GpuLayout, GroupUniform, array_layers, map_format, texel_bytes};
+use super::layout::{GpuLayout, GroupUniform, MapScale, array_layers};
 use super::pipelines::Layouts;
 use super::upload::{GeometryData, TermUpload};
 use wgpu::util::DeviceExt;
@@ -10,7 +12,9 @@ use wgpu::util::DeviceExt;
 /// One size group's textures.
 #[derive(Debug)]
 struct GroupGpu {
-    texture: wgpu::Texture,
+    luma: wgpu::Texture,
+    chroma: wgpu::Texture,
+    uniform: wgpu::Buffer,
     bind: wgpu::BindGroup,
 }
 
@@ -19,15 +23,36 @@ struct GroupGpu {
 pub struct GpuModel {
     layout: GpuLayout,
     colour: u32,
+    buffers: [wgpu::Buffer; 3],
+    scales: wgpu::Buffer,
+    sampler: wgpu::Sampler,
     model_bind: wgpu::BindGroup,
-    view_texture: wgpu::Texture,
+    view_luma: wgpu::Texture,
+    view_chroma: wgpu::Texture,
     groups: Vec<GroupGpu>,
+    /// Term slots the chroma textures have layers for.
+    chroma_cap: u32,
     uploaded: Vec<bool>,
+    /// Per uploaded slot, whether it carried chroma.
+    chroma: Vec<bool>,
     uploads: usize,
-    bytes: u64,
+    /// Bytes of the geometry's buffers.
+    buffer_bytes: u64,
 }
 
-fn map_texture(device: &wgpu::Device, label: &str, w: u32, h: u32, layers: u32) -> wgpu::Texture {
+/// Bytes of one element's scales in one term slot.
+const SCALE_BYTES: u64 = std::mem::size_of::<MapScale>() as u64;
+
+const LUMA: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+const CHROMA: wgpu::TextureFormat = wgpu::TextureFormat::Rg8Unorm;
+
+fn map_texture(
+    device: &wgpu::Device,
+    label: &str,
+    format: wgpu::TextureFormat,
+    (w, h): (u32, u32),
+    layers: u32,
+) -> wgpu::Texture {
     device.create_texture(&wgpu::TextureDescriptor {
         label: Some(label),
         size: wgpu::Extent3d {
@@ -38,8 +63,10 @@ fn map_texture(device: &wgpu::Device, label: &str, w: u32, h: u32, layers: u32) 
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: map_format(device),
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING
+            | wgpu::TextureUsages::COPY_DST
+            | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     })
 }
@@ -49,6 +76,16 @@ fn array_view(t: &wgpu::Texture) -> wgpu::TextureView {
         dimension: Some(wgpu::TextureViewDimension::D2Array),
         ..Default::default()
     })
+}
+
+/// A size group's page size (an empty group keeps a minimal texture so
+/// indices stay aligned with the size classes; it is never drawn).
+fn group_size(g: &super::layout::GroupPlan) -> (u32, u32) {
+    if g.count == 0 {
+        (1, 1)
+    } else {
+        (g.width(), g.height())
+    }
 }
 
 impl GpuModel {
@@ -67,7 +104,7 @@ impl GpuModel {
         if let Some(e) = oom.or(validation) {
             return Err(GpuError::Device(format!(
                 "allocating the model ({} MiB of textures): {e}",
-                data.layout.texture_bytes() >> 20
+                data.layout.texture_bytes(0) >> 20
             )));
         }
         Ok(model)
@@ -87,113 +124,153 @@ impl GpuModel {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
-        let positions = storage("lfm positions", bytemuck::cast_slice(&data.positions), 16);
-        let triangles = storage("lfm triangles", bytemuck::cast_slice(&data.triangles), 32);
-        let elements = storage("lfm elements", bytemuck::cast_slice(&data.elements), 32);
-        let (vw, vh) = l.view_size();
-        let view_texture = map_texture(
+        let buffers = [
+            storage("lfm positions", bytemuck::cast_slice(&data.positions), 16),
+            storage("lfm triangles", bytemuck::cast_slice(&data.triangles), 32),
+            storage("lfm elements", bytemuck::cast_slice(&data.elements), 32),
+        ];
+        let scale_bytes = (l.layers as u64 * l.element_count as u64 * SCALE_BYTES).max(SCALE_BYTES);
+        let scales = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("lfm map scales"),
+            size: scale_bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let view = l.view_size();
+        let view_luma = map_texture(
             device,
-            "lfm view maps",
-            vw,
-            vh,
+            "lfm view maps (luma)",
+            LUMA,
+            view,
             array_layers(l.view_pages, l.layers),
         );
+        let view_chroma = map_texture(device, "lfm view maps (chroma)", CHROMA, view, 2);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("lfm maps"),
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let model_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("lfm model"),
-            layout: &layouts.model,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: positions.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: triangles.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: elements.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::TextureView(&array_view(&view_texture)),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: wgpu::BindingResource::Sampler(&sampler),
-                },
-            ],
-        });
         let groups = l
             .groups
             .iter()
             .map(|g| {
-                // An empty group is never drawn; it keeps a minimal texture so
-                // indices stay aligned with the size classes.
-                let (w, h) = if g.count == 0 {
-                    (1, 1)
-                } else {
-                    (g.width(), g.height())
-                };
-                let texture = map_texture(
+                let size = group_size(g);
+                let luma = map_texture(
                     device,
-                    "lfm surface maps",
-                    w,
-                    h,
+                    "lfm surface maps (luma)",
+                    LUMA,
+                    size,
                     array_layers(g.pages, l.layers),
                 );
+                let chroma = map_texture(device, "lfm surface maps (chroma)", CHROMA, size, 2);
                 let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("lfm size group"),
                     contents: bytemuck::bytes_of(&GroupUniform {
                         s: g.s,
-                        _pad: 0,
-                        texel: [1.0 / w.max(1) as f32, 1.0 / h.max(1) as f32],
+                        pages: g.pages,
+                        texel: [1.0 / size.0 as f32, 1.0 / size.1 as f32],
                     }),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
-                let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("lfm size group"),
-                    layout: &layouts.group,
-                    entries: &[
-                        wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: uniform.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 1,
-                            resource: wgpu::BindingResource::TextureView(&array_view(&texture)),
-                        },
-                    ],
-                });
-                GroupGpu { texture, bind }
+                let bind = group_bind(device, layouts, &uniform, &luma, &chroma);
+                GroupGpu {
+                    luma,
+                    chroma,
+                    uniform,
+                    bind,
+                }
             })
             .collect();
-        let bytes = l.texture_bytes() / 16 * texel_bytes(map_format(device)) as u64
-            + (std::mem::size_of_val(data.positions.as_slice())
-                + std::mem::size_of_val(data.triangles.as_slice())
-                + std::mem::size_of_val(data.elements.as_slice())) as u64;
+        let model_bind = model_bind(
+            device,
+            layouts,
+            &buffers,
+            &scales,
+            &sampler,
+            &view_luma,
+            &view_chroma,
+        );
+        let buffer_bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + scale_bytes;
         GpuModel {
             layout: l.clone(),
             colour: data.colour,
+            buffers,
+            scales,
+            sampler,
             model_bind,
-            view_texture,
+            view_luma,
+            view_chroma,
             groups,
+            chroma_cap: 0,
             uploaded: vec![false; l.layers as usize],
+            chroma: vec![false; l.layers as usize],
             uploads: 0,
-            bytes,
+            buffer_bytes,
         }
     }
 
-    /// Records the copies of a packed term slot. The feed packs slot k − 1
-    /// once, when term k completes.
+    /// Gives the chroma textures layers for `cap` term slots, keeping the
+    /// slots already there (chroma layers are slot-major, so the old ones
+    /// are a prefix of the new).
+    fn grow_chroma(
+        &mut self,
+        device: &wgpu::Device,
+        layouts: &Layouts,
+        encoder: &mut wgpu::CommandEncoder,
+        cap: u32,
+    ) {
+        let old = self.chroma_cap;
+        let mut grow = |t: &wgpu::Texture, label: &str, size: (u32, u32), pages: u32| {
+            let new = map_texture(device, label, CHROMA, size, array_layers(pages, cap));
+            if old > 0 {
+                encoder.copy_texture_to_texture(
+                    t.as_image_copy(),
+                    new.as_image_copy(),
+                    wgpu::Extent3d {
+                        width: size.0.max(1),
+                        height: size.1.max(1),
+                        depth_or_array_layers: pages * old,
+                    },
+                );
+            }
+            new
+        };
+        let l = &self.layout;
+        self.view_chroma = grow(
+            &self.view_chroma,
+            "lfm view maps (chroma)",
+            l.view_size(),
+            l.view_pages,
+        );
+        for (g, plan) in self.groups.iter_mut().zip(&l.groups) {
+            g.chroma = grow(
+                &g.chroma,
+                "lfm surface maps (chroma)",
+                group_size(plan),
+                plan.pages,
+            );
+            g.bind = group_bind(device, layouts, &g.uniform, &g.luma, &g.chroma);
+        }
+        self.model_bind = model_bind(
+            device,
+            layouts,
+            &self.buffers,
+            &self.scales,
+            &self.sampler,
+            &self.view_luma,
+            &self.view_chroma,
+        );
+        self.chroma_cap = cap;
+    }
+
+    /// Records the copies of a packed term slot (growing the chroma
+    /// textures first when the slot has chroma beyond them). The feed packs
+    /// slot k − 1 once, when term k completes.
     pub fn apply(
         &mut self,
+        device: &wgpu::Device,
+        layouts: &Layouts,
         encoder: &mut wgpu::CommandEncoder,
         up: &TermUpload,
     ) -> Result<(), GpuError> {
@@ -212,16 +289,31 @@ impl GpuModel {
             }
             Some(false) => {}
         }
+        if up.chroma && up.slot >= self.chroma_cap {
+            self.grow_chroma(device, layouts, encoder, up.slot + 1);
+        }
+        let scale_bytes = self.layout.element_count as u64 * SCALE_BYTES;
+        if scale_bytes > 0 {
+            encoder.copy_buffer_to_buffer(
+                &up.buffer,
+                0,
+                &self.scales,
+                up.slot as u64 * scale_bytes,
+                scale_bytes,
+            );
+        }
         for c in &up.copies {
-            let texture = match c.group {
-                None => &self.view_texture,
-                Some(g) => &self.groups[g].texture,
+            let texture = match (c.plane.group, c.plane.chroma) {
+                (None, false) => &self.view_luma,
+                (None, true) => &self.view_chroma,
+                (Some(g), false) => &self.groups[g].luma,
+                (Some(g), true) => &self.groups[g].chroma,
             };
             encoder.copy_buffer_to_texture(
                 wgpu::TexelCopyBufferInfo {
                     buffer: &up.buffer,
                     layout: wgpu::TexelCopyBufferLayout {
-                        offset: c.offset,
+                        offset: scale_bytes + c.offset,
                         bytes_per_row: Some(c.bytes_per_row),
                         rows_per_image: Some(c.height),
                     },
@@ -244,6 +336,7 @@ impl GpuModel {
             );
         }
         self.uploaded[slot] = true;
+        self.chroma[slot] = up.chroma;
         self.uploads += 1;
         Ok(())
     }
@@ -263,21 +356,24 @@ impl GpuModel {
         self.uploaded.len()
     }
 
-    /// Bytes of GPU memory one term slot's maps take (every slot is
-    /// allocated with the geometry).
-    pub fn term_bytes(&self) -> u64 {
-        let l = &self.layout;
-        let (vw, vh) = l.view_size();
-        let mut texels = vw as u64 * vh as u64 * l.view_pages as u64;
-        for g in &l.groups {
-            texels += g.width() as u64 * g.height() as u64 * g.pages as u64;
-        }
-        texels * texel_bytes(wgpu::TextureFormat::Rgba16Float) as u64
+    /// Bytes of GPU memory each uploaded term slot's maps take: a byte a
+    /// texel for luma, two more where the slot has chroma, and its scales.
+    pub fn term_bytes(&self) -> Vec<u64> {
+        let texels = self.layout.slot_texels();
+        let scales = self.layout.element_count as u64 * SCALE_BYTES;
+        (0..self.terms_ready())
+            .map(|k| texels * if self.chroma[k] { 3 } else { 1 } + scales)
+            .collect()
     }
 
     /// Bytes of GPU memory the model holds (textures and buffers).
     pub fn gpu_bytes(&self) -> u64 {
-        self.bytes
+        self.layout.texture_bytes(self.chroma_cap) + self.buffer_bytes
+    }
+
+    /// Term slots the chroma textures hold.
+    pub fn chroma_terms(&self) -> u32 {
+        self.chroma_cap
     }
 
     /// The layout.
@@ -296,4 +392,76 @@ impl GpuModel {
     pub(super) fn group_bind(&self, g: usize) -> &wgpu::BindGroup {
         &self.groups[g].bind
     }
+}
+
+fn group_bind(
+    device: &wgpu::Device,
+    layouts: &Layouts,
+    uniform: &wgpu::Buffer,
+    luma: &wgpu::Texture,
+    chroma: &wgpu::Texture,
+) -> wgpu::BindGroup {
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("lfm size group"),
+        layout: &layouts.group,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&array_view(luma)),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::TextureView(&array_view(chroma)),
+            },
+        ],
+    })
+}
+
+fn model_bind(
+    device: &wgpu::Device,
+    layouts: &Layouts,
+    [positions, triangles, elements]: &[wgpu::Buffer; 3],
+    scales: &wgpu::Buffer,
+    sampler: &wgpu::Sampler,
+    view_luma: &wgpu::Texture,
+    view_chroma: &wgpu::Texture,
+) -> wgpu::BindGroup {
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("lfm model"),
+        layout: &layouts.model,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: positions.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: triangles.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: elements.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 3,
+                resource: wgpu::BindingResource::TextureView(&array_view(view_luma)),
+            },
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
+            wgpu::BindGroupEntry {
+                binding: 5,
+                resource: wgpu::BindingResource::TextureView(&array_view(view_chroma)),
+            },
+            wgpu::BindGroupEntry {
+                binding: 6,
+                resource: scales.as_entire_binding(),
+            },
+        ],
+    })
 }

@@ -89,6 +89,8 @@ impl Layouts {
                         ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                         count: None,
                     },
+                    texture(5, D::D2Array, true),
+                    storage(6),
                 ],
             ),
             group: bgl(
@@ -96,6 +98,7 @@ impl Layouts {
                 &[
                     uniform(0, wgpu::ShaderStages::FRAGMENT),
                     texture(1, D::D2Array, true),
+                    texture(2, D::D2Array, true),
                 ],
             ),
             resolve: bgl("lfm resolve", &[texture(0, D::D2, false)]),

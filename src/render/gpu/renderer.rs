@@ -249,6 +249,10 @@ impl Renderer {
             mode,
             terms: terms as u32,
             batch: self.batch,
+            chroma_terms: model.map_or(0, |m| m.chroma_terms()),
+            view_pages: l.map_or(1, |l| l.view_pages),
+            elements: l.map_or(0, |l| l.element_count),
+            _pad: 0,
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;

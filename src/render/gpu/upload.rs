@@ -8,9 +8,7 @@
 //! element. The buffer is dropped after the copies are submitted.
 
 use super::GpuError;
-use super::layout::{
-    ElementGpu, GpuLayout, PageCopy, map_format, pack_slot, texel_bytes, texture_limits,
-};
+use super::layout::{ElementGpu, GpuLayout, PageCopy, pack_slot, texture_limits};
 use crate::model::{ElementMaps, Geometry};
 
 const _: () = assert!(crate::render::atlas::ROW_ALIGN == wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
@@ -22,8 +20,12 @@ pub struct TermUpload {
     pub slot: u32,
     /// The staging buffer, unmapped.
     pub buffer: wgpu::Buffer,
-    /// The copies out of it.
+    /// The copies out of it, their offsets after the scales (each
+    /// element's [`super::layout::MapScale`] for this slot, which the
+    /// buffer starts with).
     pub copies: Vec<PageCopy>,
+    /// Whether the slot has chroma.
+    pub chroma: bool,
 }
 
 /// The geometry's buffers' contents.
@@ -93,10 +95,11 @@ pub fn pack_term(
     maps: &[ElementMaps],
     slot: usize,
 ) -> Result<TermUpload, GpuError> {
-    let texel = texel_bytes(map_format(device));
     // Mapped memory may be write-combined: pack into ordinary memory, then
     // copy it in with one write.
-    let (copies, mut bytes) = pack_slot(layout, g, maps, slot, texel);
+    let packed = pack_slot(layout, g, maps, slot);
+    let mut bytes: Vec<u8> = bytemuck::cast_slice(&packed.scales).to_vec();
+    bytes.extend_from_slice(&packed.bytes);
     let size = (bytes.len() as u64).max(wgpu::COPY_BUFFER_ALIGNMENT);
     bytes.resize(size as usize, 0);
     let buffer = device.create_buffer(&wgpu::BufferDescriptor {
@@ -113,6 +116,7 @@ pub fn pack_term(
     Ok(TermUpload {
         slot: slot as u32,
         buffer,
-        copies,
+        copies: packed.copies,
+        chroma: packed.chroma,
     })
 }
