@@ -28,6 +28,10 @@ struct Frame {
     // Elements: the scales of element e in term t are scales[t * elements + e].
     elements: u32,
     _pad: u32,
+    // 1 / the chroma view texture's width and height (it holds the distinct
+    // chroma view maps only).
+    chroma_view_texel: vec2<f32>,
+    _pad2: vec2<u32>,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;

@@ -51,6 +51,9 @@ struct Element {
 // has zeros. Channel-major, so a term without chroma reads one vec4.
 struct MapScale {
     channel: array<vec4<f32>, 3>,
+    // The element's chroma view map among the term's distinct ones: its
+    // cell's top-left texel (x | y << 16) and page.
+    chroma_cell: vec4<u32>,
 }
 
 const NONE: u32 = 0xffffffffu;
@@ -93,8 +96,8 @@ struct Varyings {
     @location(7) @interpolate(flat) slot0: vec4<u32>,
     @location(8) @interpolate(flat) slot1: vec4<u32>,
     @location(9) @interpolate(flat) slot2: vec4<u32>,
-    // Per slot: the element (its scales' index in term 0) and the pages of
-    // its square and view cell (surface | view << 16), for the chroma layers.
+    // Per slot: the element (its scales' index in term 0) and its square's
+    // page, for the chroma layers.
     @location(10) @interpolate(flat) elem: vec3<u32>,
     @location(11) @interpolate(flat) pages: vec3<u32>,
 }
@@ -122,15 +125,6 @@ fn slot_record(tri: Triangle, k: u32) -> vec4<u32> {
     return vec4<u32>(tri.origin[k], tri.page[k] * frame.layers, cell.x | (cell.y << 16u), cell.z * frame.layers);
 }
 
-// Slot k's pages (surface | view << 16), 0 without an element.
-fn slot_pages(tri: Triangle, k: u32) -> u32 {
-    let e = tri.e[k];
-    if e == NONE {
-        return 0u;
-    }
-    return tri.page[k] | (elements[e].cell.z << 16u);
-}
-
 // Triangles are drawn unindexed, three vertices each, in group order; the
 // instance index is the term.
 @vertex
@@ -154,7 +148,7 @@ fn vs_main(@builtin(vertex_index) vi: u32, @builtin(instance_index) term: u32) -
     out.slot1 = slot_record(tri, 1u);
     out.slot2 = slot_record(tri, 2u);
     out.elem = vec3<u32>(tri.e[0], tri.e[1], tri.e[2]);
-    out.pages = vec3<u32>(slot_pages(tri, 0u), slot_pages(tri, 1u), slot_pages(tri, 2u));
+    out.pages = vec3<u32>(tri.page[0], tri.page[1], tri.page[2]);
     let bits = bitcast<u32>(positions[tri.v[c]].w);
     let srgb = vec3<f32>(f32(bits & 0xffu), f32((bits >> 8u) & 0xffu), f32((bits >> 16u) & 0xffu)) / 255.0;
     out.coarse = vec4<f32>(
@@ -227,8 +221,7 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
         let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
         let cell = vec2<f32>(f32(q.z & 0xffffu), f32(q.z >> 16u));
         let vuv = (cell + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
-        let spage = pages[k] & 0xffffu;
-        let vpage = pages[k] >> 16u;
+        let spage = pages[k];
         for (var t = in.term; t < last; t++) {
             let m = &scales[t * frame.elements + elems[k]];
             let y = (*m).channel[0];
@@ -237,7 +230,10 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
             sum.x += ys * yv;
             if t < frame.chroma_terms {
                 let sc = textureSampleLevel(surface_chroma, maps_sampler, suv, t * group.pages + spage, 0.0).xy;
-                let vc = textureSampleLevel(view_chroma, maps_sampler, vuv, t * frame.view_pages + vpage, 0.0).xy;
+                let cc = (*m).chroma_cell;
+                let ccell = vec2<f32>(f32(cc.x & 0xffffu), f32(cc.x >> 16u));
+                let cuv = (ccell + vec2<f32>(vx, vy) + 0.5) * frame.chroma_view_texel;
+                let vc = textureSampleLevel(view_chroma, maps_sampler, cuv, t * frame.view_pages + cc.y, 0.0).xy;
                 let cr = (*m).channel[1];
                 let cb = (*m).channel[2];
                 sum.y += (cr.y + cr.x * sc.x) * (cr.w + cr.z * vc.x);

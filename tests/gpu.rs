@@ -114,12 +114,36 @@ fn gpu_matches_cpu_on_a_small_capture() {
     // for each chroma term.
     let m = gpu.model().unwrap();
     assert_eq!(m.chroma_terms(), 2);
-    let texels = m.layout().slot_texels();
-    let scales = g.elements.len() as u64 * 48;
-    assert_eq!(
-        m.term_bytes(),
-        vec![3 * texels + scales, 3 * texels + scales, texels + scales]
+    // Chroma view maps are kept once per distinct map (the encoder's
+    // codebook shares them): the chroma view texture has the rows of cells
+    // the most distinct maps of a term need.
+    let l = m.layout();
+    let distinct = (0..2)
+        .map(|k| {
+            let mut seen = std::collections::HashSet::new();
+            for e in &model.maps {
+                let bits = |c: usize| -> Option<Vec<u32>> {
+                    let t = e.channels[c].get(k)?;
+                    Some(t.view.iter().map(|v| v.to_bits()).collect())
+                };
+                if e.channels[1].len() > k || e.channels[2].len() > k {
+                    seen.insert((bits(1), bits(2)));
+                }
+            }
+            seen.len() as u32
+        })
+        .max()
+        .unwrap();
+    assert!(
+        distinct * 4 < g.elements.len() as u32,
+        "{distinct} distinct chroma view maps of {} elements",
+        g.elements.len()
     );
+    let chroma_view =
+        l.view_size().0 as u64 * l.chroma_view_height(distinct) as u64 * l.view_pages as u64;
+    let luma = l.slot_texels() + g.elements.len() as u64 * 64;
+    let chroma = luma + 2 * (l.surface_texels() + chroma_view);
+    assert_eq!(m.term_bytes(), vec![chroma, chroma, luma]);
     // NMF: R, G and B in every term, so the chroma textures hold them all.
     let nmf = encode(
         &cap,

@@ -79,13 +79,27 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
         return;
     };
     // Inputs of a few KiB can declare atlases of hundreds of MB.
-    if layout.texture_bytes(kmax as u32) > 256 << 20 {
+    if layout.texture_bytes(kmax as u32, layout.view_size().1) > 256 << 20 {
         return;
     }
     let (vw, vh) = layout.view_size();
     for slot in 0..kmax {
         let p = pack_slot(&layout, g, &model.maps, slot);
         assert_eq!(p.scales.len(), g.elements.len());
+        // Every element's chroma view cell lies inside the copied pages.
+        if let Some(cells) = p.chroma {
+            let h = layout.chroma_view_height(cells);
+            let pages = p
+                .copies
+                .iter()
+                .filter(|c| c.plane.group.is_none() && c.plane.chroma)
+                .count() as u32;
+            for r in &p.scales {
+                let [xy, page, ..] = r.chroma_cell;
+                let n = layout.view_res;
+                assert!(page < pages && (xy >> 16) + n <= h && (xy & 0xffff) + n <= vw);
+            }
+        }
         // Each element's first view cell, luma, is its term slot + 1's,
         // within half a step of its map's 8-bit grid.
         for (e, m) in model.maps.iter().enumerate() {

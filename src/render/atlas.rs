@@ -17,8 +17,11 @@
 //! row j), numbered `3·rank + slot` and laid row by row into pages of at
 //! most 4096 texels a side. Luma layer `page · layers + slot` holds that
 //! page's term slot `slot`, term `slot + 1`; chroma layer `slot · pages +
-//! page`. View maps: the same two textures for all elements, element `e` in
-//! cell `e` of `view_res × view_res` cells laid the same way.
+//! page`. View maps: an R8 texture array for all elements, element `e` in
+//! cell `e` of `view_res × view_res` cells laid the same way, and an RG8
+//! one holding each term's distinct chroma view maps (the encoder's
+//! codebook shares them) in cells laid alike, each element's cell in its
+//! [`MapScale`].
 
 use crate::model::{ElementMaps, Geometry, texel_index};
 use bytemuck::{Pod, Zeroable};
@@ -213,22 +216,46 @@ impl GpuLayout {
         )
     }
 
-    /// Texels of one term slot's maps: the view pages and every size
-    /// group's pages (an empty group's one texel included).
-    pub fn slot_texels(&self) -> u64 {
-        let (vw, vh) = self.view_size();
-        let mut b = vw as u64 * vh as u64 * self.view_pages as u64;
-        for g in &self.groups {
-            b += g.width().max(1) as u64 * g.height().max(1) as u64 * g.pages as u64;
-        }
-        b
+    /// Texels of one term slot's surface maps (every size group's pages,
+    /// an empty group's one texel included).
+    pub fn surface_texels(&self) -> u64 {
+        self.groups
+            .iter()
+            .map(|g| g.width().max(1) as u64 * g.height().max(1) as u64 * g.pages as u64)
+            .sum()
     }
 
-    /// Bytes of the textures this layout takes with `chroma` of its term
-    /// slots holding chroma: a byte a texel per slot for luma, two more per
-    /// chroma slot.
-    pub fn texture_bytes(&self, chroma: u32) -> u64 {
-        self.slot_texels() * (self.layers as u64 + 2 * chroma as u64)
+    /// Texels of one term slot's luma view maps.
+    pub fn view_texels(&self) -> u64 {
+        let (vw, vh) = self.view_size();
+        vw as u64 * vh as u64 * self.view_pages as u64
+    }
+
+    /// Texels of one term slot's maps, luma: the view pages and every size
+    /// group's pages.
+    pub fn slot_texels(&self) -> u64 {
+        self.surface_texels() + self.view_texels()
+    }
+
+    /// Height in texels of a chroma view texture that holds `cells`
+    /// distinct chroma view maps (laid as the luma view cells are, so a
+    /// cell's place does not depend on how many there are): the rows they
+    /// fill, at least one, at most a page.
+    pub fn chroma_view_height(&self, cells: u32) -> u32 {
+        cells
+            .div_ceil(self.view_cols.max(1))
+            .clamp(1, self.view_rows.max(1))
+            * self.view_res
+    }
+
+    /// Bytes of the textures this layout takes with `chroma` term slots
+    /// holding chroma and chroma view textures `chroma_view_height` texels
+    /// high: a byte a texel per slot for luma, two per chroma texel.
+    pub fn texture_bytes(&self, chroma: u32, chroma_view_height: u32) -> u64 {
+        let (vw, _) = self.view_size();
+        let chroma_view = vw as u64 * chroma_view_height as u64 * self.view_pages as u64;
+        self.slot_texels() * self.layers as u64
+            + 2 * (self.surface_texels() + chroma_view) * chroma as u64
     }
 
     /// The per-element records.
@@ -311,6 +338,10 @@ pub struct FrameUniform {
     pub elements: u32,
     /// Padding.
     pub _pad: u32,
+    /// 1 / the chroma view texture's width and height.
+    pub chroma_view_texel: [f32; 2],
+    /// Padding.
+    pub _pad2: [u32; 2],
 }
 
 /// One size group's uniform (`Group` in the shader).
@@ -356,7 +387,7 @@ pub struct ElementGpu {
     pub cell: [u32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 144);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 160);
 const _: () = assert!(std::mem::size_of::<GroupUniform>() == 16);
 const _: () = assert!(std::mem::size_of::<TriangleGpu>() == 64);
 const _: () = assert!(std::mem::size_of::<ElementGpu>() == 48);
@@ -409,26 +440,26 @@ pub struct PageCopy {
 pub struct MapScale {
     /// Per channel: surface scale, surface bias, view scale, view bias.
     pub channel: [[f32; 4]; 3],
+    /// The element's chroma view map among the slot's distinct ones: its
+    /// cell's top-left texel (x | y << 16), its page, unused, unused.
+    pub chroma_cell: [u32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<MapScale>() == 48);
+const _: () = assert!(std::mem::size_of::<MapScale>() == 64);
 
 fn pitch(width: u32, texel: u32) -> u32 {
     (width * texel).next_multiple_of(ROW_ALIGN)
 }
 
-/// The copies term slot `slot` needs (chroma ones only when `chroma`) and
-/// the buffer size they take.
-pub fn plan(layout: &GpuLayout, slot: u32, chroma: bool) -> (Vec<PageCopy>, u64) {
+/// The copies term slot `slot` needs and the buffer size they take; with
+/// `chroma` = Some(distinct chroma view maps), the chroma ones too.
+pub fn plan(layout: &GpuLayout, slot: u32, chroma: Option<u32>) -> (Vec<PageCopy>, u64) {
     let mut copies = Vec::new();
     let mut offset = 0u64;
-    let planes = if chroma {
-        &[false, true][..]
-    } else {
-        &[false][..]
-    };
-    let mut add = |plane: Plane, pages: u32, w: u32, h: u32| {
-        for page in 0..pages {
+    // Slot-major chroma layers over every page the layout has, copied only
+    // for the pages that hold something.
+    let mut add = |plane: Plane, pages: u32, copied: u32, w: u32, h: u32| {
+        for page in 0..copied {
             let bytes_per_row = pitch(w, plane.texel_bytes());
             copies.push(PageCopy {
                 plane,
@@ -446,31 +477,37 @@ pub fn plan(layout: &GpuLayout, slot: u32, chroma: bool) -> (Vec<PageCopy>, u64)
         }
     };
     let (vw, vh) = layout.view_size();
-    for &chroma in planes {
+    let luma_view = Plane {
+        group: None,
+        chroma: false,
+    };
+    add(luma_view, layout.view_pages, layout.view_pages, vw, vh);
+    if let Some(cells) = chroma {
+        let per_page = (layout.view_cols * layout.view_rows).max(1);
         add(
             Plane {
                 group: None,
-                chroma,
+                chroma: true,
             },
             layout.view_pages,
+            cells.div_ceil(per_page).clamp(1, layout.view_pages),
             vw,
-            vh,
+            layout.chroma_view_height(cells),
         );
     }
     for (gi, g) in layout.groups.iter().enumerate() {
         if g.count == 0 {
             continue;
         }
-        for &chroma in planes {
-            add(
-                Plane {
-                    group: Some(gi),
-                    chroma,
-                },
-                g.pages,
-                g.width(),
-                g.height(),
-            );
+        for c in [false, true] {
+            if c && chroma.is_none() {
+                continue;
+            }
+            let plane = Plane {
+                group: Some(gi),
+                chroma: c,
+            };
+            add(plane, g.pages, g.pages, g.width(), g.height());
         }
     }
     (copies, offset)
@@ -530,8 +567,9 @@ pub struct PackedSlot {
     pub bytes: Vec<u8>,
     /// Per element, its maps' scale and bias in this slot.
     pub scales: Vec<MapScale>,
-    /// Whether the slot has chroma (its chroma textures are written).
-    pub chroma: bool,
+    /// With chroma (its chroma textures written): the distinct chroma view
+    /// maps, which the chroma view texture needs cells for.
+    pub chroma: Option<u32>,
 }
 
 /// Term slot `slot` of a model (each element's `slot`-th term per channel,
@@ -544,9 +582,8 @@ pub fn pack_slot(
     slot: usize,
 ) -> PackedSlot {
     let chroma = slot_has_chroma(maps, slot);
-    let (copies, size) = plan(layout, slot as u32, chroma);
-    let mut out = vec![0u8; size as usize];
-    let scales: Vec<MapScale> = (0..layout.element_count as usize)
+    let n = layout.view_res;
+    let mut scales: Vec<MapScale> = (0..layout.element_count as usize)
         .map(|e| {
             let mut r = MapScale::default();
             let Some(m) = maps.get(e) else {
@@ -562,6 +599,44 @@ pub fn pack_slot(
             r
         })
         .collect();
+    // Each view map at 8 bits; chroma ones kept once per distinct content
+    // (bytes and scales): the encoder's codebook shares them, so a slot has
+    // a few dozen where it has thousands of elements.
+    let view_bytes = |e: usize, c: usize| -> Option<Vec<u8>> {
+        let t = maps.get(e)?.channels[c].get(slot)?;
+        let sb = (scales[e].channel[c][2], scales[e].channel[c][3]);
+        Some(
+            (0..(n * n) as usize)
+                .map(|k| quantise(t.view.get(k).copied().unwrap_or(0.0), sb))
+                .collect(),
+        )
+    };
+    let mut distinct: Vec<[Option<Vec<u8>>; 2]> = Vec::new();
+    let mut chroma_cells = vec![[0u32; 4]; scales.len()];
+    if chroma {
+        let mut seen: std::collections::HashMap<(Vec<u8>, [u32; 4]), u32> = Default::default();
+        for e in 0..scales.len() {
+            let cr = view_bytes(e, 1);
+            let cb = view_bytes(e, 2);
+            if cr.is_none() && cb.is_none() {
+                continue;
+            }
+            let r = &scales[e].channel;
+            let key_scales = [r[1][2], r[1][3], r[2][2], r[2][3]].map(f32::to_bits);
+            let mut key = cr.clone().unwrap_or_default();
+            key.extend(cb.iter().flatten());
+            key.push(cr.is_some() as u8 | (cb.is_some() as u8) << 1);
+            let next = distinct.len() as u32;
+            let cell = *seen.entry((key, key_scales)).or_insert_with(|| {
+                distinct.push([cr, cb]);
+                next
+            });
+            let (page, x, y) = layout.view_cell(cell);
+            chroma_cells[e] = [x | (y << 16), page, 0, 0];
+        }
+    }
+    let (copies, size) = plan(layout, slot as u32, chroma.then_some(distinct.len() as u32));
+    let mut out = vec![0u8; size as usize];
     let first_page = |plane: Plane| copies.iter().position(|c| c.plane == plane);
     // Writes channel `c`'s byte of texel (x, y) of a page.
     let put = |out: &mut [u8], copy: &PageCopy, x: u32, y: u32, c: usize, q: u8| {
@@ -570,30 +645,38 @@ pub fn pack_slot(
         out[(copy.offset + y as u64 * copy.bytes_per_row as u64 + x as u64 * texel + lane)
             as usize] = q;
     };
-    let channels = if chroma { 0..3 } else { 0..1 };
-    let n = layout.view_res;
-    for c in channels.clone() {
-        let Some(page0) = first_page(Plane {
-            group: None,
-            chroma: c > 0,
-        }) else {
-            continue;
-        };
-        for (e, m) in maps.iter().enumerate() {
-            let Some(t) = m.channels[c].get(slot) else {
-                continue;
-            };
-            let sb = (scales[e].channel[c][2], scales[e].channel[c][3]);
-            let (page, ox, oy) = layout.view_cell(e as u32);
-            let copy = &copies[page0 + page as usize];
-            for j in 0..n {
-                for i in 0..n {
-                    let v = t.view.get((j * n + i) as usize).copied().unwrap_or(0.0);
-                    put(&mut out, copy, ox + i, oy + j, c, quantise(v, sb));
+    let put_cell = |out: &mut [u8], page0: usize, cell: u32, c: usize, q: &[u8]| {
+        let (page, ox, oy) = layout.view_cell(cell);
+        let copy = &copies[page0 + page as usize];
+        for j in 0..n {
+            for i in 0..n {
+                put(out, copy, ox + i, oy + j, c, q[(j * n + i) as usize]);
+            }
+        }
+    };
+    let luma_view = first_page(Plane {
+        group: None,
+        chroma: false,
+    })
+    .expect("the plan has the luma view pages");
+    for e in 0..scales.len() {
+        if let Some(q) = view_bytes(e, 0) {
+            put_cell(&mut out, luma_view, e as u32, 0, &q);
+        }
+    }
+    if let Some(chroma_view) = first_page(Plane {
+        group: None,
+        chroma: true,
+    }) {
+        for (cell, maps) in distinct.iter().enumerate() {
+            for (i, q) in maps.iter().enumerate() {
+                if let Some(q) = q {
+                    put_cell(&mut out, chroma_view, cell as u32, i + 1, q);
                 }
             }
         }
     }
+    let channels = if chroma { 0..3 } else { 0..1 };
     for (gi, grp) in layout.groups.iter().enumerate() {
         if grp.count == 0 {
             continue;
@@ -642,10 +725,13 @@ pub fn pack_slot(
             }
         }
     }
+    for (r, c) in scales.iter_mut().zip(chroma_cells) {
+        r.chroma_cell = c;
+    }
     PackedSlot {
         copies,
         bytes: out,
         scales,
-        chroma,
+        chroma: chroma.then_some(distinct.len() as u32),
     }
 }

@@ -32,6 +32,9 @@ pub struct GpuModel {
     groups: Vec<GroupGpu>,
     /// Term slots the chroma textures have layers for.
     chroma_cap: u32,
+    /// Height of the chroma view texture (distinct chroma view maps take
+    /// the cells of a few rows).
+    chroma_view_height: u32,
     uploaded: Vec<bool>,
     /// Per uploaded slot, whether it carried chroma.
     chroma: Vec<bool>,
@@ -104,7 +107,7 @@ impl GpuModel {
         if let Some(e) = oom.or(validation) {
             return Err(GpuError::Device(format!(
                 "allocating the model ({} MiB of textures): {e}",
-                data.layout.texture_bytes(0) >> 20
+                data.layout.texture_bytes(0, 0) >> 20
             )));
         }
         Ok(model)
@@ -144,7 +147,14 @@ impl GpuModel {
             view,
             array_layers(l.view_pages, l.layers),
         );
-        let view_chroma = map_texture(device, "lfm view maps (chroma)", CHROMA, view, 2);
+        let chroma_view_height = l.chroma_view_height(1);
+        let view_chroma = map_texture(
+            device,
+            "lfm view maps (chroma)",
+            CHROMA,
+            (view.0, chroma_view_height),
+            2,
+        );
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("lfm maps"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -203,6 +213,7 @@ impl GpuModel {
             view_chroma,
             groups,
             chroma_cap: 0,
+            chroma_view_height,
             uploaded: vec![false; l.layers as usize],
             chroma: vec![false; l.layers as usize],
             uploads: 0,
@@ -210,47 +221,58 @@ impl GpuModel {
         }
     }
 
-    /// Gives the chroma textures layers for `cap` term slots, keeping the
-    /// slots already there (chroma layers are slot-major, so the old ones
-    /// are a prefix of the new).
+    /// Gives the chroma textures layers for `cap` term slots, and the
+    /// chroma view texture `view_height` rows of texels, keeping what is
+    /// there (chroma layers are slot-major and a view cell's place does not
+    /// depend on the texture's height, so the old texels are a corner of
+    /// the new).
     fn grow_chroma(
         &mut self,
         device: &wgpu::Device,
         layouts: &Layouts,
         encoder: &mut wgpu::CommandEncoder,
         cap: u32,
+        view_height: u32,
     ) {
         let old = self.chroma_cap;
-        let mut grow = |t: &wgpu::Texture, label: &str, size: (u32, u32), pages: u32| {
-            let new = map_texture(device, label, CHROMA, size, array_layers(pages, cap));
-            if old > 0 {
-                encoder.copy_texture_to_texture(
-                    t.as_image_copy(),
-                    new.as_image_copy(),
-                    wgpu::Extent3d {
-                        width: size.0.max(1),
-                        height: size.1.max(1),
-                        depth_or_array_layers: pages * old,
-                    },
-                );
-            }
-            new
-        };
+        let mut grow =
+            |t: &wgpu::Texture, label: &str, old_size: (u32, u32), size: (u32, u32), pages: u32| {
+                let new = map_texture(device, label, CHROMA, size, array_layers(pages, cap));
+                if old > 0 {
+                    encoder.copy_texture_to_texture(
+                        t.as_image_copy(),
+                        new.as_image_copy(),
+                        wgpu::Extent3d {
+                            width: old_size.0.max(1),
+                            height: old_size.1.max(1),
+                            depth_or_array_layers: pages * old,
+                        },
+                    );
+                }
+                new
+            };
         let l = &self.layout;
+        let vw = l.view_size().0;
         self.view_chroma = grow(
             &self.view_chroma,
             "lfm view maps (chroma)",
-            l.view_size(),
+            (vw, self.chroma_view_height),
+            (vw, view_height),
             l.view_pages,
         );
-        for (g, plan) in self.groups.iter_mut().zip(&l.groups) {
-            g.chroma = grow(
-                &g.chroma,
-                "lfm surface maps (chroma)",
-                group_size(plan),
-                plan.pages,
-            );
-            g.bind = group_bind(device, layouts, &g.uniform, &g.luma, &g.chroma);
+        self.chroma_view_height = view_height;
+        if cap > old {
+            for (g, plan) in self.groups.iter_mut().zip(&l.groups) {
+                let size = group_size(plan);
+                g.chroma = grow(
+                    &g.chroma,
+                    "lfm surface maps (chroma)",
+                    size,
+                    size,
+                    plan.pages,
+                );
+                g.bind = group_bind(device, layouts, &g.uniform, &g.luma, &g.chroma);
+            }
         }
         self.model_bind = model_bind(
             device,
@@ -289,8 +311,13 @@ impl GpuModel {
             }
             Some(false) => {}
         }
-        if up.chroma && up.slot >= self.chroma_cap {
-            self.grow_chroma(device, layouts, encoder, up.slot + 1);
+        if let Some(cells) = up.chroma {
+            let height = self.layout.chroma_view_height(cells);
+            if up.slot >= self.chroma_cap || height > self.chroma_view_height {
+                let cap = self.chroma_cap.max(up.slot + 1);
+                let height = height.max(self.chroma_view_height);
+                self.grow_chroma(device, layouts, encoder, cap, height);
+            }
         }
         let scale_bytes = self.layout.element_count as u64 * SCALE_BYTES;
         if scale_bytes > 0 {
@@ -336,7 +363,7 @@ impl GpuModel {
             );
         }
         self.uploaded[slot] = true;
-        self.chroma[slot] = up.chroma;
+        self.chroma[slot] = up.chroma.is_some();
         self.uploads += 1;
         Ok(())
     }
@@ -357,18 +384,30 @@ impl GpuModel {
     }
 
     /// Bytes of GPU memory each uploaded term slot's maps take: a byte a
-    /// texel for luma, two more where the slot has chroma, and its scales.
+    /// texel for luma, two a texel of the chroma surface and view textures
+    /// where the slot has chroma, and its scales.
     pub fn term_bytes(&self) -> Vec<u64> {
-        let texels = self.layout.slot_texels();
-        let scales = self.layout.element_count as u64 * SCALE_BYTES;
+        let l = &self.layout;
+        let scales = l.element_count as u64 * SCALE_BYTES;
+        let chroma = 2
+            * (l.surface_texels()
+                + l.view_size().0 as u64 * self.chroma_view_height as u64 * l.view_pages as u64);
         (0..self.terms_ready())
-            .map(|k| texels * if self.chroma[k] { 3 } else { 1 } + scales)
+            .map(|k| l.slot_texels() + if self.chroma[k] { chroma } else { 0 } + scales)
             .collect()
     }
 
     /// Bytes of GPU memory the model holds (textures and buffers).
     pub fn gpu_bytes(&self) -> u64 {
-        self.layout.texture_bytes(self.chroma_cap) + self.buffer_bytes
+        self.layout
+            .texture_bytes(self.chroma_cap, self.chroma_view_height)
+            + self.buffer_bytes
+    }
+
+    /// 1 / the chroma view texture's width and height.
+    pub fn chroma_view_texel(&self) -> [f32; 2] {
+        let vw = self.layout.view_size().0.max(1);
+        [1.0 / vw as f32, 1.0 / self.chroma_view_height.max(1) as f32]
     }
 
     /// Term slots the chroma textures hold.

@@ -253,6 +253,8 @@ impl Renderer {
             view_pages: l.map_or(1, |l| l.view_pages),
             elements: l.map_or(0, |l| l.element_count),
             _pad: 0,
+            chroma_view_texel: model.map_or([1.0; 2], |m| m.chroma_view_texel()),
+            _pad2: [0; 2],
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;

@@ -24,8 +24,8 @@ pub struct TermUpload {
     /// element's [`super::layout::MapScale`] for this slot, which the
     /// buffer starts with).
     pub copies: Vec<PageCopy>,
-    /// Whether the slot has chroma.
-    pub chroma: bool,
+    /// With chroma: the distinct chroma view maps (cells) it needs.
+    pub chroma: Option<u32>,
 }
 
 /// The geometry's buffers' contents.
