@@ -133,7 +133,7 @@ impl Context {
         check(&adapter)?;
         let mut features = wgpu::Features::empty();
         // Exact f32 sums where the device blends them; the renderer falls
-        // back to f16 otherwise. (The maps are RGBA16F everywhere.)
+        // back to f16 otherwise. (The maps are 8-bit, filterable everywhere.)
         for f in [wgpu::Features::FLOAT32_BLENDABLE] {
             if adapter.features().contains(f) && allow.contains(f) {
                 features |= f;
