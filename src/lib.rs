@@ -30,7 +30,8 @@
 //!   [`client::loader::spawn`]) and [`client::http`], by the URL scheme in
 //!   [`routes`] (the server's patterns in [`routes::pattern`]);
 //! - rendering: [`render::render`], [`render::GBuffer`], [`render::overview_camera`];
-//!   the GPU atlas without a device in [`render::atlas`]; [`render::gpu`]
+//!   the archive's poster drawn in [`render::poster`]; the GPU atlas without
+//!   a device in [`render::atlas`]; [`render::gpu`]
 //!   (feature `gpu`) with [`render::gpu::context`], [`render::gpu::renderer`],
 //!   [`render::gpu::shaders`] and the progressive [`render::gpu::feed`];
 //! - figures: [`eval::eval_model`], [`bench::report`], the accuracy bench
