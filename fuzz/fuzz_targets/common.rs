@@ -114,12 +114,12 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
             let at = (c.offset + y as u64 * c.bytes_per_row as u64 + x as u64) as usize;
             let [_, _, scale, bias] = p.scales[e].channel[0];
             let got = bias + scale * p.bytes[at] as f32 / 255.0;
-            let want = m.channels[0]
-                .get(slot)
-                .and_then(|t| t.view.first())
-                .copied()
-                .unwrap_or(0.0);
-            if want.is_finite() && scale.is_finite() && bias.is_finite() {
+            let term = m.channels[0].get(slot);
+            let want = term.and_then(|t| t.view.first()).copied().unwrap_or(0.0);
+            // A map whose decoded values overflow (a finite bias plus a
+            // finite scale can exceed f32's range) has no 8-bit grid.
+            let finite = term.is_none_or(|t| t.view.iter().all(|v| v.is_finite()));
+            if finite && scale.is_finite() && bias.is_finite() {
                 let tol = scale / 510.0 * 1.001 + want.abs() * 1e-6 + 1e-30;
                 assert!(
                     (got - want).abs() <= tol,

@@ -525,14 +525,16 @@ pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
 }
 
 /// 8-bit affine quantisation of one map onto its own range: (scale, bias)
-/// with `value ≈ bias + scale · q / 255`. A map decoded from an archive is
-/// already on such a grid, with the same bias and a step no finer, so its
-/// bytes come back as stored where the writer used the full range (and
-/// within half of this grid's step where a quantisation floor widened the
-/// writer's).
+/// with `value ≈ bias + scale · q / 255`, over the finite values (none: zero
+/// scale and bias). A view map decoded from an archive is already on such a
+/// grid, so its bytes come back as stored where the writer used the full
+/// range; a surface map spans its element's triangles, each of which the
+/// archive quantises on its own grid, so those values move by at most half
+/// a step of this one.
 fn range_of(values: &[f32]) -> (f32, f32) {
     let (lo, hi) = values
         .iter()
+        .filter(|v| v.is_finite())
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
             (lo.min(v), hi.max(v))
         });
