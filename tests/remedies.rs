@@ -274,3 +274,53 @@ fn the_diagnosis_sees_pose_error_and_exposure_spread() {
         "{text}"
     );
 }
+
+/// A torus whose capture carries the mesh decimated to a quarter: the fit
+/// puts the outline back on the masks (subdividing it) and recovers most
+/// of the image PSNR the approximate mesh cost, while the exact mesh is
+/// left as it is (the same encode, byte for byte, as without the fit).
+#[test]
+fn mesh_fitting_recovers_most_of_an_approximate_meshs_loss_and_keeps_an_exact_one() {
+    let (a, b) = (util::tmp(), util::tmp());
+    let torus = |effects: &str, tables: &str| {
+        util::torus_scene(&format!("{EFFECTS}{effects}"), 160, 128, 40, 4) + tables
+    };
+    let exact = Capture::open(&capture(a.path(), &torus("", "")).0).unwrap();
+    let text = torus(r#", "mesh_error""#, "\n[mesh_error]\nkeep = 0.25\n");
+    let flawed = Capture::open(&capture(b.path(), &text).0).unwrap();
+    let o = opts(true, true);
+    assert!(lfm::encode::fit_mesh(&exact, &o).unwrap().is_none());
+    let fit = lfm::encode::fit_mesh(&flawed, &o)
+        .unwrap()
+        .expect("the decimated mesh lies off the masks");
+    assert_eq!(fit.triangles_before, flawed.mesh.triangles.len());
+    assert!(fit.subdivisions >= 1, "{fit:?}");
+    assert_eq!(
+        fit.mesh.triangles.len(),
+        fit.triangles_before << (2 * fit.subdivisions)
+    );
+    assert!(
+        fit.before_px > 0.8 && fit.after_px < 0.5 * fit.before_px,
+        "outline {:.2} → {:.2} px",
+        fit.before_px,
+        fit.after_px
+    );
+    // The fitted capture is what the encoder is then given.
+    let (fitted, again) = lfm::encode::with_fitted_mesh(flawed.clone(), &o).unwrap();
+    assert_eq!(again.map(|f| f.mesh), Some(fit.mesh.clone()));
+    assert_eq!(fitted.mesh, fit.mesh);
+    let clean = psnr(&exact, &o);
+    let lost = psnr(&flawed, &o);
+    let back = psnr(&fitted, &o);
+    assert!(
+        clean - lost > 1.0,
+        "the approximate mesh costs {} dB",
+        clean - lost
+    );
+    assert!(
+        back - lost >= 0.6 * (clean - lost),
+        "the fit recovers {:.2} of {:.2} dB",
+        back - lost,
+        clean - lost
+    );
+}

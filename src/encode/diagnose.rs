@@ -2,8 +2,9 @@
 //! how far the photos' exposures spread, how well the mesh's outline fits
 //! each photo's mask (a pose error shows as an outline off its mask), and
 //! how much of the surface the photos disagree on after both are repaired
-//! (misregistration, highlights, occluders the mesh lacks). `lfm capture
-//! info` prints it.
+//! (misregistration, highlights, occluders the mesh lacks); before those,
+//! whether the mesh lies off the masks enough for the encoder to fit it
+//! (`mesh_fit`). `lfm capture info` prints it.
 
 use super::{Options, Result, Sampled, sample};
 use crate::capture::Capture;
@@ -30,9 +31,25 @@ pub struct Named {
 /// region (two sRGB levels near 0.1), not disagreement.
 pub const NOISE: f32 = 0.02;
 
+/// What fitting the mesh to the masks did (see `encode::mesh_fit`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeshFitted {
+    /// The outline's RMS distance to the masks before the fit, pixels.
+    pub before_px: f64,
+    /// After it.
+    pub after_px: f64,
+    /// Triangles before.
+    pub triangles_before: usize,
+    /// Triangles after (each subdivision splits every one into four).
+    pub triangles_after: usize,
+}
+
 /// The capture's flaws as the encoder sees them.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnosis {
+    /// The fit of an approximate mesh to the masks, where the encoder makes
+    /// one; the figures below are then of the fitted mesh.
+    pub mesh_fit: Option<MeshFitted>,
     /// RMS over the photos of the log luma gain exposure compensation finds.
     pub exposure_log_spread: f64,
     /// The photos whose gain lies farthest from 1 (gain).
@@ -76,8 +93,17 @@ fn worst(capture: &Capture, v: &[f64], key: impl Fn(f64) -> f64) -> Vec<Named> {
 
 /// Runs the sampling stage with the default remedies and summarises it.
 pub fn diagnose(capture: &Capture) -> Result<Diagnosis> {
-    let s = sample(capture, &Options::default())?;
-    Ok(summarise(capture, &s))
+    let opts = Options::default();
+    let (capture, fit) = super::with_fitted_mesh(capture.clone(), &opts)?;
+    let s = sample(&capture, &opts)?;
+    let mut d = summarise(&capture, &s);
+    d.mesh_fit = fit.map(|f| MeshFitted {
+        before_px: f.before_px,
+        after_px: f.after_px,
+        triangles_before: f.triangles_before,
+        triangles_after: f.mesh.triangles.len(),
+    });
+    Ok(d)
 }
 
 fn summarise(capture: &Capture, s: &Sampled) -> Diagnosis {
@@ -134,6 +160,7 @@ fn summarise(capture: &Capture, s: &Sampled) -> Diagnosis {
         }
     }
     Diagnosis {
+        mesh_fit: None,
         exposure_log_spread: rms(luma.iter().map(|g| g.ln())),
         exposure_farthest: worst(capture, &luma, |g| g.ln().abs()),
         outline_px: rms(before.iter().copied()),
@@ -151,6 +178,13 @@ impl std::fmt::Display for Diagnosis {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
+        if let Some(m) = &self.mesh_fit {
+            writeln!(
+                f,
+                "mesh: its outline lies {:.2} px RMS off the masks; the encoder fits it to {:.2} px ({} → {} triangles), and the figures below are of the fitted mesh",
+                m.before_px, m.after_px, m.triangles_before, m.triangles_after
+            )?;
+        }
         writeln!(
             f,
             "exposure: log gain spread {:.3} over the photos; farthest {}",

@@ -18,6 +18,7 @@ mod encoded;
 mod error;
 mod exposure;
 pub mod factor;
+mod mesh_fit;
 mod options;
 pub mod partition;
 mod parts;
@@ -34,9 +35,10 @@ mod view_resample;
 pub mod views;
 pub mod visibility;
 
-pub use diagnose::{DISAGREE, Diagnosis, Named, diagnose};
+pub use diagnose::{DISAGREE, Diagnosis, MeshFitted, Named, diagnose};
 pub use encoded::{EncodeReport, Encoded, RowError, Timings};
 pub use error::{EncodeError, Result};
+pub use mesh_fit::{FIT_ABOVE_PX, MeshFit, fit_mesh, with_fitted_mesh};
 pub use options::{
     BACK_SIDE_TERMS, ElementClass, FactorOptions, Factoring, HIGHLIGHT_SHARE, Options,
     RefitOptions, SEEN_SHARE_WARNING, SampleOptions, StoreOptions, TermOptions, TermsRule,

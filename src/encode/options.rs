@@ -137,6 +137,9 @@ pub struct SampleOptions {
     /// Refine each training camera's pose so that the mesh's outline lies
     /// on its photo's mask (see `encode::poses`).
     pub refine_poses: bool,
+    /// Fit an approximate mesh to the photos' masks before anything else
+    /// (see `encode::mesh_fit`); a mesh that already lies on them is kept.
+    pub fit_mesh: bool,
 }
 
 impl Default for SampleOptions {
@@ -163,6 +166,7 @@ impl Default for SampleOptions {
             // 15 % exposure spread or a pixel's pose error (docs/captures.md).
             exposure: true,
             refine_poses: true,
+            fit_mesh: true,
         }
     }
 }

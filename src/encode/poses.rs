@@ -110,14 +110,14 @@ fn distance(w: usize, h: usize, site: &[bool]) -> Vec<f64> {
 }
 
 /// Signed distance to the mask's 0.5 contour (positive outside), per pixel.
-struct Contour {
+pub(super) struct Contour {
     w: usize,
     h: usize,
     d: Vec<f32>,
 }
 
 impl Contour {
-    fn new(img: &LinearImage) -> Contour {
+    pub(super) fn new(img: &LinearImage) -> Contour {
         let (w, h) = (img.width as usize, img.height as usize);
         let inside: Vec<bool> = img.pixels.iter().map(|p| p[3] >= 0.5).collect();
         let outside: Vec<bool> = inside.iter().map(|&i| !i).collect();
@@ -144,7 +144,7 @@ impl Contour {
 
     /// Bilinear signed distance at image point `p` (pixel centres at +0.5),
     /// and its gradient.
-    fn at(&self, p: DVec2) -> Option<(f64, DVec2)> {
+    pub(super) fn at(&self, p: DVec2) -> Option<(f64, DVec2)> {
         let x = p.x - 0.5;
         let y = p.y - 0.5;
         if !(x >= 0.0 && y >= 0.0 && x < (self.w - 1) as f64 && y < (self.h - 1) as f64) {
@@ -181,6 +181,27 @@ fn moved(cam: &Camera, delta: &[f64; 6]) -> Camera {
 /// face toward the camera, one away, or a border) sampled about a pixel
 /// apart, kept where the render shows background on exactly one side.
 fn outline(cam: &Camera, mesh: &Mesh, edges: &EdgeTable, buf: &DepthBuffer) -> Vec<DVec3> {
+    outline_points(cam, mesh, edges, buf)
+        .into_iter()
+        .map(|o| o.point)
+        .collect()
+}
+
+/// A point of the mesh's outline: on edge `edge`, at `s` along it from its
+/// first vertex to its second.
+pub(super) struct OutlinePoint {
+    pub(super) edge: u32,
+    pub(super) s: f64,
+    pub(super) point: DVec3,
+}
+
+/// The outline points of [`outline`], with the edge each lies on.
+pub(super) fn outline_points(
+    cam: &Camera,
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    buf: &DepthBuffer,
+) -> Vec<OutlinePoint> {
     let c = cam.center();
     let facing = |t: u32| {
         let [a, b, d] = mesh.triangles[t as usize].map(|v| mesh.positions[v as usize].as_dvec3());
@@ -225,7 +246,11 @@ fn outline(cam: &Camera, mesh: &Mesh, edges: &EdgeTable, buf: &DepthBuffer) -> V
                 continue;
             }
             if background(q + side) != background(q - side) {
-                out.push(pa + (pb - pa) * s);
+                out.push(OutlinePoint {
+                    edge: e as u32,
+                    s,
+                    point: pa + (pb - pa) * s,
+                });
             }
         }
     }

@@ -69,6 +69,10 @@ pub(crate) struct EncodeOptions {
     /// its photo's alpha mask.
     #[arg(long)]
     no_refine_poses: bool,
+    /// Take the mesh as it is: no fitting of an approximate mesh (one whose
+    /// outline lies off the photos' masks) to the masks.
+    #[arg(long)]
+    no_fit_mesh: bool,
     /// Which projected size sets a triangle's texels: sharpest (longest side in the
     /// closest view, rounded up) or median (mean side in the median view, rounded).
     #[arg(long, value_enum, default_value_t = defaults().sample.texel_rule.into())]
@@ -168,6 +172,7 @@ impl EncodeOptions {
         o.sample.two_sided = !self.one_sided;
         o.sample.exposure = !self.no_exposure;
         o.sample.refine_poses = !self.no_refine_poses;
+        o.sample.fit_mesh = !self.no_fit_mesh;
         o.views.k_full = self.k_full;
         o.views.res = self.view_res;
         o.views.part_threshold = self.part_threshold;

@@ -284,12 +284,35 @@ fn run_bench_accuracy(
     Ok(())
 }
 
+/// The capture with its mesh fitted to the masks where it lies off them,
+/// said on stderr.
+fn fitted(capture: Capture, opts: &lfm::encode::Options) -> Result<Capture> {
+    let t0 = std::time::Instant::now();
+    let (capture, fit) = lfm::encode::with_fitted_mesh(capture, opts)?;
+    if let Some(f) = fit {
+        eprintln!(
+            "lfm: the mesh's outline lay {:.2} px off the masks: fitted to {:.2} px ({} → {} triangles, {} subdivision{}, vertices moved {:.2} % of the radius RMS, {} photos, {:.1} s; --no-fit-mesh keeps it)",
+            f.before_px,
+            f.after_px,
+            f.triangles_before,
+            f.mesh.triangles.len(),
+            f.subdivisions,
+            if f.subdivisions == 1 { "" } else { "s" },
+            100.0 * f.moved,
+            f.photos,
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    Ok(capture)
+}
+
 /// `lfm encode`: the archive, the renders and the report, as asked.
 fn run_encode(a: &EncodeArgs) -> Result<()> {
     let mut opts = a.enc.to_options();
     // Only the report shows them.
     opts.factor.approximation_errors = a.report || a.json;
     let capture = Capture::open(&a.capture)?;
+    let capture = fitted(capture, &opts)?;
     if let Some(spec) = &a.shard {
         return run_shard(a, &capture, &opts, spec);
     }
@@ -435,7 +458,7 @@ fn run_merge(dir: &Path, out: &Path, capture: Option<&Path>) -> Result<()> {
     let mut opts = enc.enc.to_options();
     opts.factor.approximation_errors = false;
     let root = capture.map_or(recorded, Path::to_path_buf);
-    let capture = Capture::open(&root)?;
+    let capture = fitted(Capture::open(&root)?, &opts)?;
     let merged = lfm::encode::merge(&capture, &opts, dir)?;
     write_archive(
         out,
