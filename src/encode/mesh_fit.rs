@@ -279,7 +279,7 @@ fn image_shift(points: &[(u32, [f64; 2], f64, DVec2)]) -> DVec2 {
     }
     let det = m[0][0] * m[1][1] - m[0][1] * m[0][1];
     let trace = m[0][0] + m[1][1];
-    if points.len() < 8 || !(det > 1e-6 * trace * trace) {
+    if points.len() < 8 || det.is_nan() || det <= 1e-6 * trace * trace {
         return DVec2::ZERO;
     }
     DVec2::new(
@@ -633,7 +633,7 @@ mod tests {
             m[(v, u)] -= lambda;
         }
         let rhs = nalgebra::DVector::from_iterator(4, p.b.iter().map(|b| -b));
-        let want = m.lu().solve(&rhs).unwrap();
+        let want = m.lu().solve(&rhs).expect("the system is positive definite");
         for v in 0..4 {
             let w = want[v].clamp(-MAX_STEP_PX, MAX_STEP_PX);
             assert!((d[v] - w).abs() < 1e-9, "vertex {v}: {} vs {w}", d[v]);
