@@ -230,3 +230,30 @@ fn shards_read_one_survey_and_refuse_a_survey_of_other_options() {
         text(&o)
     );
 }
+
+/// Shards of a capture whose mesh the encoder fits (decimated to a quarter)
+/// each fit it the same way, so the merge still writes the whole encode's
+/// archive, byte for byte.
+#[test]
+fn shards_of_a_fitted_mesh_merge_into_the_whole_encodes_archive() {
+    let dir = util::tmp();
+    let d = dir.path();
+    let scene = util::torus_scene(r#""diffuse", "glossy", "mesh_error""#, 96, 80, 24, 2)
+        + "\n[mesh_error]\nkeep = 0.25\n";
+    let cap = util::simulate_into(d, &scene);
+    let flags = ["--terms", "1"];
+    let whole = d.join("whole.lfm");
+    let o = lfm(&[&["encode", &s(&cap), "-o", &s(&whole)], &flags[..]].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("fitted to"), "{}", text(&o));
+    let parts = d.join("parts");
+    for i in 0..3 {
+        ok_shard(&cap, &format!("{i}/3"), &parts, &flags);
+    }
+    let merged = d.join("merged.lfm");
+    lfm_ok(&["merge", &s(&parts), "-o", &s(&merged)]);
+    assert_eq!(
+        std::fs::read(&whole).unwrap(),
+        std::fs::read(&merged).unwrap()
+    );
+}
