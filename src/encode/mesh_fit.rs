@@ -13,7 +13,9 @@
 //! distance of each to its mask's contour, and per vertex a Gauss–Newton
 //! step along its normal (Huber weights), solved with a smoothness term
 //! between neighbours so that vertices no outline reaches (concavities)
-//! follow their neighbours. A mesh whose outline already lies within the
+//! follow their neighbours. Whether to fit, and whether to keep a fit, go by
+//! the outline's distance with each photo's own image shift taken out (what
+//! pose refinement repairs). A mesh whose outline already lies within the
 //! masks' own precision is left as it is, so a right mesh encodes to the
 //! same bytes.
 
@@ -25,7 +27,8 @@ use crate::model::Camera;
 use glam::DVec2;
 use rayon::prelude::*;
 
-/// Outline RMS (pixels, over every photo) at or below which the mesh is
+/// Outline RMS (pixels, over [`CHECKED_PHOTOS`] photos, each photo's own
+/// image shift taken out) at or below which the mesh is
 /// left alone without a fit: the masks place their contour to about this
 /// (an exact mesh measured 0.22–0.23 px on the teapot, `teapottex` and the
 /// demo), so a fit from there has next to nothing to find. Only an early
@@ -44,8 +47,8 @@ const MIN_GAIN: f64 = 0.25;
 const CHECKED_PHOTOS: usize = 48;
 /// Passes over the photos per subdivision level.
 const ITERATIONS: usize = 12;
-/// A pass that lowers the outline RMS by less than this share is the last
-/// at its level.
+/// A pass that lowers the outline's mean Huber cost by less than this share
+/// is the last at its level.
 const CONVERGED: f64 = 0.02;
 /// Residuals beyond this (pixels) weigh as Huber's rule says, as in pose
 /// refinement: a mask's shadow or a part the mesh lacks pulls no harder.
@@ -55,7 +58,9 @@ const HUBER_PX: f64 = 1.0;
 const MAX_STEP_PX: f64 = 1.5;
 /// Smoothness weight between neighbours' moves, relative to the median
 /// vertex's data weight: a vertex with outline points follows them, one
-/// without follows its neighbours.
+/// without follows its neighbours. A twentieth: at a quarter the fit
+/// converged to a smoother, farther mesh (the quarter-mesh teapot 25.70
+/// against 25.77 dB).
 const SMOOTHNESS: f64 = 0.05;
 /// At most this many subdivisions (each splits every triangle into four).
 const MAX_SUBDIVISIONS: u32 = 2;
