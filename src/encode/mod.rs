@@ -1,7 +1,9 @@
 //! The encoder: capture → visibility → surface resampling → partition → view
 //! resampling → non-uniform factoring → [`Model`].
 //!
-//! Stages, each in its own file: [`sides`] (back sides for the triangles of
+//! Before them `mesh_fit` fits an approximate mesh to the photos' masks
+//! (`with_fitted_mesh`, which the command line applies first). Stages, each
+//! in its own file: [`sides`] (back sides for the triangles of
 //! an open mesh that photos see from behind), [`visibility`] (ID/depth buffers, K,
 //! validity, bilinear texel samples), [`partition`] (edge or vertex weights,
 //! local frames), [`views`] (Delaunay view resampling), [`factor`] (power
