@@ -229,11 +229,7 @@ fn pass(mesh: &Mesh, edges: &EdgeTable, masks: &Masks, unit: f64) -> Option<Pass
                 let rs = r + grad.dot(shift);
                 ss += rs * rs;
                 hub += huber(r);
-                let w = if r.abs() <= HUBER_PX {
-                    1.0
-                } else {
-                    HUBER_PX / r.abs()
-                };
+                let w = huber_weight(r);
                 terms.push((e, j[0], j[1], w, r));
             }
             (terms, ss, hub, points.len())
@@ -272,11 +268,7 @@ fn pass(mesh: &Mesh, edges: &EdgeTable, masks: &Masks, unit: f64) -> Option<Pass
 fn image_shift(points: &[(u32, [f64; 2], f64, DVec2)]) -> DVec2 {
     let (mut m, mut v) = ([[0.0f64; 2]; 2], DVec2::ZERO);
     for &(_, _, r, g) in points {
-        let w = if r.abs() <= HUBER_PX {
-            1.0
-        } else {
-            HUBER_PX / r.abs()
-        };
+        let w = huber_weight(r);
         m[0][0] += w * g.x * g.x;
         m[0][1] += w * g.x * g.y;
         m[1][1] += w * g.y * g.y;
@@ -291,6 +283,15 @@ fn image_shift(points: &[(u32, [f64; 2], f64, DVec2)]) -> DVec2 {
         (m[1][1] * v.x - m[0][1] * v.y) / det,
         (m[0][0] * v.y - m[0][1] * v.x) / det,
     )
+}
+
+/// The weight Huber's rule gives a residual (pixels) in least squares.
+fn huber_weight(r: f64) -> f64 {
+    if r.abs() <= HUBER_PX {
+        1.0
+    } else {
+        HUBER_PX / r.abs()
+    }
 }
 
 /// Huber's loss of a residual (pixels).
