@@ -47,8 +47,9 @@ pub use options::{
     TexelRule, ViewOptions,
 };
 pub use parts::{
-    PartHeader, SURVEY_FILE, Shard, capture_digest, encode_batches, encode_bounded, encode_shard,
-    merge, options_digest, part_name, read_header, whole_encode_bytes, write_part, write_survey,
+    Bounded, PartHeader, SURVEY_FILE, Shard, capture_digest, encode_batches, encode_bounded,
+    encode_shard, merge, options_digest, part_name, read_header, sampling_threads, threads_within,
+    whole_encode_bytes, write_part, write_survey,
 };
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;

@@ -187,23 +187,75 @@ pub fn encode_shard(
     })
 }
 
+/// How a bounded encode went: its batches, and the threads each phase
+/// ran on (see [`threads_within`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Bounded {
+    /// How many batches of elements it was sampled and factored in.
+    pub batches: usize,
+    /// The survey's and the sampling's threads, each with a decoded photo.
+    pub sample_threads: usize,
+    /// The threads the archive writer should compress on, each with a
+    /// zstd context.
+    pub writer_threads: usize,
+}
+
 /// Encodes in batches of elements whose samples fit `budget` bytes beside
 /// what every batch keeps (the survey, the factors found so far): the same
 /// model as [`super::encode`], with the photos read once per batch more.
-/// Returns the encode and how many batches it took; refuses a budget that
+/// Returns the encode and how it was bounded; refuses a budget that
 /// cannot hold the kept part and one element's samples, naming the size.
-pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<(Streamed, usize)> {
+pub fn encode_bounded(
+    capture: &Capture,
+    opts: &Options,
+    budget: u64,
+) -> Result<(Streamed, Bounded)> {
     opts.check()?;
     check_parts_options(opts)?;
+    let cores = rayon::current_num_threads();
+    let sample_threads = sampling_threads(capture, budget);
+    if sample_threads == cores {
+        return bounded_on(capture, opts, budget, sample_threads, cores);
+    }
+    // The whole encode on those threads: mimalloc returns a block freed
+    // by another thread only when its owner allocates again, so a pool
+    // that samples and then idles would keep the batches' samples.
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(sample_threads)
+        .build()
+        .map_err(|e| EncodeError::Input(format!("cannot start the sampling threads: {e}")))?
+        .install(|| bounded_on(capture, opts, budget, sample_threads, cores))
+}
+
+/// The threads a bounded encode samples on under `budget`: as many as
+/// let each one's decoded photo and heap take a quarter of it (see
+/// [`threads_within`]), from the current pool's. A caller that decodes
+/// photos before the encode (the mesh fit) runs it on as many.
+pub fn sampling_threads(capture: &Capture, budget: u64) -> usize {
+    threads_within(
+        budget,
+        photo_thread_bytes(capture) + THREAD_HEAP_BYTES,
+        rayon::current_num_threads(),
+    )
+}
+
+fn bounded_on(
+    capture: &Capture,
+    opts: &Options,
+    budget: u64,
+    sample_threads: usize,
+    cores: usize,
+) -> Result<(Streamed, Bounded)> {
     let survey = Survey::new(capture, opts)?;
     let (mesh, tps, back_sides) = survey.mesh();
     let frame = Frame::from_mesh(mesh, tps, back_sides, opts);
     let kept = kept_bytes(&frame, opts);
     let element_bytes = &kept.per_element[..];
-    let base = PROCESS_BYTES
-        + survey_bytes(&survey, mesh)
-        + frame.elements.len() as u64 * 160
-        + photo_bytes(capture);
+    let photo = photo_thread_bytes(capture);
+    // What every phase keeps, on one thread; each thread more adds its
+    // photo and heap (sampling) or its zstd context (writing).
+    let base1 =
+        PROCESS_BYTES + survey_bytes(&survey, mesh) + frame.elements.len() as u64 * 160 + photo;
     let sample_bytes: Vec<u64> = (0..mesh.triangles.len())
         .map(|t| survey.sets[t] as u64 * triangle_sample_bytes(tps[t]))
         .collect();
@@ -220,20 +272,28 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         })
         .max()
         .unwrap_or(0);
-    let votes =
-        slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo_bytes(capture));
-    let join = slack(kept.streamed + base) + writer_bytes(kept.maps, opts);
-    let need = slack(base + largest).max(votes).max(join);
+    let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo);
+    let context = zstd_context_bytes(kept.maps, opts);
+    let join = slack(kept.streamed + base1) + context;
+    let need = slack(base1 + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
             "a memory budget of {} is too small for this capture: it needs at least {} ({need} bytes: {} for the largest element's samples and factors, {} for the survey's votes, {} for joining the maps and writing)",
             human(budget),
             human(need),
-            human(base + largest),
+            human(base1 + largest),
             human(votes),
             human(join)
         )));
     }
+    // Threads beyond the first from what the budget has over that need,
+    // half for the sampling's and half for the writer's, so that a budget
+    // at the need it names is never refused for the threads it would buy.
+    let spare = (budget - need) / 2;
+    let sample_threads =
+        sample_threads.min(1 + (spare / slack(photo + THREAD_HEAP_BYTES)) as usize);
+    let writer_threads = threads_within(budget, context, cores).min(1 + (spare / context) as usize);
+    let base = base1 + (sample_threads as u64 - 1) * (photo + THREAD_HEAP_BYTES);
     let kept = slack(base);
     let room = budget - kept;
     // Greedy contiguous batches: a batch's triangles counted once.
@@ -272,8 +332,35 @@ pub fn encode_bounded(capture: &Capture, opts: &Options, budget: u64) -> Result<
         }
     }
     batches.push(start..frame.elements.len());
-    let n = batches.len();
-    Ok((run_batches(capture, opts, &survey, &frame, &batches)?, n))
+    let streamed = if sample_threads < rayon::current_num_threads() {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(sample_threads)
+            .build()
+            .map_err(|e| EncodeError::Input(format!("cannot start the sampling threads: {e}")))?
+            .install(|| run_batches(capture, opts, &survey, &frame, &batches))?
+    } else {
+        run_batches(capture, opts, &survey, &frame, &batches)?
+    };
+    Ok((
+        streamed,
+        Bounded {
+            batches: batches.len(),
+            sample_threads,
+            writer_threads,
+        },
+    ))
+}
+
+/// The threads a bounded phase runs on: the pool's, but no more than let
+/// the threads' own buffers (`per_thread` bytes each: a decoded photo, a
+/// zstd context) take a quarter of `budget`, and at least one. Otherwise
+/// those buffers are a floor under any budget that grows with the cores
+/// (on 16 cores writing blob-50k holds 1.5 GiB of zstd contexts; sampling
+/// 45 MP photos 16 GiB of decoded photos), where the time they save is a
+/// share of one phase. The archive does not depend on the count: every
+/// parallel step collects in order.
+pub fn threads_within(budget: u64, per_thread: u64, cores: usize) -> usize {
+    ((budget / 4 / per_thread.max(1)) as usize).clamp(1, cores.max(1))
 }
 
 /// Encodes in `n` batches of about equal factoring work, as
@@ -381,6 +468,13 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
 /// blob-200k passed 20 GB on 13.8 GB, so that under-counting sent a
 /// whole encode past the machine's memory instead of into batches.
 const WHOLE_SLACK: f64 = 1.6;
+
+/// What each thread beyond the first holds that no estimate counts:
+/// mimalloc returns a block freed by another thread only when its owner
+/// allocates again, and purges freed pages 10 ms later, so each thread's
+/// heap keeps some of what it allocated. Measured on the teapot at its
+/// floor (134 MiB): 117 MiB peak on one thread, 144–156 MiB on two.
+const THREAD_HEAP_BYTES: u64 = 24 << 20;
 
 /// What any encode holds before its data: the program, its threads, the
 /// capture's cameras and mesh as read (measured: the teapot's 2-batch
@@ -499,25 +593,31 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
 
 /// What each thread holds while it samples a photo: the decoded photo
 /// (linear RGBA f32) and its ID and depth buffers.
-fn photo_bytes(capture: &Capture) -> u64 {
+/// One sampling thread's decoded photo (f32 RGBA) and its buffers.
+fn photo_thread_bytes(capture: &Capture) -> u64 {
     let px = capture
         .train
         .iter()
         .map(|c| c.width as u64 * c.height as u64)
         .max()
         .unwrap_or(0);
-    rayon::current_num_threads() as u64 * px * (16 + 8)
+    px * (16 + 8)
 }
 
-/// The archive writer's zstd contexts, one per thread: zstd sizes its
-/// window and tables to the input, about 12 × the window
-/// (the chunk rounded up to a power of two, at most 8 MiB), a chunk being
-/// one term's maps of one size group: of the kept maps' bytes, about a
-/// term's share spread over the groups, twice for unevenness.
+/// The archive writer's zstd contexts, one per thread of the pool.
 fn writer_bytes(maps: u64, opts: &Options) -> u64 {
+    rayon::current_num_threads() as u64 * zstd_context_bytes(maps, opts)
+}
+
+/// One zstd context of the archive writer: zstd sizes its window and
+/// tables to the input, about 12 × the window (the chunk rounded up to a
+/// power of two, at most 8 MiB), a chunk being one term's maps of one size
+/// group: of the kept maps' bytes, about a term's share spread over the
+/// groups, twice for unevenness.
+fn zstd_context_bytes(maps: u64, opts: &Options) -> u64 {
     let groups = opts.sample.size_classes.len().max(1) as u64;
     let chunk = (2 * maps / (opts.terms.k.max(1) as u64 * groups)).clamp(1 << 16, 8 << 20);
-    rayon::current_num_threads() as u64 * 12 * chunk.next_power_of_two()
+    12 * chunk.next_power_of_two()
 }
 
 /// What the survey's votes take: per voting texel an f16 colour, per
@@ -1224,5 +1324,24 @@ impl Reader<'_> {
             factoring: self.secs()?,
             raw: None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threads_are_bounded_by_a_quarter_of_the_budget_and_never_none() {
+        let mib = 1u64 << 20;
+        // A teapot photo's thread: 1.5 MiB decoded and the heap allowance.
+        let per = 3 * mib / 2 + THREAD_HEAP_BYTES;
+        assert_eq!(threads_within(100 * mib, per, 16), 1);
+        assert_eq!(threads_within(250 * mib, per, 16), 2);
+        assert_eq!(threads_within(2048 * mib, per, 16), 16);
+        assert_eq!(threads_within(2048 * mib, per, 2), 2);
+        // A zstd context at its largest (12 × 8 MiB) under 2 GiB: five.
+        assert_eq!(threads_within(2048 * mib, 96 * mib, 16), 5);
+        assert_eq!(threads_within(0, 0, 0), 1);
     }
 }

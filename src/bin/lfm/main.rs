@@ -312,6 +312,17 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
     // Only the report shows them.
     opts.factor.approximation_errors = a.report || a.json;
     let capture = Capture::open(&a.capture)?;
+    let asked = a.max_memory.as_deref().map(parse_size).transpose()?;
+    if let (Some(b), None, false) = (asked, &a.shard, a.survey) {
+        refuse_bounded_reports(a)?;
+        // The mesh fit decodes photos too: on the encode's threads.
+        let threads = lfm::encode::sampling_threads(&capture, b);
+        return rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .context("cannot start the encode's threads")?
+            .install(|| encode_within(a, &fitted(capture, &opts)?, &opts, b));
+    }
     let capture = fitted(capture, &opts)?;
     if let Some(spec) = &a.shard {
         return run_shard(a, &capture, &opts, spec);
@@ -326,37 +337,13 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
-    let budget = match &a.max_memory {
-        Some(s) => Some(parse_size(s)?),
+    let budget = match asked {
+        Some(b) => Some(b),
         None => default_budget(&capture, &opts)?,
     };
     if let Some(b) = budget {
-        if a.report || a.json || a.renders.is_some() {
-            anyhow::bail!(
-                "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
-            );
-        }
-        let t0 = std::time::Instant::now();
-        let (enc, batches) = lfm::encode::encode_bounded(&capture, &opts, b)?;
-        let t = &enc.report.timings;
-        eprintln!(
-            "lfm: encoded in {batches} batch{} within {} ({:.1} s: setup {:.1}, survey {:.1}, view resampling {:.1}, factoring {:.1})",
-            if batches == 1 { "" } else { "es" },
-            show_size(b),
-            t0.elapsed().as_secs_f64(),
-            t.setup.as_secs_f64(),
-            t.visibility.as_secs_f64(),
-            t.view_resampling.as_secs_f64(),
-            t.factoring.as_secs_f64(),
-        );
-        warn_partial(&a.capture, enc.report.seen_area_share);
-        if let Some(out) = &a.out {
-            let t1 = std::time::Instant::now();
-            let rule = opts.terms.rule.to_string();
-            write_archive(out, &capture, &enc.maps, &rule, opts.quantum())?;
-            eprintln!("lfm: writing took {:.1} s", t1.elapsed().as_secs_f64());
-        }
-        return Ok(());
+        refuse_bounded_reports(a)?;
+        return encode_within(a, &capture, &opts, b);
     }
     let enc = lfm::encode::encode(&capture, &opts)?;
     warn_partial(&a.capture, enc.report.seen_area_share);
@@ -508,6 +495,59 @@ fn per_term_mb(bytes: &[u64]) -> String {
 
 fn show_size(b: u64) -> String {
     format!("{:.2} GiB", b as f64 / 1024f64.powi(3))
+}
+
+/// The whole encode's outputs that a bounded one cannot give.
+fn refuse_bounded_reports(a: &EncodeArgs) -> Result<()> {
+    if a.report || a.json || a.renders.is_some() {
+        anyhow::bail!(
+            "--report, --json and --renders need the whole encode's samples; they cannot be bounded by --max-memory"
+        );
+    }
+    Ok(())
+}
+
+/// A bounded encode (`--max-memory`, or the default bound) and its
+/// writing, on the current thread pool.
+fn encode_within(
+    a: &EncodeArgs,
+    capture: &Capture,
+    opts: &lfm::encode::Options,
+    budget: u64,
+) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let (enc, bounded) = lfm::encode::encode_bounded(capture, opts, budget)?;
+    let t = &enc.report.timings;
+    let batches = bounded.batches;
+    let threads = |n: usize| format!("{n} thread{}", if n == 1 { "" } else { "s" });
+    eprintln!(
+        "lfm: encoded in {batches} batch{} within {}, sampling on {} ({:.1} s: setup {:.1}, survey {:.1}, view resampling {:.1}, factoring {:.1})",
+        if batches == 1 { "" } else { "es" },
+        show_size(budget),
+        threads(bounded.sample_threads),
+        t0.elapsed().as_secs_f64(),
+        t.setup.as_secs_f64(),
+        t.visibility.as_secs_f64(),
+        t.view_resampling.as_secs_f64(),
+        t.factoring.as_secs_f64(),
+    );
+    warn_partial(&a.capture, enc.report.seen_area_share);
+    if let Some(out) = &a.out {
+        let t1 = std::time::Instant::now();
+        let rule = opts.terms.rule.to_string();
+        // Compressing on the threads whose zstd contexts the budget holds.
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(bounded.writer_threads)
+            .build()
+            .context("cannot start the writer's threads")?
+            .install(|| write_archive(out, capture, &enc.maps, &rule, opts.quantum()))?;
+        eprintln!(
+            "lfm: writing took {:.1} s on {}",
+            t1.elapsed().as_secs_f64(),
+            threads(bounded.writer_threads)
+        );
+    }
+    Ok(())
 }
 
 /// The bound an encode without --max-memory gets: none when its samples
