@@ -27,6 +27,7 @@ fn quick_accuracy_report_is_complete_and_in_range() {
         "edge-uniform-8bit",
         "edge-uniform-8bit-range",
         "texture",
+        "texel-lumigraph",
         "ulr",
     ] {
         assert!(names.contains(&v), "{v} missing from {names:?}");
@@ -86,20 +87,35 @@ fn quick_accuracy_report_is_complete_and_in_range() {
             "{r:?} against {ulr:?}"
         );
     }
-    // The first quarter of the AVIF photos, as they would stream: a part of
-    // the full set's bytes, and no better a lumigraph than all of them.
+    // The lumigraph of the photos' texel samples: the same photos through
+    // the lattice, so near the lumigraph of the photos (a wrong camera or
+    // tap index would blend other photos' colours, dBs below it).
+    let texels = acc
+        .rows
+        .iter()
+        .find(|r| r.variant == "texel-lumigraph")
+        .unwrap();
+    assert!(
+        (ulr.image_psnr_db - 3.0..ulr.image_psnr_db + 0.5).contains(&texels.image_psnr_db),
+        "{texels:?} against {ulr:?}"
+    );
+    // The first quarter of the AVIF photos, as they would stream in the
+    // capture's order and spread over the views: a part of the full set's
+    // bytes, and no better a lumigraph than all of them.
     let n = cap.train.len() / 4;
-    if let (Some(full), Some(first)) = (
-        acc.rows.iter().find(|r| r.variant == "ulr-avif-q50"),
-        acc.rows
-            .iter()
-            .find(|r| r.variant == format!("ulr-avif-q50-first{n}")),
+    let row = |v: String| acc.rows.iter().find(|r| r.variant == v);
+    if let (Some(full), Some(first), Some(spread)) = (
+        row("ulr-avif-q50".into()),
+        row(format!("ulr-avif-q50-first{n}")),
+        row(format!("ulr-avif-q50-spread{n}")),
     ) {
-        assert!(first.bytes < full.bytes, "{first:?} against {full:?}");
-        assert!(
-            first.image_psnr_db < full.image_psnr_db + 0.05,
-            "{first:?} against {full:?}"
-        );
+        for part in [first, spread] {
+            assert!(part.bytes < full.bytes, "{part:?} against {full:?}");
+            assert!(
+                part.image_psnr_db < full.image_psnr_db + 0.05,
+                "{part:?} against {full:?}"
+            );
+        }
     } else {
         assert!(
             std::env::var_os("LFM_REQUIRE_CODECS").is_none(),

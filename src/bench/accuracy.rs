@@ -3,7 +3,7 @@
 //! resampling pass; for each and every K the test views are rendered and
 //! scored (PSNR, SSIM), beside two baselines (view-independent texture, ULR).
 
-use super::baselines::{Lumigraph, render_texture};
+use super::baselines::{Lumigraph, render_texel_lumigraph, render_texture};
 use super::photo_codecs::{PhotoCodec, PhotoInputs};
 use super::{Accuracy, BenchError, Result, Row, png};
 use crate::capture::Capture;
@@ -388,6 +388,9 @@ pub fn run(
             let gb = GBuffer::new(geom, &bvh, cam);
             let t = Instant::now();
             let img = match ulr {
+                None if name == "texel-lumigraph" => {
+                    render_texel_lumigraph(&gb, geom, &sampled, &sampled.train, 4, cam.center())
+                }
                 None => render_texture(&gb, geom, &texels),
                 Some(ulr) => ulr.render(&gb, geom, &bvh, cam),
             };
@@ -418,6 +421,17 @@ pub fn run(
         });
     };
     score("texture", tex_bytes, None);
+    // The photos' samples on the texels, as f16 RGB: the lattice's ceiling.
+    let sample_bytes: u64 = (0..geom.triangles.len())
+        .map(|t| {
+            sampled
+                .view_samples(t)
+                .iter()
+                .map(|s| s.colour.len() as u64 * 6)
+                .sum::<u64>()
+        })
+        .sum();
+    score("texel-lumigraph", sample_bytes, None);
     score(
         "ulr",
         photo_files + mesh_bytes,
@@ -466,6 +480,19 @@ pub fn run(
                             &decoded[..n],
                             4,
                         )),
+                    );
+                }
+                // The same photos in the order a stream of them would best
+                // take: each next the one farthest in angle from those sent.
+                let order = spread_order(&capture.train, geom_centre(geom));
+                let cams: Vec<_> = order.iter().map(|&i| capture.train[i].clone()).collect();
+                let spread: Vec<_> = order.iter().map(|&i| decoded[i].clone()).collect();
+                drop(decoded);
+                for &n in firsts.iter().filter(|&&n| n >= 4) {
+                    score(
+                        &format!("ulr-avif-q50-spread{n}"),
+                        order[..n].iter().map(|&i| sizes[i]).sum::<u64>() + mesh_bytes,
+                        Some(&Lumigraph::from_photos(&cams[..n], &spread[..n], 4)),
                     );
                 }
             }
@@ -565,9 +592,95 @@ fn contact_sheet(
     crate::png::write_png_rgba8(sw, sh, &rgba)
 }
 
+/// The middle of the mesh's bounds.
+fn geom_centre(geom: &crate::model::Geometry) -> glam::DVec3 {
+    let (lo, hi) = geom.positions.iter().fold(
+        (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
+    ((lo + hi) * 0.5).as_dvec3()
+}
+
+/// The cameras in farthest-point order of their directions from
+/// `centre`: first the one nearest the mean direction, then each next the
+/// one whose smallest angle to those before is largest (ties to the lower
+/// index), so that every prefix covers the sphere of views as evenly as
+/// the capture allows.
+pub(crate) fn spread_order(cams: &[crate::model::Camera], centre: glam::DVec3) -> Vec<usize> {
+    let dirs: Vec<glam::DVec3> = cams
+        .iter()
+        .map(|c| (c.center() - centre).normalize_or_zero())
+        .collect();
+    let n = dirs.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mean = dirs.iter().sum::<glam::DVec3>().normalize_or_zero();
+    let first = (0..n)
+        .max_by(|&a, &b| {
+            dirs[a]
+                .dot(mean)
+                .total_cmp(&dirs[b].dot(mean))
+                .then(b.cmp(&a))
+        })
+        .unwrap_or(0);
+    // The largest cosine to any chosen direction: smallest angle.
+    let mut nearest = vec![f64::MIN; n];
+    let mut taken = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut next = first;
+    loop {
+        taken[next] = true;
+        order.push(next);
+        if order.len() == n {
+            return order;
+        }
+        for i in 0..n {
+            nearest[i] = nearest[i].max(dirs[i].dot(dirs[next]));
+        }
+        next = (0..n)
+            .filter(|&i| !taken[i])
+            .min_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(a.cmp(&b)))
+            .unwrap_or(0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_spread_order_takes_the_farthest_view_next() {
+        let cam = |x: f64, y: f64, z: f64| {
+            crate::model::Camera::look_at(
+                String::new(),
+                std::path::PathBuf::new(),
+                glam::DVec3::new(x, y, z) * 3.0,
+                glam::DVec3::ZERO,
+                if z.abs() > 0.9 {
+                    glam::DVec3::Y
+                } else {
+                    glam::DVec3::Z
+                },
+                0.8,
+                8,
+                8,
+            )
+        };
+        // Three cameras close together near +X, one at -X, one at +Y:
+        // first the one nearest the mean (the +X one tilted to +Y), then
+        // its antipode, then the lone +Y, and the near-duplicates last,
+        // the farther of them first.
+        let cams = [
+            cam(1.0, 0.0, 0.0),
+            cam(0.99, 0.1, 0.0),
+            cam(0.99, -0.1, 0.0),
+            cam(-1.0, 0.0, 0.0),
+            cam(0.0, 1.0, 0.0),
+        ];
+        let order = spread_order(&cams, glam::DVec3::ZERO);
+        assert_eq!(order, [1, 3, 4, 2, 0]);
+    }
 
     #[test]
     fn a_failed_archive_round_trip_is_an_error_not_the_unquantised_model() {

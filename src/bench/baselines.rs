@@ -2,7 +2,10 @@
 //! texture (per texel, the median over the photos that see it; its bytes are
 //! one 8-bit RGB texture) and unstructured lumigraph rendering (Buehler et
 //! al. 2001: the k photos nearest in angle that see the point, blended with
-//! ULR's angular weights; its bytes are the photos' own).
+//! ULR's angular weights; its bytes are the photos' own), and the same
+//! lumigraph of the photos as the encoder resampled them onto the texels
+//! (what any representation on this lattice could reach, views kept as
+//! taken).
 
 use crate::capture::Photo;
 use crate::capture::{Capture, CaptureError, LinearImage};
@@ -30,6 +33,96 @@ pub fn render_texture(
             }
         }
         out[f.pixel as usize] = Some(c);
+    }
+    out
+}
+
+/// Renders a view by ULR's rule from the photos' samples on each
+/// triangle's texels (`Sampled`, before any view resampling or factoring):
+/// at each surface point the k + 1 cameras nearest in angle among those
+/// whose measured samples (not the filled ones) cover its four texel taps, ULR's weights, each camera's
+/// colour bilinear in its own samples. Against [`Lumigraph::render`] of
+/// the same photos it measures what the texel lattice loses; against the
+/// unfactored field what the view grid and its blending lose.
+pub fn render_texel_lumigraph(
+    gb: &GBuffer,
+    geom: &Geometry,
+    sampled: &crate::encode::Sampled,
+    cams: &[Camera],
+    k: usize,
+    eye: DVec3,
+) -> Vec<Option<[f32; 3]>> {
+    let colours: Vec<(u32, Option<[f32; 3]>)> = gb
+        .fragments
+        .par_iter()
+        .map(|f| {
+            let t = f.triangle as usize;
+            let tri = geom.triangles[t];
+            let [a, b, c] = tri.map(|v| geom.positions[v as usize]);
+            let xd = (a * (1.0 - f.b.0 - f.b.1) + b * f.b.0 + c * f.b.1).as_dvec3();
+            let to_eye = (eye - xd).normalize();
+            let taps = texel_taps(geom.texels_per_side(t), f.b.0, f.b.1);
+            let mut chosen: Vec<(f64, usize)> = sampled
+                .view_samples(t)
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| taps.iter().all(|&(i, w)| w == 0.0 || s.valid[i as usize]))
+                .map(|(j, s)| {
+                    let to = (cams[s.camera as usize].center() - xd).normalize();
+                    (to.dot(to_eye).clamp(-1.0, 1.0).acos(), j)
+                })
+                .collect();
+            chosen.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+            chosen.truncate(k + 1);
+            if chosen.is_empty() {
+                return (f.pixel, None);
+            }
+            let colour = |j: usize| {
+                let s = &sampled.view_samples(t)[j];
+                let mut c = [0f32; 3];
+                for &(i, w) in &taps {
+                    let v = s.colour[i as usize];
+                    for ch in 0..3 {
+                        c[ch] += w * v[ch].to_f32();
+                    }
+                }
+                c
+            };
+            (f.pixel, Some(ulr_blend(&chosen, k, colour)))
+        })
+        .collect();
+    scatter(gb, colours)
+}
+
+/// ULR's blend of the cameras `chosen` (angle to the eye and what to look
+/// up, nearest first, at most k + 1 of them): the k nearest weighted by
+/// (1 − θ/θ_{k+1}) / θ, normalised; the nearest alone if every weight is 0.
+fn ulr_blend<T: Copy>(chosen: &[(f64, T)], k: usize, colour: impl Fn(T) -> [f32; 3]) -> [f32; 3] {
+    let thresh = if chosen.len() > k {
+        chosen[k].0
+    } else {
+        chosen.last().map(|c| c.0 * 1.0001 + 1e-9).unwrap_or(1.0)
+    };
+    let (mut col, mut wsum) = ([0f32; 3], 0f64);
+    for &(theta, j) in chosen.iter().take(k) {
+        let w = (1.0 - theta / thresh).max(0.0) / theta.max(1e-6);
+        let s = colour(j);
+        for ch in 0..3 {
+            col[ch] += (w as f32) * s[ch];
+        }
+        wsum += w;
+    }
+    if wsum <= 0.0 {
+        return colour(chosen[0].1);
+    }
+    col.map(|v| v / wsum as f32)
+}
+
+/// Per-pixel colours into a frame.
+fn scatter(gb: &GBuffer, colours: Vec<(u32, Option<[f32; 3]>)>) -> Vec<Option<[f32; 3]>> {
+    let mut out = vec![None; (gb.width * gb.height) as usize];
+    for (p, c) in colours {
+        out[p as usize] = c;
     }
     out
 }
@@ -162,30 +255,12 @@ impl<'a> Lumigraph<'a> {
                 if chosen.is_empty() {
                     return (f.pixel, None);
                 }
-                let thresh = if chosen.len() > self.k {
-                    chosen[self.k].0
-                } else {
-                    chosen.last().map(|c| c.0 * 1.0001 + 1e-9).unwrap_or(1.0)
-                };
-                let (mut col, mut wsum) = ([0f32; 3], 0f64);
-                for &(theta, i, px) in chosen.iter().take(self.k) {
-                    let w = (1.0 - theta / thresh).max(0.0) / theta.max(1e-6);
-                    let s = self.sample(i, px);
-                    for ch in 0..3 {
-                        col[ch] += (w as f32) * s[ch];
-                    }
-                    wsum += w;
-                }
-                if wsum <= 0.0 {
-                    return (f.pixel, Some(self.sample(chosen[0].1, chosen[0].2)));
-                }
-                (f.pixel, Some(col.map(|v| v / wsum as f32)))
+                let chosen: Vec<(f64, (usize, glam::DVec2))> =
+                    chosen.into_iter().map(|(t, i, px)| (t, (i, px))).collect();
+                let colour = ulr_blend(&chosen, self.k, |(i, px)| self.sample(i, px));
+                (f.pixel, Some(colour))
             })
             .collect();
-        let mut out = vec![None; (gb.width * gb.height) as usize];
-        for (p, c) in colours {
-            out[p as usize] = c;
-        }
-        out
+        scatter(gb, colours)
     }
 }

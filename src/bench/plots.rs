@@ -19,17 +19,19 @@ fn register_font() {
 
 /// The curve a row belongs to: its variant, for a photo codec's rows
 /// (`ulr-avif-q50`) the codec's quality sweep (`ulr-avif`), and for the
-/// first n photos (`ulr-avif-q50-first25`) the stream of them
-/// (`ulr-avif-q50-first-n`).
+/// first n photos (`ulr-avif-q50-first25`, `ulr-avif-q50-spread25`) the
+/// stream of them in its order (`ulr-avif-q50-first-n`, `…-spread-n`).
 fn curve(r: &Row) -> String {
     let v = &r.variant;
     if !v.starts_with("ulr-") {
         return v.clone();
     }
-    if let Some((stream, n)) = v.rsplit_once("-first")
-        && n.parse::<u32>().is_ok()
-    {
-        return format!("{stream}-first-n");
+    for order in ["-first", "-spread"] {
+        if let Some((stream, n)) = v.rsplit_once(order)
+            && n.parse::<u32>().is_ok()
+        {
+            return format!("{stream}{order}-n");
+        }
     }
     match v.rsplit_once("-q") {
         Some((codec, q)) if q.parse::<u32>().is_ok() => codec.to_string(),
@@ -201,5 +203,10 @@ mod tests {
         assert_eq!(curve(&row("edge-uniform-q2")), "edge-uniform-q2");
         assert_eq!(curve(&row("ulr-avif-q50-first25")), "ulr-avif-q50-first-n");
         assert_eq!(curve(&row("ulr-avif-q50-first100")), "ulr-avif-q50-first-n");
+        assert_eq!(
+            curve(&row("ulr-avif-q50-spread12")),
+            "ulr-avif-q50-spread-n"
+        );
+        assert_eq!(curve(&row("texel-lumigraph")), "texel-lumigraph");
     }
 }

@@ -99,7 +99,7 @@ impl Accuracy {
     pub fn markdown(&self) -> String {
         let mut s = String::from("# Accuracy against cost\n\n");
         s += &format!(
-            "{} test views{}; shared visibility and surface resampling {:.1} s (included in each variant's encode time; factoring time in `results.csv`). Bytes are the maps at 8 bits (variants), one 8-bit texture (texture), the photos' files as the capture stores them (ulr) or the photos through an image codec at a quality (ulr-avif-q50: AVIF at 50), with the mesh's geometry chunk for both lumigraphs; archive bytes are what a reader fetches: the archive up to term K, or the lumigraph's files.\n\n",
+            "{} test views{}; shared visibility and surface resampling {:.1} s (included in each variant's encode time; factoring time in `results.csv`). Bytes are the maps at 8 bits (variants), one 8-bit texture (texture), the photos' samples on the texels as f16 RGB (texel-lumigraph: a ceiling, not a file), the photos' files as the capture stores them (ulr) or the photos through an image codec at a quality (ulr-avif-q50: AVIF at 50), with the mesh's geometry chunk for both lumigraphs; archive bytes are what a reader fetches: the archive up to term K, or the lumigraph's files.\n\n",
             self.test_views,
             if self.quick { " (quick mode)" } else { "" },
             self.sampling_seconds

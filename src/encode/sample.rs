@@ -66,6 +66,11 @@ pub struct PoseCorrection {
 }
 
 impl Sampled {
+    /// Triangle `t`'s samples, one per training photo that sees it.
+    pub fn view_samples(&self, t: usize) -> &[ViewSample] {
+        &self.samples[t]
+    }
+
     /// Per texel of triangle `t`, the median over its valid samples of each
     /// channel (linear RGB; black where no photo saw it): a view-independent texture.
     pub fn texel_median(&self, t: usize) -> Vec<[f32; 3]> {
