@@ -381,18 +381,18 @@ pub fn run(
     // Each baseline is scored as soon as it is built and then dropped: a
     // lumigraph holds every photo decoded, and holding the dozen of them at
     // once took 5 GB on the demo.
-    let mut score = |name: &str, bytes: u64, ulr: Option<&Lumigraph>| {
+    let mut score = |name: &str, bytes: u64, baseline: Baseline| {
         let (mut sse, mut ssim) = (Sse::default(), Sse::default());
         let mut shade_s = 0.0;
         for (i, (cam, photo)) in test.iter().zip(&photos).enumerate() {
             let gb = GBuffer::new(geom, &bvh, cam);
             let t = Instant::now();
-            let img = match ulr {
-                None if name == "texel-lumigraph" => {
-                    render_texel_lumigraph(&gb, geom, &sampled, &sampled.train, 4, cam.center())
+            let img = match baseline {
+                Baseline::Texture => render_texture(&gb, geom, &texels),
+                Baseline::TexelLumigraph => {
+                    render_texel_lumigraph(&gb, geom, &sampled, 4, cam.center())
                 }
-                None => render_texture(&gb, geom, &texels),
-                Some(ulr) => ulr.render(&gb, geom, &bvh, cam),
+                Baseline::Photos(ulr) => ulr.render(&gb, geom, &bvh, cam),
             };
             shade_s += t.elapsed().as_secs_f64();
             image_sse(&img, photo, &mut sse);
@@ -413,14 +413,18 @@ pub fn run(
             compression_ratio: raw_bytes as f64 / bytes.max(1) as f64,
             // What a reader fetches: the photos' files (ulr), their encoded
             // files (ulr-CODEC-qQ), with the mesh; a texture has no file.
-            archive_bytes: if ulr.is_some() { bytes } else { 0 },
+            archive_bytes: if matches!(baseline, Baseline::Photos(_)) {
+                bytes
+            } else {
+                0
+            },
             encode_seconds: if name == "texture" { sampling } else { 0.0 },
             view_resampling_seconds: 0.0,
             factoring_seconds: 0.0,
             render_ms_per_frame: 1e3 * shade_s / n_views,
         });
     };
-    score("texture", tex_bytes, None);
+    score("texture", tex_bytes, Baseline::Texture);
     // The photos' samples on the texels, as f16 RGB: the lattice's ceiling.
     let sample_bytes: u64 = (0..geom.triangles.len())
         .map(|t| {
@@ -431,11 +435,11 @@ pub fn run(
                 .sum::<u64>()
         })
         .sum();
-    score("texel-lumigraph", sample_bytes, None);
+    score("texel-lumigraph", sample_bytes, Baseline::TexelLumigraph);
     score(
         "ulr",
         photo_files + mesh_bytes,
-        Some(&Lumigraph::new(capture, 4)?),
+        Baseline::Photos(&Lumigraph::new(capture, 4)?),
     );
     let codecs: Vec<PhotoCodec> = PhotoCodec::ALL
         .into_iter()
@@ -459,7 +463,7 @@ pub fn run(
             score(
                 &format!("ulr-{}-q{q}", codec.name()),
                 sizes.iter().sum::<u64>() + mesh_bytes,
-                Some(&Lumigraph::from_photos(&capture.train, &decoded, 4)),
+                Baseline::Photos(&Lumigraph::from_photos(&capture.train, &decoded, 4)),
             );
             // The progressive alternative to a light field: the first n
             // AVIF photos as they would stream (the capture's order), the
@@ -475,7 +479,7 @@ pub fn run(
                     score(
                         &format!("ulr-avif-q50-first{n}"),
                         sizes[..n].iter().sum::<u64>() + mesh_bytes,
-                        Some(&Lumigraph::from_photos(
+                        Baseline::Photos(&Lumigraph::from_photos(
                             &capture.train[..n],
                             &decoded[..n],
                             4,
@@ -484,15 +488,17 @@ pub fn run(
                 }
                 // The same photos in the order a stream of them would best
                 // take: each next the one farthest in angle from those sent.
-                let order = spread_order(&capture.train, geom_centre(geom));
+                let order = spread_order(&capture.train, capture.mesh.bounds().center().as_dvec3());
                 let cams: Vec<_> = order.iter().map(|&i| capture.train[i].clone()).collect();
-                let spread: Vec<_> = order.iter().map(|&i| decoded[i].clone()).collect();
-                drop(decoded);
+                // Moved into that order, not copied: the photos decoded are
+                // the largest thing the bench holds.
+                let mut decoded: Vec<Option<_>> = decoded.into_iter().map(Some).collect();
+                let spread: Vec<_> = order.iter().filter_map(|&i| decoded[i].take()).collect();
                 for &n in firsts.iter().filter(|&&n| n >= 4) {
                     score(
                         &format!("ulr-avif-q50-spread{n}"),
                         order[..n].iter().map(|&i| sizes[i]).sum::<u64>() + mesh_bytes,
-                        Some(&Lumigraph::from_photos(&cams[..n], &spread[..n], 4)),
+                        Baseline::Photos(&Lumigraph::from_photos(&cams[..n], &spread[..n], 4)),
                     );
                 }
             }
@@ -592,13 +598,15 @@ fn contact_sheet(
     crate::png::write_png_rgba8(sw, sh, &rgba)
 }
 
-/// The middle of the mesh's bounds.
-fn geom_centre(geom: &crate::model::Geometry) -> glam::DVec3 {
-    let (lo, hi) = geom.positions.iter().fold(
-        (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)),
-        |(lo, hi), &p| (lo.min(p), hi.max(p)),
-    );
-    ((lo + hi) * 0.5).as_dvec3()
+/// What a baseline row renders.
+#[derive(Clone, Copy)]
+enum Baseline<'a, 'c> {
+    /// The per-texel median of the photos' samples.
+    Texture,
+    /// ULR over each camera's own texel samples.
+    TexelLumigraph,
+    /// ULR over photos a reader fetches (their files or a codec's).
+    Photos(&'a Lumigraph<'c>),
 }
 
 /// The cameras in farthest-point order of their directions from

@@ -48,10 +48,11 @@ pub fn render_texel_lumigraph(
     gb: &GBuffer,
     geom: &Geometry,
     sampled: &crate::encode::Sampled,
-    cams: &[Camera],
     k: usize,
     eye: DVec3,
 ) -> Vec<Option<[f32; 3]>> {
+    // The cameras the samples were taken with (refined, where they were).
+    let cams = &sampled.train;
     let colours: Vec<(u32, Option<[f32; 3]>)> = gb
         .fragments
         .par_iter()
@@ -228,7 +229,7 @@ impl<'a> Lumigraph<'a> {
                     .map(|(i, c)| ((*c - xd).normalize().dot(to_eye).clamp(-1.0, 1.0).acos(), i))
                     .collect();
                 order.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
-                let mut chosen: Vec<(f64, usize, glam::DVec2)> = Vec::with_capacity(self.k + 1);
+                let mut chosen: Vec<(f64, (usize, glam::DVec2))> = Vec::with_capacity(self.k + 1);
                 for &(theta, i) in &order {
                     let cam_i = &self.cams[i];
                     let Some(px) = cam_i.project(xd) else {
@@ -247,7 +248,7 @@ impl<'a> Lumigraph<'a> {
                     ) {
                         continue;
                     }
-                    chosen.push((theta, i, px));
+                    chosen.push((theta, (i, px)));
                     if chosen.len() > self.k {
                         break;
                     }
@@ -255,8 +256,6 @@ impl<'a> Lumigraph<'a> {
                 if chosen.is_empty() {
                     return (f.pixel, None);
                 }
-                let chosen: Vec<(f64, (usize, glam::DVec2))> =
-                    chosen.into_iter().map(|(t, i, px)| (t, (i, px))).collect();
                 let colour = ulr_blend(&chosen, self.k, |(i, px)| self.sample(i, px));
                 (f.pixel, Some(colour))
             })

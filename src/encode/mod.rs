@@ -48,8 +48,8 @@ pub use options::{
 };
 pub use parts::{
     Bounded, PartHeader, SURVEY_FILE, Shard, capture_digest, encode_batches, encode_bounded,
-    encode_shard, merge, options_digest, part_name, read_header, sampling_threads, threads_within,
-    whole_encode_bytes, write_part, write_survey,
+    encode_shard, merge, on_threads, options_digest, part_name, read_header, sampling_threads,
+    threads_within, whole_encode_bytes, write_part, write_survey,
 };
 pub use pipeline::{encode, encode_sampled};
 pub use raw::RawField;

@@ -214,17 +214,25 @@ pub fn encode_bounded(
     check_parts_options(opts)?;
     let cores = rayon::current_num_threads();
     let sample_threads = sampling_threads(capture, budget);
-    if sample_threads == cores {
-        return bounded_on(capture, opts, budget, sample_threads, cores);
-    }
     // The whole encode on those threads: mimalloc returns a block freed
     // by another thread only when its owner allocates again, so a pool
     // that samples and then idles would keep the batches' samples.
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(sample_threads)
+    on_threads(sample_threads, || {
+        bounded_on(capture, opts, budget, sample_threads, cores)
+    })?
+}
+
+/// Runs `f` on `n` threads: on the current pool when it has that many,
+/// else on a pool of its own.
+pub fn on_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> Result<R> {
+    if n == rayon::current_num_threads() {
+        return Ok(f());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
         .build()
-        .map_err(|e| EncodeError::Input(format!("cannot start the sampling threads: {e}")))?
-        .install(|| bounded_on(capture, opts, budget, sample_threads, cores))
+        .map_err(|e| EncodeError::Input(format!("cannot start {n} threads: {e}")))?;
+    Ok(pool.install(f))
 }
 
 /// The threads a bounded encode samples on under `budget`: as many as
@@ -332,15 +340,9 @@ fn bounded_on(
         }
     }
     batches.push(start..frame.elements.len());
-    let streamed = if sample_threads < rayon::current_num_threads() {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(sample_threads)
-            .build()
-            .map_err(|e| EncodeError::Input(format!("cannot start the sampling threads: {e}")))?
-            .install(|| run_batches(capture, opts, &survey, &frame, &batches))?
-    } else {
-        run_batches(capture, opts, &survey, &frame, &batches)?
-    };
+    let streamed = on_threads(sample_threads, || {
+        run_batches(capture, opts, &survey, &frame, &batches)
+    })??;
     Ok((
         streamed,
         Bounded {

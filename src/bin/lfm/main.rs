@@ -317,11 +317,9 @@ fn run_encode(a: &EncodeArgs) -> Result<()> {
         refuse_bounded_reports(a)?;
         // The mesh fit decodes photos too: on the encode's threads.
         let threads = lfm::encode::sampling_threads(&capture, b);
-        return rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .context("cannot start the encode's threads")?
-            .install(|| encode_within(a, &fitted(capture, &opts)?, &opts, b));
+        return lfm::encode::on_threads(threads, || {
+            encode_within(a, &fitted(capture, &opts)?, &opts, b)
+        })?;
     }
     let capture = fitted(capture, &opts)?;
     if let Some(spec) = &a.shard {
@@ -536,11 +534,9 @@ fn encode_within(
         let t1 = std::time::Instant::now();
         let rule = opts.terms.rule.to_string();
         // Compressing on the threads whose zstd contexts the budget holds.
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(bounded.writer_threads)
-            .build()
-            .context("cannot start the writer's threads")?
-            .install(|| write_archive(out, capture, &enc.maps, &rule, opts.quantum()))?;
+        lfm::encode::on_threads(bounded.writer_threads, || {
+            write_archive(out, capture, &enc.maps, &rule, opts.quantum())
+        })??;
         eprintln!(
             "lfm: writing took {:.1} s on {}",
             t1.elapsed().as_secs_f64(),
