@@ -8,10 +8,8 @@ struct Frame {
     background: vec4<f32>,
     // Layers each page holds (one per term slot): layer = page * layers + term.
     layers: u32,
-    // View maps are view_res × view_res.
+    // View maps are view_res × view_res; a view strip is view_res wide.
     view_res: u32,
-    // 1 / the view atlas's width and height, in texels.
-    view_texel: vec2<f32>,
     // 0: YCrCb, 1: RGB.
     colour: u32,
     // 0: float output (linear, alpha = coverage); 1: display (background filled).
@@ -27,11 +25,9 @@ struct Frame {
     view_pages: u32,
     // Elements: the scales of element e in term t are scales[t * elements + e].
     elements: u32,
-    _pad: u32,
-    // 1 / the chroma view texture's width and height (it holds the distinct
-    // chroma view maps only).
-    chroma_view_texel: vec2<f32>,
-    _pad2: vec2<u32>,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;

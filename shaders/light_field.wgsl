@@ -7,10 +7,12 @@
 // (fs_term_direct); the additive passes remain for fewer terms per draw.
 //
 // The interpolation rules are the format spec's *Rendering* section, the
-// same as the CPU reference renderer (src/render/cpu.rs, src/model/mod.rs):
-// texel taps clamped to the triangle's half of its square with the
-// hypotenuse step-back, view taps clamped at the map's border, the eye
-// direction computed per vertex in each element's frame and interpolated.
+// same as the CPU reference renderer (src/render/cpu.rs, src/model/mod.rs),
+// done here with four loads per tap rather than the hardware's filter, so
+// the textures hold each texel once (src/render/atlas.rs): texel taps on
+// the triangle's lattice with the hypotenuse step-back, view taps clamped
+// at the map's border and onto its stored cells, the eye direction computed
+// per vertex in each element's frame and interpolated.
 //
 // Frame (group 0) comes from frame.wgsl, prepended at build time
 // (src/render/gpu/shaders.rs). Keep the structs in sync with
@@ -22,17 +24,16 @@ struct Group {
     s: u32,
     // Pages: chroma layer = term * pages + page.
     pages: u32,
-    // 1 / the atlas's width and height, in texels.
-    texel: vec2<f32>,
+    _pad: vec2<u32>,
 }
 
 struct Triangle {
     v: array<u32, 3>,
     // Per slot, the element (NONE for none, or for one repeating an earlier slot).
     e: array<u32, 3>,
-    // Per slot, its square's top-left texel (x | y << 16) and page: computed
-    // on the CPU, so no fragment divides (software rasterisers divide lane
-    // by lane).
+    // Per slot, its patch's rectangle's top-left texel (x | turned << 15 |
+    // y << 16) and page: computed on the CPU, so no fragment divides
+    // (software rasterisers divide lane by lane).
     origin: array<u32, 3>,
     page: array<u32, 3>,
     _pad: array<u32, 4>,
@@ -41,19 +42,19 @@ struct Triangle {
 struct Element {
     x: vec4<f32>,
     y: vec4<f32>,
-    // View cell: top-left x, y, page.
+    // View strip: top-left x, y, page.
     cell: vec4<u32>,
 }
 
-// One element's maps in one term, per channel (Y, Cr, Cb): a stored byte q
-// (the texture's q / 255) reads as bias + scale * q / 255, as (surface
-// scale, surface bias, view scale, view bias); a channel without the term
-// has zeros. Channel-major, so a term without chroma reads one vec4.
-struct MapScale {
-    channel: array<vec4<f32>, 3>,
-    // The element's chroma view map among the term's distinct ones: its
-    // cell's top-left texel (x | y << 16) and page.
-    chroma_cell: vec4<u32>,
+// One element's chroma record in a term with chroma: per channel (Cr, Cb),
+// a stored byte q (the texture's q / 255) reads as bias + scale * q / 255,
+// as (surface scale, surface bias, view scale, view bias); a channel
+// without the term has zeros. Then its chroma view map among the term's
+// distinct ones: its strip's top-left texel (x | y << 16) and page.
+struct ChromaScale {
+    cr: vec4<f32>,
+    cb: vec4<f32>,
+    cell: vec4<u32>,
 }
 
 const NONE: u32 = 0xffffffffu;
@@ -65,13 +66,15 @@ const NONE: u32 = 0xffffffffu;
 // The maps at 8 bits: R8 luma (channel 0), RG8 chroma (channels 1, 2) with
 // layers only for the term slots that have chroma.
 @group(1) @binding(3) var view_luma: texture_2d_array<f32>;
-// Bilinear, clamp to edge. Each surface square's unused half holds the
-// texels the spec's step-back would read, and every coordinate is clamped
-// to its square's or cell's texel centres first, so the filter's four taps
-// are exactly the spec's (src/render/gpu/upload.rs fills the squares).
-@group(1) @binding(4) var maps_sampler: sampler;
+// Per view-map row v: the first stored cell's column lo (the last is
+// view_res - 1 - lo) and that cell's column and row in a strip.
+@group(1) @binding(4) var<storage, read> view_rows: array<vec4<u32>>;
 @group(1) @binding(5) var view_chroma: texture_2d_array<f32>;
-@group(1) @binding(6) var<storage, read> scales: array<MapScale>;
+// Per term and element (t * elements + e), luma's (surface scale, surface
+// bias, view scale, view bias), zeros without the term.
+@group(1) @binding(6) var<storage, read> scales: array<vec4<f32>>;
+// The same index for the terms with chroma (t < frame.chroma_terms).
+@group(1) @binding(7) var<storage, read> chroma_scales: array<ChromaScale>;
 
 // One size group.
 @group(2) @binding(0) var<uniform> group: Group;
@@ -88,8 +91,8 @@ struct Varyings {
     @location(5) view2: vec2<f32>,
     // The coarse level's linear RGB at this point, w = 1 where there is one.
     @location(6) coarse: vec4<f32>,
-    // Per slot: its square's top-left texel (x | y << 16, NONE for no
-    // element), its first surface layer, its view cell's top-left texel
+    // Per slot: its patch's top-left texel (as Triangle.origin, NONE for no
+    // element), its first surface layer, its view strip's top-left texel
     // (x | y << 16) and first view layer. Looked up once per vertex, so no
     // fragment reads the storage buffers (a software rasteriser gathers
     // them lane by lane).
@@ -194,48 +197,137 @@ fn fs_coarse_direct(in: Varyings) -> @location(0) vec4<f32> {
     return finish(in.coarse.xyz);
 }
 
+// The spec's surface tap (i, j) stepped back onto the triangle (i + j <=
+// s - 1; the larger index first, one step at a time), in closed form
+// (atlas::step_back, tested against the spec's loop): the e steps all go to
+// i while it stays the larger, all to j while j stays larger, and otherwise
+// they end balanced at i = (s - 1) / 2.
+fn step_back(s: u32, i0: u32, j0: u32) -> vec2<u32> {
+    let top = s - 1u;
+    let i = min(i0, top);
+    let j = min(j0, top);
+    if i + j <= top {
+        return vec2<u32>(i, j);
+    }
+    let e = i + j - top;
+    if i + 1u >= j + e {
+        return vec2<u32>(i - e, j);
+    }
+    if j >= i + e {
+        return vec2<u32>(i, j - e);
+    }
+    return vec2<u32>(top / 2u, top - top / 2u);
+}
+
+// The texel holding lattice texel ij of the patch whose record is `o`.
+fn patch_texel(o: u32, s: u32, ij: vec2<u32>) -> vec2<i32> {
+    let xy = vec2<u32>(o & 0xfffu, o >> 16u);
+    let turned = (o & 0x8000u) != 0u;
+    return vec2<i32>(xy + select(ij, vec2<u32>(s - 1u - ij.x, s - ij.y), turned));
+}
+
+// Where view-map cell (u, v) lies in a strip, given row v's entry (lo, and
+// the strip column and row of cell (lo, v)): clamped onto the row's stored
+// cells (the spec's expansion of a disc), then along the strip, wrapping at
+// most once (a row has at most n cells), so no fragment divides.
+fn strip_place(n: u32, u: u32, row: vec4<u32>) -> vec2<i32> {
+    let x = row.y + clamp(u, row.x, n - 1u - row.x) - row.x;
+    return vec2<i32>(select(vec2<u32>(x, row.z), vec2<u32>(x - n, row.z + 1u), x >= n));
+}
+
+// A strip's top-left texel from its packed x | y << 16.
+fn strip_origin(o: u32) -> vec2<i32> {
+    return vec2<i32>(i32(o & 0xffffu), i32(o >> 16u));
+}
+
+// Four 8-bit taps of one layer, weighted (written out: software
+// rasterisers keep small arrays indexed in a loop in memory).
+fn taps_r(t: texture_2d_array<f32>, c: array<vec2<i32>, 4>, layer: u32, w: vec4<f32>) -> f32 {
+    return dot(w, vec4<f32>(
+        textureLoad(t, c[0], layer, 0).x,
+        textureLoad(t, c[1], layer, 0).x,
+        textureLoad(t, c[2], layer, 0).x,
+        textureLoad(t, c[3], layer, 0).x,
+    ));
+}
+
+fn taps_rg(t: texture_2d_array<f32>, c: array<vec2<i32>, 4>, layer: u32, w: vec4<f32>) -> vec2<f32> {
+    return w.x * textureLoad(t, c[0], layer, 0).xy + w.y * textureLoad(t, c[1], layer, 0).xy
+        + w.z * textureLoad(t, c[2], layer, 0).xy + w.w * textureLoad(t, c[3], layer, 0).xy;
+}
+
 // Terms [in.term, last) of Eq. 8, summed over the triangle's three elements.
 fn terms_sum(in: Varyings) -> vec3<f32> {
-    let sf = f32(group.s);
-    // Texel-centre coordinates within the square, clamped to its texels.
+    let s = group.s;
+    let sf = f32(s);
+    // The spec's four surface taps, the same lattice texels in every slot.
     let x = clamp(in.b.x * sf - 0.5, 0.0, sf - 1.0);
     let y = clamp(in.b.y * sf - 0.5, 0.0, sf - 1.0);
+    let i0 = u32(floor(x));
+    let j0 = u32(floor(y));
+    let f = x - f32(i0);
+    let g = y - f32(j0);
+    let sw = vec4<f32>((1.0 - f) * (1.0 - g), f * (1.0 - g), (1.0 - f) * g, f * g);
+    let t0 = step_back(s, i0, j0);
+    let t1 = step_back(s, i0 + 1u, j0);
+    let t2 = step_back(s, i0, j0 + 1u);
+    let t3 = step_back(s, i0 + 1u, j0 + 1u);
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
     var slots = array<vec4<u32>, 3>(in.slot0, in.slot1, in.slot2);
     var elems = array<u32, 3>(in.elem.x, in.elem.y, in.elem.z);
     var pages = array<u32, 3>(in.pages.x, in.pages.y, in.pages.z);
     let last = min(in.term + max(frame.batch, 1u), frame.terms);
-    let nf = f32(frame.view_res);
+    let n = frame.view_res;
+    let nf = f32(n);
     var sum = vec3<f32>(0.0);
     for (var k = 0u; k < 3u; k++) {
         let q = slots[k];
         if q.x == NONE {
             continue;
         }
-        // The slot's square in the surface atlas.
-        let o = vec2<f32>(f32(q.x & 0xffffu), f32(q.x >> 16u));
-        let suv = (o + vec2<f32>(x, y) + 0.5) * group.texel;
-        // The element's view cell, its coordinates clamped at the border.
+        let st = array<vec2<i32>, 4>(
+            patch_texel(q.x, s, t0),
+            patch_texel(q.x, s, t1),
+            patch_texel(q.x, s, t2),
+            patch_texel(q.x, s, t3),
+        );
+        // The view taps, clamped at the border.
         let uv = views[k];
         let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
         let vy = clamp(uv.y * nf - 0.5, 0.0, nf - 1.0);
-        let cell = vec2<f32>(f32(q.z & 0xffffu), f32(q.z >> 16u));
-        let vuv = (cell + vec2<f32>(vx, vy) + 0.5) * frame.view_texel;
+        let u0 = u32(floor(vx));
+        let v0 = u32(floor(vy));
+        let u1 = min(u0 + 1u, n - 1u);
+        let v1 = min(v0 + 1u, n - 1u);
+        let al = vx - f32(u0);
+        let be = vy - f32(v0);
+        let vw = vec4<f32>((1.0 - al) * (1.0 - be), al * (1.0 - be), (1.0 - al) * be, al * be);
+        let row0 = view_rows[v0];
+        let row1 = view_rows[v1];
+        let place = array<vec2<i32>, 4>(
+            strip_place(n, u0, row0),
+            strip_place(n, u1, row0),
+            strip_place(n, u0, row1),
+            strip_place(n, u1, row1),
+        );
+        let strip = strip_origin(q.z);
+        let vt = array<vec2<i32>, 4>(strip + place[0], strip + place[1], strip + place[2], strip + place[3]);
         let spage = pages[k];
         for (var t = in.term; t < last; t++) {
-            let m = &scales[t * frame.elements + elems[k]];
-            let y = (*m).channel[0];
-            let ys = y.y + y.x * textureSampleLevel(surface_luma, maps_sampler, suv, q.y + t, 0.0).x;
-            let yv = y.w + y.z * textureSampleLevel(view_luma, maps_sampler, vuv, q.w + t, 0.0).x;
-            sum.x += ys * yv;
+            let at = t * frame.elements + elems[k];
+            let qs = taps_r(surface_luma, st, q.y + t, sw);
+            let qv = taps_r(view_luma, vt, q.w + t, vw);
+            let y = scales[at];
+            sum.x += (y.y + y.x * qs) * (y.w + y.z * qv);
             if t < frame.chroma_terms {
-                let sc = textureSampleLevel(surface_chroma, maps_sampler, suv, t * group.pages + spage, 0.0).xy;
-                let cc = (*m).chroma_cell;
-                let ccell = vec2<f32>(f32(cc.x & 0xffffu), f32(cc.x >> 16u));
-                let cuv = (ccell + vec2<f32>(vx, vy) + 0.5) * frame.chroma_view_texel;
-                let vc = textureSampleLevel(view_chroma, maps_sampler, cuv, t * frame.view_pages + cc.y, 0.0).xy;
-                let cr = (*m).channel[1];
-                let cb = (*m).channel[2];
+                let m = &chroma_scales[at];
+                let cc = (*m).cell;
+                let co = strip_origin(cc.x);
+                let ct = array<vec2<i32>, 4>(co + place[0], co + place[1], co + place[2], co + place[3]);
+                let sc = taps_rg(surface_chroma, st, t * group.pages + spage, sw);
+                let vc = taps_rg(view_chroma, ct, t * frame.view_pages + cc.y, vw);
+                let cr = (*m).cr;
+                let cb = (*m).cb;
                 sum.y += (cr.y + cr.x * sc.x) * (cr.w + cr.z * vc.x);
                 sum.z += (cb.y + cb.x * sc.y) * (cb.w + cb.z * vc.y);
             }

@@ -141,8 +141,8 @@ fn gpu_matches_cpu_on_a_small_capture() {
     );
     let chroma_view =
         l.view_size().0 as u64 * l.chroma_view_height(distinct) as u64 * l.view_pages as u64;
-    let luma = l.slot_texels() + g.elements.len() as u64 * 64;
-    let chroma = luma + 2 * (l.surface_texels() + chroma_view);
+    let luma = l.slot_texels() + g.elements.len() as u64 * 16;
+    let chroma = luma + 2 * (l.surface_texels() + chroma_view) + g.elements.len() as u64 * 48;
     assert_eq!(m.term_bytes(), vec![chroma, chroma, luma]);
     // NMF: R, G and B in every term, so the chroma textures hold them all.
     let nmf = encode(
@@ -270,6 +270,13 @@ fn gpu_matches_cpu_on_the_demo_at_every_term_count() {
     let worst = parity(&model, &cap.test, 3);
     eprintln!("demo: worst {worst:.2} dB");
     assert!(worst >= 45.0, "worst {worst:.2} dB");
+    // GPU memory within 3× the archive: the maps at 8 bits, each texel once.
+    let mut gpu = Headless::new().unwrap();
+    gpu.load(&model).unwrap();
+    let held = gpu.model().unwrap().gpu_bytes();
+    let bytes = std::fs::metadata(&archive).unwrap().len();
+    eprintln!("demo: GPU memory {held} B for a {bytes} B archive");
+    assert!(held <= 3 * bytes, "GPU memory {held} B > 3 × {bytes} B");
 }
 
 fn psnr_csv(path: &Path) -> Vec<(usize, f64)> {

@@ -300,6 +300,11 @@ fn web_viewer_matches_the_native_renderer_from_lfm_serve() {
     );
     eprintln!("web demo: worst {worst:.2} dB (2 cameras × K 1–4)");
     assert_eq!(r["points"]["done"]["error"], serde_json::Value::Null, "{r}");
+    // GPU memory within 3× the archive: the maps at 8 bits, each texel once.
+    let gpu = r["points"]["done"]["gpuBytes"].as_u64().unwrap();
+    let bytes = std::fs::metadata(&archive).unwrap().len();
+    eprintln!("web demo: GPU memory {gpu} B for a {bytes} B archive");
+    assert!(gpu <= 3 * bytes, "GPU memory {gpu} B > 3 × {bytes} B");
 
     // The throttled stream: term 1 on screen before the last byte arrived.
     let total = std::fs::metadata(&archive).unwrap().len();

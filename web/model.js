@@ -2,36 +2,90 @@
 // once at the geometry and filled term by term. Data only (typed arrays), so
 // it runs in the worker and under `node --test`.
 //
-// The maps stay at the precision they are stored at: 8-bit texels, with
-// each map's scale and bias in a record texture the shader applies after
-// the hardware's bilinear filter (the affine map commutes with it). Textures:
-// - per size group, an R8 2D array of luma surface texels, W × H (the spec's
-//   atlas page) with `pages × slots` layers (layer = page · slots + slot),
-//   and an RG8 array of chroma texels with `pages × chroma slots` layers,
-//   a chroma slot only for a term that carries chroma;
-// - an R8 2D array of luma view texels, the view maps expanded to R × R and
-//   tiled in cells (our own tiling, below), layer = page · slots + slot;
-// - an RG8 2D array of chroma view cells, one per distinct (Cr, Cb) pair of
-//   maps (a shared chroma codebook makes them few), cell = page, row, column;
-// - RGBA32F records, term-major: per triangle and slot two texels (surface
-//   scale and bias of Y, Cr, Cb; the term's chroma slot), per element two
-//   (view scale and bias of Y, Cr, Cb; its chroma view cell).
+// The maps stay at the precision they are stored at and hold each texel
+// once: 8-bit texels, each map's scale and bias in a record texture, and the
+// shader does the spec's bilinear taps itself (four texelFetch per tap), so
+// nothing is stored twice for the hardware's filter. Textures (our own
+// layout, the native renderer's: src/render/atlas.rs):
+// - per size group, an R8 2D array of luma surface texels with `pages ×
+//   slots` layers (layer = page · slots + slot), and an RG8 array of chroma
+//   texels with `pages × chroma slots` layers, a chroma slot only for a term
+//   that carries chroma. A triangle's three slots are patches 3·rank + slot;
+//   two consecutive patches share an s × (s + 1) rectangle, the first with
+//   texel (i, j) at column i, row j, the second turned half a turn, at
+//   column s − 1 − i, row s − j;
+// - an R8 2D array of luma view texels, one strip per element (R texels
+//   wide, the stored cells — the disc's, or all R² before version 2 — in
+//   order, cell k at column k mod R, row k div R), layer = page · slots +
+//   slot; the shader finds cell (u, v) from a row table (`view.rows`);
+// - an RG8 2D array of chroma view strips, one per distinct (Cr, Cb) pair of
+//   maps (a shared chroma codebook makes them few), strip = page, row, column;
+// - float records, term-major, rows of RECORD_ROW texels: for every term
+//   RG32F luma records, per triangle and slot one (surface scale and bias of
+//   Y), per element one (view scale and bias of Y); for the terms with
+//   chroma RGBA32F ones in chroma-slot blocks, per triangle and slot one
+//   (surface scale and bias of Cr, Cb), per element two (its chroma view
+//   strip, or −1; view scale and bias of Cr, Cb). A term's chroma slot (or
+//   −1) is in its texel of an R32F term table.
 // Slot n of an element and channel holds its n-th term in that channel (the
-// spec's *Assembling the model*), so a K-term draw reads slots 0 … K−1. Each
-// surface square's unused half repeats the texel the spec's hypotenuse
-// step-back reads, so the hardware filter over the square is the spec's tap.
+// spec's *Assembling the model*), so a K-term draw reads slots 0 … K−1.
 
 import { FormatError, texelIndex } from './decoder.js';
 
 const NONE = 0xffffffff;
-// Floats per drawn vertex: position 3, corner 1, the three slots' squares (x, y, page).
-export const FLOATS = 13;
+// Floats per drawn vertex: position 3, corner 1, the three slots' patches (x, y, page, turned).
+export const FLOATS = 16;
 // Ints per drawn vertex: the three slots' elements and the triangle.
 export const INTS = 4;
 // Record textures are rows of this many RGBA32F texels.
 export const RECORD_ROW = 1024;
-// View atlas pages: 2048 is every WebGL2's guaranteed texture size.
+// Atlas pages: 2048 is every WebGL2's guaranteed texture size.
 export const VIEW_PAGE = 2048;
+export const SURFACE_PAGE = 2048;
+
+/** Cells of w × h texels laid row by row into pages of `side`: columns, rows, pages. */
+function grid(items, w, h, side) {
+  const cols = Math.min(Math.max(1, Math.floor(side / w)), Math.max(items, 1));
+  const rows = Math.min(Math.max(1, Math.floor(side / h)), Math.max(Math.ceil(items / cols), 1));
+  return { cols, rows, pages: Math.max(1, Math.ceil(items / (cols * rows))) };
+}
+
+/** Patch q of a size group laid by `groupLayout`: [page, x, y, turned]. */
+export function patchOf(L, q) {
+  const per = L.cols * L.rows;
+  const r = Math.floor(q / 2);
+  const k = r % per;
+  return [Math.floor(r / per), (k % L.cols) * L.s, Math.floor(k / L.cols) * (L.s + 1), q % 2];
+}
+
+/** The texel of lattice texel (i, j) of a patch at (x, y), turned or not. */
+export function patchTexel(s, x, y, turned, i, j) {
+  return turned ? [x + s - 1 - i, y + s - j] : [x + i, y + j];
+}
+
+/**
+ * The spec's surface tap (i, j) stepped back onto the triangle (the larger
+ * index first, one step at a time), in the closed form the shader uses: the
+ * e steps all go to i while it stays the larger, all to j while j stays
+ * larger, and otherwise they end balanced at i = ⌊(s − 1) / 2⌋.
+ */
+export function stepBack(s, i, j) {
+  const S = s - 1;
+  const a = Math.min(i, S);
+  const b = Math.min(j, S);
+  const e = a + b - S;
+  if (e <= 0) return [a, b];
+  if (a + 1 >= b + e) return [a - e, b];
+  if (b >= a + e) return [a, b - e];
+  return [S >> 1, S - (S >> 1)];
+}
+
+/** Where view-map cell (u, v) lies in a strip: [column, row] (the spec's expansion of the disc). */
+export function stripPlace(view, R, u, v) {
+  const lo = view.rows[2 * v];
+  const k = view.rows[2 * v + 1] + Math.min(Math.max(u, lo), R - 1 - lo) - lo;
+  return [k % R, Math.floor(k / R)];
+}
 
 // Float32 to IEEE half, round to nearest even (for RGBA16F uploads).
 const f32 = new Float32Array(1);
@@ -77,31 +131,43 @@ const srgbToLinear = (v) => (v <= 0.04045 ? v / 12.92 : ((v + 0.055) / 1.055) **
  * records, texture sizes. `slots` is the term slots to allocate (≤ T).
  */
 export function layoutModel(geometry, manifest, slots) {
-  const { groups, elements, triangles, triElements, positions, place } = geometry;
+  const { groups, elements, triangles, triElements, positions } = geometry;
   const R = geometry.viewRes;
-  const cols = Math.max(1, Math.floor(VIEW_PAGE / R));
-  const rows = Math.max(1, Math.floor(VIEW_PAGE / R));
   const E = elements.length;
-  const viewCols = Math.min(cols, Math.max(E, 1));
-  const viewRows = Math.min(rows, Math.max(Math.ceil(E / viewCols), 1));
+  // The stored cells per row: lo(v) and the strip position of that cell.
+  const disc = geometry.disc;
+  const D = disc ? disc.count : R * R;
+  const rowTable = new Float32Array(2 * R);
+  for (let v = 0; v < R; v++) {
+    rowTable[2 * v] = disc ? disc.lo[v] : 0;
+    rowTable[2 * v + 1] = disc ? disc.start[v] : v * R;
+  }
+  const strip = Math.ceil(D / R);
+  const vg = grid(E, R, strip, VIEW_PAGE);
   const view = {
-    cols: viewCols,
-    width: viewCols * R,
-    height: viewRows * R,
-    pages: Math.max(1, Math.ceil(E / (viewCols * viewRows))),
+    cols: vg.cols,
+    rows: rowTable,
+    strip,
+    stored: D,
+    width: vg.cols * R,
+    height: vg.rows * strip,
+    pages: vg.pages,
   };
-  // Per element: frame x, y and its view cell (x, y, page), one RGBA32F texel each.
+  // Per element: frame x, y and its view strip (x, y, page), one RGBA32F texel each.
   const elementData = new Float32Array(Math.max(E, 1) * 12);
   for (let e = 0; e < E; e++) {
     const el = elements[e];
-    const q = e % (viewCols * viewRows);
+    const q = e % (vg.cols * vg.rows);
     elementData.set([el.x[0], el.x[1], el.x[2], 0, el.y[0], el.y[1], el.y[2], 0,
-      (q % viewCols) * R, Math.floor(q / viewCols) * R, Math.floor(e / (viewCols * viewRows)), 0], 12 * e);
+      (q % vg.cols) * R, Math.floor(q / vg.cols) * strip, Math.floor(e / (vg.cols * vg.rows)), 0], 12 * e);
   }
   const out = [];
   for (const grp of groups) {
     const n = grp.triangles.length;
-    // Per vertex: position 3, corner 1, slot squares 3 × (x, y, page).
+    const s = grp.s;
+    // Two patches per s × (s + 1) rectangle.
+    const L = { s, ...grid(Math.ceil((3 * n) / 2), s, s + 1, SURFACE_PAGE) };
+    // Per vertex: position 3, corner 1, slot patches 3 × (x, y, page, turned).
     const floats = new Float32Array(n * 3 * FLOATS);
     const ints = new Int32Array(n * 3 * INTS);
     grp.triangles.forEach((t, rank) => {
@@ -116,15 +182,14 @@ export function layoutModel(geometry, manifest, slots) {
         floats[o + 2] = positions[3 * vtx + 2];
         floats[o + 3] = c;
         for (let k = 0; k < 3; k++) {
-          floats[o + 4 + 3 * k] = place[4 * t + 1] + k * grp.s;
-          floats[o + 5 + 3 * k] = place[4 * t + 2];
-          floats[o + 6 + 3 * k] = place[4 * t];
+          const [page, x, y, turned] = patchOf(L, 3 * rank + k);
+          floats.set([x, y, page, turned], o + 4 + 4 * k);
         }
         ints.set(used, (rank * 3 + c) * INTS);
         ints[(rank * 3 + c) * INTS + 3] = t;
       }
     });
-    out.push({ s: grp.s, width: grp.atlas.width, height: grp.atlas.height, pages: grp.atlas.pages, triangles: n, floats, ints });
+    out.push({ s, cols: L.cols, rows: L.rows, width: L.cols * s, height: L.rows * (s + 1), pages: n ? L.pages : 0, triangles: n, floats, ints });
   }
   const N = triangles.length / 3;
   return {
@@ -137,10 +202,15 @@ export function layoutModel(geometry, manifest, slots) {
     elements: E,
     elementData,
     view,
-    // Chroma view cells: the view atlas's columns, pages of `rows` rows.
-    chromaView: { cols: Math.max(1, Math.floor(VIEW_PAGE / R)), rows: Math.max(1, Math.floor(VIEW_PAGE / R)) },
-    // Rows of records per term: 2 texels per triangle slot, 2 per element.
-    records: { surfaceRows: Math.max(1, Math.ceil((N * 3 * 2) / RECORD_ROW)), viewRows: Math.max(1, Math.ceil((E * 2) / RECORD_ROW)) },
+    // Chroma view strips: the view atlas's columns, pages of `rows` rows.
+    chromaView: { cols: Math.max(1, Math.floor(VIEW_PAGE / R)), rows: Math.max(1, Math.floor(VIEW_PAGE / strip)) },
+    // Rows of records per term (luma) or chroma slot: a texel per triangle
+    // slot; one per element for luma, two for chroma.
+    records: {
+      surfaceRows: Math.max(1, Math.ceil((N * 3) / RECORD_ROW)),
+      viewRows: Math.max(1, Math.ceil(E / RECORD_ROW)),
+      viewChromaRows: Math.max(1, Math.ceil((E * 2) / RECORD_ROW)),
+    },
     groups: out,
   };
 }
@@ -171,31 +241,11 @@ export class TermAssembler {
     this.g = geometry;
     this.layout = layout;
     this.held = new Map();
-    // Per class s: for each square position, the texel index the spec reads there.
-    this.squares = new Map();
     this.chromaSlots = 0; // chroma surface slots handed out, in term order
     this.chromaCells = new Map(); // (Cr, Cb) view bytes → cell
     this.chromaStage = []; // chroma view pages (RG8), kept to upload whole rows
     // The last term's arrays, for tests: per group Y and CrCb, views Y, records.
     this.last = null;
-  }
-  square(s) {
-    let m = this.squares.get(s);
-    if (m) return m;
-    m = new Int32Array(s * s);
-    for (let j = 0; j < s; j++) {
-      for (let i = 0; i < s; i++) {
-        let a = i;
-        let b = j;
-        while (a + b > s - 1) {
-          if (a >= b) a--;
-          else b--;
-        }
-        m[j * s + i] = b * s + a; // square position of the texel read
-      }
-    }
-    this.squares.set(s, m);
-    return m;
   }
   /** Adds a parsed term chunk; when the term is whole, returns its uploads. */
   add(chunk) {
@@ -237,20 +287,24 @@ export class TermAssembler {
     const uploads = [];
     let bytes = 0;
     const rec = layout.records;
-    const surfRec = new Float32Array(rec.surfaceRows * RECORD_ROW * 4);
-    const viewRec = new Float32Array(rec.viewRows * RECORD_ROW * 4);
-    const last = { surfaceY: [], surfaceC: [], viewY: null, surfRec, viewRec, chromaSlot };
-    // Surface patches: the chunk's bytes, each square's unused half filled.
+    const records = {
+      surfaceY: new Float32Array(rec.surfaceRows * RECORD_ROW * 2),
+      viewY: new Float32Array(rec.viewRows * RECORD_ROW * 2),
+      surfaceC: hasChroma ? new Float32Array(rec.surfaceRows * RECORD_ROW * 4) : null,
+      viewC: hasChroma ? new Float32Array(rec.viewChromaRows * RECORD_ROW * 4).fill(0) : null,
+    };
+    const last = { surfaceY: [], surfaceC: [], viewY: null, records, chromaSlot };
+    // Surface patches: each triangle's lattice from the chunk's atlas into its patches.
     chunks.forEach((ch, gi) => {
       const grp = g.groups[gi];
       const L = layout.groups[gi];
       if (!L.pages) return;
       const s = grp.s;
-      const sq = this.square(s);
-      const src2col = Int32Array.from(sq, (v) => v % s);
-      const src2row = Int32Array.from(sq, (v) => Math.floor(v / s));
+      const A = grp.atlas; // the chunk's own atlas (spec *Atlas*)
+      const apage = A.width * A.height;
+      const aplane = apage * A.pages; // bytes per channel plane in the chunk
       const page = L.width * L.height;
-      const plane = page * L.pages; // bytes per channel plane in the chunk
+      const plane = page * L.pages;
       const Y = new Uint8Array(plane);
       const C = hasChroma ? new Uint8Array(2 * plane) : null;
       grp.triangles.forEach((t, r) => {
@@ -260,27 +314,26 @@ export class TermAssembler {
         for (let j = 0; j < 3; j++) {
           const e = g.triElements[3 * t + j];
           if (e === NONE) continue;
-          const o = 4 * 2 * (t * 3 + j);
+          const o = t * 3 + j;
           for (let c = 0; c < 3; c++) {
             if (!present(e, c)) continue;
             const a = 2 * ((r * 3 + j) * 3 + c);
             // Scale per unit of the texture's 0–1 (the byte over 255), bias.
-            surfRec[o + 2 * c] = ch.surfaceAffine[a];
-            surfRec[o + 2 * c + 1] = ch.surfaceAffine[a + 1];
-            const xs = x0 + j * s;
-            const from = c * plane + p * page + y0 * L.width + xs;
-            const to = p * page + y0 * L.width + xs;
-            for (let yy = 0; yy < s; yy++) {
-              for (let xx = 0; xx < s; xx++) {
-                const src = sq[yy * s + xx];
-                const q = ch.surface[from + src2row[src] * L.width + src2col[src]];
-                const at = to + yy * L.width + xx;
+            const [to, at] = c === 0 ? [records.surfaceY, 2 * o] : [records.surfaceC, 4 * o + 2 * (c - 1)];
+            to[at] = ch.surfaceAffine[a];
+            to[at + 1] = ch.surfaceAffine[a + 1];
+            const from = c * aplane + p * apage + y0 * A.width + x0 + j * s;
+            const [pg, px, py, turned] = patchOf(L, 3 * r + j);
+            for (let jj = 0; jj < s; jj++) {
+              for (let ii = 0; ii < s - jj; ii++) {
+                const q = ch.surface[from + jj * A.width + ii];
+                const [x, y] = patchTexel(s, px, py, turned, ii, jj);
+                const at = pg * page + y * L.width + x;
                 if (c === 0) Y[at] = q;
                 else C[2 * at + c - 1] = q;
               }
             }
           }
-          surfRec[o + 6] = chromaSlot;
         }
       });
       for (let p = 0; p < L.pages; p++) {
@@ -291,49 +344,45 @@ export class TermAssembler {
       last.surfaceY[gi] = Y;
       last.surfaceC[gi] = C;
     });
-    // View maps, expanded to R × R: luma in the element's cell of this
-    // slot, chroma in the cell of its (Cr, Cb) pair.
+    // View maps as stored (the chunk's cells are the strip's, in order):
+    // luma in the element's strip of this slot, chroma in the strip of its
+    // (Cr, Cb) pair.
     const R = g.viewRes;
     const V = layout.view;
     const CV = layout.chromaView;
+    const H = V.strip;
     const vpage = V.width * V.height;
-    const cpage = CV.cols * R * CV.rows * R;
-    const disc = g.disc;
+    const cpage = CV.cols * R * CV.rows * H;
     const VY = new Uint8Array(vpage * V.pages);
     const expand = (src, dst, stride, off, width, x, y) => {
-      for (let v = 0; v < R; v++) {
-        for (let u = 0; u < R; u++) {
-          const idx = disc ? disc.start[v] + Math.min(Math.max(u, disc.lo[v]), disc.hi[v]) - disc.lo[v] : v * R + u;
-          dst[stride * ((y + v) * width + x + u) + off] = src[idx];
-        }
-      }
+      for (let k = 0; k < V.stored; k++) dst[stride * ((y + Math.floor(k / R)) * width + x + (k % R)) + off] = src[k];
     };
     const before = this.chromaCells.size;
     chunks.forEach((ch, gi) => {
       g.groups[gi].elements.forEach((e, m) => {
-        const o = 4 * 2 * e;
         const map = (c) => ch.views.subarray((m * 3 + c) * ch.D, (m * 3 + c + 1) * ch.D);
-        viewRec[o + 2] = -1;
+        if (records.viewC) records.viewC[8 * e] = -1;
         if ((ch.presence[m] & 1) && present(e, 0)) {
-          viewRec[o] = ch.viewAffine[2 * (m * 3)];
-          viewRec[o + 1] = ch.viewAffine[2 * (m * 3) + 1];
+          records.viewY[2 * e] = ch.viewAffine[2 * (m * 3)];
+          records.viewY[2 * e + 1] = ch.viewAffine[2 * (m * 3) + 1];
           const cell = layout.elementData.subarray(12 * e + 8, 12 * e + 11);
           expand(map(0), VY, 1, 0, V.width, cell[0], cell[1] + cell[2] * V.height);
         }
         if (ch.presence[m] & 6) {
           const [cell, fresh] = this.chromaCell(map(1), map(2));
-          viewRec[o + 2] = cell;
+          const o = 8 * e;
+          records.viewC[o] = cell;
           for (const c of [1, 2]) {
             if (!((ch.presence[m] >> c) & 1)) continue;
-            viewRec[o + 2 * c + 1] = ch.viewAffine[2 * (m * 3 + c)];
-            viewRec[o + 2 * c + 2] = ch.viewAffine[2 * (m * 3 + c) + 1];
+            records.viewC[o + 2 * c - 1] = ch.viewAffine[2 * (m * 3 + c)];
+            records.viewC[o + 2 * c] = ch.viewAffine[2 * (m * 3 + c) + 1];
           }
           if (fresh) {
             const pg = Math.floor(cell / (CV.cols * CV.rows));
             while (this.chromaStage.length <= pg) this.chromaStage.push(new Uint8Array(2 * cpage));
             const q = cell % (CV.cols * CV.rows);
             const x = (q % CV.cols) * R;
-            const y = Math.floor(q / CV.cols) * R;
+            const y = Math.floor(q / CV.cols) * H;
             for (const c of [1, 2]) expand(map(c), this.chromaStage[pg], 2, c - 1, CV.cols * R, x, y);
           }
         }
@@ -349,13 +398,13 @@ export class TermAssembler {
       const c1 = Math.min(after, (pg + 1) * perPage);
       const r0 = Math.floor((c0 % perPage) / CV.cols);
       const r1 = Math.floor((c1 - 1 - pg * perPage) / CV.cols) + 1;
-      const rowBytes = 2 * CV.cols * R * R;
+      const rowBytes = 2 * CV.cols * R * H;
       uploads.push({ target: 'viewC', page: pg, row: r0, rows: r1 - r0, cells: after, data: this.chromaStage[pg].slice(r0 * rowBytes, r1 * rowBytes) });
-      bytes += (c1 - c0) * R * R * 2;
+      bytes += (c1 - c0) * R * H * 2;
       c0 = c1;
     }
-    uploads.push({ target: 'records', slot, surface: surfRec, view: viewRec });
-    bytes += (surfRec.length + viewRec.length) * 4;
+    uploads.push({ target: 'records', slot, chromaSlot, ...records });
+    bytes += Object.values(records).reduce((n, a) => n + (a ? a.length * 4 : 0), 0);
     last.viewY = VY;
     this.last = last;
     return { term: k, uploads, bytes, chromaSlot, chromaSlots: this.chromaSlots, chromaCells: after };
@@ -378,7 +427,7 @@ export function checkLimits(layout, limits) {
     { what: 'the element records', width: 1024, height: Math.ceil(Math.max(layout.elements * 3, 1) / 1024), layers: 1 },
     { what: 'the view atlas', width: layout.view.width, height: layout.view.height, layers: layout.view.pages * layout.slots },
     { what: 'the surface records', width: RECORD_ROW, height: layout.records.surfaceRows * layout.slots, layers: 1 },
-    { what: 'the view records', width: RECORD_ROW, height: layout.records.viewRows * layout.slots, layers: 1 },
+    { what: 'the view records', width: RECORD_ROW, height: layout.records.viewChromaRows * layout.slots, layers: 1 },
     ...layout.groups
       .filter((g) => g.pages)
       .map((g, i) => ({ what: `size group ${i}'s atlas`, width: g.width, height: g.height, layers: g.pages * layout.slots })),

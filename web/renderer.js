@@ -1,9 +1,10 @@
 // WebGL2 renderer of the spec's *Rendering* rules (Eq. 8), the same rules as
-// the CPU reference renderer and the native wgpu one (shaders/light_field.wgsl):
-// bilinear surface taps inside the triangle's half of its square (the unused
-// half holds the step-back texels, model.js), bilinear view taps clamped to
-// the map's cells, the eye direction per vertex in each element's frame,
-// interpolated perspective-correctly like the barycentrics.
+// the CPU reference renderer and the native wgpu one (shaders/light_field.wgsl),
+// each tap done here with four texelFetch (the textures hold each texel once,
+// model.js): bilinear surface taps on the triangle's lattice with the
+// hypotenuse step-back, bilinear view taps clamped to the map's border and
+// onto its stored cells, the eye direction per vertex in each element's
+// frame, interpolated perspective-correctly like the barycentrics.
 //
 // One draw per size group: the fragment shader sums the first K term slots
 // of the pixel's triangle's elements and writes sRGB, with an ordinary depth
@@ -11,7 +12,7 @@
 // target, the paper's texture-sorted loop; summing in the shader gives the
 // same value per pixel and needs no float render target, which WebGL2 has
 // only as an extension.) The maps are 8-bit textures, each map's scale and
-// bias applied after the filter from a record texture (model.js). Luma
+// bias applied after the taps from a record texture (model.js). Luma
 // textures are allocated once, at the geometry, and filled per term with
 // texSubImage3D; the chroma ones grow as terms with chroma arrive.
 
@@ -25,9 +26,9 @@ uniform vec3 u_eye;
 uniform highp sampler2D u_elements;
 layout(location = 0) in vec3 a_pos;
 layout(location = 1) in float a_corner;
-layout(location = 2) in vec3 a_sq0;
-layout(location = 3) in vec3 a_sq1;
-layout(location = 4) in vec3 a_sq2;
+layout(location = 2) in vec4 a_sq0;
+layout(location = 3) in vec4 a_sq1;
+layout(location = 4) in vec4 a_sq2;
 layout(location = 5) in ivec4 a_elem;
 layout(location = 6) in vec3 a_coarse;
 out vec2 v_b;
@@ -36,9 +37,9 @@ out vec2 v_view1;
 out vec2 v_view2;
 out vec3 v_coarse;
 flat out ivec4 v_elem;
-flat out vec3 v_sq0;
-flat out vec3 v_sq1;
-flat out vec3 v_sq2;
+flat out vec4 v_sq0;
+flat out vec4 v_sq1;
+flat out vec4 v_sq2;
 flat out vec3 v_cell0;
 flat out vec3 v_cell1;
 flat out vec3 v_cell2;
@@ -86,32 +87,34 @@ uniform sampler2DArray u_surfY;
 uniform sampler2DArray u_surfC;
 uniform sampler2DArray u_viewY;
 uniform sampler2DArray u_viewC;
-uniform sampler2D u_surfRec;
-uniform sampler2D u_viewRec;
-uniform float u_s;
-uniform vec2 u_texel;
-uniform vec2 u_viewTexel;
-uniform vec2 u_chromaTexel;
-uniform float u_viewRes;
+uniform sampler2D u_surfRecY; // RG32F: Y scale, bias per triangle slot
+uniform sampler2D u_viewRecY; // RG32F: Y scale, bias per element
+uniform sampler2D u_surfRecC; // RGBA32F, per chroma slot: Cr scale, bias, Cb scale, bias
+uniform sampler2D u_viewRecC; // RGBA32F, per chroma slot: chroma strip, Cr scale, bias, Cb scale | Cb bias
+uniform sampler2D u_termChroma; // R32F: each term's chroma slot, or -1
+uniform sampler2D u_viewCells; // per view-map row v: lo(v), the strip column and row of cell (lo, v)
+uniform int u_s;
+uniform int u_viewRes;
+uniform int u_strip;
 uniform int u_slots;
 uniform int u_chromaSlots;
 uniform int u_chromaCols;
 uniform int u_chromaRows;
 uniform int u_surfRows;
 uniform int u_viewRows;
+uniform int u_viewChromaRows;
 uniform int u_terms;
 uniform int u_coarse;
 uniform int u_colour;
-uniform highp uvec4 u_chromaMask; // bit t: term t + 1 carries chroma (terms past 128: read the record)
 in vec2 v_b;
 in vec2 v_view0;
 in vec2 v_view1;
 in vec2 v_view2;
 in vec3 v_coarse;
 flat in ivec4 v_elem;
-flat in vec3 v_sq0;
-flat in vec3 v_sq1;
-flat in vec3 v_sq2;
+flat in vec4 v_sq0;
+flat in vec4 v_sq1;
+flat in vec4 v_sq2;
 flat in vec3 v_cell0;
 flat in vec3 v_cell1;
 flat in vec3 v_cell2;
@@ -124,41 +127,93 @@ float srgb(float v) {
 vec4 record(sampler2D tex, int rows, int t, int i) {
   return texelFetch(tex, ivec2(i % ${RECORD_ROW}, t * rows + i / ${RECORD_ROW}), 0);
 }
-vec3 slotSum(int j, int e, vec3 sq, vec2 uv, vec3 cell, vec2 xy) {
+// The spec's surface tap (i, j) stepped back onto the triangle, the larger
+// index first, in closed form (model.js stepBack is the spec's loop): e steps
+// all go to i while it stays the larger, all to j while j stays larger, and
+// otherwise they end balanced, i = ⌊(s − 1) / 2⌋.
+ivec2 stepBack(int i, int j) {
+  int S = u_s - 1;
+  i = min(i, S);
+  j = min(j, S);
+  int e = i + j - S;
+  if (e <= 0) return ivec2(i, j);
+  if (i + 1 >= j + e) return ivec2(i - e, j);
+  if (j >= i + e) return ivec2(i, j - e);
+  return ivec2(S >> 1, S - (S >> 1));
+}
+// The texel of lattice texel ij in a patch (x, y, page, turned).
+ivec2 patchTexel(vec4 sq, ivec2 ij) {
+  ivec2 o = ivec2(sq.xy);
+  return sq.w > 0.5 ? o + ivec2(u_s - 1 - ij.x, u_s - ij.y) : o + ij;
+}
+// Where view-map cell (u, v) lies in a strip, given row v's table entry
+// (lo, the strip column and row of cell (lo, v)): clamped onto the row's
+// stored cells, then along the strip, wrapping at most once (a row has at
+// most R cells), so no fragment divides.
+ivec2 stripPlace(int u, vec4 row) {
+  int lo = int(row.x);
+  int x = int(row.y) + clamp(u, lo, u_viewRes - 1 - lo) - lo;
+  return x < u_viewRes ? ivec2(x, int(row.z)) : ivec2(x - u_viewRes, int(row.z) + 1);
+}
+vec3 slotSum(int j, int e, vec4 sq, vec2 uv, vec3 cell, ivec2 t0, ivec2 t1, ivec2 t2, ivec2 t3, vec4 sw) {
   if (e < 0) return vec3(0.0);
-  vec2 suv = (sq.xy + xy + 0.5) * u_texel;
-  float vx = clamp(uv.x * u_viewRes - 0.5, 0.0, u_viewRes - 1.0);
-  float vy = clamp(uv.y * u_viewRes - 0.5, 0.0, u_viewRes - 1.0);
-  vec2 vuv = (cell.xy + vec2(vx, vy) + 0.5) * u_viewTexel;
-  float sBase = sq.z * float(u_slots);
-  float cBase = sq.z * float(u_chromaSlots);
-  float vBase = cell.z * float(u_slots);
-  int ri = 2 * (3 * v_elem.w + j);
+  ivec2 s0 = patchTexel(sq, t0);
+  ivec2 s1 = patchTexel(sq, t1);
+  ivec2 s2 = patchTexel(sq, t2);
+  ivec2 s3 = patchTexel(sq, t3);
+  float R = float(u_viewRes);
+  float vx = clamp(uv.x * R - 0.5, 0.0, R - 1.0);
+  float vy = clamp(uv.y * R - 0.5, 0.0, R - 1.0);
+  int u0 = int(floor(vx));
+  int v0 = int(floor(vy));
+  int u1 = min(u0 + 1, u_viewRes - 1);
+  int v1 = min(v0 + 1, u_viewRes - 1);
+  float al = vx - float(u0);
+  float be = vy - float(v0);
+  vec4 vw = vec4((1.0 - al) * (1.0 - be), al * (1.0 - be), (1.0 - al) * be, al * be);
+  vec4 row0 = texelFetch(u_viewCells, ivec2(v0, 0), 0);
+  vec4 row1 = texelFetch(u_viewCells, ivec2(v1, 0), 0);
+  ivec2 p0 = stripPlace(u0, row0);
+  ivec2 p1 = stripPlace(u1, row0);
+  ivec2 p2 = stripPlace(u0, row1);
+  ivec2 p3 = stripPlace(u1, row1);
+  ivec2 c0 = ivec2(cell.xy);
+  int sBase = int(sq.z) * u_slots;
+  int cBase = int(sq.z) * u_chromaSlots;
+  int vBase = int(cell.z) * u_slots;
+  int ri = 3 * v_elem.w + j;
   vec3 sum = vec3(0.0);
   for (int t = 0; t < u_terms; t++) {
-    vec4 sa = record(u_surfRec, u_surfRows, t, ri); // Y scale, bias; Cr scale, bias
-    vec4 va = record(u_viewRec, u_viewRows, t, 2 * e); // Y scale, bias; chroma cell; Cr scale
-    float sy = texture(u_surfY, vec3(suv, sBase + float(t))).r;
-    float vly = texture(u_viewY, vec3(vuv, vBase + float(t))).r;
+    vec2 sa = record(u_surfRecY, u_surfRows, t, ri).xy;
+    vec2 vy = record(u_viewRecY, u_viewRows, t, e).xy;
+    int ls = sBase + t;
+    int lv = vBase + t;
+    float sy = dot(sw, vec4(texelFetch(u_surfY, ivec3(s0, ls), 0).r, texelFetch(u_surfY, ivec3(s1, ls), 0).r,
+                            texelFetch(u_surfY, ivec3(s2, ls), 0).r, texelFetch(u_surfY, ivec3(s3, ls), 0).r));
+    float vly = dot(vw, vec4(texelFetch(u_viewY, ivec3(c0 + p0, lv), 0).r, texelFetch(u_viewY, ivec3(c0 + p1, lv), 0).r,
+                             texelFetch(u_viewY, ivec3(c0 + p2, lv), 0).r, texelFetch(u_viewY, ivec3(c0 + p3, lv), 0).r));
     vec3 S = vec3(sa.x * sy + sa.y, 0.0, 0.0);
-    vec3 V = vec3(va.x * vly + va.y, 0.0, 0.0);
-    // A term without chroma (half of them, by the paper's rule) costs two fetches fewer.
-    bool chroma = t >= 128 || ((u_chromaMask[t / 32] >> uint(t % 32)) & 1u) != 0u;
-    if (chroma) {
-      vec4 sb = record(u_surfRec, u_surfRows, t, ri + 1); // Cb scale, bias; chroma slot
-      if (sb.z >= 0.0) {
-        vec2 c = texture(u_surfC, vec3(suv, cBase + sb.z)).rg;
-        S.yz = vec2(sa.z * c.x + sa.w, sb.x * c.y + sb.y);
-      }
+    vec3 V = vec3(vy.x * vly + vy.y, 0.0, 0.0);
+    // A term without chroma (half of them, by the paper's rule) costs no chroma fetches.
+    int cs = int(texelFetch(u_termChroma, ivec2(t % ${RECORD_ROW}, t / ${RECORD_ROW}), 0).x);
+    vec4 va = cs >= 0 ? record(u_viewRecC, u_viewChromaRows, cs, 2 * e) : vec4(-1.0);
+    if (cs >= 0) {
+      vec4 sb = record(u_surfRecC, u_surfRows, cs, ri);
+      int lc = cBase + cs;
+      vec2 c = sw.x * texelFetch(u_surfC, ivec3(s0, lc), 0).rg + sw.y * texelFetch(u_surfC, ivec3(s1, lc), 0).rg
+             + sw.z * texelFetch(u_surfC, ivec3(s2, lc), 0).rg + sw.w * texelFetch(u_surfC, ivec3(s3, lc), 0).rg;
+      S.yz = vec2(sb.x * c.x + sb.y, sb.z * c.y + sb.w);
     }
-    if (va.z >= 0.0) {
-      vec4 vb = record(u_viewRec, u_viewRows, t, 2 * e + 1); // Cr bias; Cb scale, bias
-      int q = int(va.z);
+    if (va.x >= 0.0) {
+      float cbBias = record(u_viewRecC, u_viewChromaRows, cs, 2 * e + 1).x;
+      int q = int(va.x);
       int perPage = u_chromaCols * u_chromaRows;
       int r = q % perPage;
-      vec2 at = (vec2(float(r % u_chromaCols), float(r / u_chromaCols)) * u_viewRes + vec2(vx, vy) + 0.5) * u_chromaTexel;
-      vec2 c = texture(u_viewC, vec3(at, float(q / perPage))).rg;
-      V.yz = vec2(va.w * c.x + vb.x, vb.y * c.y + vb.z);
+      int pg = q / perPage;
+      ivec2 at = ivec2((r % u_chromaCols) * u_viewRes, (r / u_chromaCols) * u_strip);
+      vec2 c = vw.x * texelFetch(u_viewC, ivec3(at + p0, pg), 0).rg + vw.y * texelFetch(u_viewC, ivec3(at + p1, pg), 0).rg
+             + vw.z * texelFetch(u_viewC, ivec3(at + p2, pg), 0).rg + vw.w * texelFetch(u_viewC, ivec3(at + p3, pg), 0).rg;
+      V.yz = vec2(va.y * c.x + va.z, va.w * c.y + cbBias);
     }
     sum += S * V;
   }
@@ -171,12 +226,22 @@ void main() {
     if (u_coarse == 0) discard;
     rgb = v_coarse;
   } else {
-    float x = clamp(v_b.x * u_s - 0.5, 0.0, u_s - 1.0);
-    float y = clamp(v_b.y * u_s - 0.5, 0.0, u_s - 1.0);
-    vec2 xy = vec2(x, y);
-    vec3 sum = slotSum(0, v_elem.x, v_sq0, v_view0, v_cell0, xy)
-             + slotSum(1, v_elem.y, v_sq1, v_view1, v_cell1, xy)
-             + slotSum(2, v_elem.z, v_sq2, v_view2, v_cell2, xy);
+    // The spec's four surface taps, the same lattice texels in every slot.
+    float sf = float(u_s);
+    float x = clamp(v_b.x * sf - 0.5, 0.0, sf - 1.0);
+    float y = clamp(v_b.y * sf - 0.5, 0.0, sf - 1.0);
+    int i0 = int(floor(x));
+    int j0 = int(floor(y));
+    float f = x - float(i0);
+    float g = y - float(j0);
+    vec4 sw = vec4((1.0 - f) * (1.0 - g), f * (1.0 - g), (1.0 - f) * g, f * g);
+    ivec2 t0 = stepBack(i0, j0);
+    ivec2 t1 = stepBack(i0 + 1, j0);
+    ivec2 t2 = stepBack(i0, j0 + 1);
+    ivec2 t3 = stepBack(i0 + 1, j0 + 1);
+    vec3 sum = slotSum(0, v_elem.x, v_sq0, v_view0, v_cell0, t0, t1, t2, t3, sw)
+             + slotSum(1, v_elem.y, v_sq1, v_view1, v_cell1, t0, t1, t2, t3, sw)
+             + slotSum(2, v_elem.z, v_sq2, v_view2, v_cell2, t0, t1, t2, t3, sw);
     rgb = sum;
     if (u_colour == 0) {
       float r = sum.x + 1.402 * sum.y;
@@ -243,7 +308,7 @@ export class Renderer {
     if (!gl.getProgramParameter(prog, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(prog)}`);
     this.prog = prog;
     this.u = {};
-    for (const n of ['u_clip', 'u_eye', 'u_elements', 'u_surfY', 'u_surfC', 'u_viewY', 'u_viewC', 'u_surfRec', 'u_viewRec', 'u_s', 'u_texel', 'u_viewTexel', 'u_chromaTexel', 'u_viewRes', 'u_slots', 'u_chromaSlots', 'u_chromaCols', 'u_chromaRows', 'u_surfRows', 'u_viewRows', 'u_terms', 'u_coarse', 'u_colour', 'u_chromaMask']) {
+    for (const n of ['u_clip', 'u_eye', 'u_elements', 'u_surfY', 'u_surfC', 'u_viewY', 'u_viewC', 'u_surfRecY', 'u_viewRecY', 'u_surfRecC', 'u_viewRecC', 'u_termChroma', 'u_viewCells', 'u_s', 'u_viewRes', 'u_strip', 'u_slots', 'u_chromaSlots', 'u_chromaCols', 'u_chromaRows', 'u_surfRows', 'u_viewRows', 'u_viewChromaRows', 'u_terms', 'u_coarse', 'u_colour']) {
       this.u[n] = gl.getUniformLocation(prog, n);
     }
     this.limits = {
@@ -257,18 +322,19 @@ export class Renderer {
     this.readFb = gl.createFramebuffer();
     // Bound where a texture is not there yet (chroma before a term has any).
     this.empty = this.texture2dArray('RG8', 1, 1, 1);
+    this.emptyFloat = this.floatTexture(1, 1, null);
     this.bytes = 0;
   }
 
-  /** An R8 or RG8 2D array, linear filtering, zero-filled (WebGL initialises storage). */
+  /** An R8 or RG8 2D array, zero-filled (WebGL initialises storage), read with texelFetch. */
   texture2dArray(fmt, w, h, layers) {
     const gl = this.gl;
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
     const [W, H, L] = [Math.max(w, 1), Math.max(h, 1), Math.max(layers, 1)];
     gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, gl[fmt], W, H, L);
-    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
-    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
     const bytes = W * H * L * FORMATS[fmt][2];
@@ -282,17 +348,24 @@ export class Renderer {
     this.bytes -= t.bytes;
   }
 
-  /** An RGBA32F 2D texture, nearest, for texelFetch. */
-  floatTexture(w, h, data) {
+  /** A float 2D texture (RGBA32F, RG32F or R32F), nearest, for texelFetch. */
+  floatTexture(w, h, data, fmt = 'RGBA32F') {
     const gl = this.gl;
+    const [format, n] = { RGBA32F: ['RGBA', 4], RG32F: ['RG', 2], R32F: ['RED', 1] }[fmt];
     const tex = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, tex);
-    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, w, h);
-    if (data) gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, w, h, gl.RGBA, gl.FLOAT, data);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl[fmt], w, h);
+    if (data) gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, w, h, gl[format], gl.FLOAT, data);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
-    this.bytes += w * h * 16;
-    return tex;
+    this.bytes += w * h * 4 * n;
+    return { tex, format, bytes: w * h * 4 * n };
+  }
+
+  dropFloat(t) {
+    if (!t) return;
+    this.gl.deleteTexture(t.tex);
+    this.bytes -= t.bytes;
   }
 
   /** Drops the model's GPU objects (a restart from the head). */
@@ -310,7 +383,7 @@ export class Renderer {
       }
       this.free(m.viewY);
       this.free(m.viewC);
-      for (const t of [m.elements, m.surfRec, m.viewRec]) gl.deleteTexture(t);
+      for (const t of [m.elements, m.surfRecY, m.viewRecY, m.surfRecC, m.viewRecC, m.termChroma, m.viewCells]) this.dropFloat(t);
     }
     this.model = null;
     this.bytes = 0;
@@ -321,7 +394,10 @@ export class Renderer {
   setGeometry(layout) {
     const gl = this.gl;
     this.clear();
-    const m = { layout, groups: [], slotsReady: 0, hasCoarse: false, chromaSlots: 0, chromaCells: 0, chromaMask: new Uint32Array(4) };
+    // chromaRecords: each chroma slot's records, kept to fill the chroma
+    // record textures again when they grow (float textures cannot be
+    // copied on the GPU without a float-renderable extension).
+    const m = { layout, groups: [], slotsReady: 0, hasCoarse: false, chromaSlots: 0, chromaCells: 0, chromaRecords: [], surfRecC: null, viewRecC: null };
     // Element records: three RGBA32F texels each, rows of 1024.
     const texels = Math.max(layout.elements * 3, 1);
     const rows = Math.ceil(texels / 1024);
@@ -329,9 +405,15 @@ export class Renderer {
     data.set(layout.elementData.subarray(0, layout.elements * 12));
     m.elements = this.floatTexture(1024, rows, data);
     const rec = layout.records;
-    m.surfRec = this.floatTexture(RECORD_ROW, rec.surfaceRows * layout.slots, null);
-    m.viewRec = this.floatTexture(RECORD_ROW, rec.viewRows * layout.slots, null);
+    m.surfRecY = this.floatTexture(RECORD_ROW, rec.surfaceRows * layout.slots, null, 'RG32F');
+    m.viewRecY = this.floatTexture(RECORD_ROW, rec.viewRows * layout.slots, null, 'RG32F');
+    const termRows = Math.ceil(Math.max(layout.slots, 1) / RECORD_ROW);
+    m.termChroma = this.floatTexture(RECORD_ROW, termRows, new Float32Array(RECORD_ROW * termRows).fill(-1), 'R32F');
     const V = layout.view;
+    const cells = new Float32Array(4 * layout.viewRes);
+    const R = layout.viewRes;
+    for (let v = 0; v < R; v++) cells.set([V.rows[2 * v], V.rows[2 * v + 1] % R, Math.floor(V.rows[2 * v + 1] / R)], 4 * v);
+    m.viewCells = this.floatTexture(R, 1, cells);
     m.viewY = this.texture2dArray('R8', V.width, V.height, V.pages * layout.slots);
     m.viewC = null;
     for (const g of layout.groups) {
@@ -347,7 +429,7 @@ export class Renderer {
       gl.vertexAttribPointer(1, 1, gl.FLOAT, false, stride, 12);
       for (let k = 0; k < 3; k++) {
         gl.enableVertexAttribArray(2 + k);
-        gl.vertexAttribPointer(2 + k, 3, gl.FLOAT, false, stride, 16 + 12 * k);
+        gl.vertexAttribPointer(2 + k, 4, gl.FLOAT, false, stride, 16 + 16 * k);
       }
       const ints = gl.createBuffer();
       gl.bindBuffer(gl.ARRAY_BUFFER, ints);
@@ -394,6 +476,20 @@ export class Renderer {
       this.free(g.surfC);
       g.surfC = next;
     }
+    // The chroma records: one block per chroma slot, filled again from the kept ones.
+    const rec = m.layout.records;
+    this.dropFloat(m.surfRecC);
+    this.dropFloat(m.viewRecC);
+    m.surfRecC = this.floatTexture(RECORD_ROW, rec.surfaceRows * want, null);
+    m.viewRecC = this.floatTexture(RECORD_ROW, rec.viewChromaRows * want, null);
+    const gl = this.gl;
+    m.chromaRecords.forEach((r, c) => {
+      if (!r) return;
+      gl.bindTexture(gl.TEXTURE_2D, m.surfRecC.tex);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, c * rec.surfaceRows, RECORD_ROW, rec.surfaceRows, gl.RGBA, gl.FLOAT, r.surface);
+      gl.bindTexture(gl.TEXTURE_2D, m.viewRecC.tex);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, c * rec.viewChromaRows, RECORD_ROW, rec.viewChromaRows, gl.RGBA, gl.FLOAT, r.view);
+    });
     m.chromaSlots = want;
   }
 
@@ -414,13 +510,14 @@ export class Renderer {
     const m = this.model;
     if (cells <= m.chromaCells) return;
     const R = m.layout.viewRes;
+    const H = m.layout.view.strip;
     const CV = m.layout.chromaView;
     const perPage = CV.cols * CV.rows;
     const pages = Math.ceil(cells / perPage);
     // One page grows by rows (doubling); more than one are whole pages.
-    const haveRows = m.viewC ? m.viewC.h / R : 0;
+    const haveRows = m.viewC ? m.viewC.h / H : 0;
     const rows = pages > 1 ? CV.rows : Math.min(CV.rows, Math.max(Math.ceil(cells / CV.cols), 2 * haveRows));
-    const next = this.texture2dArray('RG8', CV.cols * R, rows * R, pages);
+    const next = this.texture2dArray('RG8', CV.cols * R, rows * H, pages);
     if (m.viewC) {
       this.copyLayers(m.viewC, next, (l) => l);
       this.free(m.viewC);
@@ -442,10 +539,10 @@ export class Renderer {
       gl.bindTexture(gl.TEXTURE_2D_ARRAY, t.tex);
       gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, x, y, layer, w, h, 1, gl[format], gl[type], data);
     };
-    const R = m.layout.viewRes;
+    const H = m.layout.view.strip;
     for (const u of uploads) {
       if (u.target === 'viewY') put(m.viewY, 0, 0, u.layer, m.viewY.w, m.viewY.h, u.data);
-      else if (u.target === 'viewC') put(m.viewC, 0, u.row * R, u.page, m.viewC.w, u.rows * R, u.data);
+      else if (u.target === 'viewC') put(m.viewC, 0, u.row * H, u.page, m.viewC.w, u.rows * H, u.data);
       else if (u.target === 'surfaceY') {
         const g = m.groups[u.group];
         put(g.surfY, 0, 0, u.layer, g.width, g.height, u.data);
@@ -454,14 +551,22 @@ export class Renderer {
         put(g.surfC, 0, 0, u.page * m.chromaSlots + u.chromaSlot, g.width, g.height, u.data);
       } else if (u.target === 'records') {
         const rec = m.layout.records;
-        gl.bindTexture(gl.TEXTURE_2D, m.surfRec);
-        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, u.slot * rec.surfaceRows, RECORD_ROW, rec.surfaceRows, gl.RGBA, gl.FLOAT, u.surface);
-        gl.bindTexture(gl.TEXTURE_2D, m.viewRec);
-        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, u.slot * rec.viewRows, RECORD_ROW, rec.viewRows, gl.RGBA, gl.FLOAT, u.view);
+        const sub = (t, row, rows, data) => {
+          gl.bindTexture(gl.TEXTURE_2D, t.tex);
+          gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, row, RECORD_ROW, rows, gl[t.format], gl.FLOAT, data);
+        };
+        sub(m.surfRecY, u.slot * rec.surfaceRows, rec.surfaceRows, u.surfaceY);
+        sub(m.viewRecY, u.slot * rec.viewRows, rec.viewRows, u.viewY);
+        if (u.chromaSlot >= 0) {
+          m.chromaRecords[u.chromaSlot] = { surface: u.surfaceC, view: u.viewC };
+          sub(m.surfRecC, u.chromaSlot * rec.surfaceRows, rec.surfaceRows, u.surfaceC);
+          sub(m.viewRecC, u.chromaSlot * rec.viewChromaRows, rec.viewChromaRows, u.viewC);
+        }
+        gl.bindTexture(gl.TEXTURE_2D, m.termChroma.tex);
+        gl.texSubImage2D(gl.TEXTURE_2D, 0, u.slot % RECORD_ROW, Math.floor(u.slot / RECORD_ROW), 1, 1, gl.RED, gl.FLOAT, new Float32Array([u.chromaSlot]));
       }
     }
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    if (info.chromaSlot >= 0 && term <= 128) m.chromaMask[(term - 1) >> 5] |= 1 << ((term - 1) & 31);
     // What this term's maps hold (its luma layers were allocated with the geometry).
     this.termBytes[term - 1] = info.bytes ?? this.bytes - before;
     m.slotsReady = Math.min(term, m.layout.slots);
@@ -493,10 +598,9 @@ export class Renderer {
     gl.uniform3fv(this.u.u_eye, eye);
     const L = m.layout;
     const R = L.viewRes;
-    [['u_elements', 0], ['u_surfY', 1], ['u_surfC', 2], ['u_viewY', 3], ['u_viewC', 4], ['u_surfRec', 5], ['u_viewRec', 6]].forEach(([n, unit]) => gl.uniform1i(this.u[n], unit));
-    gl.uniform1f(this.u.u_viewRes, R);
-    gl.uniform2f(this.u.u_viewTexel, 1 / m.viewY.w, 1 / m.viewY.h);
-    gl.uniform2f(this.u.u_chromaTexel, m.viewC ? 1 / m.viewC.w : 0, m.viewC ? 1 / m.viewC.h : 0);
+    [['u_elements', 0], ['u_surfY', 1], ['u_surfC', 2], ['u_viewY', 3], ['u_viewC', 4], ['u_surfRecY', 5], ['u_viewRecY', 6], ['u_viewCells', 7], ['u_surfRecC', 8], ['u_viewRecC', 9], ['u_termChroma', 10]].forEach(([n, unit]) => gl.uniform1i(this.u[n], unit));
+    gl.uniform1i(this.u.u_viewRes, R);
+    gl.uniform1i(this.u.u_strip, L.view.strip);
     gl.uniform1i(this.u.u_slots, L.slots);
     gl.uniform1i(this.u.u_chromaSlots, Math.max(m.chromaSlots, 1));
     gl.uniform1i(this.u.u_chromaCols, L.chromaView.cols);
@@ -506,22 +610,25 @@ export class Renderer {
     gl.uniform1i(this.u.u_terms, K);
     gl.uniform1i(this.u.u_coarse, m.hasCoarse ? 1 : 0);
     gl.uniform1i(this.u.u_colour, L.colour);
-    gl.uniform4uiv(this.u.u_chromaMask, m.chromaMask);
+    gl.uniform1i(this.u.u_viewChromaRows, L.records.viewChromaRows);
     const bind = (unit, target, tex) => {
       gl.activeTexture(gl.TEXTURE0 + unit);
       gl.bindTexture(target, tex);
     };
-    bind(0, gl.TEXTURE_2D, m.elements);
+    bind(0, gl.TEXTURE_2D, m.elements.tex);
     bind(3, gl.TEXTURE_2D_ARRAY, m.viewY.tex);
     bind(4, gl.TEXTURE_2D_ARRAY, (m.viewC || this.empty).tex);
-    bind(5, gl.TEXTURE_2D, m.surfRec);
-    bind(6, gl.TEXTURE_2D, m.viewRec);
+    bind(5, gl.TEXTURE_2D, m.surfRecY.tex);
+    bind(6, gl.TEXTURE_2D, m.viewRecY.tex);
+    bind(7, gl.TEXTURE_2D, m.viewCells.tex);
+    bind(8, gl.TEXTURE_2D, (m.surfRecC || this.emptyFloat).tex);
+    bind(9, gl.TEXTURE_2D, (m.viewRecC || this.emptyFloat).tex);
+    bind(10, gl.TEXTURE_2D, m.termChroma.tex);
     for (const g of m.groups) {
       if (!g.count) continue;
       bind(1, gl.TEXTURE_2D_ARRAY, (g.surfY || this.empty).tex);
       bind(2, gl.TEXTURE_2D_ARRAY, (g.surfC || this.empty).tex);
-      gl.uniform1f(this.u.u_s, g.s);
-      gl.uniform2f(this.u.u_texel, 1 / g.width, 1 / g.height);
+      gl.uniform1i(this.u.u_s, g.s);
       gl.bindVertexArray(g.vao);
       gl.drawArrays(gl.TRIANGLES, 0, g.count);
     }

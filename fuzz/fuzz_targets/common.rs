@@ -73,9 +73,10 @@ pub fn exercise(b: &[u8]) {
 /// element that has it (list position k − 1 of the model), zero for the
 /// others.
 fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
-    use lfm::render::atlas::{GpuLayout, pack_slot};
+    use lfm::render::atlas::{GpuLayout, ViewCells, pack_slot};
     let g = &model.geometry;
-    let Ok(layout) = GpuLayout::new(g, kmax as u32, &Default::default()) else {
+    let cells = ViewCells::of(g, &model.maps);
+    let Ok(layout) = GpuLayout::new(g, kmax as u32, cells, &Default::default()) else {
         return;
     };
     // Inputs of a few KiB can declare atlases of hundreds of MB.
@@ -97,11 +98,12 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
             for r in &p.scales {
                 let [xy, page, ..] = r.chroma_cell;
                 let n = layout.view_res;
-                assert!(page < pages && (xy >> 16) + n <= h && (xy & 0xffff) + n <= vw);
+                let strip = layout.view_strip;
+                assert!(page < pages && (xy >> 16) + strip <= h && (xy & 0xffff) + n <= vw);
             }
         }
-        // Each element's first view cell, luma, is its term slot + 1's,
-        // within half a step of its map's 8-bit grid.
+        // Each element's first stored view cell, luma, is its term slot +
+        // 1's, within half a step of its map's 8-bit grid.
         for (e, m) in model.maps.iter().enumerate() {
             let (page, x, y) = layout.view_cell(e as u32);
             let c = p
@@ -115,7 +117,8 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
             let [_, _, scale, bias] = p.scales[e].channel[0];
             let got = bias + scale * p.bytes[at] as f32 / 255.0;
             let term = m.channels[0].get(slot);
-            let want = term.and_then(|t| t.view.first()).copied().unwrap_or(0.0);
+            let first = layout.stored_cells()[0] as usize;
+            let want = term.and_then(|t| t.view.get(first)).copied().unwrap_or(0.0);
             // A map whose decoded values overflow (a finite bias plus a
             // finite scale can exceed f32's range) has no 8-bit grid.
             let finite = term.is_none_or(|t| t.view.iter().all(|v| v.is_finite()));

@@ -7,21 +7,28 @@
 //! packs. Keep the structs in sync with `shaders/light_field.wgsl` and
 //! `shaders/resolve.wgsl`.
 //!
-//! Maps stay at the archive's 8 bits: every map is quantised on its own
-//! range, and its scale and bias ([`MapScale`], per element and term slot)
-//! are applied in the shader. Surface maps: per size group two 2D texture
-//! arrays, R8 for luma (channel 0) and RG8 for chroma (channels 1 and 2),
-//! the latter only with layers for the term slots that have chroma (by the
-//! paper's rule half of them). Each triangle has three `s × s` squares (one
-//! per slot, its texels in the lower-left half, texel (i, j) at column i,
-//! row j), numbered `3·rank + slot` and laid row by row into pages of at
-//! most 4096 texels a side. Luma layer `page · layers + slot` holds that
-//! page's term slot `slot`, term `slot + 1`; chroma layer `slot · pages +
-//! page`. View maps: an R8 texture array for all elements, element `e` in
-//! cell `e` of `view_res × view_res` cells laid the same way, and an RG8
-//! one holding each term's distinct chroma view maps (the encoder's
-//! codebook shares them) in cells laid alike, each element's cell in its
-//! [`MapScale`].
+//! Maps stay at the archive's 8 bits and hold only the texels and cells a
+//! map has: every map is quantised on its own range, its scale and bias
+//! ([`MapScale`], per element and term slot) are applied in the shader, and
+//! the shader does the spec's bilinear taps itself (four loads per tap), so
+//! no texel is stored twice for the hardware's filter. Surface maps: per
+//! size group two 2D texture arrays, R8 for luma (channel 0) and RG8 for
+//! chroma (channels 1 and 2), the latter only with layers for the term
+//! slots that have chroma (by the paper's rule half of them). Each triangle
+//! has three triangular patches of `s` texels a side (one per slot),
+//! numbered `3·rank + slot`; two consecutive patches share an `s × (s + 1)`
+//! rectangle, the first with texel (i, j) at column i, row j, the second
+//! turned half a turn, at column s − 1 − i, row s − j. The rectangles are
+//! laid row by row into pages of at most 4096 texels a side. Luma layer
+//! `page · layers + slot` holds that page's term slot `slot`, term `slot +
+//! 1`; chroma layer `slot · pages + page`. View maps: an R8 texture array
+//! for all elements, element `e` in strip `e`, and an RG8 one holding each
+//! term's distinct chroma view maps (the encoder's codebook shares them) in
+//! strips laid alike, each element's strip in its [`ChromaScale`]. A strip is
+//! `view_res` texels wide and holds the map's stored cells (those inside
+//! the disc for archives of version 2 and later, every cell before) in the
+//! spec's order, cell k at column k mod view_res, row k div view_res; the
+//! shader finds a cell through [`GpuLayout::view_rows_table`].
 
 use crate::model::{ElementMaps, Geometry, texel_index};
 use bytemuck::{Pod, Zeroable};
@@ -63,6 +70,43 @@ pub const PAGE_MAX: u32 = 4096;
 /// "No element" in [`TriangleGpu::e`].
 pub const NONE: u32 = u32::MAX;
 
+/// Which cells of each view map the layout stores: the disc cells that
+/// archives of version 2 store (the cells outside repeat the nearest disc
+/// cell of their row, so a reader loses nothing), or every cell, for
+/// version 1 archives, whose corners hold values of their own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewCells {
+    /// The cells inside the view disc.
+    Disc,
+    /// All `view_res²` cells.
+    Full,
+}
+
+impl ViewCells {
+    /// What a decoded model's maps need: the disc cells when every view map
+    /// outside the disc repeats its row's nearest disc cell, else every cell.
+    pub fn of(g: &Geometry, maps: &[ElementMaps]) -> ViewCells {
+        let n = g.view_res.max(1);
+        let sources = crate::model::disc_sources(n);
+        let cells = crate::model::disc_cells(n);
+        let expands = |view: &[f32]| {
+            view.len() != (n * n) as usize
+                || sources.iter().enumerate().all(|(k, &src)| {
+                    view[k].to_bits() == view[cells[src as usize] as usize].to_bits()
+                })
+        };
+        let disc = maps
+            .iter()
+            .flat_map(|m| m.channels.iter().flatten())
+            .all(|t| expands(&t.view));
+        if disc {
+            ViewCells::Disc
+        } else {
+            ViewCells::Full
+        }
+    }
+}
+
 /// One size group's place on the GPU.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GroupPlan {
@@ -72,9 +116,9 @@ pub struct GroupPlan {
     pub start: u32,
     /// Triangles in the group.
     pub count: u32,
-    /// Squares per page row.
+    /// Rectangles (two patches each) per page row.
     pub cols: u32,
-    /// Square rows per page.
+    /// Rectangle rows per page.
     pub rows: u32,
     /// Pages.
     pub pages: u32,
@@ -88,22 +132,39 @@ impl GroupPlan {
 
     /// Page height in texels.
     pub fn height(&self) -> u32 {
-        self.rows * self.s
+        self.rows * (self.s + 1)
     }
 
-    /// (page, x, y) of square `q`.
-    pub fn square(&self, q: u32) -> (u32, u32, u32) {
+    /// Where patch `q` lies: (page, x, y, turned), (x, y) its rectangle's
+    /// top-left texel, `turned` for the second patch of the rectangle.
+    pub fn patch(&self, q: u32) -> (u32, u32, u32, bool) {
         let per_page = self.cols * self.rows;
-        let (page, r) = (q / per_page, q % per_page);
-        (page, (r % self.cols) * self.s, (r / self.cols) * self.s)
+        let r = q / 2;
+        let (page, r) = (r / per_page, r % per_page);
+        (
+            page,
+            (r % self.cols) * self.s,
+            (r / self.cols) * (self.s + 1),
+            q % 2 == 1,
+        )
+    }
+
+    /// The texel of page coordinates that holds texel (i, j) of a patch at
+    /// (x, y), turned or not.
+    pub fn texel(&self, (x, y, turned): (u32, u32, bool), i: u32, j: u32) -> (u32, u32) {
+        if turned {
+            (x + self.s - 1 - i, y + self.s - j)
+        } else {
+            (x + i, y + j)
+        }
     }
 }
 
-/// Cells of `cell`-texel squares laid row by row into pages.
-fn grid(items: u32, cell: u32, page_max: u32) -> (u32, u32, u32) {
-    let side = (page_max / cell).max(1);
-    let cols = side.min(items.max(1));
-    let rows = side.min(items.div_ceil(cols).max(1));
+/// Cells of `w × h` texels laid row by row into pages of at most `page_max`
+/// a side: (columns, rows, pages).
+fn grid(items: u32, w: u32, h: u32, page_max: u32) -> (u32, u32, u32) {
+    let cols = (page_max / w).max(1).min(items.max(1));
+    let rows = (page_max / h).max(1).min(items.div_ceil(cols).max(1));
     let pages = items.div_ceil(cols * rows).max(1);
     (cols, rows, pages)
 }
@@ -117,15 +178,19 @@ pub struct GpuLayout {
     pub order: Vec<u32>,
     /// Term slots per page (layers = pages × this).
     pub layers: u32,
-    /// View maps are `view_res²`.
+    /// View maps are `view_res²`; a strip is this wide.
     pub view_res: u32,
-    /// View cells per page row.
+    /// Which cells of a view map are stored.
+    pub view_cells: ViewCells,
+    /// Rows of a strip: the stored cells over `view_res`, rounded up.
+    pub view_strip: u32,
+    /// View strips per page row.
     pub view_cols: u32,
-    /// View cell rows per page.
+    /// View strip rows per page.
     pub view_rows: u32,
     /// View pages.
     pub view_pages: u32,
-    /// Elements (one view cell and one [`MapScale`] per term slot each).
+    /// Elements (one view strip and one [`MapScale`] per term slot each).
     pub element_count: u32,
 }
 
@@ -136,9 +201,14 @@ pub fn array_layers(pages: u32, layers: u32) -> u32 {
 }
 
 impl GpuLayout {
-    /// The layout of `g` with room for `layers` terms, or why the device
-    /// cannot hold it.
-    pub fn new(g: &Geometry, layers: u32, limits: &TextureLimits) -> Result<GpuLayout, TooLarge> {
+    /// The layout of `g` with room for `layers` terms and view maps of
+    /// `cells`, or why the device cannot hold it.
+    pub fn new(
+        g: &Geometry,
+        layers: u32,
+        cells: ViewCells,
+        limits: &TextureLimits,
+    ) -> Result<GpuLayout, TooLarge> {
         let page_max = PAGE_MAX.min(limits.max_side);
         let max_layers = limits.max_layers;
         let layers = layers.max(1);
@@ -150,12 +220,13 @@ impl GpuLayout {
         let mut order = Vec::with_capacity(g.triangles.len());
         for (c, tris) in by_class.into_iter().enumerate() {
             let s = g.size_classes[c].max(1);
-            if s > page_max {
+            if s + 1 > page_max {
                 return Err(TooLarge(format!(
                     "size class {s} exceeds this GPU's {page_max}-texel textures"
                 )));
             }
-            let (cols, rows, pages) = grid(3 * tris.len() as u32, s, page_max);
+            let patches = 3 * tris.len() as u32;
+            let (cols, rows, pages) = grid(patches.div_ceil(2), s, s + 1, page_max);
             if pages * layers > max_layers {
                 return Err(TooLarge(format!(
                     "size group {c} needs {pages} pages × {layers} terms = {} texture layers; this GPU allows {max_layers}",
@@ -173,12 +244,18 @@ impl GpuLayout {
             order.extend(tris);
         }
         let n = g.view_res.max(1);
-        if n > page_max {
+        let stored = match cells {
+            ViewCells::Disc => crate::model::disc_cells(n).len() as u32,
+            ViewCells::Full => n * n,
+        };
+        let view_strip = stored.div_ceil(n);
+        if n > page_max || view_strip > page_max {
             return Err(TooLarge(format!(
                 "view maps of {n}² exceed this GPU's {page_max}-texel textures"
             )));
         }
-        let (view_cols, view_rows, view_pages) = grid(g.elements.len() as u32, n, page_max);
+        let (view_cols, view_rows, view_pages) =
+            grid(g.elements.len() as u32, n, view_strip, page_max);
         if view_pages * layers > max_layers {
             return Err(TooLarge(format!(
                 "view maps need {view_pages} pages × {layers} terms = {} texture layers; this GPU allows {max_layers}",
@@ -190,6 +267,8 @@ impl GpuLayout {
             order,
             layers,
             view_res: n,
+            view_cells: cells,
+            view_strip,
             view_cols,
             view_rows,
             view_pages,
@@ -197,14 +276,41 @@ impl GpuLayout {
         })
     }
 
-    /// (page, x, y) of element `e`'s view cell.
+    /// The stored cells of a view map, in the order a strip holds them
+    /// (row-major cell indices v · view_res + u).
+    pub fn stored_cells(&self) -> Vec<u32> {
+        let n = self.view_res;
+        match self.view_cells {
+            ViewCells::Disc => crate::model::disc_cells(n),
+            ViewCells::Full => (0..n * n).collect(),
+        }
+    }
+
+    /// Per row v of a view map: the first stored cell's column lo(v) (the
+    /// last is view_res − 1 − lo(v), the disc being symmetric) and that
+    /// cell's column and row in a strip, then zero. Cell (u, v) lies at
+    /// strip position start(v) + clamp(u, lo, view_res − 1 − lo) − lo: the
+    /// spec's expansion of a disc, found without a division.
+    pub fn view_rows_table(&self) -> Vec<[u32; 4]> {
+        let n = self.view_res;
+        let cells = self.stored_cells();
+        (0..n)
+            .map(|v| {
+                let start = cells.partition_point(|&c| c < v * n) as u32;
+                [cells[start as usize] - v * n, start % n, start / n, 0]
+            })
+            .collect()
+    }
+
+    /// (page, x, y) of strip `e`'s top-left texel (element `e`'s luma view
+    /// map, or distinct chroma view map `e`).
     pub fn view_cell(&self, e: u32) -> (u32, u32, u32) {
         let per_page = self.view_cols * self.view_rows;
         let (page, r) = (e / per_page, e % per_page);
         (
             page,
             (r % self.view_cols) * self.view_res,
-            (r / self.view_cols) * self.view_res,
+            (r / self.view_cols) * self.view_strip,
         )
     }
 
@@ -212,7 +318,7 @@ impl GpuLayout {
     pub fn view_size(&self) -> (u32, u32) {
         (
             self.view_cols * self.view_res,
-            self.view_rows * self.view_res,
+            self.view_rows * self.view_strip,
         )
     }
 
@@ -238,14 +344,14 @@ impl GpuLayout {
     }
 
     /// Height in texels of a chroma view texture that holds `cells`
-    /// distinct chroma view maps (laid as the luma view cells are, so a
-    /// cell's place does not depend on how many there are): the rows they
+    /// distinct chroma view maps (laid as the luma view strips are, so a
+    /// strip's place does not depend on how many there are): the rows they
     /// fill, at least one, at most a page.
     pub fn chroma_view_height(&self, cells: u32) -> u32 {
         cells
             .div_ceil(self.view_cols.max(1))
             .clamp(1, self.view_rows.max(1))
-            * self.view_res
+            * self.view_strip
     }
 
     /// Bytes of the textures this layout takes with `chroma` term slots
@@ -289,8 +395,8 @@ impl GpuLayout {
                     if te[k] != NONE && !(0..k).any(|j| te[j] == te[k]) {
                         e[k] = te[k];
                     }
-                    let (p, x, y) = grp.square(3 * rank + k as u32);
-                    origin[k] = x | (y << 16);
+                    let (p, x, y, turned) = grp.patch(3 * rank + k as u32);
+                    origin[k] = x | (turned as u32) << TURNED_BIT | (y << 16);
                     page[k] = p;
                 }
                 out.push(TriangleGpu {
@@ -306,6 +412,10 @@ impl GpuLayout {
     }
 }
 
+/// The bit of [`TriangleGpu::origin`] that marks a turned patch (x and y
+/// are below [`PAGE_MAX`] = 2¹², so bits 12–15 are free).
+pub const TURNED_BIT: u32 = 15;
+
 /// The per-frame uniform (`Frame` in the shaders).
 #[repr(C, align(16))]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -318,10 +428,8 @@ pub struct FrameUniform {
     pub background: [f32; 4],
     /// Term slots per page.
     pub layers: u32,
-    /// View map side.
+    /// View map side, and the width of a view strip.
     pub view_res: u32,
-    /// 1 / the view atlas's width and height.
-    pub view_texel: [f32; 2],
     /// 0: YCrCb, 1: RGB.
     pub colour: u32,
     /// 0: float target (alpha = coverage), 1: display.
@@ -334,14 +442,10 @@ pub struct FrameUniform {
     pub chroma_terms: u32,
     /// View pages (chroma view layer = slot · view_pages + page).
     pub view_pages: u32,
-    /// Elements (the [`MapScale`] of element e, slot t is at t · elements + e).
+    /// Elements (the records of element e, slot t are at t · elements + e).
     pub elements: u32,
     /// Padding.
-    pub _pad: u32,
-    /// 1 / the chroma view texture's width and height.
-    pub chroma_view_texel: [f32; 2],
-    /// Padding.
-    pub _pad2: [u32; 2],
+    pub _pad: [u32; 3],
 }
 
 /// One size group's uniform (`Group` in the shader).
@@ -352,8 +456,8 @@ pub struct GroupUniform {
     pub s: u32,
     /// Pages (chroma layer = slot · pages + page).
     pub pages: u32,
-    /// 1 / the atlas's width and height.
-    pub texel: [f32; 2],
+    /// Padding.
+    pub _pad: [u32; 2],
 }
 
 /// One triangle (`Triangle` in the shader). Where its squares and its
@@ -366,16 +470,17 @@ pub struct TriangleGpu {
     pub v: [u32; 3],
     /// Element per slot, or [`NONE`].
     pub e: [u32; 3],
-    /// Per slot, its square's top-left texel: x | y << 16.
+    /// Per slot, its patch's rectangle's top-left texel and whether it is
+    /// the rectangle's turned patch: x | turned << [`TURNED_BIT`] | y << 16.
     pub origin: [u32; 3],
-    /// Per slot, its square's page.
+    /// Per slot, its patch's page.
     pub page: [u32; 3],
     /// Padding.
     pub _pad: [u32; 4],
 }
 
 /// One element (`Element` in the shader): its frame's x and y axes and
-/// where its view maps sit.
+/// where its luma view strips sit.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct ElementGpu {
@@ -383,11 +488,11 @@ pub struct ElementGpu {
     pub x: [f32; 4],
     /// Frame y (w unused).
     pub y: [f32; 4],
-    /// View cell: top-left x, y, page, unused.
+    /// View strip: top-left x, y, page, unused.
     pub cell: [u32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 160);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 144);
 const _: () = assert!(std::mem::size_of::<GroupUniform>() == 16);
 const _: () = assert!(std::mem::size_of::<TriangleGpu>() == 64);
 const _: () = assert!(std::mem::size_of::<ElementGpu>() == 48);
@@ -429,23 +534,57 @@ pub struct PageCopy {
     pub height: u32,
 }
 
-/// Per element and term slot, each map's dequantisation (`MapScale` in the
-/// shader): per channel (Y, Cr, Cb, or R, G, B) the surface map's scale and
-/// bias, then the view map's, a stored byte q reading as `bias + scale · q /
-/// 255`. A channel without that term has zeros, so it adds nothing.
-/// Channel-major, so that the shader reads one vec4 for a term without
-/// chroma.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+/// Per element and term slot, each map's dequantisation: per channel (Y,
+/// Cr, Cb, or R, G, B) the surface map's scale and bias, then the view
+/// map's, a stored byte q reading as `bias + scale · q / 255`. A channel
+/// without that term has zeros, so it adds nothing. The GPU holds channel 0
+/// of every slot ([`MapScale::luma`], a vec4 in the shader's `scales`) and
+/// the rest only for the slots with chroma ([`ChromaScale`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MapScale {
     /// Per channel: surface scale, surface bias, view scale, view bias.
     pub channel: [[f32; 4]; 3],
     /// The element's chroma view map among the slot's distinct ones: its
-    /// cell's top-left texel (x | y << 16), its page, unused, unused.
+    /// strip's top-left texel (x | y << 16), its page, unused, unused.
     pub chroma_cell: [u32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<MapScale>() == 64);
+impl MapScale {
+    /// Channel 0's record, as the shader's `scales` holds it.
+    pub fn luma(&self) -> [f32; 4] {
+        self.channel[0]
+    }
+
+    /// Channels 1 and 2 and the chroma view strip, as the shader's
+    /// `chroma_scales` holds them.
+    pub fn chroma(&self) -> ChromaScale {
+        ChromaScale {
+            cr: self.channel[1],
+            cb: self.channel[2],
+            cell: self.chroma_cell,
+        }
+    }
+}
+
+/// One element's chroma record in a slot with chroma (`ChromaScale` in the
+/// shader).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct ChromaScale {
+    /// Cr (or G): surface scale, surface bias, view scale, view bias.
+    pub cr: [f32; 4],
+    /// Cb (or B), the same.
+    pub cb: [f32; 4],
+    /// The chroma view strip: top-left texel (x | y << 16), page, unused, unused.
+    pub cell: [u32; 4],
+}
+
+/// Bytes of one element's luma record in one term slot.
+pub const LUMA_SCALE_BYTES: u64 = 16;
+/// Bytes of one element's chroma record in one term slot with chroma.
+pub const CHROMA_SCALE_BYTES: u64 = std::mem::size_of::<ChromaScale>() as u64;
+
+const _: () = assert!(CHROMA_SCALE_BYTES == 48);
 
 fn pitch(width: u32, texel: u32) -> u32 {
     (width * texel).next_multiple_of(ROW_ALIGN)
@@ -513,15 +652,25 @@ pub fn plan(layout: &GpuLayout, slot: u32, chroma: Option<u32>) -> (Vec<PageCopy
     (copies, offset)
 }
 
-/// Texel (i, j) of an `s`-texel triangle stepped back onto its half of the
-/// square (i + j ≤ s − 1), the larger index first: the spec's rule, as
-/// `model::texel_taps` applies it.
+/// The spec's surface tap (i, j) stepped back onto an `s`-texel triangle
+/// (while i + j > s − 1, the larger index steps back, i on a tie), in the
+/// closed form the shaders use: the e = i + j − (s − 1) steps all go to i
+/// while it stays the larger, all to j while j stays larger, and otherwise
+/// they end balanced at i = ⌊(s − 1) / 2⌋.
 pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
-    let (mut i, mut j) = (i.min(s - 1), j.min(s - 1));
-    while i + j > s - 1 {
-        if i >= j { i -= 1 } else { j -= 1 }
+    let top = s - 1;
+    let (i, j) = (i.min(top), j.min(top));
+    if i + j <= top {
+        return (i, j);
     }
-    (i, j)
+    let e = i + j - top;
+    if i + 1 >= j + e {
+        (i - e, j)
+    } else if j >= i + e {
+        (i, j - e)
+    } else {
+        (top / 2, top - top / 2)
+    }
 }
 
 /// 8-bit affine quantisation of one map onto its own range: (scale, bias)
@@ -604,12 +753,14 @@ pub fn pack_slot(
     // Each view map at 8 bits; chroma ones kept once per distinct content
     // (bytes and scales): the encoder's codebook shares them, so a slot has
     // a few dozen where it has thousands of elements.
+    let stored = layout.stored_cells();
     let view_bytes = |e: usize, c: usize| -> Option<Vec<u8>> {
         let t = maps.get(e)?.channels[c].get(slot)?;
         let sb = (scales[e].channel[c][2], scales[e].channel[c][3]);
         Some(
-            (0..(n * n) as usize)
-                .map(|k| quantise(t.view.get(k).copied().unwrap_or(0.0), sb))
+            stored
+                .iter()
+                .map(|&k| quantise(t.view.get(k as usize).copied().unwrap_or(0.0), sb))
                 .collect(),
         )
     };
@@ -650,10 +801,9 @@ pub fn pack_slot(
     let put_cell = |out: &mut [u8], page0: usize, cell: u32, c: usize, q: &[u8]| {
         let (page, ox, oy) = layout.view_cell(cell);
         let copy = &copies[page0 + page as usize];
-        for j in 0..n {
-            for i in 0..n {
-                put(out, copy, ox + i, oy + j, c, q[(j * n + i) as usize]);
-            }
+        for (k, &q) in q.iter().enumerate() {
+            let k = k as u32;
+            put(out, copy, ox + k % n, oy + k / n, c, q);
         }
     };
     let luma_view = first_page(Plane {
@@ -710,17 +860,14 @@ pub fn pack_slot(
                         scales[e as usize].channel[c][0],
                         scales[e as usize].channel[c][1],
                     );
-                    let (page, ox, oy) = grp.square(3 * rank + k as u32);
+                    let (page, ox, oy, turned) = grp.patch(3 * rank + k as u32);
                     let copy = &copies[page0 + page as usize];
-                    // The whole square: a texel past the hypotenuse holds the
-                    // one the spec's step-back reads there, so bilinear
-                    // sampling reproduces the spec's taps.
                     for j in 0..s {
-                        for i in 0..s {
-                            let (si, sj) = step_back(s, i, j);
-                            let at = off as usize + texel_index(s, si, sj) as usize;
+                        for i in 0..s - j {
+                            let at = off as usize + texel_index(s, i, j) as usize;
                             let v = term.surface.get(at).copied().unwrap_or(0.0);
-                            put(&mut out, copy, ox + i, oy + j, c, quantise(v, sb));
+                            let (x, y) = grp.texel((ox, oy, turned), i, j);
+                            put(&mut out, copy, x, y, c, quantise(v, sb));
                         }
                     }
                 }
@@ -735,5 +882,64 @@ pub fn pack_slot(
         bytes: out,
         scales,
         chroma: chroma.then_some(distinct.len() as u32),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_closed_form_step_back_is_the_spec_loop() {
+        for s in 1..=24u32 {
+            for i in 0..s + 3 {
+                for j in 0..s + 3 {
+                    let (mut a, mut b) = (i.min(s - 1), j.min(s - 1));
+                    while a + b > s - 1 {
+                        if a >= b { a -= 1 } else { b -= 1 }
+                    }
+                    assert_eq!(step_back(s, i, j), (a, b), "s {s}, tap ({i}, {j})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_view_rows_table_finds_every_cell_of_the_expanded_map() {
+        for n in [1u32, 2, 3, 4, 7, 16, 20] {
+            let sources = crate::model::disc_sources(n);
+            for cells in [ViewCells::Disc, ViewCells::Full] {
+                let stored = match cells {
+                    ViewCells::Disc => crate::model::disc_cells(n),
+                    ViewCells::Full => (0..n * n).collect(),
+                };
+                let table = GpuLayout {
+                    groups: vec![],
+                    order: vec![],
+                    layers: 1,
+                    view_res: n,
+                    view_cells: cells,
+                    view_strip: (stored.len() as u32).div_ceil(n),
+                    view_cols: 1,
+                    view_rows: 1,
+                    view_pages: 1,
+                    element_count: 0,
+                }
+                .view_rows_table();
+                for v in 0..n {
+                    let [lo, col, row, _] = table[v as usize];
+                    for u in 0..n {
+                        // The shader's rule: clamp onto the row, then wrap once.
+                        let x = col + u.clamp(lo, n - 1 - lo) - lo;
+                        let (x, y) = if x >= n { (x - n, row + 1) } else { (x, row) };
+                        let want = match cells {
+                            ViewCells::Disc => sources[(v * n + u) as usize],
+                            ViewCells::Full => v * n + u,
+                        };
+                        assert_eq!(y * n + x, want, "n {n} {cells:?} cell ({u}, {v})");
+                    }
+                }
+            }
+        }
     }
 }

@@ -11,7 +11,7 @@ import { readFileSync } from 'node:fs';
 import { fileURLToPath } from 'node:url';
 import { dirname, join } from 'node:path';
 import { PushDecoder, crc32c, openChunk, parseGeometry, parseManifest, parseTerm, parseHeader, KIND } from '../decoder.js';
-import { TermAssembler, checkLimits, layoutModel, fromHalf, toHalf } from '../model.js';
+import { TermAssembler, checkLimits, layoutModel, fromHalf, toHalf, patchOf, patchTexel, stepBack, stripPlace } from '../model.js';
 import { DecodeSession, decompress } from '../session.js';
 import { Loader } from '../archive.js';
 import { FetchSource, MemorySource, parseContentRange } from '../source.js';
@@ -35,14 +35,15 @@ class Mirror {
   apply(uploads) {
     const CV = this.layout.chromaView;
     const R = this.layout.viewRes;
+    const H = this.layout.view.strip;
     for (const u of uploads) {
       if (u.target === 'surfaceY') this.surfY[u.group].set(u.layer, u.data);
       else if (u.target === 'surfaceC') this.surfC[u.group].set(`${u.page}:${u.chromaSlot}`, u.data);
       else if (u.target === 'viewY') this.viewY.set(u.layer, u.data);
       else if (u.target === 'viewC') {
-        if (!this.viewC.has(u.page)) this.viewC.set(u.page, new Uint8Array(2 * CV.cols * R * CV.rows * R));
-        this.viewC.get(u.page).set(u.data, u.row * 2 * CV.cols * R * R);
-      } else if (u.target === 'records') this.records[u.slot] = { surface: u.surface, view: u.view };
+        if (!this.viewC.has(u.page)) this.viewC.set(u.page, new Uint8Array(2 * CV.cols * R * CV.rows * H));
+        this.viewC.get(u.page).set(u.data, u.row * 2 * CV.cols * R * H);
+      } else if (u.target === 'records') this.records[u.slot] = u;
     }
   }
   /** Everything, as plain arrays, for deepEqual. */
@@ -53,7 +54,7 @@ class Mirror {
       surfC: this.surfC.map(m),
       viewY: m(this.viewY),
       viewC: m(this.viewC),
-      records: this.records.map((r) => r && [Array.from(r.surface), Array.from(r.view)]),
+      records: this.records.map((r) => r && [r.chromaSlot, ...[r.surfaceY, r.viewY, r.surfaceC, r.viewC].map((a) => a && Array.from(a))]),
     };
   }
 }
@@ -103,6 +104,22 @@ test('half floats round trip within half an ulp', () => {
   }
 });
 
+test('the closed-form step-back is the spec loop', () => {
+  for (let s = 1; s <= 24; s++) {
+    for (let i = 0; i <= s + 2; i++) {
+      for (let j = 0; j <= s + 2; j++) {
+        let a = Math.min(i, s - 1);
+        let b = Math.min(j, s - 1);
+        while (a + b > s - 1) {
+          if (a >= b) a--;
+          else b--;
+        }
+        assert.deepEqual(stepBack(s, i, j), [a, b], `s ${s}, tap (${i}, ${j})`);
+      }
+    }
+  }
+});
+
 test('every fixture decodes, whole and split into 7-byte pieces', async () => {
   for (const name of ['tetra-edge-v1.0.lfm', 'tetra-edge-v1.1.lfm', 'tetra-edge-v2.0.lfm', 'tetra-edge-v2.1.lfm', 'tetra-gap-v2.0.lfm', 'tetra-vertex-v2.0.lfm', 'strip-pages-v2.0.lfm']) {
     const bytes = fixture(name);
@@ -115,10 +132,11 @@ test('every fixture decodes, whole and split into 7-byte pieces', async () => {
   }
 });
 
-// The spec's *Worked example*, evaluated from what the textures hold:
-// surface taps read the square (the unused half's fill included), view taps
-// the expanded cells, as the shader's hardware filter does over the bytes;
-// then each map's scale and bias from the records, as the shader applies them.
+// The spec's *Worked example*, evaluated from what the textures hold, with
+// the taps the shader computes: surface taps stepped back onto the lattice
+// and read from the slot's patch, view taps read from the element's strip
+// through the row table; then each map's scale and bias from the records,
+// as the shader applies them.
 function evalPixel(m, t, b, eye) {
   const { geometry: g, layout, gpu } = m;
   const cls = g.triClass[t];
@@ -161,39 +179,40 @@ function evalPixel(m, t, b, eye) {
     const be = v - v0;
     const cells = [[u0, v0, (1 - al) * (1 - be)], [u1, v0, al * (1 - be)], [u0, v1, (1 - al) * be], [u1, v1, al * be]];
     const cell = layout.elementData.subarray(12 * e + 8, 12 * e + 11);
-    const p = g.place[4 * t];
-    const sx = g.place[4 * t + 1] + slot * s;
-    const sy = g.place[4 * t + 2];
+    const rank = g.groups[cls].triangles.indexOf(t);
+    const [p, px, py, turned] = patchOf({ s, cols: L.cols, rows: L.rows }, 3 * rank + slot);
     for (let n = 0; n < layout.slots; n++) {
       const rec = gpu.records[n];
       if (!rec) continue;
-      const sr = rec.surface.subarray(8 * (3 * t + slot), 8 * (3 * t + slot) + 8);
-      const vr = rec.view.subarray(8 * e, 8 * e + 8);
-      const sScale = [sr[0], sr[2], sr[4]];
-      const sBias = [sr[1], sr[3], sr[5]];
-      const vScale = [vr[0], vr[3], vr[5]];
-      const vBias = [vr[1], vr[4], vr[6]];
+      const ri = 3 * t + slot;
+      const sy = rec.surfaceY.subarray(2 * ri, 2 * ri + 2);
+      const sc = rec.surfaceC ? rec.surfaceC.subarray(4 * ri, 4 * ri + 4) : [0, 0, 0, 0];
+      const vy = rec.viewY.subarray(2 * e, 2 * e + 2);
+      const vc = rec.viewC ? rec.viewC.subarray(8 * e, 8 * e + 5) : [-1, 0, 0, 0, 0];
+      const sScale = [sy[0], sc[0], sc[2]];
+      const sBias = [sy[1], sc[1], sc[3]];
+      const vScale = [vy[0], vc[1], vc[3]];
+      const vBias = [vy[1], vc[2], vc[4]];
       const Y = gpu.surfY[cls].get(p * layout.slots + n);
-      const C = sr[6] >= 0 ? gpu.surfC[cls].get(`${p}:${sr[6]}`) : null;
+      const C = rec.chromaSlot >= 0 ? gpu.surfC[cls].get(`${p}:${rec.chromaSlot}`) : null;
       const VY = gpu.viewY.get(cell[2] * layout.slots + n);
-      const q = vr[2];
+      const q = vc[0];
       const perPage = CV.cols * CV.rows;
       const VC = q >= 0 ? gpu.viewC.get(Math.floor(q / perPage)) : null;
       const cx = ((q % perPage) % CV.cols) * R;
-      const cy = Math.floor((q % perPage) / CV.cols) * R;
+      const cy = Math.floor((q % perPage) / CV.cols) * V.strip;
       for (let c = 0; c < 3; c++) {
         let S = 0;
         for (const [i, j, w] of taps) {
-          // The hardware reads the square as laid out: clamp to it, no step-back here.
-          const ii = Math.min(i, s - 1);
-          const jj = Math.min(j, s - 1);
-          const at = (sy + jj) * L.width + sx + ii;
+          const [x, y] = patchTexel(s, px, py, turned, ...stepBack(s, i, j));
+          const at = y * L.width + x;
           const byte = c === 0 ? Y[at] : C ? C[2 * at + c - 1] : 0;
           S += (w * byte) / 255;
         }
         let Vv = 0;
         for (const [cu, cv, w] of cells) {
-          const byte = c === 0 ? VY[(cell[1] + cv) * V.width + cell[0] + cu] : VC ? VC[2 * ((cy + cv) * CV.cols * R + cx + cu) + c - 1] : 0;
+          const [du, dv] = stripPlace(V, R, cu, cv);
+          const byte = c === 0 ? VY[(cell[1] + dv) * V.width + cell[0] + du] : VC ? VC[2 * ((cy + dv) * CV.cols * R + cx + du) + c - 1] : 0;
           Vv += (w * byte) / 255;
         }
         sum[c] += (sScale[c] * S + sBias[c]) * (vScale[c] * Vv + vBias[c]);
@@ -375,17 +394,20 @@ test('a channel that skips a term leaves that term slot at zero', async () => {
   const V = layout.view;
   const CV = layout.chromaView;
   const R = g.viewRes;
-  // Element 2's view map value in `slot`, channel c, texel (u, v): scale · byte / 255 + bias.
-  const value = (m, slot, c, u, v) => {
+  // Element 2's view map value in `slot`, channel c, cell (u, v): scale · byte / 255 + bias.
+  const value = (m, slot, c, u0, v0) => {
     const cell = m.layout.elementData.subarray(12 * 2 + 8, 12 * 2 + 11);
-    const r = m.gpu.records[slot].view.subarray(16, 24);
-    if (c === 0) return r[0] * m.gpu.viewY.get(cell[2] * m.layout.slots + slot)[(cell[1] + v) * V.width + cell[0] + u] / 255 + r[1];
-    if (r[2] < 0) return 0;
-    const q = r[2];
+    const rec = m.gpu.records[slot];
+    const y = rec.viewY.subarray(4, 6);
+    const r = rec.viewC ? rec.viewC.subarray(16, 21) : [-1];
+    const [u, v] = stripPlace(V, R, u0, v0);
+    if (c === 0) return y[0] * m.gpu.viewY.get(cell[2] * m.layout.slots + slot)[(cell[1] + v) * V.width + cell[0] + u] / 255 + y[1];
+    if (r[0] < 0) return 0;
+    const q = r[0];
     const page = m.gpu.viewC.get(Math.floor(q / (CV.cols * CV.rows)));
     const k = q % (CV.cols * CV.rows);
-    const byte = page[2 * ((Math.floor(k / CV.cols) * R + v) * CV.cols * R + (k % CV.cols) * R + u) + c - 1];
-    return c === 1 ? r[3] * byte / 255 + r[4] : r[5] * byte / 255 + r[6];
+    const byte = page[2 * ((Math.floor(k / CV.cols) * V.strip + v) * CV.cols * R + (k % CV.cols) * R + u) + c - 1];
+    return c === 1 ? r[1] * byte / 255 + r[2] : r[3] * byte / 255 + r[4];
   };
   for (let v = 0; v < R; v++) {
     for (let u = 0; u < R; u++) {

@@ -216,7 +216,13 @@ fn geometry_update(
 ) -> Result<(GeometryData, Sphere, u64), String> {
     let declared = asm.header().map_or(0, |h| h.terms as usize);
     let slots = max_terms.map_or(declared, |m| m.min(declared));
-    let data = GeometryData::new(g, coarse, slots as u32, limits).map_err(|e| e.to_string())?;
+    // Version 2 archives store the disc cells only; version 1 every cell.
+    let cells = match asm.header() {
+        Some(h) if h.major < 2 => super::layout::ViewCells::Full,
+        _ => super::layout::ViewCells::Disc,
+    };
+    let data =
+        GeometryData::new(g, coarse, slots as u32, cells, limits).map_err(|e| e.to_string())?;
     let bytes = asm.header().map_or(0, |h| {
         crate::archive::format::prefix_end(h, asm.toc(), Some(0))
     });

@@ -78,7 +78,8 @@ impl Headless {
             .max()
             .unwrap_or(0) as u32;
         let limits = self.ctx.device.limits();
-        let data = GeometryData::new(&model.geometry, &model.coarse, layers, &limits)?;
+        let cells = super::layout::ViewCells::of(&model.geometry, &model.maps);
+        let data = GeometryData::new(&model.geometry, &model.coarse, layers, cells, &limits)?;
         self.set_geometry(&data, crate::render::bounding_sphere(&model.geometry))?;
         for slot in 0..layers as usize {
             let up = pack_term(

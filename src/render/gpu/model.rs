@@ -4,7 +4,7 @@
 //! the archive stores.
 
 use super::GpuError;
-use super::layout::{GpuLayout, GroupUniform, MapScale, array_layers};
+use super::layout::{CHROMA_SCALE_BYTES, GpuLayout, GroupUniform, LUMA_SCALE_BYTES, array_layers};
 use super::pipelines::Layouts;
 use super::upload::{GeometryData, TermUpload};
 use wgpu::util::DeviceExt;
@@ -23,9 +23,12 @@ struct GroupGpu {
 pub struct GpuModel {
     layout: GpuLayout,
     colour: u32,
-    buffers: [wgpu::Buffer; 3],
+    /// Positions, triangles, elements and the view rows table.
+    buffers: [wgpu::Buffer; 4],
+    /// Per slot and element, the luma record.
     scales: wgpu::Buffer,
-    sampler: wgpu::Sampler,
+    /// Per slot below `chroma_cap` and element, the chroma record.
+    chroma_scales: wgpu::Buffer,
     model_bind: wgpu::BindGroup,
     view_luma: wgpu::Texture,
     view_chroma: wgpu::Texture,
@@ -42,9 +45,6 @@ pub struct GpuModel {
     /// Bytes of the geometry's buffers.
     buffer_bytes: u64,
 }
-
-/// Bytes of one element's scales in one term slot.
-const SCALE_BYTES: u64 = std::mem::size_of::<MapScale>() as u64;
 
 const LUMA: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
 const CHROMA: wgpu::TextureFormat = wgpu::TextureFormat::Rg8Unorm;
@@ -131,14 +131,16 @@ impl GpuModel {
             storage("lfm positions", bytemuck::cast_slice(&data.positions), 16),
             storage("lfm triangles", bytemuck::cast_slice(&data.triangles), 32),
             storage("lfm elements", bytemuck::cast_slice(&data.elements), 32),
+            storage(
+                "lfm view rows",
+                bytemuck::cast_slice(&l.view_rows_table()),
+                8,
+            ),
         ];
-        let scale_bytes = (l.layers as u64 * l.element_count as u64 * SCALE_BYTES).max(SCALE_BYTES);
-        let scales = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("lfm map scales"),
-            size: scale_bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let scale_bytes =
+            (l.layers as u64 * l.element_count as u64 * LUMA_SCALE_BYTES).max(LUMA_SCALE_BYTES);
+        let scales = scale_buffer(device, "lfm map scales (luma)", scale_bytes);
+        let chroma_scales = scale_buffer(device, "lfm map scales (chroma)", CHROMA_SCALE_BYTES);
         let view = l.view_size();
         let view_luma = map_texture(
             device,
@@ -155,12 +157,6 @@ impl GpuModel {
             (view.0, chroma_view_height),
             2,
         );
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("lfm maps"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        });
         let groups = l
             .groups
             .iter()
@@ -179,7 +175,7 @@ impl GpuModel {
                     contents: bytemuck::bytes_of(&GroupUniform {
                         s: g.s,
                         pages: g.pages,
-                        texel: [1.0 / size.0 as f32, 1.0 / size.1 as f32],
+                        _pad: [0; 2],
                     }),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
@@ -196,8 +192,7 @@ impl GpuModel {
             device,
             layouts,
             &buffers,
-            &scales,
-            &sampler,
+            [&scales, &chroma_scales],
             &view_luma,
             &view_chroma,
         );
@@ -207,7 +202,7 @@ impl GpuModel {
             colour: data.colour,
             buffers,
             scales,
-            sampler,
+            chroma_scales,
             model_bind,
             view_luma,
             view_chroma,
@@ -235,6 +230,18 @@ impl GpuModel {
         view_height: u32,
     ) {
         let old = self.chroma_cap;
+        if cap > old {
+            let row = self.layout.element_count as u64 * CHROMA_SCALE_BYTES;
+            let new = scale_buffer(
+                device,
+                "lfm map scales (chroma)",
+                (cap as u64 * row).max(CHROMA_SCALE_BYTES),
+            );
+            if old > 0 && row > 0 {
+                encoder.copy_buffer_to_buffer(&self.chroma_scales, 0, &new, 0, old as u64 * row);
+            }
+            self.chroma_scales = new;
+        }
         let mut grow =
             |t: &wgpu::Texture, label: &str, old_size: (u32, u32), size: (u32, u32), pages: u32| {
                 let new = map_texture(device, label, CHROMA, size, array_layers(pages, cap));
@@ -278,8 +285,7 @@ impl GpuModel {
             device,
             layouts,
             &self.buffers,
-            &self.scales,
-            &self.sampler,
+            [&self.scales, &self.chroma_scales],
             &self.view_luma,
             &self.view_chroma,
         );
@@ -319,16 +325,26 @@ impl GpuModel {
                 self.grow_chroma(device, layouts, encoder, cap, height);
             }
         }
-        let scale_bytes = self.layout.element_count as u64 * SCALE_BYTES;
-        if scale_bytes > 0 {
+        let e = self.layout.element_count as u64;
+        let luma = e * LUMA_SCALE_BYTES;
+        let chroma = if up.chroma.is_some() {
+            e * CHROMA_SCALE_BYTES
+        } else {
+            0
+        };
+        if luma > 0 {
+            encoder.copy_buffer_to_buffer(&up.buffer, 0, &self.scales, up.slot as u64 * luma, luma);
+        }
+        if chroma > 0 {
             encoder.copy_buffer_to_buffer(
                 &up.buffer,
-                0,
-                &self.scales,
-                up.slot as u64 * scale_bytes,
-                scale_bytes,
+                luma,
+                &self.chroma_scales,
+                up.slot as u64 * chroma,
+                chroma,
             );
         }
+        let scale_bytes = luma + chroma;
         for c in &up.copies {
             let texture = match (c.plane.group, c.plane.chroma) {
                 (None, false) => &self.view_luma,
@@ -385,15 +401,19 @@ impl GpuModel {
 
     /// Bytes of GPU memory each uploaded term slot's maps take: a byte a
     /// texel for luma, two a texel of the chroma surface and view textures
-    /// where the slot has chroma, and its scales.
+    /// where the slot has chroma, and its records (luma, and chroma where
+    /// it has chroma).
     pub fn term_bytes(&self) -> Vec<u64> {
         let l = &self.layout;
-        let scales = l.element_count as u64 * SCALE_BYTES;
+        let e = l.element_count as u64;
         let chroma = 2
             * (l.surface_texels()
-                + l.view_size().0 as u64 * self.chroma_view_height as u64 * l.view_pages as u64);
+                + l.view_size().0 as u64 * self.chroma_view_height as u64 * l.view_pages as u64)
+            + e * CHROMA_SCALE_BYTES;
         (0..self.terms_ready())
-            .map(|k| l.slot_texels() + if self.chroma[k] { chroma } else { 0 } + scales)
+            .map(|k| {
+                l.slot_texels() + e * LUMA_SCALE_BYTES + if self.chroma[k] { chroma } else { 0 }
+            })
             .collect()
     }
 
@@ -402,12 +422,7 @@ impl GpuModel {
         self.layout
             .texture_bytes(self.chroma_cap, self.chroma_view_height)
             + self.buffer_bytes
-    }
-
-    /// 1 / the chroma view texture's width and height.
-    pub fn chroma_view_texel(&self) -> [f32; 2] {
-        let vw = self.layout.view_size().0.max(1);
-        [1.0 / vw as f32, 1.0 / self.chroma_view_height.max(1) as f32]
+            + self.chroma_scales.size()
     }
 
     /// Term slots the chroma textures hold.
@@ -463,9 +478,8 @@ fn group_bind(
 fn model_bind(
     device: &wgpu::Device,
     layouts: &Layouts,
-    [positions, triangles, elements]: &[wgpu::Buffer; 3],
-    scales: &wgpu::Buffer,
-    sampler: &wgpu::Sampler,
+    [positions, triangles, elements, view_rows]: &[wgpu::Buffer; 4],
+    [scales, chroma_scales]: [&wgpu::Buffer; 2],
     view_luma: &wgpu::Texture,
     view_chroma: &wgpu::Texture,
 ) -> wgpu::BindGroup {
@@ -491,7 +505,7 @@ fn model_bind(
             },
             wgpu::BindGroupEntry {
                 binding: 4,
-                resource: wgpu::BindingResource::Sampler(sampler),
+                resource: view_rows.as_entire_binding(),
             },
             wgpu::BindGroupEntry {
                 binding: 5,
@@ -501,6 +515,21 @@ fn model_bind(
                 binding: 6,
                 resource: scales.as_entire_binding(),
             },
+            wgpu::BindGroupEntry {
+                binding: 7,
+                resource: chroma_scales.as_entire_binding(),
+            },
         ],
+    })
+}
+
+fn scale_buffer(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
     })
 }

@@ -42,18 +42,14 @@ fn storage(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-fn texture(
-    binding: u32,
-    dim: wgpu::TextureViewDimension,
-    filterable: bool,
-) -> wgpu::BindGroupLayoutEntry {
+fn texture(binding: u32, dim: wgpu::TextureViewDimension) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
         ty: wgpu::BindingType::Texture {
-            // The maps are sampled bilinearly; the accumulation target is
-            // read with textureLoad.
-            sample_type: wgpu::TextureSampleType::Float { filterable },
+            // Every texture is read with textureLoad: the maps' taps are the
+            // spec's, computed in the shader.
+            sample_type: wgpu::TextureSampleType::Float { filterable: false },
             view_dimension: dim,
             multisampled: false,
         },
@@ -82,26 +78,22 @@ impl Layouts {
                     storage(0),
                     storage(1),
                     storage(2),
-                    texture(3, D::D2Array, true),
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 4,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                        count: None,
-                    },
-                    texture(5, D::D2Array, true),
+                    texture(3, D::D2Array),
+                    storage(4),
+                    texture(5, D::D2Array),
                     storage(6),
+                    storage(7),
                 ],
             ),
             group: bgl(
                 "lfm size group",
                 &[
                     uniform(0, wgpu::ShaderStages::FRAGMENT),
-                    texture(1, D::D2Array, true),
-                    texture(2, D::D2Array, true),
+                    texture(1, D::D2Array),
+                    texture(2, D::D2Array),
                 ],
             ),
-            resolve: bgl("lfm resolve", &[texture(0, D::D2, false)]),
+            resolve: bgl("lfm resolve", &[texture(0, D::D2)]),
         }
     }
 }

@@ -241,10 +241,6 @@ impl Renderer {
             background,
             layers: l.map_or(1, |l| l.layers),
             view_res: l.map_or(1, |l| l.view_res),
-            view_texel: l.map_or([1.0; 2], |l| {
-                let (w, h) = l.view_size();
-                [1.0 / w.max(1) as f32, 1.0 / h.max(1) as f32]
-            }),
             colour: model.map_or(0, |m| m.colour()),
             mode,
             terms: terms as u32,
@@ -252,9 +248,7 @@ impl Renderer {
             chroma_terms: model.map_or(0, |m| m.chroma_terms()),
             view_pages: l.map_or(1, |l| l.view_pages),
             elements: l.map_or(0, |l| l.element_count),
-            _pad: 0,
-            chroma_view_texel: model.map_or([1.0; 2], |m| m.chroma_view_texel()),
-            _pad2: [0; 2],
+            _pad: [0; 3],
         };
         queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&uniform));
         let batch = self.batch.max(1) as usize;

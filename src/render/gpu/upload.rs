@@ -8,7 +8,7 @@
 //! element. The buffer is dropped after the copies are submitted.
 
 use super::GpuError;
-use super::layout::{ElementGpu, GpuLayout, PageCopy, pack_slot, texture_limits};
+use super::layout::{ElementGpu, GpuLayout, PageCopy, ViewCells, pack_slot, texture_limits};
 use crate::model::{ElementMaps, Geometry};
 
 const _: () = assert!(crate::render::atlas::ROW_ALIGN == wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
@@ -21,8 +21,8 @@ pub struct TermUpload {
     /// The staging buffer, unmapped.
     pub buffer: wgpu::Buffer,
     /// The copies out of it, their offsets after the scales (each
-    /// element's [`super::layout::MapScale`] for this slot, which the
-    /// buffer starts with).
+    /// element's luma record for this slot, then with chroma each one's
+    /// [`super::layout::ChromaScale`], which the buffer starts with).
     pub copies: Vec<PageCopy>,
     /// With chroma: the distinct chroma view maps (cells) it needs.
     pub chroma: Option<u32>,
@@ -47,14 +47,16 @@ pub struct GeometryData {
 }
 
 impl GeometryData {
-    /// The buffers' contents for `g`, with room for `layers` terms.
+    /// The buffers' contents for `g`, with room for `layers` terms whose
+    /// view maps keep `cells`.
     pub fn new(
         g: &Geometry,
         coarse: &[[f32; 3]],
         layers: u32,
+        cells: ViewCells,
         limits: &wgpu::Limits,
     ) -> Result<GeometryData, GpuError> {
-        let layout = GpuLayout::new(g, layers, &texture_limits(limits))?;
+        let layout = GpuLayout::new(g, layers, cells, &texture_limits(limits))?;
         let triangles = layout.triangles(g);
         let packed = |v: usize| -> f32 {
             let Some(c) = coarse.get(v) else {
@@ -98,7 +100,12 @@ pub fn pack_term(
     // Mapped memory may be write-combined: pack into ordinary memory, then
     // copy it in with one write.
     let packed = pack_slot(layout, g, maps, slot);
-    let mut bytes: Vec<u8> = bytemuck::cast_slice(&packed.scales).to_vec();
+    let luma: Vec<[f32; 4]> = packed.scales.iter().map(|s| s.luma()).collect();
+    let mut bytes: Vec<u8> = bytemuck::cast_slice(&luma).to_vec();
+    if packed.chroma.is_some() {
+        let chroma: Vec<_> = packed.scales.iter().map(|s| s.chroma()).collect();
+        bytes.extend_from_slice(bytemuck::cast_slice(&chroma));
+    }
     bytes.extend_from_slice(&packed.bytes);
     let size = (bytes.len() as u64).max(wgpu::COPY_BUFFER_ALIGNMENT);
     bytes.resize(size as usize, 0);
