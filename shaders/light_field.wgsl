@@ -8,11 +8,12 @@
 //
 // The interpolation rules are the format spec's *Rendering* section, the
 // same as the CPU reference renderer (src/render/cpu.rs, src/model/mod.rs),
-// done here with four loads per tap rather than the hardware's filter, so
-// the textures hold each texel once (src/render/atlas.rs): texel taps on
-// the triangle's lattice with the hypotenuse step-back, view taps clamped
-// at the map's border and onto its stored cells, the eye direction computed
-// per vertex in each element's frame and interpolated.
+// done here rather than by the hardware's filter, so the textures hold each
+// texel once (src/render/atlas.rs): texel taps on the triangle's lattice
+// (one gather, the hypotenuse step-back folded into its weights), view taps
+// clamped at the map's border and onto its stored cells (four loads), the
+// eye direction computed per vertex in each element's frame and
+// interpolated.
 //
 // Frame (group 0) comes from frame.wgsl, prepended at build time
 // (src/render/gpu/shaders.rs). Keep the structs in sync with
@@ -24,7 +25,8 @@ struct Group {
     s: u32,
     // Pages: chroma layer = term * pages + page.
     pages: u32,
-    _pad: vec2<u32>,
+    // 1 / the atlas's width and height, in texels (for gathers).
+    texel: vec2<f32>,
 }
 
 struct Triangle {
@@ -75,6 +77,8 @@ const NONE: u32 = 0xffffffffu;
 @group(1) @binding(6) var<storage, read> scales: array<vec4<f32>>;
 // The same index for the terms with chroma (t < frame.chroma_terms).
 @group(1) @binding(7) var<storage, read> chroma_scales: array<ChromaScale>;
+// Nearest, clamp to edge: gathers read a surface tap's four texels at once.
+@group(1) @binding(8) var gather_sampler: sampler;
 
 // One size group.
 @group(2) @binding(0) var<uniform> group: Group;
@@ -197,35 +201,6 @@ fn fs_coarse_direct(in: Varyings) -> @location(0) vec4<f32> {
     return finish(in.coarse.xyz);
 }
 
-// The spec's surface tap (i, j) stepped back onto the triangle (i + j <=
-// s - 1; the larger index first, one step at a time), in closed form
-// (atlas::step_back, tested against the spec's loop): the e steps all go to
-// i while it stays the larger, all to j while j stays larger, and otherwise
-// they end balanced at i = (s - 1) / 2.
-fn step_back(s: u32, i0: u32, j0: u32) -> vec2<u32> {
-    let top = s - 1u;
-    let i = min(i0, top);
-    let j = min(j0, top);
-    if i + j <= top {
-        return vec2<u32>(i, j);
-    }
-    let e = i + j - top;
-    if i + 1u >= j + e {
-        return vec2<u32>(i - e, j);
-    }
-    if j >= i + e {
-        return vec2<u32>(i, j - e);
-    }
-    return vec2<u32>(top / 2u, top - top / 2u);
-}
-
-// The texel holding lattice texel ij of the patch whose record is `o`.
-fn patch_texel(o: u32, s: u32, ij: vec2<u32>) -> vec2<i32> {
-    let xy = vec2<u32>(o & 0xfffu, o >> 16u);
-    let turned = (o & 0x8000u) != 0u;
-    return vec2<i32>(xy + select(ij, vec2<u32>(s - 1u - ij.x, s - ij.y), turned));
-}
-
 // Where view-map cell (u, v) lies in a strip, given row v's entry (lo, and
 // the strip column and row of cell (lo, v)): clamped onto the row's stored
 // cells (the spec's expansion of a disc), then along the strip, wrapping at
@@ -268,10 +243,14 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
     let f = x - f32(i0);
     let g = y - f32(j0);
     let sw = vec4<f32>((1.0 - f) * (1.0 - g), f * (1.0 - g), (1.0 - f) * g, f * g);
-    let t0 = step_back(s, i0, j0);
-    let t1 = step_back(s, i0 + 1u, j0);
-    let t2 = step_back(s, i0, j0 + 1u);
-    let t3 = step_back(s, i0 + 1u, j0 + 1u);
+    // The four taps are the lattice texels (i0 | i0 + 1, j0 | j0 + 1), one
+    // gather's footprint; the only one the step-back moves with a weight
+    // (i0 + j0 = s - 2) is the far corner, onto the tap beside it. (At
+    // i0 + j0 = s - 1, x + y <= s - 1 leaves only the near corner a weight.)
+    let far = i0 + j0 + 2u > s - 1u;
+    let to01 = select(0.0, sw.w, far && i0 >= j0);
+    let to10 = select(0.0, sw.w, far && i0 < j0);
+    let e = vec4<f32>(sw.x, sw.y + to10, sw.z + to01, select(sw.w, 0.0, far));
     var views = array<vec2<f32>, 3>(in.view0, in.view1, in.view2);
     var slots = array<vec4<u32>, 3>(in.slot0, in.slot1, in.slot2);
     var elems = array<u32, 3>(in.elem.x, in.elem.y, in.elem.z);
@@ -285,12 +264,18 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
         if q.x == NONE {
             continue;
         }
-        let st = array<vec2<i32>, 4>(
-            patch_texel(q.x, s, t0),
-            patch_texel(q.x, s, t1),
-            patch_texel(q.x, s, t2),
-            patch_texel(q.x, s, t3),
+        // The footprint's shared corner and each gathered component's
+        // weight (gather order: (u0, v1), (u1, v1), (u1, v0), (u0, v0)); a
+        // turned patch has its lattice mirrored in both axes.
+        let o = vec2<f32>(f32(q.x & 0xfffu), f32(q.x >> 16u));
+        let turned = (q.x & 0x8000u) != 0u;
+        let corner = select(
+            o + vec2<f32>(f32(i0 + 1u), f32(j0 + 1u)),
+            o + vec2<f32>(sf - 1.0 - f32(i0), sf - f32(j0)),
+            turned,
         );
+        let guv = corner * group.texel;
+        let gw = select(vec4<f32>(e.z, e.w, e.y, e.x), vec4<f32>(e.y, e.x, e.z, e.w), turned);
         // The view taps, clamped at the border.
         let uv = views[k];
         let vx = clamp(uv.x * nf - 0.5, 0.0, nf - 1.0);
@@ -315,7 +300,7 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
         let spage = pages[k];
         for (var t = in.term; t < last; t++) {
             let at = t * frame.elements + elems[k];
-            let qs = taps_r(surface_luma, st, q.y + t, sw);
+            let qs = dot(gw, textureGather(0, surface_luma, gather_sampler, guv, q.y + t));
             let qv = taps_r(view_luma, vt, q.w + t, vw);
             let y = scales[at];
             sum.x += (y.y + y.x * qs) * (y.w + y.z * qv);
@@ -324,7 +309,11 @@ fn terms_sum(in: Varyings) -> vec3<f32> {
                 let cc = (*m).cell;
                 let co = strip_origin(cc.x);
                 let ct = array<vec2<i32>, 4>(co + place[0], co + place[1], co + place[2], co + place[3]);
-                let sc = taps_rg(surface_chroma, st, t * group.pages + spage, sw);
+                let lc = t * group.pages + spage;
+                let sc = vec2<f32>(
+                    dot(gw, textureGather(0, surface_chroma, gather_sampler, guv, lc)),
+                    dot(gw, textureGather(1, surface_chroma, gather_sampler, guv, lc)),
+                );
                 let vc = taps_rg(view_chroma, ct, t * frame.view_pages + cc.y, vw);
                 let cr = (*m).cr;
                 let cb = (*m).cb;

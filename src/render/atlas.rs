@@ -10,8 +10,9 @@
 //! Maps stay at the archive's 8 bits and hold only the texels and cells a
 //! map has: every map is quantised on its own range, its scale and bias
 //! ([`MapScale`], per element and term slot) are applied in the shader, and
-//! the shader does the spec's bilinear taps itself (four loads per tap), so
-//! no texel is stored twice for the hardware's filter. Surface maps: per
+//! the shader does the spec's bilinear taps itself (a gather per surface
+//! tap, four loads per view tap), so no texel is stored twice for the
+//! hardware's filter. Surface maps: per
 //! size group two 2D texture arrays, R8 for luma (channel 0) and RG8 for
 //! chroma (channels 1 and 2), the latter only with layers for the term
 //! slots that have chroma (by the paper's rule half of them). Each triangle
@@ -456,8 +457,8 @@ pub struct GroupUniform {
     pub s: u32,
     /// Pages (chroma layer = slot · pages + page).
     pub pages: u32,
-    /// Padding.
-    pub _pad: [u32; 2],
+    /// 1 / the atlas's width and height (the shader's gathers).
+    pub texel: [f32; 2],
 }
 
 /// One triangle (`Triangle` in the shader). Where its squares and its
@@ -654,7 +655,8 @@ pub fn plan(layout: &GpuLayout, slot: u32, chroma: Option<u32>) -> (Vec<PageCopy
 
 /// The spec's surface tap (i, j) stepped back onto an `s`-texel triangle
 /// (while i + j > s − 1, the larger index steps back, i on a tie), in the
-/// closed form the shaders use: the e = i + j − (s − 1) steps all go to i
+/// closed form the web viewer's shader uses (the native one folds it into
+/// a gather's weights): the e = i + j − (s − 1) steps all go to i
 /// while it stays the larger, all to j while j stays larger, and otherwise
 /// they end balanced at i = ⌊(s − 1) / 2⌋.
 pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {

@@ -29,6 +29,8 @@ pub struct GpuModel {
     scales: wgpu::Buffer,
     /// Per slot below `chroma_cap` and element, the chroma record.
     chroma_scales: wgpu::Buffer,
+    /// Nearest, for the surface taps' gathers.
+    sampler: wgpu::Sampler,
     model_bind: wgpu::BindGroup,
     view_luma: wgpu::Texture,
     view_chroma: wgpu::Texture,
@@ -175,7 +177,7 @@ impl GpuModel {
                     contents: bytemuck::bytes_of(&GroupUniform {
                         s: g.s,
                         pages: g.pages,
-                        _pad: [0; 2],
+                        texel: [1.0 / size.0 as f32, 1.0 / size.1 as f32],
                     }),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
@@ -188,11 +190,16 @@ impl GpuModel {
                 }
             })
             .collect();
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("lfm surface gathers"),
+            ..Default::default()
+        });
         let model_bind = model_bind(
             device,
             layouts,
             &buffers,
             [&scales, &chroma_scales],
+            &sampler,
             &view_luma,
             &view_chroma,
         );
@@ -203,6 +210,7 @@ impl GpuModel {
             buffers,
             scales,
             chroma_scales,
+            sampler,
             model_bind,
             view_luma,
             view_chroma,
@@ -286,6 +294,7 @@ impl GpuModel {
             layouts,
             &self.buffers,
             [&self.scales, &self.chroma_scales],
+            &self.sampler,
             &self.view_luma,
             &self.view_chroma,
         );
@@ -480,6 +489,7 @@ fn model_bind(
     layouts: &Layouts,
     [positions, triangles, elements, view_rows]: &[wgpu::Buffer; 4],
     [scales, chroma_scales]: [&wgpu::Buffer; 2],
+    sampler: &wgpu::Sampler,
     view_luma: &wgpu::Texture,
     view_chroma: &wgpu::Texture,
 ) -> wgpu::BindGroup {
@@ -518,6 +528,10 @@ fn model_bind(
             wgpu::BindGroupEntry {
                 binding: 7,
                 resource: chroma_scales.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 8,
+                resource: wgpu::BindingResource::Sampler(sampler),
             },
         ],
     })

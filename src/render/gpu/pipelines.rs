@@ -83,6 +83,12 @@ impl Layouts {
                     texture(5, D::D2Array),
                     storage(6),
                     storage(7),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 8,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::NonFiltering),
+                        count: None,
+                    },
                 ],
             ),
             group: bgl(
