@@ -80,11 +80,15 @@ export function stepBack(s, i, j) {
   return [S >> 1, S - (S >> 1)];
 }
 
-/** Where view-map cell (u, v) lies in a strip: [column, row] (the spec's expansion of the disc). */
+/**
+ * Where view-map cell (u, v) lies in a strip: [column, row] (the spec's
+ * expansion of the disc), by the shader's rule: clamped onto the row's
+ * stored cells, then along the strip, wrapping at most once.
+ */
 export function stripPlace(view, R, u, v) {
-  const lo = view.rows[2 * v];
-  const k = view.rows[2 * v + 1] + Math.min(Math.max(u, lo), R - 1 - lo) - lo;
-  return [k % R, Math.floor(k / R)];
+  const [lo, col, row] = view.rows.subarray(4 * v, 4 * v + 3);
+  const x = col + Math.min(Math.max(u, lo), R - 1 - lo) - lo;
+  return x < R ? [x, row] : [x - R, row + 1];
 }
 
 // Float32 to IEEE half, round to nearest even (for RGBA16F uploads).
@@ -134,13 +138,14 @@ export function layoutModel(geometry, manifest, slots) {
   const { groups, elements, triangles, triElements, positions } = geometry;
   const R = geometry.viewRes;
   const E = elements.length;
-  // The stored cells per row: lo(v) and the strip position of that cell.
+  // Per row v of a view map, as the shader reads it (RGBA texels): lo(v),
+  // and the strip column and row of cell (lo(v), v).
   const disc = geometry.disc;
   const D = disc ? disc.count : R * R;
-  const rowTable = new Float32Array(2 * R);
+  const rowTable = new Float32Array(4 * R);
   for (let v = 0; v < R; v++) {
-    rowTable[2 * v] = disc ? disc.lo[v] : 0;
-    rowTable[2 * v + 1] = disc ? disc.start[v] : v * R;
+    const start = disc ? disc.start[v] : v * R;
+    rowTable.set([disc ? disc.lo[v] : 0, start % R, Math.floor(start / R)], 4 * v);
   }
   const strip = Math.ceil(D / R);
   const vg = grid(E, R, strip, VIEW_PAGE);
@@ -291,7 +296,7 @@ export class TermAssembler {
       surfaceY: new Float32Array(rec.surfaceRows * RECORD_ROW * 2),
       viewY: new Float32Array(rec.viewRows * RECORD_ROW * 2),
       surfaceC: hasChroma ? new Float32Array(rec.surfaceRows * RECORD_ROW * 4) : null,
-      viewC: hasChroma ? new Float32Array(rec.viewChromaRows * RECORD_ROW * 4).fill(0) : null,
+      viewC: hasChroma ? new Float32Array(rec.viewChromaRows * RECORD_ROW * 4) : null,
     };
     const last = { surfaceY: [], surfaceC: [], viewY: null, records, chromaSlot };
     // Surface patches: each triangle's lattice from the chunk's atlas into its patches.

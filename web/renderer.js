@@ -410,10 +410,7 @@ export class Renderer {
     const termRows = Math.ceil(Math.max(layout.slots, 1) / RECORD_ROW);
     m.termChroma = this.floatTexture(RECORD_ROW, termRows, new Float32Array(RECORD_ROW * termRows).fill(-1), 'R32F');
     const V = layout.view;
-    const cells = new Float32Array(4 * layout.viewRes);
-    const R = layout.viewRes;
-    for (let v = 0; v < R; v++) cells.set([V.rows[2 * v], V.rows[2 * v + 1] % R, Math.floor(V.rows[2 * v + 1] / R)], 4 * v);
-    m.viewCells = this.floatTexture(R, 1, cells);
+    m.viewCells = this.floatTexture(layout.viewRes, 1, V.rows);
     m.viewY = this.texture2dArray('R8', V.width, V.height, V.pages * layout.slots);
     m.viewC = null;
     for (const g of layout.groups) {

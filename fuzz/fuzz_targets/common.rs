@@ -84,6 +84,7 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
         return;
     }
     let (vw, vh) = layout.view_size();
+    let first = layout.stored_cells()[0] as usize;
     for slot in 0..kmax {
         let p = pack_slot(&layout, g, &model.maps, slot);
         assert_eq!(p.scales.len(), g.elements.len());
@@ -117,7 +118,6 @@ fn gpu_packing(model: &lfm::model::Model, kmax: usize) {
             let [_, _, scale, bias] = p.scales[e].channel[0];
             let got = bias + scale * p.bytes[at] as f32 / 255.0;
             let term = m.channels[0].get(slot);
-            let first = layout.stored_cells()[0] as usize;
             let want = term.and_then(|t| t.view.get(first)).copied().unwrap_or(0.0);
             // A map whose decoded values overflow (a finite bias plus a
             // finite scale can exceed f32's range) has no 8-bit grid.

@@ -28,6 +28,28 @@ pub fn texel_barycentrics(s: u32) -> Vec<[f32; 3]> {
     out
 }
 
+/// The spec's surface tap (i, j) clamped to i, j ≤ s − 1 and stepped back
+/// onto an `s`-texel triangle (while i + j > s − 1, the larger index steps
+/// back, i on a tie), in closed form, as the web viewer's shader takes it:
+/// the e = i + j − (s − 1) steps all go to i while it stays the larger,
+/// all to j while j stays larger, and otherwise they end balanced at
+/// i = ⌊(s − 1) / 2⌋.
+pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
+    let top = s - 1;
+    let (i, j) = (i.min(top), j.min(top));
+    if i + j <= top {
+        return (i, j);
+    }
+    let e = i + j - top;
+    if i + 1 >= j + e {
+        (i - e, j)
+    } else if j >= i + e {
+        (i, j - e)
+    } else {
+        (top / 2, top - top / 2)
+    }
+}
+
 /// Bilinear taps (texel index, weight) for barycentrics (b1, b2), clamped to
 /// the texels that exist.
 pub fn texel_taps(s: u32, b1: f32, b2: f32) -> [(u32, f32); 4] {
@@ -36,11 +58,7 @@ pub fn texel_taps(s: u32, b1: f32, b2: f32) -> [(u32, f32); 4] {
     let (i0, j0) = (x.floor() as u32, y.floor() as u32);
     let (fx, fy) = (x - i0 as f32, y - j0 as f32);
     let tap = |i: u32, j: u32| {
-        let (mut i, mut j) = (i.min(s - 1), j.min(s - 1));
-        // Outside the triangle's half of the square: step back onto it.
-        while i + j > s - 1 {
-            if i >= j { i -= 1 } else { j -= 1 }
-        }
+        let (i, j) = step_back(s, i, j);
         texel_index(s, i, j)
     };
     [
@@ -67,6 +85,21 @@ mod tests {
             }
             assert_eq!(k, texel_count(s));
             assert_eq!(texel_barycentrics(s).len() as u32, k);
+        }
+    }
+
+    #[test]
+    fn the_closed_form_step_back_is_the_spec_loop() {
+        for s in 1..=24u32 {
+            for i in 0..s + 3 {
+                for j in 0..s + 3 {
+                    let (mut a, mut b) = (i.min(s - 1), j.min(s - 1));
+                    while a + b > s - 1 {
+                        if a >= b { a -= 1 } else { b -= 1 }
+                    }
+                    assert_eq!(step_back(s, i, j), (a, b), "s {s}, tap ({i}, {j})");
+                }
+            }
         }
     }
 

@@ -653,28 +653,6 @@ pub fn plan(layout: &GpuLayout, slot: u32, chroma: Option<u32>) -> (Vec<PageCopy
     (copies, offset)
 }
 
-/// The spec's surface tap (i, j) stepped back onto an `s`-texel triangle
-/// (while i + j > s − 1, the larger index steps back, i on a tie), in the
-/// closed form the web viewer's shader uses (the native one folds it into
-/// a gather's weights): the e = i + j − (s − 1) steps all go to i
-/// while it stays the larger, all to j while j stays larger, and otherwise
-/// they end balanced at i = ⌊(s − 1) / 2⌋.
-pub fn step_back(s: u32, i: u32, j: u32) -> (u32, u32) {
-    let top = s - 1;
-    let (i, j) = (i.min(top), j.min(top));
-    if i + j <= top {
-        return (i, j);
-    }
-    let e = i + j - top;
-    if i + 1 >= j + e {
-        (i - e, j)
-    } else if j >= i + e {
-        (i, j - e)
-    } else {
-        (top / 2, top - top / 2)
-    }
-}
-
 /// 8-bit affine quantisation of one map onto its own range: (scale, bias)
 /// with `value ≈ bias + scale · q / 255`, over the finite values (none: zero
 /// scale and bias). A view map decoded from an archive is already on such a
@@ -890,21 +868,6 @@ pub fn pack_slot(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_closed_form_step_back_is_the_spec_loop() {
-        for s in 1..=24u32 {
-            for i in 0..s + 3 {
-                for j in 0..s + 3 {
-                    let (mut a, mut b) = (i.min(s - 1), j.min(s - 1));
-                    while a + b > s - 1 {
-                        if a >= b { a -= 1 } else { b -= 1 }
-                    }
-                    assert_eq!(step_back(s, i, j), (a, b), "s {s}, tap ({i}, {j})");
-                }
-            }
-        }
-    }
 
     #[test]
     fn the_view_rows_table_finds_every_cell_of_the_expanded_map() {
