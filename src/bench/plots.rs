@@ -5,7 +5,12 @@
 use super::{Accuracy, Row};
 use plotters::prelude::*;
 
-const SIZE: (u32, u32) = (900, 600);
+/// The whole picture; the chart takes all but the legend's column on the
+/// right, so the legend never covers a curve or the axis's label (a bench
+/// draws some thirty of them).
+const SIZE: (u32, u32) = (1260, 640);
+const LEGEND_WIDTH: u32 = 380;
+const LEGEND_ROW: i32 = 18;
 
 fn e<E: std::fmt::Display>(err: E) -> String {
     err.to_string()
@@ -68,7 +73,8 @@ fn plot(
     {
         let root = BitMapBackend::with_buffer(&mut buf, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
-        let mut chart = ChartBuilder::on(&root)
+        let (area, legend) = root.split_horizontally(SIZE.0 - LEGEND_WIDTH);
+        let mut chart = ChartBuilder::on(&area)
             .caption(title, ("sans-serif", 22))
             .margin(15)
             .x_label_area_size(45)
@@ -93,6 +99,8 @@ fn plot(
                 names.push(curve(r));
             }
         }
+        // Per curve: its label, colour and whether it is a photo baseline.
+        let mut entries: Vec<(String, RGBAColor, bool)> = Vec::new();
         for (i, name) in names.iter().enumerate() {
             let colour = Palette99::pick(i).to_rgba();
             let mut series: Vec<(f64, f64)> = pts
@@ -116,11 +124,8 @@ fn plot(
                         5,
                         shade.stroke_width(3),
                     ))
-                    .map_err(e)?
-                    .label(format!("{name} (photos + lumigraph)"))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], shade.stroke_width(3))
-                    });
+                    .map_err(e)?;
+                entries.push((format!("{name} (photos + lumigraph)"), shade, true));
                 chart
                     .draw_series(
                         series
@@ -132,11 +137,8 @@ fn plot(
             }
             chart
                 .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
-                .map_err(e)?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+                .map_err(e)?;
+            entries.push((name.clone(), colour, false));
             chart
                 .draw_series(
                     series
@@ -145,14 +147,7 @@ fn plot(
                 )
                 .map_err(e)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(e)?;
+        draw_legend(&legend, &entries)?;
         root.present().map_err(e)?;
     }
     let rgba: Vec<u8> = buf
@@ -160,6 +155,51 @@ fn plot(
         .flat_map(|p| [p[0], p[1], p[2], 255])
         .collect();
     crate::png::write_png_rgba8(SIZE.0, SIZE.1, &rgba).map_err(|e| e.to_string())
+}
+
+/// The legend's row pitch for `n` curves in a column `height` pixels
+/// tall: 18 px, closer where more curves than that would fit.
+fn legend_row(height: i32, n: usize) -> i32 {
+    LEGEND_ROW
+        .min((height - LEGEND_ROW) / (n as i32 + 1))
+        .max(8)
+}
+
+/// The legend in its own column: a line sample (dashed with a triangle for
+/// a photo baseline, solid with a dot for a variant) and the curve's name,
+/// one row each from the top.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[(String, RGBAColor, bool)],
+) -> Result<(), String> {
+    let font = ("sans-serif", 13).into_font().color(&BLACK);
+    let row = legend_row(area.dim_in_pixel().1 as i32, entries.len());
+    for (i, (name, colour, photos)) in entries.iter().enumerate() {
+        let y = LEGEND_ROW + row * (i as i32 + 1);
+        let (x0, x1) = (8, 36);
+        if *photos {
+            for x in (x0..x1).step_by(10) {
+                area.draw(&PathElement::new(
+                    vec![(x, y), ((x + 6).min(x1), y)],
+                    colour.stroke_width(3),
+                ))
+                .map_err(e)?;
+            }
+            area.draw(&TriangleMarker::new((22, y), 5, colour.filled()))
+                .map_err(e)?;
+        } else {
+            area.draw(&PathElement::new(
+                vec![(x0, y), (x1, y)],
+                colour.stroke_width(2),
+            ))
+            .map_err(e)?;
+            area.draw(&Circle::new((22, y), 3, colour.filled()))
+                .map_err(e)?;
+        }
+        area.draw(&Text::new(name.clone(), (x1 + 8, y - 7), font.clone()))
+            .map_err(e)?;
+    }
+    Ok(())
 }
 
 /// Rate–distortion: image PSNR against bytes.
@@ -208,5 +248,16 @@ mod tests {
             "ulr-avif-q50-spread-n"
         );
         assert_eq!(curve(&row("texel-lumigraph")), "texel-lumigraph");
+    }
+
+    #[test]
+    fn every_curve_gets_a_legend_row_inside_the_picture() {
+        let h = SIZE.1 as i32;
+        assert_eq!(legend_row(h, 28), LEGEND_ROW);
+        for n in 1..=70 {
+            let row = legend_row(h, n);
+            let last = LEGEND_ROW + row * n as i32;
+            assert!(last + 7 <= h, "{n} curves: the last row at {last} of {h}");
+        }
     }
 }
