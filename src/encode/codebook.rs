@@ -7,15 +7,74 @@
 //! and Chen et al.'s vector quantisation, with the refit done in each
 //! element's low-rank factor space rather than on its full matrix).
 
+use super::Result;
 use super::rng::Lcg;
 use rayon::prelude::*;
+use std::borrow::Cow;
+use std::ops::Range;
 
 /// One element's factors in one channel: surface maps (σ included) and
 /// unit view maps over the disc cells, more terms than are kept, so that
 /// a refit sees the matrix beyond the kept terms too.
+#[derive(Clone)]
 pub(super) struct Basis {
     pub(super) surface: Vec<Vec<f32>>,
     pub(super) view: Vec<Vec<f32>>,
+}
+
+/// Where [`share_views`] reads every element's factors from, a piece of
+/// elements at a time: held in memory (a whole encode), or set aside in a
+/// file by a bounded one (`spill::SetAsideBases`), so that the codebook's
+/// passes never hold every element's factors at once.
+pub(super) trait BasisSource: Sync {
+    /// How many elements.
+    fn len(&self) -> usize;
+    /// Elements per piece read.
+    fn piece_len(&self) -> usize;
+    /// Elements `range`'s factors.
+    fn piece(&self, range: Range<usize>) -> Result<Cow<'_, [[Basis; 3]]>>;
+}
+
+impl BasisSource for Vec<[Basis; 3]> {
+    fn len(&self) -> usize {
+        Vec::len(self)
+    }
+
+    fn piece_len(&self) -> usize {
+        Vec::len(self).max(1)
+    }
+
+    fn piece(&self, range: Range<usize>) -> Result<Cow<'_, [[Basis; 3]]>> {
+        Ok(Cow::Borrowed(&self[range]))
+    }
+}
+
+/// Runs `f` over the members (ascending element indices) of every piece
+/// of `bases`, with each member's factors, and returns the results in the
+/// members' order: the same values however the pieces fall.
+fn over_pieces<T: Send>(
+    bases: &dyn BasisSource,
+    members: &[usize],
+    f: impl Fn(usize, &[Basis; 3]) -> T + Sync,
+) -> Result<Vec<T>> {
+    let mut out = Vec::with_capacity(members.len());
+    let step = bases.piece_len().max(1);
+    let mut rest = members;
+    let mut start = 0;
+    while !rest.is_empty() {
+        let end = (start + step).min(bases.len());
+        let n = rest.partition_point(|&e| e < end);
+        if n > 0 {
+            let piece = bases.piece(start..end)?;
+            out.par_extend(rest[..n].par_iter().map(|&e| f(e, &piece[e - start])));
+            rest = &rest[n..];
+        }
+        start = end;
+        if start >= bases.len() {
+            break;
+        }
+    }
+    Ok(out)
 }
 
 /// The shared view maps of one term and channel.
@@ -212,25 +271,30 @@ fn cluster(
 /// Marks a term whose view map is the element's own.
 pub(super) const NOT_SHARED: u32 = u32::MAX;
 
+/// Per term and channel the codebook; per element and channel the
+/// refitted surface maps and codeword indices.
+pub(super) type Sharing = (Vec<[Codebook; 3]>, Vec<[Shared; 3]>);
+
 /// Shares the view maps of every (term, channel) among the elements:
-/// `bases[e][c]` are element e's factors, `keep[e][c]` its kept terms,
+/// `bases` gives element e's factors per channel (two passes over it per
+/// shared term and channel), `keep[e][c]` its kept terms,
 /// `sizes[c]` the codewords of channel c (0: not shared).
 /// Returns per term and channel the codebook, and per element and channel
 /// the refitted surface maps and codeword indices.
 pub(super) fn share_views(
-    bases: &[[Basis; 3]],
+    bases: &dyn BasisSource,
     keep: &[[usize; 3]],
     sizes: [usize; 3],
     iterations: usize,
     seed: u64,
-) -> (Vec<[Codebook; 3]>, Vec<[Shared; 3]>) {
+) -> Result<Sharing> {
     let terms = keep
         .iter()
         .flat_map(|k| k.iter())
         .copied()
         .max()
         .unwrap_or(0);
-    let mut shared: Vec<[Shared; 3]> = (0..bases.len())
+    let mut shared: Vec<[Shared; 3]> = (0..keep.len())
         .map(|_| {
             std::array::from_fn(|_| Shared {
                 surface: Vec::new(),
@@ -242,56 +306,54 @@ pub(super) fn share_views(
     for k in 0..terms {
         let mut book: [Codebook; 3] = std::array::from_fn(|_| Codebook { words: Vec::new() });
         for c in 0..3 {
-            let members: Vec<usize> = (0..bases.len()).filter(|&e| keep[e][c] > k).collect();
+            let members: Vec<usize> = (0..keep.len()).filter(|&e| keep[e][c] > k).collect();
             let size = sizes[c];
             if size == 0 {
                 // Not shared: every element keeps its own factors.
-                for &e in &members {
-                    let b = &bases[e][c];
-                    shared[e][c]
-                        .surface
-                        .push(b.surface.get(k).cloned().unwrap_or_default());
+                let own = over_pieces(bases, &members, |_, b| {
+                    b[c].surface.get(k).cloned().unwrap_or_default()
+                })?;
+                for (&e, u) in members.iter().zip(own) {
+                    shared[e][c].surface.push(u);
                     shared[e][c].word.push(NOT_SHARED);
                 }
                 continue;
             }
             // Each member's target: the leading view direction of what its
             // earlier (shared) terms left, signed to sum positive.
-            let targets: Vec<Vec<f32>> = members
-                .par_iter()
-                .map(|&e| {
-                    let b = &bases[e][c];
-                    let s = &shared[e][c];
-                    let words = previous(&books, b, &s.word, c);
-                    let r = LowRank {
-                        basis: b,
-                        fitted: &s.surface,
-                        words: &words,
-                    };
-                    let start = b.view.get(k).cloned().unwrap_or_default();
-                    let mut v = r.leading(&start);
-                    if v.iter().sum::<f32>() < 0.0 {
-                        v.iter_mut().for_each(|x| *x = -*x);
-                    }
-                    v
-                })
-                .collect();
+            let targets: Vec<Vec<f32>> = over_pieces(bases, &members, |e, b| {
+                let b = &b[c];
+                let s = &shared[e][c];
+                let words = previous(&books, b, &s.word, c);
+                let r = LowRank {
+                    basis: b,
+                    fitted: &s.surface,
+                    words: &words,
+                };
+                let start = b.view.get(k).cloned().unwrap_or_default();
+                let mut v = r.leading(&start);
+                if v.iter().sum::<f32>() < 0.0 {
+                    v.iter_mut().for_each(|x| *x = -*x);
+                }
+                v
+            })?;
             let (words, assign) = cluster(&targets, size, iterations, seed ^ ((k * 3 + c) as u64));
-            let fits: Vec<Vec<f32>> = members
-                .par_iter()
-                .zip(&assign)
-                .map(|(&e, &a)| {
-                    let b = &bases[e][c];
-                    let s = &shared[e][c];
-                    let prev = previous(&books, b, &s.word, c);
-                    LowRank {
-                        basis: b,
-                        fitted: &s.surface,
-                        words: &prev,
-                    }
-                    .apply(&words[a as usize])
-                })
-                .collect();
+            // Each member's place in `assign`, to find its word by element.
+            let mut rank = vec![0usize; keep.len()];
+            for (i, &e) in members.iter().enumerate() {
+                rank[e] = i;
+            }
+            let fits: Vec<Vec<f32>> = over_pieces(bases, &members, |e, b| {
+                let b = &b[c];
+                let s = &shared[e][c];
+                let prev = previous(&books, b, &s.word, c);
+                LowRank {
+                    basis: b,
+                    fitted: &s.surface,
+                    words: &prev,
+                }
+                .apply(&words[assign[rank[e]] as usize])
+            })?;
             for ((&e, &a), u) in members.iter().zip(&assign).zip(fits) {
                 shared[e][c].surface.push(u);
                 shared[e][c].word.push(a);
@@ -300,7 +362,7 @@ pub(super) fn share_views(
         }
         books.push(book);
     }
-    (books, shared)
+    Ok((books, shared))
 }
 
 /// The view maps of an element's earlier terms: codewords, or its own.

@@ -517,9 +517,11 @@ struct Kept {
     /// grid) beside the factors of the channels that share view maps and
     /// the codebook's refitted surface maps.
     model: u64,
-    /// A bounded encode's join: the shared channels' factors and refitted
-    /// surface maps; the other maps are set aside and read back a term at
-    /// a time (the largest term's, once), a chunk of elements in flight.
+    /// A bounded encode's join: the refitted surface maps of the channels
+    /// that share view maps; their factors and every other map are set
+    /// aside and read back a piece of elements at a time (the codebook's
+    /// passes, with one term's targets for every element) or a term at a
+    /// time (the writer: the largest term's, once).
     streamed: u64,
     /// The kept maps at f32, whichever way they are held.
     maps: u64,
@@ -559,6 +561,10 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
     let v = |n: u64, len: u64| n * (4 * len + 48);
     let (mut model, mut streamed, mut maps, mut own_term) = (0u64, 0u64, 0u64, 0u64);
     let mut chunk = Vec::with_capacity(frame.elements.len());
+    // The codebook's passes: a piece of elements' factors read back (the
+    // bytes and the vectors), beside one term's targets for every element.
+    let mut piece_factors = Vec::with_capacity(frame.elements.len());
+    let targets = frame.elements.len() as u64 * v(1, n2);
     let per_element = frame
         .elements
         .iter()
@@ -568,7 +574,8 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
             let refitted = v(shared_kept, rows);
             maps += 4 * kept_vectors * (rows + grid);
             model += v(kept_vectors, rows + grid) + factors + refitted + 256;
-            streamed += factors + refitted + 256;
+            streamed += refitted + 256;
+            piece_factors.push(2 * factors);
             own_term += own_channels * (4 * (rows + grid) + 24) + 3 * 40;
             // In its batch: every term found (views over the disc cells),
             // its cells' blends (a few views each) and its matrices while
@@ -585,10 +592,16 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
         .map(|c| c.iter().sum::<u64>())
         .max()
         .unwrap_or(0);
+    let codebook = piece_factors
+        .chunks(JOIN_PIECE)
+        .map(|c| c.iter().sum::<u64>())
+        .max()
+        .unwrap_or(0)
+        + if shared_vectors > 0 { targets } else { 0 };
     Kept {
         per_element,
         model,
-        streamed: streamed + own_term + in_flight,
+        streamed: streamed + own_term + in_flight.max(codebook),
         maps,
     }
 }

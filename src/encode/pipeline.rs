@@ -392,7 +392,7 @@ pub(crate) fn finish(
             .iter()
             .map(|m| std::array::from_fn(|c| m.channels[c].len()))
             .collect();
-        let (books, sh) = codebook::share_views(&bases, &keep, sizes, 12, opts.factor.power.seed);
+        let (books, sh) = codebook::share_views(&bases, &keep, sizes, 12, opts.factor.power.seed)?;
         drop(bases);
         let sources = crate::model::disc_sources(n);
         for (m, sh) in maps.iter_mut().zip(&sh) {
@@ -463,7 +463,7 @@ pub(crate) fn finish_streamed(
     let sizes = opts.codebook_sizes();
     let shared = sizes.map(|s| s > 0);
     let mut spill = super::spill::Spill::new(shared);
-    let mut bases: Vec<[codebook::Basis; 3]> = Vec::with_capacity(frame.elements.len());
+    let mut bases = super::spill::SetAsideBases::new(JOIN_PIECE)?;
     for (i, p) in parts.iter_mut().enumerate() {
         let mut done = p.range.start;
         let mut join = |factored: Vec<FactoredElement>| -> Result<()> {
@@ -485,7 +485,9 @@ pub(crate) fn finish_streamed(
                     .unzip();
                 done += m.len();
                 spill.append(&m)?;
-                bases.extend(b);
+                if shared.contains(&true) {
+                    bases.append(&b)?;
+                }
             }
             Ok(())
         };
@@ -503,8 +505,9 @@ pub(crate) fn finish_streamed(
         }
     }
     let (books, sh) = if shared.contains(&true) {
+        bases.close()?;
         let (books, sh) =
-            codebook::share_views(&bases, spill.counts(), sizes, 12, opts.factor.power.seed);
+            codebook::share_views(&bases, spill.counts(), sizes, 12, opts.factor.power.seed)?;
         drop(bases);
         let sources = crate::model::disc_sources(n);
         let words = books

@@ -34,6 +34,129 @@ fn spill_err(e: std::io::Error) -> EncodeError {
     ))
 }
 
+/// The factors of the channels that share view maps, set aside element by
+/// element as the parts join and read back a piece at a time by each of
+/// the codebook's passes ([`codebook::share_views`]): what a bounded
+/// encode would otherwise hold for every element at once (0.9 GB on
+/// `scenes/blob-50k`).
+pub(super) struct SetAsideBases {
+    file: std::sync::Mutex<BufReader<File>>,
+    writer: Option<BufWriter<File>>,
+    /// Byte offset of each element's record, and the end.
+    offsets: Vec<u64>,
+    piece: usize,
+    buf: Vec<u8>,
+}
+
+impl SetAsideBases {
+    /// An empty file; `piece` elements are read back at a time.
+    pub(super) fn new(piece: usize) -> Result<SetAsideBases> {
+        let file = tempfile::tempfile().map_err(spill_err)?;
+        let reader = file.try_clone().map_err(spill_err)?;
+        Ok(SetAsideBases {
+            file: std::sync::Mutex::new(BufReader::new(reader)),
+            writer: Some(BufWriter::new(file)),
+            offsets: vec![0],
+            piece: piece.max(1),
+            buf: Vec::new(),
+        })
+    }
+
+    /// Sets the next elements' factors aside (in element order): per
+    /// channel the surface and then the view vectors, each a count and
+    /// then per vector its length and its values, little-endian.
+    pub(super) fn append(&mut self, bases: &[[codebook::Basis; 3]]) -> Result<()> {
+        let Some(w) = self.writer.as_mut() else {
+            return Err(EncodeError::Input(
+                "the codebook's factors were appended to after being read".into(),
+            ));
+        };
+        for b in bases {
+            self.buf.clear();
+            for ch in b {
+                for vs in [&ch.surface, &ch.view] {
+                    self.buf.extend_from_slice(&(vs.len() as u32).to_le_bytes());
+                    for v in vs {
+                        self.buf.extend_from_slice(&(v.len() as u32).to_le_bytes());
+                        for x in v {
+                            self.buf.extend_from_slice(&x.to_le_bytes());
+                        }
+                    }
+                }
+            }
+            w.write_all(&self.buf).map_err(spill_err)?;
+            let end = self.offsets.last().copied().unwrap_or(0) + self.buf.len() as u64;
+            self.offsets.push(end);
+        }
+        Ok(())
+    }
+
+    /// Ends the writing: what follows reads.
+    pub(super) fn close(&mut self) -> Result<()> {
+        if let Some(w) = self.writer.take() {
+            w.into_inner()
+                .map_err(|e| spill_err(e.into_error()))?
+                .sync_data()
+                .ok();
+        }
+        self.buf = Vec::new();
+        Ok(())
+    }
+}
+
+impl codebook::BasisSource for SetAsideBases {
+    fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    fn piece_len(&self) -> usize {
+        self.piece
+    }
+
+    fn piece(
+        &self,
+        range: std::ops::Range<usize>,
+    ) -> Result<std::borrow::Cow<'_, [[codebook::Basis; 3]]>> {
+        let (from, to) = (self.offsets[range.start], self.offsets[range.end]);
+        let mut bytes = vec![0u8; (to - from) as usize];
+        {
+            let mut f = self
+                .file
+                .lock()
+                .map_err(|_| EncodeError::Input("the codebook's factor file is poisoned".into()))?;
+            f.seek(SeekFrom::Start(from)).map_err(spill_err)?;
+            f.read_exact(&mut bytes).map_err(spill_err)?;
+        }
+        let mut at = 0usize;
+        let mut word = || -> Result<u32> {
+            let b = bytes
+                .get(at..at + 4)
+                .ok_or_else(|| EncodeError::Input("the codebook's factor file is short".into()))?;
+            at += 4;
+            Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        };
+        let mut out = Vec::with_capacity(range.len());
+        for _ in range {
+            let mut channel = || -> Result<codebook::Basis> {
+                let mut two = [Vec::new(), Vec::new()];
+                for vs in &mut two {
+                    let n = word()? as usize;
+                    *vs = (0..n)
+                        .map(|_| {
+                            let len = word()? as usize;
+                            (0..len).map(|_| word().map(f32::from_bits)).collect()
+                        })
+                        .collect::<Result<Vec<Vec<f32>>>>()?;
+                }
+                let [surface, view] = two;
+                Ok(codebook::Basis { surface, view })
+            };
+            out.push([channel()?, channel()?, channel()?]);
+        }
+        Ok(std::borrow::Cow::Owned(out))
+    }
+}
+
 /// The join's side of the set-aside maps: files filled part by part.
 pub(super) struct Spill {
     /// Channels whose view maps are shared (not set aside: the codebook's
@@ -258,5 +381,80 @@ impl MapSource for SpilledMaps {
             term.push(refs);
         }
         f(&term)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encode::codebook::{Basis, BasisSource, share_views};
+    use crate::encode::rng::Lcg;
+
+    /// Elements of 5 to 12 rows, 3 factored terms over 16 cells in the two
+    /// chroma channels, luma left out (its own view maps).
+    fn bases(n: usize) -> Vec<[Basis; 3]> {
+        let mut rng = Lcg(7);
+        let mut draw = |len: usize| -> Vec<f32> {
+            (0..len)
+                .map(|_| (rng.next_53() as f64 / (1u64 << 53) as f64 - 0.3) as f32)
+                .collect()
+        };
+        (0..n)
+            .map(|e| {
+                let rows = 5 + e % 8;
+                std::array::from_fn(|c| {
+                    if c == 0 {
+                        Basis {
+                            surface: Vec::new(),
+                            view: Vec::new(),
+                        }
+                    } else {
+                        Basis {
+                            surface: (0..3).map(|_| draw(rows)).collect(),
+                            view: (0..3).map(|_| draw(16)).collect(),
+                        }
+                    }
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_codebook_from_factors_set_aside_is_the_codebook_from_memory() -> Result<()> {
+        let held = bases(23);
+        let keep: Vec<[usize; 3]> = (0..23).map(|e| [0, 1 + e % 2, 2]).collect();
+        let mut file = SetAsideBases::new(4)?;
+        // Appended in uneven pieces, read back in pieces of four.
+        file.append(&held[..9])?;
+        file.append(&held[9..])?;
+        file.close()?;
+        assert_eq!(file.len(), 23);
+        let back = file.piece(5..11)?;
+        for (a, b) in back.iter().zip(&held[5..11]) {
+            for c in 0..3 {
+                assert_eq!(a[c].surface, b[c].surface);
+                assert_eq!(a[c].view, b[c].view);
+            }
+        }
+        let sizes = [0, 3, 2];
+        let (books_m, sh_m) = share_views(&held, &keep, sizes, 5, 11)?;
+        let (books_f, sh_f) = share_views(&file, &keep, sizes, 5, 11)?;
+        assert_eq!(books_m.len(), 2);
+        for (a, b) in books_m.iter().zip(&books_f) {
+            for c in 0..3 {
+                assert_eq!(a[c].words, b[c].words);
+            }
+        }
+        let mut words = 0;
+        for (a, b) in sh_m.iter().zip(&sh_f) {
+            for c in 0..3 {
+                assert_eq!(a[c].word, b[c].word);
+                assert_eq!(a[c].surface, b[c].surface);
+                words += a[c].word.len();
+            }
+        }
+        // Every kept chroma term of every element got a word.
+        assert_eq!(words, keep.iter().map(|k| k[1] + k[2]).sum::<usize>());
+        Ok(())
     }
 }
