@@ -74,6 +74,13 @@ fn over_pieces<T: Send>(
             break;
         }
     }
+    if !rest.is_empty() {
+        return Err(super::EncodeError::Input(format!(
+            "the codebook has factors for {} elements, not for element {}",
+            bases.len(),
+            rest[0]
+        )));
+    }
     Ok(out)
 }
 

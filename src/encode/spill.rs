@@ -93,11 +93,8 @@ impl SetAsideBases {
 
     /// Ends the writing: what follows reads.
     pub(super) fn close(&mut self) -> Result<()> {
-        if let Some(w) = self.writer.take() {
-            w.into_inner()
-                .map_err(|e| spill_err(e.into_error()))?
-                .sync_data()
-                .ok();
+        if let Some(mut w) = self.writer.take() {
+            w.flush().map_err(spill_err)?;
         }
         self.buf = Vec::new();
         Ok(())
@@ -455,6 +452,11 @@ mod tests {
         }
         // Every kept chroma term of every element got a word.
         assert_eq!(words, keep.iter().map(|k| k[1] + k[2]).sum::<usize>());
+        // A file short of elements is an error, not a shorter codebook.
+        let mut short = SetAsideBases::new(4)?;
+        short.append(&held[..20])?;
+        short.close()?;
+        assert!(share_views(&short, &keep, sizes, 5, 11).is_err());
         Ok(())
     }
 }
