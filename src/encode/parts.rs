@@ -636,13 +636,21 @@ fn zstd_context_bytes(maps: u64, opts: &Options) -> u64 {
 }
 
 /// What the survey's votes take: per voting texel an f16 colour, per
-/// sample set its photo.
+/// sample set its photo, in two vectors per triangle that grow by push.
+/// Such a vector's capacity reaches up to twice its length, and the
+/// blocks it outgrew (as much again, a geometric series) are handed back
+/// by the allocator only lazily: three times the payload. (Counted once,
+/// blob-50k's survey peaked at 797 MiB where its votes were estimated at
+/// 304 MiB; the join's floor, then higher, had hidden it.)
 fn vote_bytes(survey: &Survey, tps: &[u32]) -> u64 {
+    const GROWN: u64 = 3;
     survey
         .sets
         .iter()
         .zip(tps)
-        .map(|(&n, &s)| n as u64 * (4 + 6 * (crate::model::texel_count(s) as u64).div_ceil(4)) + 48)
+        .map(|(&n, &s)| {
+            GROWN * n as u64 * (4 + 6 * (crate::model::texel_count(s) as u64).div_ceil(4)) + 48
+        })
         .sum()
 }
 
