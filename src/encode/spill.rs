@@ -3,7 +3,8 @@
 //! are term-major), so that no step holds every map: a temporary file per
 //! term for the channels that keep their own view maps; the channels that
 //! share view maps keep their refitted surface maps and the codebook's
-//! words in memory, which the codebook's refit needed anyway.
+//! words in memory, and their factors go to a file of their own that the
+//! codebook's passes read back a piece at a time ([`SetAsideBases`]).
 
 use super::codebook;
 use super::{EncodeError, EncodeReport, Result};
