@@ -50,12 +50,13 @@ impl BasisSource for Vec<[Basis; 3]> {
 }
 
 /// Runs `f` over the members (ascending element indices) of every piece
-/// of `bases`, with each member's factors, and returns the results in the
-/// members' order: the same values however the pieces fall.
+/// of `bases`, with each member's place in `members`, its index and its
+/// factors, and returns the results in the members' order: the same
+/// values however the pieces fall.
 fn over_pieces<T: Send>(
     bases: &dyn BasisSource,
     members: &[usize],
-    f: impl Fn(usize, &[Basis; 3]) -> T + Sync,
+    f: impl Fn(usize, usize, &[Basis; 3]) -> T + Sync,
 ) -> Result<Vec<T>> {
     let mut out = Vec::with_capacity(members.len());
     let step = bases.piece_len().max(1);
@@ -66,7 +67,13 @@ fn over_pieces<T: Send>(
         let n = rest.partition_point(|&e| e < end);
         if n > 0 {
             let piece = bases.piece(start..end)?;
-            out.par_extend(rest[..n].par_iter().map(|&e| f(e, &piece[e - start])));
+            let first = out.len();
+            out.par_extend(
+                rest[..n]
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, &e)| f(first + i, e, &piece[e - start])),
+            );
             rest = &rest[n..];
         }
         start = end;
@@ -316,19 +323,18 @@ pub(super) fn share_views(
             let members: Vec<usize> = (0..keep.len()).filter(|&e| keep[e][c] > k).collect();
             let size = sizes[c];
             if size == 0 {
-                // Not shared: every element keeps its own factors.
-                let own = over_pieces(bases, &members, |_, b| {
-                    b[c].surface.get(k).cloned().unwrap_or_default()
-                })?;
-                for (&e, u) in members.iter().zip(own) {
-                    shared[e][c].surface.push(u);
+                // Not shared: every element keeps its own maps, which stay
+                // where they are (callers give no factors for such a
+                // channel), so nothing is read.
+                for &e in &members {
+                    shared[e][c].surface.push(Vec::new());
                     shared[e][c].word.push(NOT_SHARED);
                 }
                 continue;
             }
             // Each member's target: the leading view direction of what its
             // earlier (shared) terms left, signed to sum positive.
-            let targets: Vec<Vec<f32>> = over_pieces(bases, &members, |e, b| {
+            let targets: Vec<Vec<f32>> = over_pieces(bases, &members, |_, e, b| {
                 let b = &b[c];
                 let s = &shared[e][c];
                 let words = previous(&books, b, &s.word, c);
@@ -345,12 +351,7 @@ pub(super) fn share_views(
                 v
             })?;
             let (words, assign) = cluster(&targets, size, iterations, seed ^ ((k * 3 + c) as u64));
-            // Each member's place in `assign`, to find its word by element.
-            let mut rank = vec![0usize; keep.len()];
-            for (i, &e) in members.iter().enumerate() {
-                rank[e] = i;
-            }
-            let fits: Vec<Vec<f32>> = over_pieces(bases, &members, |e, b| {
+            let fits: Vec<Vec<f32>> = over_pieces(bases, &members, |i, e, b| {
                 let b = &b[c];
                 let s = &shared[e][c];
                 let prev = previous(&books, b, &s.word, c);
@@ -359,7 +360,7 @@ pub(super) fn share_views(
                     fitted: &s.surface,
                     words: &prev,
                 }
-                .apply(&words[assign[rank[e]] as usize])
+                .apply(&words[assign[i] as usize])
             })?;
             for ((&e, &a), u) in members.iter().zip(&assign).zip(fits) {
                 shared[e][c].surface.push(u);

@@ -463,7 +463,11 @@ pub(crate) fn finish_streamed(
     let sizes = opts.codebook_sizes();
     let shared = sizes.map(|s| s > 0);
     let mut spill = super::spill::Spill::new(shared);
-    let mut bases = super::spill::SetAsideBases::new(JOIN_PIECE)?;
+    // The shared channels' factors, for the codebook (none without one).
+    let mut bases = shared
+        .contains(&true)
+        .then(|| super::spill::SetAsideBases::new(JOIN_PIECE))
+        .transpose()?;
     for (i, p) in parts.iter_mut().enumerate() {
         let mut done = p.range.start;
         let mut join = |factored: Vec<FactoredElement>| -> Result<()> {
@@ -485,7 +489,7 @@ pub(crate) fn finish_streamed(
                     .unzip();
                 done += m.len();
                 spill.append(&m)?;
-                if shared.contains(&true) {
+                if let Some(bases) = bases.as_mut() {
                     bases.append(&b)?;
                 }
             }
@@ -504,7 +508,7 @@ pub(crate) fn finish_streamed(
             )));
         }
     }
-    let (books, sh) = if shared.contains(&true) {
+    let (books, sh) = if let Some(mut bases) = bases {
         bases.close()?;
         let (books, sh) =
             codebook::share_views(&bases, spill.counts(), sizes, 12, opts.factor.power.seed)?;
