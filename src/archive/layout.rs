@@ -4,9 +4,6 @@
 use super::chunks::{AtlasPlace, ViewPlace};
 use crate::model::Geometry;
 
-/// Largest atlas page side, in texels: a safe texture size on every GPU.
-pub const PAGE_MAX: u32 = 4096;
-
 /// One size group's atlas.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GroupLayout {
@@ -32,11 +29,8 @@ impl GroupLayout {
     /// The atlas of `n` triangles of class `s`: as many blocks per row and
     /// rows per page as fit in 4096 texels, shrunk to what `n` needs.
     pub fn new(s: u32, triangles: Vec<u32>, elements: Vec<u32>) -> GroupLayout {
-        let n = triangles.len() as u32;
         let s = s.max(1);
-        let cols = (PAGE_MAX / (3 * s)).max(1).min(n.max(1));
-        let rows = (PAGE_MAX / s).max(1).min(n.div_ceil(cols).max(1));
-        let pages = n.div_ceil(cols * rows);
+        let (cols, rows, pages) = crate::model::atlas_grid(s, triangles.len() as u32);
         GroupLayout {
             s,
             triangles,

@@ -60,6 +60,10 @@ pub(super) struct Votes {
     colours: Vec<Vec<[f16; 3]>>,
 }
 
+/// Triangles whose residuals are gathered at a time: their lists are
+/// what the estimate holds beyond the votes and one channel's residuals.
+const PIECE: usize = 4096;
+
 impl Votes {
     pub(super) fn new(triangles: usize) -> Votes {
         Votes {
@@ -94,51 +98,69 @@ impl Votes {
         gains
     }
 
-    /// One channel's log gains.
-    fn estimate(&self, cameras: usize, ch: usize) -> Vec<f32> {
-        let mut a = vec![0f32; cameras];
+    /// Per voting texel of triangle t that has two usable samples or more,
+    /// each usable sample's camera and (log sample − the texel's level).
+    fn residuals(&self, t: usize, ch: usize, a: &[f32], out: &mut Vec<(u32, f32)>) {
         let usable = |v: f32| v > DARK && v < BRIGHT;
-        for _ in 0..ROUNDS {
-            // Per camera, every (log sample − texel level) it contributes.
-            let residuals: Vec<Vec<(u32, f32)>> = (0..self.cameras.len())
+        let (cams, colours) = (&self.cameras[t], &self.colours[t]);
+        if cams.len() < 2 {
+            return;
+        }
+        let n = colours.len() / cams.len();
+        let mut level = Vec::with_capacity(cams.len());
+        for i in 0..n {
+            let at = |k: usize| colours[k * n + i][ch].to_f32();
+            level.clear();
+            level.extend(
+                (0..cams.len())
+                    .filter(|&k| usable(at(k)))
+                    .map(|k| at(k).ln() - a[cams[k] as usize]),
+            );
+            if level.len() < 2 {
+                continue;
+            }
+            let Some(m) = median(&mut level) else {
+                continue;
+            };
+            for (k, &c) in cams.iter().enumerate() {
+                if usable(at(k)) {
+                    out.push((c, at(k).ln() - m));
+                }
+            }
+        }
+    }
+
+    /// Every residual of channel `ch` under the log gains `a`, handed to
+    /// `take` in triangle order, a piece of triangles computed at a time.
+    fn each_residual(&self, ch: usize, a: &[f32], mut take: impl FnMut(u32, f32)) {
+        let triangles = self.cameras.len();
+        for start in (0..triangles).step_by(PIECE) {
+            let lists: Vec<Vec<(u32, f32)>> = (start..(start + PIECE).min(triangles))
                 .into_par_iter()
                 .map(|t| {
-                    let (cams, colours) = (&self.cameras[t], &self.colours[t]);
                     let mut out = Vec::new();
-                    if cams.len() < 2 {
-                        return out;
-                    }
-                    let n = colours.len() / cams.len();
-                    let mut level = Vec::with_capacity(cams.len());
-                    for i in 0..n {
-                        let at = |k: usize| colours[k * n + i][ch].to_f32();
-                        level.clear();
-                        level.extend(
-                            (0..cams.len())
-                                .filter(|&k| usable(at(k)))
-                                .map(|k| at(k).ln() - a[cams[k] as usize]),
-                        );
-                        if level.len() < 2 {
-                            continue;
-                        }
-                        let Some(m) = median(&mut level) else {
-                            continue;
-                        };
-                        for (k, &c) in cams.iter().enumerate() {
-                            if usable(at(k)) {
-                                out.push((c, at(k).ln() - m));
-                            }
-                        }
-                    }
+                    self.residuals(t, ch, a, &mut out);
                     out
                 })
                 .collect();
-            let mut per_camera: Vec<Vec<f32>> = vec![Vec::new(); cameras];
-            for list in residuals {
-                for (c, r) in list {
-                    per_camera[c as usize].push(r);
-                }
+            for (c, r) in lists.into_iter().flatten() {
+                take(c, r);
             }
+        }
+    }
+
+    /// One channel's log gains.
+    fn estimate(&self, cameras: usize, ch: usize) -> Vec<f32> {
+        let mut a = vec![0f32; cameras];
+        // Which samples vote does not depend on the gains: count them per
+        // camera once and give each camera's residuals exactly that room.
+        let mut counts = vec![0usize; cameras];
+        self.each_residual(ch, &a, |c, _| counts[c as usize] += 1);
+        let mut per_camera: Vec<Vec<f32>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+        for _ in 0..ROUNDS {
+            per_camera.iter_mut().for_each(Vec::clear);
+            // Per camera, every (log sample − texel level) it contributes.
+            self.each_residual(ch, &a, |c, r| per_camera[c as usize].push(r));
             let mut next: Vec<f32> = per_camera
                 .iter_mut()
                 .map(|r| median(r).unwrap_or(0.0))

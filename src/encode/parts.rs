@@ -281,8 +281,9 @@ fn bounded_on(
         .max()
         .unwrap_or(0);
     let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo);
-    let context = zstd_context_bytes(kept.maps, opts);
-    let join = slack(kept.streamed + base1) + context;
+    let writer = WriterCost::of(&frame, tps, opts);
+    let context = writer.per_thread;
+    let join = slack(kept.streamed + base1) + writer.on(1);
     let need = slack(base1 + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
@@ -460,7 +461,7 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
     let kept = kept_bytes(&frame, opts);
     let sum = samples
         + kept.per_element.iter().sum::<u64>().max(kept.model)
-        + writer_bytes(kept.maps, opts);
+        + WriterCost::of(&frame, &tps, opts).on(rayon::current_num_threads());
     Ok((sum as f64 * WHOLE_SLACK) as u64)
 }
 
@@ -523,8 +524,6 @@ struct Kept {
     /// passes, with one term's targets for every element) or a term at a
     /// time (the writer: the largest term's, once).
     streamed: u64,
-    /// The kept maps at f32, whichever way they are held.
-    maps: u64,
 }
 
 /// [`Kept`] for `frame`'s elements under `opts`.
@@ -559,7 +558,7 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
     let own_channels = sizes.iter().filter(|&&s| s == 0).count() as u64;
     // Each vector's heap block and bookkeeping.
     let v = |n: u64, len: u64| n * (4 * len + 48);
-    let (mut model, mut streamed, mut maps, mut own_term) = (0u64, 0u64, 0u64, 0u64);
+    let (mut model, mut streamed, mut own_term) = (0u64, 0u64, 0u64);
     let mut chunk = Vec::with_capacity(frame.elements.len());
     // The codebook's passes: a piece of elements' factors read back (the
     // bytes and the vectors), beside one term's targets for every element.
@@ -572,7 +571,6 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
             let rows = el.rows as u64;
             let factors = v(shared_vectors, rows + n2);
             let refitted = v(shared_kept, rows);
-            maps += 4 * kept_vectors * (rows + grid);
             model += v(kept_vectors, rows + grid) + factors + refitted + 256;
             streamed += refitted + 256;
             piece_factors.push(2 * factors);
@@ -602,7 +600,6 @@ fn kept_bytes(frame: &Frame, opts: &Options) -> Kept {
         per_element,
         model,
         streamed: streamed + own_term + in_flight.max(codebook),
-        maps,
     }
 }
 
@@ -619,20 +616,75 @@ fn photo_thread_bytes(capture: &Capture) -> u64 {
     px * (16 + 8)
 }
 
-/// The archive writer's zstd contexts, one per thread of the pool.
-fn writer_bytes(maps: u64, opts: &Options) -> u64 {
-    rayon::current_num_threads() as u64 * zstd_context_bytes(maps, opts)
+/// What the archive writer holds (spec: *Term chunk* for the chunks'
+/// sizes): per thread a zstd context sized for the largest term chunk,
+/// with that chunk raw and compressed beside it; once, one term's
+/// compressed chunks (at most their raw bytes), which it writes in order.
+struct WriterCost {
+    per_thread: u64,
+    once: u64,
 }
 
-/// One zstd context of the archive writer: zstd sizes its window and
-/// tables to the input, about 12 × the window (the chunk rounded up to a
-/// power of two, at most 8 MiB), a chunk being one term's maps of one size
-/// group: of the kept maps' bytes, about a term's share spread over the
-/// groups, twice for unevenness.
-fn zstd_context_bytes(maps: u64, opts: &Options) -> u64 {
-    let groups = opts.sample.size_classes.len().max(1) as u64;
-    let chunk = (2 * maps / (opts.terms.k.max(1) as u64 * groups)).clamp(1 << 16, 8 << 20);
-    12 * chunk.next_power_of_two()
+impl WriterCost {
+    fn of(frame: &Frame, tps: &[u32], opts: &Options) -> WriterCost {
+        let classes = &opts.sample.size_classes;
+        let class_of = |s: u32| classes.iter().position(|&c| c == s).unwrap_or(0);
+        let d = crate::model::disc_cells(opts.views.res).len() as u64;
+        let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u64; classes.len()]);
+        for &s in tps {
+            n_t[class_of(s)] += 1;
+        }
+        // An element's views are stored in the group of its largest
+        // triangle (spec: *View groups*).
+        for el in &frame.elements {
+            let g = el.triangles.iter().map(|&t| class_of(tps[t as usize]));
+            n_e[g.max().unwrap_or(0)] += 1;
+        }
+        let chunks: Vec<u64> = classes
+            .iter()
+            .zip(n_t.iter().zip(&n_e))
+            .map(|(&s, (&nt, &ne))| {
+                let (cols, rows, pages) = crate::model::atlas_grid(s, nt);
+                let atlas = 3 * pages as u64 * (3 * s * cols) as u64 * (s * rows) as u64;
+                24 + atlas + 72 * nt as u64 + ne * (1 + 3 * d + 24) + 3
+            })
+            .collect();
+        let largest = chunks.iter().copied().max().unwrap_or(0);
+        WriterCost {
+            per_thread: zstd_context_bytes(largest) + 2 * largest,
+            once: chunks.iter().sum(),
+        }
+    }
+
+    /// On `threads` writing threads.
+    fn on(&self, threads: usize) -> u64 {
+        threads as u64 * self.per_thread + self.once
+    }
+}
+
+/// What zstd allocates to compress `src` bytes at the writer's level, as
+/// zstd itself sizes it: it chooses its window and tables from the size
+/// of the input, so a context is asked to start on a pledged input of that
+/// size and measured.
+fn zstd_context_bytes(src: u64) -> u64 {
+    use zstd::zstd_safe::{CCtx, CParameter, InBuffer, OutBuffer};
+    let mut cx = CCtx::create();
+    let mut out = [0u8; 64];
+    let started = cx
+        .set_parameter(CParameter::CompressionLevel(crate::model::CHUNK_ZSTD_LEVEL))
+        .and_then(|_| cx.set_pledged_src_size(Some(src)))
+        .and_then(|_| {
+            cx.compress_stream(
+                &mut OutBuffer::around(&mut out[..]),
+                &mut InBuffer::around(&[]),
+            )
+        });
+    match started {
+        Ok(_) => cx.sizeof() as u64,
+        // zstd's bound for its largest window at this level, were it ever
+        // to refuse.
+        Err(_) => 12 * (8 << 20),
+    }
 }
 
 /// What the survey's votes take: per voting texel an f16 colour, per

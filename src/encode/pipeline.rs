@@ -536,7 +536,7 @@ pub(crate) fn finish_streamed(
 
 /// Elements whose factors become maps at a time in [`finish_streamed`]
 /// (`encode::parts` sets batches aside in pieces of this size too).
-pub(crate) const JOIN_PIECE: usize = 256;
+pub(crate) const JOIN_PIECE: usize = 64;
 
 /// The join before the maps: the parts checked to cover every element
 /// once, the classes over all elements, the report (no fit through the

@@ -266,6 +266,10 @@ impl SpilledMaps {
         let Some(mut f) = self.files.get(k) else {
             return Ok((vals, vec![[None; 3]; self.counts.len()]));
         };
+        // The file holds the term's values and a length before each map:
+        // room for all of them at once, where growing by doubling would
+        // hold up to three times the values while it grew.
+        vals.reserve_exact(f.metadata()?.len() as usize / 4);
         f.seek(SeekFrom::Start(0))?;
         let mut r = BufReader::with_capacity(1 << 20, f);
         let mut bytes = Vec::new();

@@ -9,6 +9,19 @@ pub fn texel_count(s: u32) -> u32 {
     s * (s + 1) / 2
 }
 
+/// Largest atlas page side, in texels: a safe texture size on every GPU.
+pub const PAGE_MAX: u32 = 4096;
+
+/// The atlas of `n` triangles of class `s` (spec: *Atlas*): blocks per page
+/// row, block rows per page and pages — as many blocks per row and rows
+/// per page as fit in [`PAGE_MAX`] texels, shrunk to what `n` needs.
+pub fn atlas_grid(s: u32, n: u32) -> (u32, u32, u32) {
+    let s = s.max(1);
+    let cols = (PAGE_MAX / (3 * s)).max(1).min(n.max(1));
+    let rows = (PAGE_MAX / s).max(1).min(n.div_ceil(cols).max(1));
+    (cols, rows, n.div_ceil(cols * rows))
+}
+
 /// Index of texel `(i, j)`: rows of constant `j`, each `s − j` long.
 pub fn texel_index(s: u32, i: u32, j: u32) -> u32 {
     // Σ_{j' < j} (s − j') = j·s − j(j − 1)/2

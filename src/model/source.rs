@@ -5,6 +5,13 @@
 
 use super::{Geometry, Model};
 
+/// The zstd level the archive writer compresses chunks at: 9 compresses
+/// the demo's term chunks within 2 % of level 19 at a tenth of the time,
+/// and decoding speed does not depend on the level. Here, beside the maps
+/// the writer reads, so that an encode under a memory budget can size the
+/// writer's contexts.
+pub const CHUNK_ZSTD_LEVEL: i32 = 9;
+
 /// One element's term in one channel, as the writer reads it.
 #[derive(Debug, Clone, Copy)]
 pub struct TermRef<'a> {

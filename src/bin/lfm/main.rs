@@ -31,6 +31,7 @@ mod view;
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
+    purge_promptly_under_a_budget();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => {}
@@ -45,6 +46,41 @@ fn main() {
             eprintln!("lfm: error: {e:#}");
             std::process::exit(2);
         }
+    }
+}
+
+/// mimalloc hands pages freed by the program back to the system a second
+/// after they are freed (its `purge_delay`), which a tight `--max-memory`
+/// cannot afford: the batches and the writer free and allocate tens of
+/// megabytes a second, and on the teapot at an 81 MiB budget the process
+/// held 113 MiB where it used 60 (docs/performance.md). mimalloc reads its
+/// options when the process loads, so a command given `--max-memory`
+/// replaces itself (exec: the same process id) with one that purges after
+/// 3 ms; without a budget the default keeps whole encodes some 10–25 %
+/// faster.
+fn purge_promptly_under_a_budget() {
+    use std::os::unix::process::CommandExt;
+    const VAR: &str = "MIMALLOC_PURGE_DELAY";
+    if std::env::var_os(VAR).is_some() {
+        return;
+    }
+    let mut args = std::env::args_os();
+    let arg0 = args.next().unwrap_or_default();
+    let rest: Vec<_> = args.collect();
+    let bounded = rest.iter().any(|a| {
+        let a = a.to_string_lossy();
+        a == "--max-memory" || a.starts_with("--max-memory=")
+    });
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    if bounded {
+        // Returns only when the exec fails: then go on with the default.
+        let _ = std::process::Command::new(exe)
+            .arg0(arg0)
+            .args(rest)
+            .env(VAR, "3")
+            .exec();
     }
 }
 
