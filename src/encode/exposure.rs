@@ -39,7 +39,7 @@ fn median(v: &mut [f32]) -> Option<f32> {
 /// Per training photo, its estimated linear gain per channel (1 where a
 /// photo shares no texel with another); `samples` are divided by them.
 pub(super) fn compensate(samples: &mut [Vec<ViewSample>], cameras: usize) -> Vec<[f32; 3]> {
-    let mut votes = Votes::new(samples.len());
+    let mut votes = Votes::new(samples.len(), cameras);
     for (t, list) in samples.iter().enumerate() {
         for s in list {
             votes.push(t, s);
@@ -50,40 +50,88 @@ pub(super) fn compensate(samples: &mut [Vec<ViewSample>], cameras: usize) -> Vec
     gains
 }
 
-/// The texels that vote (every [`TEXEL_STRIDE`]-th of a triangle's), all
-/// the estimate reads: per triangle, the photos of its sample sets and
-/// their voting colours, flat, a texel no photo measured as NaN (which no
-/// vote admits). An encode that samples the surface in parts keeps these
-/// of every triangle and nothing more: about 6 bytes per voting texel.
+/// Voting texels a photo's gain needs, on average: the median of n votes
+/// whose log residuals spread by σ lies within about 1.25 σ / √n of its
+/// centre, at σ = 0.1 and n = 8,192 some 0.14 % of the gain, below an
+/// 8-bit step at mid grey (0.4 %). A capture with more votes than this per
+/// photo votes with an even subset of its triangles (every 2nd, 4th, …),
+/// so that the survey's memory does not grow with the capture; the
+/// teapot's 5,200 per photo all vote, the demo's 21,600 a quarter.
+pub(super) const VOTES_PER_PHOTO: usize = 8192;
+
+/// The texels that vote (every [`TEXEL_STRIDE`]-th of a triangle's, of
+/// every `stride`-th triangle), all the estimate reads: per triangle, the
+/// photos of its sample sets and their voting colours, flat, a texel no
+/// photo measured as NaN (which no vote admits). An encode that samples
+/// the surface in parts keeps these and nothing more: about 6 bytes per
+/// voting texel, at most [`VOTES_PER_PHOTO`] per photo.
 pub(super) struct Votes {
+    /// Per triangle, its sample sets (every triangle's, voting or not).
+    sets: Vec<u32>,
     cameras: Vec<Vec<u32>>,
     colours: Vec<Vec<[f16; 3]>>,
+    /// Triangles t with t % stride = 0 vote: the smallest power of two
+    /// whose triangles' votes fit `cap` once every set is in. Votes only
+    /// grow, so a stride outgrown at any time is outgrown at the end, and
+    /// the subset does not depend on the order the sets come in (photo by
+    /// photo in a survey, triangle by triangle in a whole encode).
+    stride: usize,
+    held: usize,
+    cap: usize,
 }
 
 /// Triangles whose residuals are gathered at a time: their lists are
 /// what the estimate holds beyond the votes and one channel's residuals.
 const PIECE: usize = 4096;
 
+/// The voting texels of a triangle with `texels` texels.
+pub(super) fn voting_texels(texels: usize) -> usize {
+    texels.div_ceil(TEXEL_STRIDE)
+}
+
 impl Votes {
-    pub(super) fn new(triangles: usize) -> Votes {
+    pub(super) fn new(triangles: usize, photos: usize) -> Votes {
+        Votes::with_cap(triangles, VOTES_PER_PHOTO * photos.max(1))
+    }
+
+    fn with_cap(triangles: usize, cap: usize) -> Votes {
         Votes {
+            sets: vec![0; triangles],
             cameras: vec![Vec::new(); triangles],
             colours: vec![Vec::new(); triangles],
+            stride: 1,
+            held: 0,
+            cap,
         }
     }
 
     /// Adds one sample set of triangle t (sets in photo order).
     pub(super) fn push(&mut self, t: usize, s: &ViewSample) {
+        self.sets[t] += 1;
+        if t % self.stride != 0 {
+            return;
+        }
         self.cameras[t].push(s.camera);
         let c = &mut self.colours[t];
+        let before = c.len();
         for (i, colour) in s.colour.iter().enumerate().step_by(TEXEL_STRIDE) {
             c.push(if s.valid[i] { *colour } else { [f16::NAN; 3] });
+        }
+        self.held += c.len() - before;
+        // Triangle 0 always votes: the stride stops where it alone is left.
+        while self.held > self.cap && self.stride < self.sets.len() {
+            self.stride *= 2;
+            for u in (self.stride / 2..self.sets.len()).step_by(self.stride) {
+                self.held -= self.colours[u].len();
+                self.cameras[u] = Vec::new();
+                self.colours[u] = Vec::new();
+            }
         }
     }
 
     /// Sample sets per triangle.
     pub(super) fn sets(&self) -> impl Iterator<Item = usize> + '_ {
-        self.cameras.iter().map(Vec::len)
+        self.sets.iter().map(|&n| n as usize)
     }
 
     /// Per training photo, the linear gain per channel.
@@ -206,6 +254,84 @@ mod tests {
             valid: vec![true; colours.len()],
             filled: Vec::new(),
         }
+    }
+
+    /// Photos 0..4 of triangles 0..40 (10 texels each, so 3 voting), each
+    /// photo at its gain: a level per texel that varies over the surface.
+    fn drawn(gains: &[f32]) -> Vec<Vec<ViewSample>> {
+        (0..40usize)
+            .map(|t| {
+                (0..gains.len() as u32)
+                    .map(|c| {
+                        let levels: Vec<f32> = (0..10)
+                            .map(|i| {
+                                let level = 0.05 + 0.6 * (((t * 10 + i) * 37 % 101) as f32 / 101.0);
+                                level * gains[c as usize]
+                            })
+                            .collect();
+                        sample(c, &levels)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_capped_vote_keeps_the_smallest_even_subset_whatever_order_the_sets_come_in() {
+        let gains = [0.8f32, 1.0, 1.25, 1.1];
+        let samples = drawn(&gains);
+        // 40 triangles × 4 photos × 3 votes = 480; a cap of 100 leaves every
+        // 8th triangle (5 × 12 = 60 votes; every 4th would hold 120).
+        let by_triangle = {
+            let mut v = Votes::with_cap(40, 100);
+            for (t, list) in samples.iter().enumerate() {
+                list.iter().for_each(|s| v.push(t, s));
+            }
+            v
+        };
+        let by_photo = {
+            let mut v = Votes::with_cap(40, 100);
+            for c in 0..4 {
+                for (t, list) in samples.iter().enumerate() {
+                    v.push(t, &list[c]);
+                }
+            }
+            v
+        };
+        for v in [&by_triangle, &by_photo] {
+            assert_eq!(v.stride, 8);
+            assert_eq!(v.held, 60);
+            assert!(v.sets().all(|n| n == 4), "every set still counted");
+            for t in 0..40 {
+                assert_eq!(v.colours[t].len(), if t % 8 == 0 { 12 } else { 0 });
+            }
+        }
+        assert_eq!(by_triangle.colours, by_photo.colours);
+        assert_eq!(
+            by_triangle.cameras.iter().map(Vec::len).collect::<Vec<_>>(),
+            by_photo.cameras.iter().map(Vec::len).collect::<Vec<_>>()
+        );
+        // The subset still finds the gains, as every triangle does.
+        let whole = {
+            let mut v = Votes::with_cap(40, usize::MAX);
+            for (t, list) in samples.iter().enumerate() {
+                list.iter().for_each(|s| v.push(t, s));
+            }
+            v.gains(4)
+        };
+        let mean_log = gains.iter().map(|g| g.ln()).sum::<f32>() / 4.0;
+        for found in [by_triangle.gains(4), by_photo.gains(4), whole] {
+            for (g, want) in found.iter().zip(gains) {
+                let want = (want.ln() - mean_log).exp();
+                assert!((g[1] / want - 1.0).abs() < 0.01, "{g:?} vs {want}");
+            }
+        }
+        // A cap below one triangle's votes leaves triangle 0 alone, not none.
+        let mut v = Votes::with_cap(40, 1);
+        for (t, list) in samples.iter().enumerate() {
+            list.iter().for_each(|s| v.push(t, s));
+        }
+        assert_eq!((v.stride, v.held), (64, 12));
     }
 
     #[test]

@@ -688,22 +688,26 @@ fn zstd_context_bytes(src: u64) -> u64 {
 }
 
 /// What the survey's votes take: per voting texel an f16 colour, per
-/// sample set its photo, in two vectors per triangle that grow by push.
-/// Such a vector's capacity reaches up to twice its length, and the
-/// blocks it outgrew (as much again, a geometric series) are handed back
-/// by the allocator only lazily: three times the payload. (Counted once,
-/// blob-50k's survey peaked at 797 MiB where its votes were estimated at
-/// 304 MiB; the join's floor, then higher, had hidden it.)
+/// sample set its photo, in two vectors per voting triangle that grow by
+/// push, at most [`exposure::VOTES_PER_PHOTO`](super::exposure::VOTES_PER_PHOTO)
+/// per photo (and one set more before the subset thins). Such a vector's
+/// capacity reaches up to twice its length, and the blocks it outgrew (as
+/// much again, a geometric series) are handed back by the allocator only
+/// lazily: three times the payload, which also covers the estimate's
+/// residuals (an f32 per vote, a piece of triangles' lists at a time).
+/// (Counted once, blob-50k's survey peaked at 797 MiB where its votes were
+/// estimated at 304 MiB.)
 fn vote_bytes(survey: &Survey, tps: &[u32]) -> u64 {
+    use super::exposure::{VOTES_PER_PHOTO, voting_texels};
     const GROWN: u64 = 3;
-    survey
-        .sets
-        .iter()
-        .zip(tps)
-        .map(|(&n, &s)| {
-            GROWN * n as u64 * (4 + 6 * (crate::model::texel_count(s) as u64).div_ceil(4)) + 48
-        })
-        .sum()
+    let votes = |t: usize| voting_texels(crate::model::texel_count(tps[t]) as usize) as u64;
+    let cast: u64 = (0..tps.len())
+        .map(|t| survey.sets[t] as u64 * votes(t))
+        .sum();
+    let one_set = (0..tps.len()).map(votes).max().unwrap_or(0);
+    let held = cast.min((VOTES_PER_PHOTO * survey.train.len()) as u64 + one_set);
+    let sets: u64 = survey.sets.iter().map(|&n| n as u64).sum();
+    GROWN * (6 * held + 4 * sets) + 52 * tps.len() as u64
 }
 
 /// A byte count for messages: "1.50 GiB", "12.3 MiB".

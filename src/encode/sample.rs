@@ -174,7 +174,8 @@ impl Survey {
     pub(crate) fn new(capture: &Capture, opts: &Options) -> Result<Survey> {
         let setup = Setup::new(capture, opts)?;
         let t1 = Instant::now();
-        let mut votes = super::exposure::Votes::new(setup.mesh.triangles.len());
+        let mut votes =
+            super::exposure::Votes::new(setup.mesh.triangles.len(), capture.train.len());
         let fits = setup.photo_pass(capture, opts, None, |t, s| votes.push(t as usize, &s))?;
         let (train, pose_fits) = poses(capture, fits);
         let sets: Vec<u32> = votes.sets().map(|n| n as u32).collect();
