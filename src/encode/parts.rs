@@ -283,7 +283,8 @@ fn bounded_on(
     let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo);
     let writer = WriterCost::of(&frame, tps, opts);
     let context = writer.per_thread;
-    let join = slack(kept.streamed + base1) + writer.on(1);
+    // The join and the writer hold no decoded photo.
+    let join = slack(kept.streamed + base1 - photo) + writer.on(1);
     let need = slack(base1 + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
