@@ -562,5 +562,10 @@ fn encode_term(
     }
     b.extend_from_slice(&views);
     b.extend_from_slice(&vparams);
+    debug_assert_eq!(
+        b.len() as u64,
+        crate::model::term_chunk_len(s, n_t as u32, grp.elements.len() as u32, n2 as u32),
+        "term chunk {k} group {group}: the length model::term_chunk_len gives"
+    );
     b
 }

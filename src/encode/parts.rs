@@ -631,7 +631,7 @@ impl WriterCost {
         let classes = &opts.sample.size_classes;
         let class_of = |s: u32| classes.iter().position(|&c| c == s).unwrap_or(0);
         let d = crate::model::disc_cells(opts.views.res).len() as u64;
-        let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u64; classes.len()]);
+        let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u32; classes.len()]);
         for &s in tps {
             n_t[class_of(s)] += 1;
         }
@@ -644,11 +644,7 @@ impl WriterCost {
         let chunks: Vec<u64> = classes
             .iter()
             .zip(n_t.iter().zip(&n_e))
-            .map(|(&s, (&nt, &ne))| {
-                let (cols, rows, pages) = crate::model::atlas_grid(s, nt);
-                let atlas = 3 * pages as u64 * (3 * s * cols) as u64 * (s * rows) as u64;
-                24 + atlas + 72 * nt as u64 + ne * (1 + 3 * d + 24) + 3
-            })
+            .map(|(&s, (&nt, &ne))| crate::model::term_chunk_len(s, nt, ne, d as u32))
             .collect();
         let largest = chunks.iter().copied().max().unwrap_or(0);
         WriterCost {

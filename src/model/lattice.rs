@@ -22,6 +22,20 @@ pub fn atlas_grid(s: u32, n: u32) -> (u32, u32, u32) {
     (cols, rows, n.div_ceil(cols * rows))
 }
 
+/// The raw bytes of a term chunk (spec: *Term chunk*) of a group of
+/// `triangles` triangles of class `s` whose view group holds `elements`
+/// elements, `disc` cells a view map: six counts, the atlas pages in three
+/// channels, a scale and bias per triangle, slot and channel, a presence
+/// byte per element padded to 4, and per element and channel its disc
+/// cells and a scale and bias. The writer's chunks are this long (it
+/// checks), and an encode under a memory budget sizes the writer by it.
+pub fn term_chunk_len(s: u32, triangles: u32, elements: u32, disc: u32) -> u64 {
+    let (cols, rows, pages) = atlas_grid(s, triangles);
+    let atlas = 3 * pages as u64 * (3 * s.max(1) * cols) as u64 * (s.max(1) * rows) as u64;
+    let before_views = 24 + atlas + 72 * triangles as u64 + elements as u64;
+    before_views.next_multiple_of(4) + elements as u64 * (3 * disc as u64 + 24)
+}
+
 /// Index of texel `(i, j)`: rows of constant `j`, each `s − j` long.
 pub fn texel_index(s: u32, i: u32, j: u32) -> u32 {
     // Σ_{j' < j} (s − j') = j·s − j(j − 1)/2

@@ -21,7 +21,9 @@ mod source;
 pub use camera::{Camera, Distortion, reprojection_rms};
 pub use colour::{linear_to_srgb, rgb_to_ycrcb, srgb_to_linear, ycrcb_to_rgb};
 pub use disc::{disc_cells, disc_sources, expand_disc, view_coords, view_taps};
-pub use lattice::{PAGE_MAX, atlas_grid, texel_barycentrics, texel_count, texel_index, texel_taps};
+pub use lattice::{
+    PAGE_MAX, atlas_grid, term_chunk_len, texel_barycentrics, texel_count, texel_index, texel_taps,
+};
 pub use light_field::{
     ColourSpace, Element, ElementMaps, Geometry, LightField, Model, Partition, Term, Truncated,
 };
