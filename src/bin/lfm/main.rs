@@ -50,14 +50,15 @@ fn main() {
 }
 
 /// mimalloc hands pages freed by the program back to the system a second
-/// after they are freed (its `purge_delay`), which a tight `--max-memory`
+/// after they are freed (its `purge_delay`), which a small `--max-memory`
 /// cannot afford: the batches and the writer free and allocate tens of
 /// megabytes a second, and on the teapot at an 81 MiB budget the process
 /// held 113 MiB where it used 60 (docs/performance.md). mimalloc reads its
-/// options when the process loads, so a command given `--max-memory`
-/// replaces itself (exec: the same process id) with one that purges after
-/// 3 ms; without a budget the default keeps whole encodes some 10–25 %
-/// faster.
+/// options when the process loads, so a command given a budget below
+/// [`PROMPT_PURGE_BELOW`] replaces itself (exec: the same process id) with
+/// one that purges after 3 ms. Above it the 10 % a budget allows is more
+/// than the deferred purge holds (some 20 MiB on blob-50k at 2 GiB), and
+/// the default keeps the encode faster (blob-50k at 2G: 84 s against 97 s).
 fn purge_promptly_under_a_budget() {
     use std::os::unix::process::CommandExt;
     const VAR: &str = "MIMALLOC_PURGE_DELAY";
@@ -67,14 +68,22 @@ fn purge_promptly_under_a_budget() {
     let mut args = std::env::args_os();
     let arg0 = args.next().unwrap_or_default();
     let rest: Vec<_> = args.collect();
-    let bounded = rest.iter().any(|a| {
-        let a = a.to_string_lossy();
-        a == "--max-memory" || a.starts_with("--max-memory=")
+    let texts: Vec<String> = rest
+        .iter()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    let budget = texts.iter().enumerate().find_map(|(i, a)| {
+        let value = match a.strip_prefix("--max-memory") {
+            Some("") => texts.get(i + 1).map(String::as_str),
+            Some(v) => v.strip_prefix('='),
+            None => None,
+        };
+        value.and_then(|v| parse_size(v).ok())
     });
     let Ok(exe) = std::env::current_exe() else {
         return;
     };
-    if bounded {
+    if budget.is_some_and(|b| b < PROMPT_PURGE_BELOW) {
         // Returns only when the exec fails: then go on with the default.
         let _ = std::process::Command::new(exe)
             .arg0(arg0)
@@ -83,6 +92,9 @@ fn purge_promptly_under_a_budget() {
             .exec();
     }
 }
+
+/// The budget below which `lfm` purges freed pages promptly.
+const PROMPT_PURGE_BELOW: u64 = 1 << 30;
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
