@@ -277,9 +277,10 @@ fn write_scanned<W: Write + Seek>(
     w.write_all(&vec![0u8; start as usize])?;
     let mut toc = Vec::with_capacity(n_chunks);
     let mut offset = start;
-    // Chunks are compressed in parallel a batch at a time (the head, then
-    // each term's groups) and written in TOC order: the same bytes as one
-    // at a time, with at most one term's chunks in memory.
+    // Chunks are compressed in parallel, as many at a time as the pool has
+    // threads (of the head, then of each term's groups), and written in
+    // TOC order: the same bytes as one at a time, with at most one chunk
+    // per thread in memory, raw and compressed.
     // A term chunk is encoded (quantised) inside the parallel map as well:
     // an entry without its bytes gets them from `raw(its index)`.
     let mut emit = |w: &mut W,
@@ -288,37 +289,43 @@ fn write_scanned<W: Write + Seek>(
      -> std::io::Result<()> {
         use rayon::prelude::*;
         type Packed = (u16, u16, u16, u64, u16, Vec<u8>);
-        let packed: Vec<std::io::Result<Packed>> = batch
-            .into_par_iter()
-            .enumerate()
-            .map(|(i, (kind, term, group, bytes))| {
-                let raw = bytes.unwrap_or_else(|| raw(i));
-                let stored = compress(&raw)?;
-                let raw_len = raw.len() as u64;
-                Ok(if stored.len() < raw.len() {
-                    (kind, term, group, raw_len, CODEC_ZSTD, stored)
-                } else {
-                    (kind, term, group, raw_len, CODEC_STORED, raw)
+        let width = rayon::current_num_threads().max(1);
+        let mut entries = batch.into_iter().enumerate();
+        loop {
+            let window: Vec<_> = entries.by_ref().take(width).collect();
+            if window.is_empty() {
+                return Ok(());
+            }
+            let packed: Vec<std::io::Result<Packed>> = window
+                .into_par_iter()
+                .map(|(i, (kind, term, group, bytes))| {
+                    let raw = bytes.unwrap_or_else(|| raw(i));
+                    let stored = compress(&raw)?;
+                    let raw_len = raw.len() as u64;
+                    Ok(if stored.len() < raw.len() {
+                        (kind, term, group, raw_len, CODEC_ZSTD, stored)
+                    } else {
+                        (kind, term, group, raw_len, CODEC_STORED, raw)
+                    })
                 })
-            })
-            .collect();
-        for p in packed {
-            let (kind, term, group, raw_len, codec, bytes) = p?;
-            w.write_all(&bytes)?;
-            toc.push(TocEntry {
-                kind,
-                codec,
-                term,
-                group,
-                offset,
-                stored_len: bytes.len() as u64,
-                raw_len,
-                crc: crc32c::crc32c(&bytes),
-                reserved_zero: true,
-            });
-            offset += bytes.len() as u64;
+                .collect();
+            for p in packed {
+                let (kind, term, group, raw_len, codec, bytes) = p?;
+                w.write_all(&bytes)?;
+                toc.push(TocEntry {
+                    kind,
+                    codec,
+                    term,
+                    group,
+                    offset,
+                    stored_len: bytes.len() as u64,
+                    raw_len,
+                    crc: crc32c::crc32c(&bytes),
+                    reserved_zero: true,
+                });
+                offset += bytes.len() as u64;
+            }
         }
-        Ok(())
     };
     let manifest = manifest(g, &scan.stored, info, terms);
     let json = serde_json::to_vec(&manifest).map_err(std::io::Error::other)?;

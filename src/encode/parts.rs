@@ -619,18 +619,17 @@ fn photo_thread_bytes(capture: &Capture) -> u64 {
 
 /// What the archive writer holds (spec: *Term chunk* for the chunks'
 /// sizes): per thread a zstd context sized for the largest term chunk,
-/// with that chunk raw and compressed beside it; once, one term's
-/// compressed chunks (at most their raw bytes), which it writes in order.
+/// with that chunk raw and compressed beside it (it compresses as many
+/// chunks at a time as it has threads, and writes them before the next).
 struct WriterCost {
     per_thread: u64,
-    once: u64,
 }
 
 impl WriterCost {
     fn of(frame: &Frame, tps: &[u32], opts: &Options) -> WriterCost {
         let classes = &opts.sample.size_classes;
         let class_of = |s: u32| classes.iter().position(|&c| c == s).unwrap_or(0);
-        let d = crate::model::disc_cells(opts.views.res).len() as u64;
+        let d = crate::model::disc_cells(opts.views.res).len() as u32;
         let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u32; classes.len()]);
         for &s in tps {
             n_t[class_of(s)] += 1;
@@ -641,21 +640,20 @@ impl WriterCost {
             let g = el.triangles.iter().map(|&t| class_of(tps[t as usize]));
             n_e[g.max().unwrap_or(0)] += 1;
         }
-        let chunks: Vec<u64> = classes
+        let largest = classes
             .iter()
             .zip(n_t.iter().zip(&n_e))
-            .map(|(&s, (&nt, &ne))| crate::model::term_chunk_len(s, nt, ne, d as u32))
-            .collect();
-        let largest = chunks.iter().copied().max().unwrap_or(0);
+            .map(|(&s, (&nt, &ne))| crate::model::term_chunk_len(s, nt, ne, d))
+            .max()
+            .unwrap_or(0);
         WriterCost {
             per_thread: zstd_context_bytes(largest) + 2 * largest,
-            once: chunks.iter().sum(),
         }
     }
 
     /// On `threads` writing threads.
     fn on(&self, threads: usize) -> u64 {
-        threads as u64 * self.per_thread + self.once
+        threads as u64 * self.per_thread
     }
 }
 
