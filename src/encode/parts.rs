@@ -284,7 +284,7 @@ fn bounded_on(
     let writer = WriterCost::of(&frame, tps, opts);
     let context = writer.per_thread;
     // The join and the writer hold no decoded photo.
-    let join = slack(kept.streamed + base1 - photo) + writer.on(1);
+    let join = ((kept.streamed + base1 - photo) as f64 * JOIN_SLACK) as u64 + writer.on(1);
     let need = slack(base1 + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
@@ -491,6 +491,14 @@ const PROCESS_BYTES: u64 = 32 << 20;
 /// does not hand fragmented heap back). Measured on `scenes/blob-50k`:
 /// peak RSS 1.3–1.4 × the estimate in each phase.
 const SLACK: f64 = 1.4;
+
+/// The same for the join and the writer, which allocate the maps of a
+/// piece or a term at a time in blocks of known size (no batch's freed
+/// samples beneath them): traced at their floors with freed pages purged
+/// promptly, their peaks were 1.0–1.1 × the estimate before any slack
+/// (teapot 58.7 MiB, demo 88 MiB, blob-50k 491 MiB), so 1.2 leaves a
+/// tenth to spare.
+const JOIN_SLACK: f64 = 1.2;
 
 fn slack(b: u64) -> u64 {
     (b as f64 * SLACK) as u64
