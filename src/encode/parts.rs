@@ -1426,4 +1426,32 @@ mod tests {
         assert_eq!(threads_within(2048 * mib, 96 * mib, 16), 5);
         assert_eq!(threads_within(0, 0, 0), 1);
     }
+
+    #[test]
+    fn a_zstd_context_is_counted_at_what_compressing_takes() {
+        use zstd::zstd_safe::{CCtx, CParameter};
+        // The teapot's largest term chunk, noisy bytes as quantised maps are.
+        let n = 574_324usize;
+        let mut x = 1u32;
+        let src: Vec<u8> = (0..n)
+            .map(|_| {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (x >> 28) as u8 * 9
+            })
+            .collect();
+        let mut cx = CCtx::create();
+        cx.set_parameter(CParameter::CompressionLevel(crate::model::CHUNK_ZSTD_LEVEL))
+            .unwrap();
+        let mut dst = Vec::with_capacity(zstd::zstd_safe::compress_bound(n));
+        cx.compress2(&mut dst, &src).unwrap();
+        let used = cx.sizeof() as u64;
+        let counted = zstd_context_bytes(n as u64);
+        // Its tables (some megabytes for half a megabyte), and no less
+        // than a real compression of that size holds.
+        assert!(used > 1 << 20, "{used}");
+        assert!(counted >= used, "{counted} < {used}");
+        assert!(counted < used + (1 << 20), "{counted} ≫ {used}");
+        // Smaller inputs get smaller tables.
+        assert!(zstd_context_bytes(4096) < used / 4);
+    }
 }
