@@ -1441,9 +1441,9 @@ mod tests {
             .collect();
         let mut cx = CCtx::create();
         cx.set_parameter(CParameter::CompressionLevel(crate::model::CHUNK_ZSTD_LEVEL))
-            .unwrap();
+            .expect("level 9 is a level");
         let mut dst = Vec::with_capacity(zstd::zstd_safe::compress_bound(n));
-        cx.compress2(&mut dst, &src).unwrap();
+        cx.compress2(&mut dst, &src).expect("compresses");
         let used = cx.sizeof() as u64;
         let counted = zstd_context_bytes(n as u64);
         // Its tables (some megabytes for half a megabyte), and no less
