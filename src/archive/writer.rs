@@ -5,12 +5,10 @@ use super::format::*;
 use super::layout::Layout;
 use super::quantise::{Floors, TermFloors, quantise};
 use super::{CaptureSummary, Manifest, Quantisation, Result};
+use crate::model::{CHUNK_ZSTD_LEVEL as ZSTD_LEVEL, MapSource, ModelSource, TermMaps, TermRef};
 use crate::model::{Geometry, Model, Partition, texel_count};
-use crate::model::{MapSource, ModelSource, TermMaps, TermRef};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
-
-use crate::model::CHUNK_ZSTD_LEVEL as ZSTD_LEVEL;
 
 /// What the writer needs beyond the model: what the manifest says of its
 /// source, and how coarsely maps may be quantised.
@@ -228,27 +226,6 @@ fn check_geometry(g: &Geometry, terms: usize) -> std::result::Result<(), String>
     Ok(())
 }
 
-thread_local! {
-    /// Each writing thread's zstd context, kept from chunk to chunk: zstd
-    /// resizes one only when a chunk needs more, where a context made and
-    /// dropped per chunk (some 12 MB for a chunk of half a megabyte) leaves
-    /// the allocator holding freed pages it hands back only later — on
-    /// the teapot 50 MB of resident memory more while writing.
-    static COMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Compressor<'static>>> =
-        const { std::cell::RefCell::new(None) };
-}
-
-/// `raw` compressed at [`ZSTD_LEVEL`] (the same bytes as a fresh context's).
-fn compress(raw: &[u8]) -> std::io::Result<Vec<u8>> {
-    COMPRESSOR.with(|c| {
-        let mut c = c.borrow_mut();
-        if c.is_none() {
-            *c = Some(zstd::bulk::Compressor::new(ZSTD_LEVEL)?);
-        }
-        c.as_mut().expect("set above").compress(raw)
-    })
-}
-
 /// Streams the archive into `w`, seeking back at the end to write the header and TOC.
 pub fn write_to<W: Write + Seek>(
     w: &mut W,
@@ -300,7 +277,7 @@ fn write_scanned<W: Write + Seek>(
                 .into_par_iter()
                 .map(|(i, (kind, term, group, bytes))| {
                     let raw = bytes.unwrap_or_else(|| raw(i));
-                    let stored = compress(&raw)?;
+                    let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL)?;
                     let raw_len = raw.len() as u64;
                     Ok(if stored.len() < raw.len() {
                         (kind, term, group, raw_len, CODEC_ZSTD, stored)

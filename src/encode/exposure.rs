@@ -28,6 +28,11 @@ const ROUNDS: usize = 4;
 /// the median of thousands of votes even at a quarter of them.
 const TEXEL_STRIDE: usize = 4;
 
+/// A sample level enough to vote: neither dark nor near clipping.
+fn usable(v: f32) -> bool {
+    v > DARK && v < BRIGHT
+}
+
 fn median(v: &mut [f32]) -> Option<f32> {
     if v.is_empty() {
         return None;
@@ -149,7 +154,6 @@ impl Votes {
     /// Per voting texel of triangle t that has two usable samples or more,
     /// each usable sample's camera and (log sample − the texel's level).
     fn residuals(&self, t: usize, ch: usize, a: &[f32], out: &mut Vec<(u32, f32)>) {
-        let usable = |v: f32| v > DARK && v < BRIGHT;
         let (cams, colours) = (&self.cameras[t], &self.colours[t]);
         if cams.len() < 2 {
             return;
@@ -203,7 +207,19 @@ impl Votes {
         // Which samples vote does not depend on the gains: count them per
         // camera once and give each camera's residuals exactly that room.
         let mut counts = vec![0usize; cameras];
-        self.each_residual(ch, &a, |c, _| counts[c as usize] += 1);
+        for (cams, colours) in self.cameras.iter().zip(&self.colours) {
+            if cams.len() < 2 {
+                continue;
+            }
+            let n = colours.len() / cams.len();
+            for i in 0..n {
+                let voting =
+                    || (0..cams.len()).filter(|&k| usable(colours[k * n + i][ch].to_f32()));
+                if voting().nth(1).is_some() {
+                    voting().for_each(|k| counts[cams[k] as usize] += 1);
+                }
+            }
+        }
         let mut per_camera: Vec<Vec<f32>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
         for _ in 0..ROUNDS {
             per_camera.iter_mut().for_each(Vec::clear);

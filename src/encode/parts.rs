@@ -281,10 +281,9 @@ fn bounded_on(
         .max()
         .unwrap_or(0);
     let votes = slack(vote_bytes(&survey, tps) + survey_bytes(&survey, mesh) + photo);
-    let writer = WriterCost::of(&frame, tps, opts);
-    let context = writer.per_thread;
+    let context = writer_thread_bytes(&frame, tps, opts);
     // The join and the writer hold no decoded photo.
-    let join = ((kept.streamed + base1 - photo) as f64 * JOIN_SLACK) as u64 + writer.on(1);
+    let join = ((kept.streamed + base1 - photo) as f64 * JOIN_SLACK) as u64 + context;
     let need = slack(base1 + largest).max(votes).max(join);
     if need > budget {
         return Err(EncodeError::Options(format!(
@@ -462,7 +461,7 @@ pub fn whole_encode_bytes(capture: &Capture, opts: &Options) -> Result<u64> {
     let kept = kept_bytes(&frame, opts);
     let sum = samples
         + kept.per_element.iter().sum::<u64>().max(kept.model)
-        + WriterCost::of(&frame, &tps, opts).on(rayon::current_num_threads());
+        + rayon::current_num_threads() as u64 * writer_thread_bytes(&frame, &tps, opts);
     Ok((sum as f64 * WHOLE_SLACK) as u64)
 }
 
@@ -625,44 +624,32 @@ fn photo_thread_bytes(capture: &Capture) -> u64 {
     px * (16 + 8)
 }
 
-/// What the archive writer holds (spec: *Term chunk* for the chunks'
-/// sizes): per thread a zstd context sized for the largest term chunk,
-/// with that chunk raw and compressed beside it (it compresses as many
-/// chunks at a time as it has threads, and writes them before the next).
-struct WriterCost {
-    per_thread: u64,
-}
-
-impl WriterCost {
-    fn of(frame: &Frame, tps: &[u32], opts: &Options) -> WriterCost {
-        let classes = &opts.sample.size_classes;
-        let class_of = |s: u32| classes.iter().position(|&c| c == s).unwrap_or(0);
-        let d = crate::model::disc_cells(opts.views.res).len() as u32;
-        let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u32; classes.len()]);
-        for &s in tps {
-            n_t[class_of(s)] += 1;
-        }
-        // An element's views are stored in the group of its largest
-        // triangle (spec: *View groups*).
-        for el in &frame.elements {
-            let g = el.triangles.iter().map(|&t| class_of(tps[t as usize]));
-            n_e[g.max().unwrap_or(0)] += 1;
-        }
-        let largest = classes
-            .iter()
-            .zip(n_t.iter().zip(&n_e))
-            .map(|(&s, (&nt, &ne))| crate::model::term_chunk_len(s, nt, ne, d))
-            .max()
-            .unwrap_or(0);
-        WriterCost {
-            per_thread: zstd_context_bytes(largest) + 2 * largest,
-        }
+/// What each thread of the archive writer holds (spec: *Term chunk* for
+/// the chunks' sizes): a zstd context sized for the largest term chunk,
+/// with that chunk raw and compressed beside it (the writer compresses as
+/// many chunks at a time as it has threads, and writes them before the
+/// next).
+fn writer_thread_bytes(frame: &Frame, tps: &[u32], opts: &Options) -> u64 {
+    let classes = &opts.sample.size_classes;
+    let class_of = |s: u32| classes.iter().position(|&c| c == s).unwrap_or(0);
+    let d = crate::model::disc_cells(opts.views.res).len() as u32;
+    let (mut n_t, mut n_e) = (vec![0u32; classes.len()], vec![0u32; classes.len()]);
+    for &s in tps {
+        n_t[class_of(s)] += 1;
     }
-
-    /// On `threads` writing threads.
-    fn on(&self, threads: usize) -> u64 {
-        threads as u64 * self.per_thread
+    // An element's views are stored in the group of its largest triangle
+    // (spec: *View groups*).
+    for el in &frame.elements {
+        let g = el.triangles.iter().map(|&t| class_of(tps[t as usize]));
+        n_e[g.max().unwrap_or(0)] += 1;
     }
+    let largest = classes
+        .iter()
+        .zip(n_t.iter().zip(&n_e))
+        .map(|(&s, (&nt, &ne))| crate::model::term_chunk_len(s, nt, ne, d))
+        .max()
+        .unwrap_or(0);
+    zstd_context_bytes(largest) + 2 * largest
 }
 
 /// What zstd allocates to compress `src` bytes at the writer's level, as

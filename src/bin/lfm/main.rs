@@ -80,10 +80,10 @@ fn purge_promptly_under_a_budget() {
         };
         value.and_then(|v| parse_size(v).ok())
     });
-    let Ok(exe) = std::env::current_exe() else {
+    if budget.is_none_or(|b| b >= PROMPT_PURGE_BELOW) {
         return;
-    };
-    if budget.is_some_and(|b| b < PROMPT_PURGE_BELOW) {
+    }
+    if let Ok(exe) = std::env::current_exe() {
         // Returns only when the exec fails: then go on with the default.
         let _ = std::process::Command::new(exe)
             .arg0(arg0)
